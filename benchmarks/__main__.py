@@ -1,0 +1,24 @@
+"""Run every benchmark and print its table: `python -m benchmarks [plant|controller|closed_loop]`."""
+
+from __future__ import annotations
+
+import sys
+
+from benchmarks import bench_plant
+
+SUITES = {"plant": bench_plant.main}
+
+
+def main(argv: list[str]) -> int:
+    names = argv or list(SUITES)
+    for name in names:
+        if name not in SUITES:
+            print(f"unknown benchmark '{name}' (known: {', '.join(SUITES)})", file=sys.stderr)
+            return 2
+        SUITES[name]()
+        print()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

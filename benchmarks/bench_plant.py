@@ -1,0 +1,45 @@
+"""Cost of one RK4 step of the plant and its real-time factor at 50 Hz, per vehicle."""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+
+from sim_vehicle.plant import ActuatorCommand, Environment, PlantState, step
+from wpt_service.model import VEHICLE_NAMES, load_vehicle
+
+DT = 0.02  # s, one control period at 50 Hz
+STEPS = 2000
+REPEATS = 7
+
+
+def time_steps(name: str) -> list[float]:
+    veh = load_vehicle(name)
+    env = Environment(disturbance=(100.0, 100.0, 100.0, 0.0, 0.0, 0.0))
+    cmd = ActuatorCommand(rpm=0.8 * veh.propeller.max_rpm, rudder=math.radians(5), dive=0.02)
+    per_step = []
+    for _ in range(REPEATS):
+        s = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+        t0 = time.perf_counter()
+        for _ in range(STEPS):
+            s = step(s, cmd, DT, veh, env)
+        per_step.append((time.perf_counter() - t0) / STEPS)
+    return per_step
+
+
+def main() -> None:
+    print("plant: one RK4 step (15 states, actuator dynamics, disturbance on)")
+    print(f"{'vehicle':<10} {'median us':>10} {'min us':>8} {'max us':>8} {'RTF @50Hz':>10}")
+    for name in VEHICLE_NAMES:
+        t = time_steps(name)
+        med = statistics.median(t)
+        print(
+            f"{name:<10} {med * 1e6:>10.1f} {min(t) * 1e6:>8.1f} {max(t) * 1e6:>8.1f}"
+            f" {DT / med:>9.0f}x"
+        )
+    print(f"({REPEATS} runs of {STEPS} steps each; target <= 100 us per step)")
+
+
+if __name__ == "__main__":
+    main()
