@@ -14,7 +14,8 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/wpt simulate missions/case_study.plan --json out/case_study.json --plot out/case_study.png
+	$(BIN)/wpt simulate missions/case_study.plan --disturbance 100,100,100,0,0,0 \
+		--json out/case_study.json --plot out/case_study.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -1,4 +1,4 @@
-"""Run every benchmark and print its table: `python -m benchmarks [plant|controller|closed_loop]`."""
+"""Run the benchmarks and print their tables: `python -m benchmarks [NAME ...]`."""
 
 from __future__ import annotations
 

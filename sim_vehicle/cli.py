@@ -12,7 +12,8 @@ import math
 import sys
 import time
 
-from sim_vehicle.plant import (
+from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
+from wpt_service.plant import (
     DEFAULT_ORIGIN_LAT_DEG,
     DEFAULT_ORIGIN_LON_DEG,
     ActuatorCommand,
@@ -20,7 +21,6 @@ from sim_vehicle.plant import (
     PlantState,
     step,
 )
-from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
 
 
 def parse_floats(text: str, n: int, what: str) -> tuple[float, ...]:

@@ -40,6 +40,15 @@ class VehicleFileError(ValueError):
 
 
 @dataclass(frozen=True)
+class ActuatorCommand:
+    """Propeller rpm and fin angles (rad): a command to, or the state of, the actuators."""
+
+    rpm: float = 0.0
+    rudder: float = 0.0
+    dive: float = 0.0
+
+
+@dataclass(frozen=True)
 class Propeller:
     """T = (1 - t)(kt0 n|n| + kt1 u |n|), Q = kq0 n|n| + kq1 u |n| for n > 0 (n in rev/s).
 

@@ -1,4 +1,7 @@
-"""The simulator's plant: the paper's model (1)-(2) with actuator dynamics, fixed-step RK4.
+"""The plant: the paper's model (1)-(2) with actuator dynamics, fixed-step RK4.
+
+It is the physics that `wpt simulate` closes the loop on and that `sim_vehicle` serves
+over MAVLink; it lives here because `wpt_service` never imports `sim_vehicle`.
 
 Pure: no clock, no I/O. The "truth" parameters are whatever `Vehicle` the caller passes
 (the simulator loads its own copy; the controller never sees the plant's state directly).
@@ -23,20 +26,11 @@ from wpt_service.kinematics import (
     mat_vec,
     rotation,
 )
-from wpt_service.model import Vehicle, actuator_wrench, nu_dot
+from wpt_service.model import ActuatorCommand, Vehicle, actuator_wrench, nu_dot
 
 #: Default origin of the simulated world (for geodetic conversions), at the surface.
 DEFAULT_ORIGIN_LAT_DEG = 63.4400  # deg N (issue 2)
 DEFAULT_ORIGIN_LON_DEG = 10.4000  # deg E (issue 2)
-
-
-@dataclass(frozen=True)
-class ActuatorCommand:
-    """What the controller asks for: propeller rpm and fin angles (rad)."""
-
-    rpm: float = 0.0
-    rudder: float = 0.0
-    dive: float = 0.0
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,173 @@
+"""One control period of the way-point autopilot: guidance, control law, allocation, anti-windup.
+
+Pure: the caller supplies the state estimate, the time and the period; this returns the new
+controller/guidance state and the actuator command. `wpt simulate` and `wpt run` both drive
+the same `autopilot_step`.
+
+Allocation (the inverse of the actuator map for tau_1, tau_5, tau_6):
+    n       = T^-1(tau_1, u)                      clipped to |n| <= n_max
+    delta_r = tau_6 / (x_r Y_d u_g^2)             clipped to |delta| <= delta_max, rate-limited
+    delta_s = -tau_5 / (x_s Z_d u_g^2)            clipped to |delta| <= delta_max, rate-limited
+with u_g = max(u, u_guard): fin authority goes as u^2 and vanishes at u = 0 (NOTES.md).
+
+Anti-windup (documented choice): conditional integration plus projection.
+- the surge integral int u~ is frozen while the thrust is clipped and u~ would push it further;
+- w_hat is frozen while any actuator is clipped (its update (41) then learns the clipping,
+  not the disturbance), and is projected onto a box |w_hat_i| <= bound_i after every update.
+
+End of mission: when the last sphere of acceptance is entered the autopilot commands zero
+thrust and neutral fins and reports `complete`; the controller states are kept as they were.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from wpt_service.controller import (
+    ControlLaw,
+    ControllerConfig,
+    ControllerState,
+    control_law,
+    roll_per_thrust,
+)
+from wpt_service.guidance import (
+    GuidanceEvent,
+    GuidanceState,
+    LosAngles,
+    Waypoint,
+    los_angles,
+    update_guidance,
+)
+from wpt_service.model import ActuatorCommand, Vehicle, actuator_wrench, rpm_for_thrust
+
+NEUTRAL = ActuatorCommand()
+
+
+@dataclass(frozen=True)
+class Saturation:
+    thrust: bool = False
+    rudder: bool = False
+    dive: bool = False
+
+    @property
+    def any(self) -> bool:
+        return self.thrust or self.rudder or self.dive
+
+
+@dataclass(frozen=True)
+class AutopilotState:
+    guidance: GuidanceState = GuidanceState()
+    controller: ControllerState = ControllerState()
+    command: ActuatorCommand = NEUTRAL  # last command (for rate limits and kappa)
+
+
+@dataclass(frozen=True)
+class StepResult:
+    state: AutopilotState
+    command: ActuatorCommand
+    law: ControlLaw | None  # None once the mission is complete
+    los: LosAngles | None
+    saturation: Saturation
+    event: GuidanceEvent | None
+    complete: bool
+
+
+def _clip(x: float, lim: float) -> float:
+    return max(-lim, min(lim, x))
+
+
+def allocate(
+    veh: Vehicle,
+    tau: Sequence[float],
+    u: float,
+    previous: ActuatorCommand,
+    dt: float,
+    u_guard: float,
+) -> tuple[ActuatorCommand, Saturation]:
+    """tau_1, tau_5, tau_6 -> (n, delta_r, delta_s), saturated and rate-limited."""
+    prop, rud, dive = veh.propeller, veh.rudder, veh.dive_planes
+    rpm = rpm_for_thrust(prop, tau[0], u)
+    rpm_c = _clip(rpm, prop.max_rpm)
+    ug2 = max(u, u_guard) ** 2
+    dr = tau[5] / (rud.x * rud.force_coefficient * ug2)
+    ds = -tau[4] / (dive.x * dive.force_coefficient * ug2)
+
+    def fin(d: float, prev: float, lim: float, rate: float) -> tuple[float, bool]:
+        c = _clip(d, lim)
+        c = _clip(c - prev, rate * dt) + prev
+        return c, abs(c - d) > 1e-12
+
+    dr_c, r_sat = fin(dr, previous.rudder, rud.max_angle, rud.max_rate)
+    ds_c, s_sat = fin(ds, previous.dive, dive.max_angle, dive.max_rate)
+    return (
+        ActuatorCommand(rpm=rpm_c, rudder=dr_c, dive=ds_c),
+        Saturation(thrust=abs(rpm_c - rpm) > 1e-9, rudder=r_sat, dive=s_sat),
+    )
+
+
+def _project(w: Sequence[float], bound: Sequence[float] | None) -> tuple[float, ...]:
+    if bound is None:
+        return tuple(w)
+    return tuple(_clip(x, b) for x, b in zip(w, bound, strict=True))
+
+
+def autopilot_step(
+    veh: Vehicle,
+    cfg: ControllerConfig,
+    state: AutopilotState,
+    waypoints: Sequence[Waypoint],
+    eta: Sequence[float],
+    nu: Sequence[float],
+    t: float,
+    dt: float,
+    actual: ActuatorCommand | None = None,
+) -> StepResult:
+    """One control period. `actual` is the actuators' measured state (loop = "actuator")."""
+    gs, event = update_guidance(state.guidance, waypoints, eta, t)
+    if gs.complete:
+        return StepResult(
+            state=replace(state, guidance=gs, command=NEUTRAL),
+            command=NEUTRAL,
+            law=None,
+            los=None,
+            saturation=Saturation(),
+            event=event,
+            complete=True,
+        )
+    wp = waypoints[gs.index]
+    los = los_angles(wp.position, eta, nu, gs.psi_reference, cfg.theta_max)
+    gs = replace(gs, psi_reference=los.psi_d)  # keep psi_d on its continuous branch
+    cs = state.controller
+    u = nu[0]
+    tau_actual = None
+    if cfg.loop == "actuator":
+        a = actual if actual is not None else state.command
+        tau_actual = actuator_wrench(veh, a.rpm, a.rudder, a.dive, u)
+    kappa = roll_per_thrust(veh, state.command.rpm, u)
+    law = control_law(veh, cfg, cs, eta, nu, los, wp.speed, kappa=kappa, tau_actual=tau_actual)
+    cmd, sat = allocate(veh, law.tau, u, state.command, dt, cfg.u_guard)
+
+    # anti-windup: conditional integration + projection (module docstring)
+    d_int = law.d_int_u
+    if sat.thrust and (d_int * law.tau[0] < 0 or not math.isfinite(d_int)):
+        # tau_1 saturated: integrating u~ further (sign opposite to tau_1's push) winds it up
+        d_int = 0.0
+    w_hat = cs.w_hat
+    if cfg.adapt and not sat.any:
+        w_hat = _project([w_hat[i] + dt * law.d_w_hat[i] for i in range(6)], cfg.w_hat_bound)
+    cs = ControllerState(
+        int_u=cs.int_u + dt * d_int,
+        alpha234=tuple(cs.alpha234[i] + dt * law.d_alpha234[i] for i in range(3)),  # type: ignore[arg-type]
+        w_hat=tuple(w_hat),  # type: ignore[arg-type]
+    )
+    return StepResult(
+        state=AutopilotState(guidance=gs, controller=cs, command=cmd),
+        command=cmd,
+        law=law,
+        los=los,
+        saturation=sat,
+        event=event,
+        complete=False,
+    )

@@ -1,0 +1,197 @@
+"""3-D line-of-sight guidance toward the current way-point, eq. (11)-(17) of the paper.
+
+Pure: no clock, no I/O. Positions are local NED (m).
+
+Direction (NOTES.md): (12)-(14) put the way-point *ahead* along (theta_d, psi_d):
+p_d - p = e (c theta_d c psi_d, c theta_d s psi_d, -s theta_d), so
+    psi_d   = atan2(y_d - y, x_d - x)                                     (16, corrected)
+    theta_d = atan2(z - z_d, sqrt((x - x_d)^2 + (y - y_d)^2))             (15)
+theta_d is bounded smoothly, theta_d = theta_max tanh(theta_los / theta_max), to stay well
+inside the Euler singularity at +-90 deg. psi_d lives on a continuous branch: the branch
+nearest a reference angle (the previous psi_d, or the vehicle's heading at start and at every
+way-point switch), so a leg heading due south does not make the vehicle circle.
+
+The controller's (32) needs theta_d_dot, psi_d_dot and its tau in (36)-(38) needs their second
+derivatives, which contain the inertial acceleration and so nu_dot. `los_angles` returns the
+second derivatives as an affine function of d/dt nu_1 = (u_dot, v_dot, w_dot):
+    theta_d_ddot = theta_dd0 + g_theta . nu1_dot,   psi_d_ddot = psi_dd0 + g_psi . nu1_dot
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+from wpt_service.kinematics import mat_vec, rotation
+
+DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
+DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
+DEFAULT_THETA_MAX_RAD = math.radians(30.0)  # bound on |theta_d|
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A way-point in local NED (m) with its sphere of acceptance and the surge speed toward it."""
+
+    north: float
+    east: float
+    down: float
+    acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M
+    speed: float = DEFAULT_SPEED_MPS  # u_d on the leg toward this way-point, m/s (> 0)
+    seq: int = -1  # the mission item this way-point came from (-1: none)
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.north, self.east, self.down)
+
+
+@dataclass(frozen=True)
+class LosAngles:
+    """LOS angles (15)-(16), their rates and their second derivatives (affine in nu1_dot)."""
+
+    e: float  # way-point tracking error (11), m
+    theta_d: float
+    psi_d: float
+    theta_d_dot: float
+    psi_d_dot: float
+    theta_dd0: float
+    psi_dd0: float
+    g_theta: tuple[float, float, float]
+    g_psi: tuple[float, float, float]
+
+    def second_derivatives(self, nu1_dot: Sequence[float]) -> tuple[float, float]:
+        gt, gp = self.g_theta, self.g_psi
+        a, b, c = nu1_dot
+        return (
+            self.theta_dd0 + gt[0] * a + gt[1] * b + gt[2] * c,
+            self.psi_dd0 + gp[0] * a + gp[1] * b + gp[2] * c,
+        )
+
+
+def nearest_branch(angle: float, reference: float) -> float:
+    """angle + 2 pi k closest to reference."""
+    return angle + 2.0 * math.pi * round((reference - angle) / (2.0 * math.pi))
+
+
+def los_angles(
+    wp: Sequence[float],
+    eta: Sequence[float],
+    nu: Sequence[float],
+    psi_reference: float,
+    theta_max: float = DEFAULT_THETA_MAX_RAD,
+) -> LosAngles:
+    """LOS angles (15)-(16) toward wp (NED) from the state (eta, nu), with rates.
+
+    Rates follow from p_dot = R(Theta) nu_1, eq. (5)-(7); second derivatives from
+    p_ddot = R (omega x nu_1 + nu1_dot).
+    """
+    phi, theta, psi = eta[3], eta[4], eta[5]
+    u, v, w, p, q, r = nu
+    rot = rotation(phi, theta, psi)
+    dx, dy, dz = wp[0] - eta[0], wp[1] - eta[1], wp[2] - eta[2]
+    vx, vy, vz = mat_vec(rot, (u, v, w))
+    # d_dot = -p_dot; d_ddot = -R (omega x nu1) - R nu1_dot
+    ddx, ddy, ddz = -vx, -vy, -vz
+    cx, cy, cz = q * w - r * v, r * u - p * w, p * v - q * u
+    a0x, a0y, a0z = mat_vec(rot, (cx, cy, cz))
+    d2x, d2y, d2z = -a0x, -a0y, -a0z  # constant part of d_ddot
+
+    # psi_d = atan2(dy, dx), eq. (16) as corrected in NOTES.md
+    hh = dx * dx + dy * dy
+    h = math.sqrt(hh)
+    if h < 1e-9:  # way-point straight above or below: psi_d undefined, hold the reference
+        psi_d, psi_dot, psi_dd0, g_psi_d = psi_reference, 0.0, 0.0, (0.0, 0.0, 0.0)
+    else:
+        psi_d = nearest_branch(math.atan2(dy, dx), psi_reference)
+        cross_dot = dx * ddy - dy * ddx
+        psi_dot = cross_dot / hh
+        hh_dot = 2.0 * (dx * ddx + dy * ddy)
+        psi_dd0 = (dx * d2y - dy * d2x) / hh - psi_dot * hh_dot / hh
+        g_psi_d = (-dy / hh, dx / hh, 0.0)  # d psi_ddot / d d_ddot
+
+    # theta_los = atan2(b, a), a = h, b = -dz, eq. (15)
+    a, b = h, -dz
+    rr = a * a + b * b
+    e = math.sqrt(rr)
+    if h < 1e-9:
+        a_dot, a_dd0, ga = 0.0, 0.0, (0.0, 0.0, 0.0)
+    else:
+        a_dot = (dx * ddx + dy * ddy) / h
+        a_dd0 = (ddx * ddx + ddy * ddy + dx * d2x + dy * d2y) / h - a_dot * a_dot / h
+        ga = (dx / h, dy / h, 0.0)
+    b_dot, b_dd0, gb = -ddz, -d2z, (0.0, 0.0, -1.0)
+    th = math.atan2(b, a)
+    th_dot = (a * b_dot - b * a_dot) / rr
+    rr_dot = 2.0 * (a * a_dot + b * b_dot)
+    th_dd0 = (a * b_dd0 - b * a_dd0) / rr - th_dot * rr_dot / rr
+    g_th_d = tuple((a * gb[i] - b * ga[i]) / rr for i in range(3))
+
+    # smooth bound theta_d = theta_max tanh(theta_los / theta_max)
+    tnh = math.tanh(th / theta_max)
+    sech2 = 1.0 - tnh * tnh
+    theta_d = theta_max * tnh
+    theta_dot = sech2 * th_dot
+    theta_dd0 = sech2 * th_dd0 - 2.0 * sech2 * tnh / theta_max * th_dot * th_dot
+    g_th_d = tuple(sech2 * g for g in g_th_d)
+
+    # map d/d(d_ddot) to d/d(nu1_dot): d_ddot = const - R nu1_dot
+    def to_nu(g: Sequence[float]) -> tuple[float, float, float]:
+        return tuple(  # type: ignore[return-value]
+            -(g[0] * rot[0][j] + g[1] * rot[1][j] + g[2] * rot[2][j]) for j in range(3)
+        )
+
+    return LosAngles(
+        e=e,
+        theta_d=theta_d,
+        psi_d=psi_d,
+        theta_d_dot=theta_dot,
+        psi_d_dot=psi_dot,
+        theta_dd0=theta_dd0,
+        psi_dd0=psi_dd0,
+        g_theta=to_nu(g_th_d),
+        g_psi=to_nu(g_psi_d),
+    )
+
+
+# --------------------------------------------------------------------------- switching
+
+
+@dataclass(frozen=True)
+class GuidanceState:
+    """Which way-point is active, the psi_d branch reference, and whether the mission ended."""
+
+    index: int = 0
+    psi_reference: float = 0.0
+    complete: bool = False
+    anchored: bool = False
+
+
+@dataclass(frozen=True)
+class GuidanceEvent:
+    reached: int  # index of the way-point just reached
+    t: float
+    distance: float  # e when the switch happened, m
+
+
+def update_guidance(
+    state: GuidanceState, waypoints: Sequence[Waypoint], eta: Sequence[float], t: float = 0.0
+) -> tuple[GuidanceState, GuidanceEvent | None]:
+    """Switch way-points on the sphere of acceptance; re-anchor psi_d at start and at switches.
+
+    End of mission (documented default): when the last way-point's sphere is entered the
+    state becomes complete; the caller then commands zero thrust and neutral fins.
+    """
+    if state.complete or not waypoints:
+        return replace(state, complete=True), None
+    if not state.anchored:
+        state = replace(state, psi_reference=eta[5], anchored=True)
+    wp = waypoints[state.index]
+    e = math.dist(wp.position, eta[0:3])
+    if e > wp.acceptance_radius:
+        return state, None
+    event = GuidanceEvent(reached=state.index, t=t, distance=e)
+    if state.index + 1 >= len(waypoints):
+        return replace(state, complete=True), event
+    # re-anchor the branch on the vehicle's heading for the new leg
+    return replace(state, index=state.index + 1, psi_reference=eta[5]), event

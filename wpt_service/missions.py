@@ -1,0 +1,297 @@
+"""Mission files: QGroundControl `.plan` (JSON), and their conversion to local NED way-points.
+
+A `.plan` is read strictly: anything we cannot fly is an error that names the file, the item
+and the problem (never a silent skip), so nothing half-understood reaches a vehicle.
+
+Depth convention (shared with the MAVLink interface): positions are global (lat, lon) and the
+altitude is relative to the home position at the surface, so depth = -altitude. A way-point
+10 m deep has altitude -10 in frame MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT).
+
+Geodetic <-> local NED goes through pymap3d (WGS-84).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import pymap3d
+
+from wpt_service.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
+
+# MAVLink ids (common.xml)
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_DO_CHANGE_SPEED = 178
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_FRAME_MISSION = 2
+SUPPORTED_COMMANDS = {
+    MAV_CMD_NAV_WAYPOINT: "NAV_WAYPOINT",
+    MAV_CMD_DO_CHANGE_SPEED: "DO_CHANGE_SPEED",
+}
+GLOBAL_FRAMES = {
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+}
+
+#: World origin of the simulated world (issue 2): 63.4400 N, 10.4000 E at the surface.
+DEFAULT_ORIGIN = (63.4400, 10.4000)
+
+
+class MissionFileError(ValueError):
+    """A mission file that cannot be flown: the message names the file, item and problem."""
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One MAVLink mission item (the fields of MISSION_ITEM_INT, coordinates in degrees)."""
+
+    seq: int
+    frame: int
+    command: int
+    param1: float = 0.0
+    param2: float = 0.0
+    param3: float = 0.0
+    param4: float = 0.0
+    lat: float = 0.0  # deg
+    lon: float = 0.0  # deg
+    alt: float = 0.0  # m, relative to home: negative is depth
+    autocontinue: bool = True
+    current: bool = False
+
+
+@dataclass(frozen=True)
+class Mission:
+    items: tuple[MissionItem, ...]
+    home: tuple[float, float, float]  # lat deg, lon deg, alt m (surface: 0)
+    cruise_speed: float = DEFAULT_SPEED_MPS
+
+
+def check_item(item: MissionItem, where: str) -> None:
+    """Raise MissionFileError if the item is not one we can fly."""
+    if item.command not in SUPPORTED_COMMANDS:
+        raise MissionFileError(
+            f"{where}: command {item.command} is not supported "
+            f"(supported: {', '.join(f'{k} {v}' for k, v in SUPPORTED_COMMANDS.items())})"
+        )
+    if item.command == MAV_CMD_NAV_WAYPOINT:
+        if item.frame not in GLOBAL_FRAMES:
+            raise MissionFileError(
+                f"{where}: frame {item.frame} is not supported for NAV_WAYPOINT "
+                "(use a global frame; altitude relative to home, negative is depth)"
+            )
+        for name in ("lat", "lon", "alt", "param2"):
+            if not math.isfinite(getattr(item, name)):
+                raise MissionFileError(f"{where}: {name} is not a finite number")
+        if not (-90.0 <= item.lat <= 90.0 and -180.0 <= item.lon <= 180.0):
+            raise MissionFileError(f"{where}: latitude/longitude out of range")
+        if item.alt > 0.5:
+            raise MissionFileError(
+                f"{where}: altitude {item.alt} m is above the surface (depth is negative altitude)"
+            )
+        if item.param2 < 0:
+            raise MissionFileError(f"{where}: negative acceptance radius {item.param2}")
+    if item.command == MAV_CMD_DO_CHANGE_SPEED and not (
+        math.isfinite(item.param2) and item.param2 > 0
+    ):
+        raise MissionFileError(f"{where}: DO_CHANGE_SPEED needs a speed > 0 m/s in param2")
+
+
+def _num(value: object, where: str) -> float:
+    if value is None:
+        return math.nan
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise MissionFileError(f"{where}: expected a number, got {value!r}")
+    return float(value)
+
+
+def read_plan(path: str | Path) -> Mission:
+    """Read a QGroundControl .plan file (fileType "Plan", version 1, mission version 2)."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except OSError as exc:
+        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    except json.JSONDecodeError as exc:
+        raise MissionFileError(f"{path}: line {exc.lineno}: not valid JSON: {exc.msg}") from exc
+    if not isinstance(data, dict) or data.get("fileType") != "Plan":
+        raise MissionFileError(f'{path}: not a QGroundControl plan (fileType must be "Plan")')
+    if data.get("version") != 1:
+        raise MissionFileError(f"{path}: unsupported plan version {data.get('version')!r}")
+    mission = data.get("mission")
+    if not isinstance(mission, dict):
+        raise MissionFileError(f'{path}: missing "mission" object')
+    if mission.get("version") != 2:
+        raise MissionFileError(f"{path}: unsupported mission version {mission.get('version')!r}")
+    home = mission.get("plannedHomePosition")
+    if not (isinstance(home, list) and len(home) == 3):
+        raise MissionFileError(f"{path}: plannedHomePosition must be [lat, lon, alt]")
+    home_t = tuple(_num(x, f"{path}: plannedHomePosition") for x in home)
+    if not all(math.isfinite(x) for x in home_t):
+        raise MissionFileError(f"{path}: plannedHomePosition must be finite numbers")
+    raw = mission.get("items")
+    if not isinstance(raw, list):
+        raise MissionFileError(f"{path}: mission.items must be a list")
+    items = []
+    for i, it in enumerate(raw):
+        where = f"{path}: mission item {i + 1}"
+        if not isinstance(it, dict):
+            raise MissionFileError(f"{where}: not an object")
+        kind = it.get("type")
+        if kind == "ComplexItem":
+            raise MissionFileError(
+                f"{where}: ComplexItem ({it.get('complexItemType', '?')}) is not supported; "
+                "convert it to simple way-points"
+            )
+        if kind != "SimpleItem":
+            raise MissionFileError(f"{where}: unknown item type {kind!r}")
+        params = it.get("params")
+        if not (isinstance(params, list) and len(params) == 7):
+            raise MissionFileError(f"{where}: params must be a list of 7 values")
+        p = [_num(x, f"{where}: params[{k}]") for k, x in enumerate(params)]
+        for key in ("command", "frame"):
+            if not isinstance(it.get(key), int) or isinstance(it.get(key), bool):
+                raise MissionFileError(f"{where}: {key} must be an integer")
+        item = MissionItem(
+            seq=len(items),
+            frame=it["frame"],
+            command=it["command"],
+            param1=0.0 if math.isnan(p[0]) else p[0],
+            param2=0.0 if math.isnan(p[1]) else p[1],
+            param3=0.0 if math.isnan(p[2]) else p[2],
+            param4=p[3],
+            lat=p[4],
+            lon=p[5],
+            alt=p[6],
+            autocontinue=bool(it.get("autoContinue", True)),
+            current=len(items) == 0,
+        )
+        check_item(item, where)
+        items.append(item)
+    if not any(i.command == MAV_CMD_NAV_WAYPOINT for i in items):
+        raise MissionFileError(f"{path}: the mission has no NAV_WAYPOINT item")
+    cruise = mission.get("cruiseSpeed", DEFAULT_SPEED_MPS)
+    cruise_f = _num(cruise, f"{path}: cruiseSpeed")
+    if not (math.isfinite(cruise_f) and cruise_f > 0):
+        raise MissionFileError(f"{path}: cruiseSpeed must be > 0 m/s")
+    return Mission(items=tuple(items), home=home_t, cruise_speed=cruise_f)  # type: ignore[arg-type]
+
+
+def write_plan(mission: Mission, path: str | Path) -> None:
+    """Write a QGroundControl .plan (the fields QGC itself writes for simple items)."""
+    items = []
+    for i, it in enumerate(mission.items):
+        items.append(
+            {
+                "type": "SimpleItem",
+                "autoContinue": it.autocontinue,
+                "command": it.command,
+                "doJumpId": i + 1,
+                "frame": it.frame,
+                "params": [
+                    it.param1,
+                    it.param2,
+                    it.param3,
+                    None if math.isnan(it.param4) else it.param4,
+                    it.lat,
+                    it.lon,
+                    it.alt,
+                ],
+                "Altitude": it.alt,
+                "AltitudeMode": 1,
+                "AMSLAltAboveTerrain": None,
+            }
+        )
+    doc = {
+        "fileType": "Plan",
+        "version": 1,
+        "groundStation": "wpt",
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "rallyPoints": {"points": [], "version": 2},
+        "mission": {
+            "version": 2,
+            "firmwareType": 0,
+            "vehicleType": 12,  # MAV_TYPE_SUBMARINE
+            "cruiseSpeed": mission.cruise_speed,
+            "hoverSpeed": mission.cruise_speed,
+            "plannedHomePosition": list(mission.home),
+            "items": items,
+        },
+    }
+    Path(path).write_text(json.dumps(doc, indent=4) + "\n")
+
+
+def to_ned(
+    lat: float, lon: float, alt: float, origin: Sequence[float]
+) -> tuple[float, float, float]:
+    """Geodetic (deg, deg, m relative to the surface) -> local NED (m) about origin (lat, lon)."""
+    n, e, d = pymap3d.geodetic2ned(lat, lon, alt, origin[0], origin[1], 0.0)
+    return (float(n), float(e), float(d))
+
+
+def from_ned(
+    north: float, east: float, down: float, origin: Sequence[float]
+) -> tuple[float, float, float]:
+    """Local NED (m) about origin (lat, lon) -> geodetic (deg, deg, m)."""
+    lat, lon, alt = pymap3d.ned2geodetic(north, east, down, origin[0], origin[1], 0.0)
+    return (float(lat), float(lon), float(alt))
+
+
+def mission_waypoints(mission: Mission, origin: Sequence[float] = DEFAULT_ORIGIN) -> list[Waypoint]:
+    """The NAV_WAYPOINT items as local NED way-points; DO_CHANGE_SPEED sets u_d onward.
+
+    NAV_WAYPOINT's param2 is the acceptance radius (0: the default 4 m sphere).
+    """
+    speed = mission.cruise_speed
+    out = []
+    for it in mission.items:
+        if it.command == MAV_CMD_DO_CHANGE_SPEED:
+            speed = it.param2
+        elif it.command == MAV_CMD_NAV_WAYPOINT:
+            n, e, d = to_ned(it.lat, it.lon, it.alt, origin)
+            radius = it.param2 if it.param2 > 0 else DEFAULT_ACCEPTANCE_RADIUS_M
+            out.append(Waypoint(n, e, d, acceptance_radius=radius, speed=speed, seq=it.seq))
+    return out
+
+
+def waypoint_items(
+    points_ned: Sequence[Sequence[float]],
+    origin: Sequence[float] = DEFAULT_ORIGIN,
+    acceptance_radius: float = 0.0,
+    speed: float | None = None,
+) -> tuple[MissionItem, ...]:
+    """Mission items for NED points (relative-altitude frame, depth as negative altitude)."""
+    items: list[MissionItem] = []
+    if speed is not None:
+        items.append(
+            MissionItem(
+                seq=0,
+                frame=MAV_FRAME_MISSION,
+                command=MAV_CMD_DO_CHANGE_SPEED,
+                param1=1.0,
+                param2=speed,
+                param3=-1.0,
+            )  # fmt: skip
+        )
+    for n, e, d in points_ned:
+        lat, lon, alt = from_ned(n, e, d, origin)
+        items.append(
+            MissionItem(
+                seq=len(items),
+                frame=MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                command=MAV_CMD_NAV_WAYPOINT,
+                param2=acceptance_radius,
+                lat=lat,
+                lon=lon,
+                alt=alt,
+                current=not items,
+            )
+        )
+    return tuple(items)
