@@ -278,6 +278,7 @@ def waypoint_items(
                 param1=1.0,
                 param2=speed,
                 param3=-1.0,
+                current=True,
             )  # fmt: skip
         )
     for n, e, d in points_ned:

@@ -1,0 +1,71 @@
+"""The command lines: `wpt simulate`, `wpt vehicles`, `wpt-sim` (run as real processes)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from wpt_service.missions import Mission, waypoint_items, write_plan
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def run(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", *args], capture_output=True, text=True, timeout=timeout, cwd=ROOT
+    )
+
+
+def short_plan(tmp_path: Path) -> Path:
+    m = Mission(items=waypoint_items([(-10.0, 20.0, 4.0)], speed=2.0), home=(63.44, 10.4, 0.0))
+    path = tmp_path / "short.plan"
+    write_plan(m, path)
+    return path
+
+
+def test_simulate_writes_json_and_plot_and_exits_0(tmp_path: Path) -> None:
+    out = tmp_path / "out.json"
+    png = tmp_path / "out.png"
+    r = run("wpt_service.cli", "simulate", str(short_plan(tmp_path)), "--json", str(out),
+            "--plot", str(png), "--disturbance", "50,0,20,0,0,0")  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert "reached 1/1" in r.stdout
+    s = json.loads(out.read_text())
+    for key in ("reached", "total", "waypoints", "legs", "surge_rms_mps", "saturation_fraction",
+                "w_hat", "sim_time_s", "wall_time_s"):  # fmt: skip
+        assert key in s
+    assert s["waypoints"][0]["t_reached_s"] > 0 and len(s["w_hat"]) == 6
+    assert png.stat().st_size > 10_000
+
+
+def test_simulate_exits_1_when_the_mission_does_not_complete(tmp_path: Path) -> None:
+    r = run("wpt_service.cli", "simulate", str(short_plan(tmp_path)), "--duration", "2")
+    assert r.returncode == 1
+    assert "reached 0/1" in r.stdout
+
+
+def test_simulate_bad_file_exits_2_naming_it(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.plan"
+    bad.write_text('{"fileType": "Plan", "version": 1, "mission": {"version": 2}}')
+    r = run("wpt_service.cli", "simulate", str(bad))
+    assert r.returncode == 2
+    assert str(bad) in r.stderr and "plannedHomePosition" in r.stderr
+
+
+def test_simulate_bad_argument_exits_2(tmp_path: Path) -> None:
+    r = run("wpt_service.cli", "simulate", str(short_plan(tmp_path)), "--disturbance", "1,2")
+    assert r.returncode == 2 and "6 finite numbers" in r.stderr
+
+
+def test_vehicles_lists_both_models() -> None:
+    r = run("wpt_service.cli", "vehicles")
+    assert r.returncode == 0 and "nps-auv2" in r.stdout and "remus100" in r.stdout
+
+
+def test_wpt_sim_runs_the_plant_open_loop() -> None:
+    r = run("sim_vehicle.cli", "--rpm", "230", "--u0", "2", "--duration", "5", "--speed", "0")
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.strip().splitlines()[-1].split()
+    assert float(last[0]) == 5.0 and float(last[1]) > 9.0  # ~2+ m/s north for 5 s

@@ -1,0 +1,98 @@
+"""The case study of Section V and friends, flown offline (autopilot + plant, 50 Hz)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wpt_service.controller import default_config
+from wpt_service.guidance import Waypoint
+from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_plan, to_ned
+from wpt_service.model import load_vehicle
+from wpt_service.plant import Environment, PlantState
+from wpt_service.simulate import run_closed_loop, summarize
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+PAPER_W = (100.0, 100.0, 100.0, 0.0, 0.0, 0.0)  # N, paper Sec. V
+REMUS_W = (5.0, 5.0, 5.0, 0.0, 0.0, 0.0)  # N: ~45 % of its drag at 1.5 m/s, as 100 N is for NPS
+
+
+def fly(plan: str, vehicle: str, w, u0: float = 1.5, duration: float = 600.0, **cfg):
+    veh = load_vehicle(vehicle)
+    mission = read_plan(MISSIONS / plan)
+    wps = mission_waypoints(mission, DEFAULT_ORIGIN)
+    home = to_ned(mission.home[0], mission.home[1], 0.0, DEFAULT_ORIGIN)
+    start = PlantState(eta=(home[0], home[1], 0.0, 0.0, 0.0, 0.0), nu=(u0, 0, 0, 0, 0, 0))
+    res = run_closed_loop(veh, veh, default_config(veh, **cfg), wps, start, Environment(w),
+                          duration=duration)  # fmt: skip
+    return res, summarize(res)
+
+
+@pytest.fixture(scope="module")
+def case_study():
+    return fly("case_study.plan", "nps-auv2", PAPER_W)
+
+
+def test_case_study_reaches_all_six_way_points_despite_the_disturbance(case_study) -> None:
+    res, s = case_study
+    assert s["total"] == 6 and s["reached"] == 6 and res.complete
+    assert all(wp["passing_distance_m"] <= 4.0 for wp in s["waypoints"])
+
+
+def test_case_study_surge_converges_to_u_d(case_study) -> None:
+    _, s = case_study
+    # wherever the propeller is not at its limit (sharp turns), after 30 s
+    assert s["surge_rms_mps"] <= 0.02
+    assert s["surge_rms_all_mps"] <= 0.06
+
+
+def test_case_study_estimates_the_disturbance(case_study) -> None:
+    _, s = case_study
+    w_hat = np.array(s["w_hat"])
+    assert np.allclose(w_hat[:3], PAPER_W[:3], rtol=0.05)
+    assert np.all(np.abs(w_hat[3:]) < 20.0)  # N m; the true moments are zero
+
+
+def test_case_study_without_disturbance_and_no_windup() -> None:
+    res, s = fly("case_study.plan", "nps-auv2", (0.0,) * 6)
+    assert s["reached"] == 6
+    assert s["surge_rms_mps"] <= 0.02
+    # fins and propeller do saturate in the turns; w_hat must not wind up meanwhile
+    assert s["saturation_fraction"] > 0.05
+    assert np.all(np.abs(np.array(s["w_hat"][:3])) < 10.0)
+
+
+def test_remus_mission_reached_with_its_scaled_disturbance() -> None:
+    res, s = fly("remus_survey.plan", "remus100", REMUS_W)
+    assert s["reached"] == s["total"] == 6
+    assert np.allclose(s["w_hat"][:3], REMUS_W[:3], rtol=0.1)
+
+
+def test_practical_loop_resolution_also_flies_the_case_study() -> None:
+    _, s = fly("case_study.plan", "nps-auv2", PAPER_W, loop="actuator")
+    assert s["reached"] == 6
+
+
+def test_a_due_south_leg_does_not_circle() -> None:
+    veh = load_vehicle("nps-auv2")
+    wps = [Waypoint(60, 0, 5), Waypoint(60, 60, 5), Waypoint(-20, 60, 5), Waypoint(-20, -20, 5)]
+    start = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+    res = run_closed_loop(veh, veh, default_config(veh), wps, start, duration=400)
+    assert res.complete
+    psi = np.array(res.trace.eta)[:, 5]
+    # three 90-degree turns: the heading sweeps 270 deg, not a full extra circle
+    assert np.abs(np.diff(psi)).sum() < math.radians(270 + 90)
+
+
+def test_no_nan_when_starting_from_rest() -> None:
+    veh = load_vehicle("nps-auv2")
+    start = PlantState()  # u = 0: fin authority is zero, the allocation is guarded
+    res = run_closed_loop(veh, veh, default_config(veh), [Waypoint(80, 40, 10)], start,
+                          Environment(PAPER_W), duration=120)  # fmt: skip
+    tr = res.trace.arrays()
+    for key in ("eta", "nu", "command", "w_hat"):
+        assert np.all(np.isfinite(tr[key])), key
+    assert res.complete

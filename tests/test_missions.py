@@ -1,0 +1,117 @@
+"""QGroundControl .plan reading: strict, with errors that name the file, item and problem."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from wpt_service.missions import (
+    DEFAULT_ORIGIN,
+    Mission,
+    MissionFileError,
+    from_ned,
+    mission_waypoints,
+    read_plan,
+    to_ned,
+    waypoint_items,
+    write_plan,
+)
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def plan_doc(items: list) -> dict:
+    return {
+        "fileType": "Plan",
+        "version": 1,
+        "mission": {"version": 2, "plannedHomePosition": [63.44, 10.4, 0], "items": items},
+    }
+
+
+def wp_item(lat=63.4405, lon=10.4005, alt=-5.0, command=16, frame=3, radius=4.0) -> dict:
+    return {"type": "SimpleItem", "command": command, "frame": frame, "autoContinue": True,
+            "params": [0, radius, 0, None, lat, lon, alt]}  # fmt: skip
+
+
+def write(tmp_path: Path, doc: object, name: str = "m.plan") -> Path:
+    p = tmp_path / name
+    p.write_text(doc if isinstance(doc, str) else json.dumps(doc, indent=2))
+    return p
+
+
+def test_bundled_missions_read_back() -> None:
+    for name in ("case_study.plan", "remus_survey.plan"):
+        m = read_plan(MISSIONS / name)
+        assert len(mission_waypoints(m)) == 6
+
+
+def test_case_study_geometry_matches_the_notes() -> None:
+    m = read_plan(MISSIONS / "case_study.plan")
+    home = to_ned(*m.home, DEFAULT_ORIGIN)
+    assert home[0] == pytest.approx(-50.0, abs=1e-3) and abs(home[1]) < 1e-3
+    wps = mission_waypoints(m)
+    pts = [(-50.0, 0.0, 0.0)] + [w.position for w in wps]
+    legs = [math.dist(a, b) for a, b in zip(pts, pts[1:], strict=False)]
+    assert all(60.0 <= d <= 100.0 for d in legs)
+    steps = [abs(b[2] - a[2]) for a, b in zip(pts, pts[1:], strict=False)]
+    assert all(5.0 <= s <= 15.0 for s in steps)
+    # at least one leg heading due south
+    assert any(
+        b[0] < a[0] and abs(b[1] - a[1]) < 1e-3 for a, b in zip(pts[1:], pts[2:], strict=False)
+    )
+    assert all(w.acceptance_radius == 4.0 and w.speed == 2.0 for w in wps)
+
+
+def test_write_then_read_round_trips_at_full_precision(tmp_path: Path) -> None:
+    items = waypoint_items([(10.0, 20.0, 3.0), (-40.123456, 5.5, 12.0)], speed=1.7)
+    m = Mission(items=items, home=(63.44, 10.4, 0.0), cruise_speed=1.7)
+    write_plan(m, tmp_path / "x.plan")
+    back = read_plan(tmp_path / "x.plan")
+    assert back.items == m.items
+    wps = mission_waypoints(back)
+    assert wps[1].position == pytest.approx((-40.123456, 5.5, 12.0), abs=1e-6)
+    assert wps[0].speed == 1.7
+
+
+def test_ned_geodetic_round_trip() -> None:
+    lat, lon, alt = from_ned(123.4, -56.7, 8.9, DEFAULT_ORIGIN)
+    assert to_ned(lat, lon, alt, DEFAULT_ORIGIN) == pytest.approx((123.4, -56.7, 8.9), abs=1e-6)
+    # depth is negative altitude (up to the earth's curvature: ~1 mm at 140 m)
+    assert alt == pytest.approx(-8.9, abs=5e-3)
+
+
+@pytest.mark.parametrize(
+    ("doc", "match"),
+    [
+        ("{not json", r"line 1: not valid JSON"),
+        ({"fileType": "Fence"}, r"fileType"),
+        (plan_doc([]), r"no NAV_WAYPOINT"),
+        (plan_doc([{"type": "ComplexItem", "complexItemType": "survey"}]),
+         r"mission item 1: ComplexItem \(survey\) is not supported"),
+        (plan_doc([wp_item(), wp_item(command=22)]), r"item 2: command 22 is not supported"),
+        (plan_doc([wp_item(frame=1)]), r"mission item 1: frame 1 is not supported"),
+        (plan_doc([wp_item(alt=30.0)]), r"item 1: altitude 30.0 m is above the surface"),
+        (plan_doc([wp_item(lat=None)]), r"mission item 1: lat is not a finite number"),
+        (plan_doc([wp_item(lat=95.0)]), r"mission item 1: latitude/longitude out of range"),
+        (plan_doc([wp_item(radius=-1)]), r"negative acceptance radius"),
+        (plan_doc([{"type": "SimpleItem", "command": 16, "frame": 3, "params": [0, 0]}]),
+         r"mission item 1: params must be a list of 7"),
+        (plan_doc([wp_item(lat="north")]), r"params\[4\]: expected a number"),
+        (plan_doc([{"type": "SimpleItem", "command": 178, "frame": 2,
+                    "params": [1, 0, -1, 0, 0, 0, 0]}, wp_item()]),
+         r"mission item 1: DO_CHANGE_SPEED needs a speed > 0"),
+    ],
+)  # fmt: skip
+def test_malformed_plans_name_the_file_item_and_problem(tmp_path: Path, doc, match) -> None:
+    path = write(tmp_path, doc)
+    with pytest.raises(MissionFileError, match=match) as err:
+        read_plan(path)
+    assert str(path) in str(err.value)
+
+
+def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(MissionFileError, match="cannot read"):
+        read_plan(tmp_path / "nope.plan")
