@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import bench_plant
+from benchmarks import bench_controller, bench_plant
 
-SUITES = {"plant": bench_plant.main}
+SUITES = {"plant": bench_plant.main, "controller": bench_controller.main}
 
 
 def main(argv: list[str]) -> int:

@@ -30,12 +30,14 @@ WP = (80.0, 30.0, 10.0)
 def closed_loop_rhs(t, x, _u, params):
     """Plant (2) with ideal actuators (tau applied as commanded) + the controller's states."""
     veh, cfg, psi_ref, u_d, w, kappa = params
+    x = np.asarray(x, dtype=np.float64)
     eta, nu = x[0:6], x[6:12]
     cs = ControllerState(int_u=x[12], alpha234=tuple(x[13:16]), w_hat=tuple(x[16:22]))
     los = los_angles(WP, eta, nu, psi_ref, cfg.theta_max)
     law = control_law(veh, cfg, cs, eta, nu, los, u_d, kappa=kappa)
     acc = nu_dot(veh, eta, nu, law.tau, w)
-    return eta_dot(eta, nu) + acc + (law.d_int_u,) + law.d_alpha234 + law.d_w_hat, law
+    x_dot = np.concatenate((eta_dot(eta, nu), acc, [law.d_int_u], law.d_alpha234, law.d_w_hat))
+    return x_dot, law
 
 
 def integrate(veh, cfg, w, seconds, h):
@@ -183,3 +185,13 @@ def test_allocation_inverts_the_actuator_map() -> None:
     assert back[0] == pytest.approx(150.0)
     assert back[4] == pytest.approx(-300.0)
     assert back[5] == pytest.approx(200.0)
+
+
+def test_the_3x3_solve_matches_numpy() -> None:
+    from wpt_service.controller import _solve3
+
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        a = rng.normal(size=(3, 3)) + 3 * np.eye(3)
+        b = rng.normal(size=3)
+        assert np.allclose(_solve3(a, b), np.linalg.solve(a, b), rtol=1e-10, atol=1e-12)

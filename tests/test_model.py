@@ -145,11 +145,11 @@ def test_fin_moments_have_the_lever_arm_signs_of_aft_fins(name: str) -> None:
 @pytest.mark.parametrize("name", VEHICLE_NAMES)
 @given(frac=st.floats(-1.0, 1.0), u=st.floats(0.0, 3.0))
 def test_rpm_for_thrust_inverts_thrust(name: str, frac: float, u: float) -> None:
-    prop = VEHICLES[name].propeller
-    n = frac * prop.max_rpm
-    t = thrust(prop, n, u)
-    n_back = rpm_for_thrust(prop, t, u)
-    assert thrust(prop, n_back, u) == pytest.approx(t, abs=1e-6 * (1 + abs(t)))
+    veh = VEHICLES[name]
+    n = frac * veh.propeller.max_rpm
+    t = thrust(veh, n, u)
+    n_back = rpm_for_thrust(veh, t, u)
+    assert thrust(veh, n_back, u) == pytest.approx(t, abs=1e-6 * (1 + abs(t)))
 
 
 def _nps_data() -> dict:

@@ -24,6 +24,9 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import numpy as np
 
 from wpt_service.controller import (
     ControlLaw,
@@ -40,13 +43,27 @@ from wpt_service.guidance import (
     los_angles,
     update_guidance,
 )
-from wpt_service.model import ActuatorCommand, Vehicle, actuator_wrench, rpm_for_thrust
+from wpt_service.kinematics import jit
+from wpt_service.model import (
+    _P_NMAX,
+    _P_RMAX,
+    _P_RRATE,
+    _P_SMAX,
+    _P_SRATE,
+    _P_XR,
+    _P_XS,
+    _P_YD,
+    _P_ZD,
+    ActuatorCommand,
+    Vehicle,
+    _rpm_for_thrust,
+    actuator_wrench,
+)
 
 NEUTRAL = ActuatorCommand()
 
 
-@dataclass(frozen=True)
-class Saturation:
+class Saturation(NamedTuple):
     thrust: bool = False
     rudder: bool = False
     dive: bool = False
@@ -78,6 +95,27 @@ def _clip(x: float, lim: float) -> float:
     return max(-lim, min(lim, x))
 
 
+@jit
+def _allocate(
+    p: np.ndarray, tau: np.ndarray, u: float, prev: np.ndarray, dt: float, u_guard: float
+) -> np.ndarray:
+    """Kernel of allocate: (rpm, rudder, dive, thrust_sat, rudder_sat, dive_sat)."""
+    out = np.empty(6)
+    rpm = _rpm_for_thrust(p, tau[0], u)
+    out[0] = max(-p[_P_NMAX], min(p[_P_NMAX], rpm))
+    out[3] = 1.0 if abs(out[0] - rpm) > 1e-9 else 0.0
+    ug2 = max(u, u_guard) ** 2
+    want = (tau[5] / (p[_P_XR] * p[_P_YD] * ug2), -tau[4] / (p[_P_XS] * p[_P_ZD] * ug2))
+    lims = ((p[_P_RMAX], p[_P_RRATE]), (p[_P_SMAX], p[_P_SRATE]))
+    for i in range(2):
+        d = want[i]
+        c = max(-lims[i][0], min(lims[i][0], d))
+        step = max(-lims[i][1] * dt, min(lims[i][1] * dt, c - prev[1 + i]))
+        out[1 + i] = prev[1 + i] + step
+        out[4 + i] = 1.0 if abs(out[1 + i] - d) > 1e-12 else 0.0
+    return out
+
+
 def allocate(
     veh: Vehicle,
     tau: Sequence[float],
@@ -87,30 +125,25 @@ def allocate(
     u_guard: float,
 ) -> tuple[ActuatorCommand, Saturation]:
     """tau_1, tau_5, tau_6 -> (n, delta_r, delta_s), saturated and rate-limited."""
-    prop, rud, dive = veh.propeller, veh.rudder, veh.dive_planes
-    rpm = rpm_for_thrust(prop, tau[0], u)
-    rpm_c = _clip(rpm, prop.max_rpm)
-    ug2 = max(u, u_guard) ** 2
-    dr = tau[5] / (rud.x * rud.force_coefficient * ug2)
-    ds = -tau[4] / (dive.x * dive.force_coefficient * ug2)
-
-    def fin(d: float, prev: float, lim: float, rate: float) -> tuple[float, bool]:
-        c = _clip(d, lim)
-        c = _clip(c - prev, rate * dt) + prev
-        return c, abs(c - d) > 1e-12
-
-    dr_c, r_sat = fin(dr, previous.rudder, rud.max_angle, rud.max_rate)
-    ds_c, s_sat = fin(ds, previous.dive, dive.max_angle, dive.max_rate)
+    o = _allocate(
+        veh.p,
+        np.asarray(tau, dtype=np.float64),
+        float(u),
+        np.array((previous.rpm, previous.rudder, previous.dive)),
+        float(dt),
+        float(u_guard),
+    )
     return (
-        ActuatorCommand(rpm=rpm_c, rudder=dr_c, dive=ds_c),
-        Saturation(thrust=abs(rpm_c - rpm) > 1e-9, rudder=r_sat, dive=s_sat),
+        ActuatorCommand(float(o[0]), float(o[1]), float(o[2])),
+        Saturation(bool(o[3]), bool(o[4]), bool(o[5])),
     )
 
 
-def _project(w: Sequence[float], bound: Sequence[float] | None) -> tuple[float, ...]:
+def _project(w: np.ndarray, bound: Sequence[float] | None) -> tuple[float, ...]:
+    """Projection of w_hat onto the box |w_i| <= bound_i."""
     if bound is None:
-        return tuple(w)
-    return tuple(_clip(x, b) for x, b in zip(w, bound, strict=True))
+        return tuple(float(x) for x in w)
+    return tuple(_clip(float(x), b) for x, b in zip(w, bound, strict=True))
 
 
 def autopilot_step(
@@ -138,7 +171,8 @@ def autopilot_step(
         )
     wp = waypoints[gs.index]
     los = los_angles(wp.position, eta, nu, gs.psi_reference, cfg.theta_max)
-    gs = replace(gs, psi_reference=los.psi_d)  # keep psi_d on its continuous branch
+    # keep psi_d on its continuous branch
+    gs = GuidanceState(gs.index, float(los.psi_d), gs.complete, gs.anchored)
     cs = state.controller
     u = nu[0]
     tau_actual = None
@@ -156,10 +190,10 @@ def autopilot_step(
         d_int = 0.0
     w_hat = cs.w_hat
     if cfg.adapt and not sat.any:
-        w_hat = _project([w_hat[i] + dt * law.d_w_hat[i] for i in range(6)], cfg.w_hat_bound)
+        w_hat = _project(np.add(w_hat, dt * law.d_w_hat), cfg.w_hat_bound)
     cs = ControllerState(
         int_u=cs.int_u + dt * d_int,
-        alpha234=tuple(cs.alpha234[i] + dt * law.d_alpha234[i] for i in range(3)),  # type: ignore[arg-type]
+        alpha234=tuple(float(x) for x in np.add(cs.alpha234, dt * law.d_alpha234)),  # type: ignore[arg-type]
         w_hat=tuple(w_hat),  # type: ignore[arg-type]
     )
     return StepResult(

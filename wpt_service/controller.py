@@ -29,16 +29,23 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import numpy as np
 
 from wpt_service.guidance import (
     DEFAULT_THETA_MAX_RAD,
     LosAngles,
 )
-from wpt_service.kinematics import j_inverse_apply, j_inverse_transpose_apply
+from wpt_service.kinematics import j_inverse_apply, j_inverse_transpose_apply, jit
 from wpt_service.model import (
+    _P_M,
+    _P_MINV,
+    _P_XR,
+    _P_XS,
     Vehicle,
-    mat6_vec,
-    n_vector,
+    _mat6,
+    _n_vector,
     propeller_torque,
     thrust,
 )
@@ -81,8 +88,7 @@ def scaled_gains(
     (s + k)(s + lambda) for a heavy vehicle: both poles stay where they are put, whatever the
     vehicle's mass. Gamma_i = gamma_ratio m_ii keeps the adaptation rate scale-free too.
     """
-    m = veh.m
-    diag = tuple(m[7 * i] for i in range(6))
+    diag = tuple(float(x) for x in np.diag(veh.m))
     return Gains(
         k=(k, k, k),
         c=tuple(lam * d for d in diag),  # type: ignore[arg-type]
@@ -121,54 +127,206 @@ class ControllerConfig:
 def default_config(veh: Vehicle, **overrides: object) -> ControllerConfig:
     """Scaled gains; w_hat projected onto |w_i| <= the largest thrust (forces) and that force
     at half the hull length (moments): the vehicle could not counteract more anyway."""
-    t_max = thrust(veh.propeller, veh.propeller.max_rpm, 0.0)
+    t_max = thrust(veh, veh.propeller.max_rpm, 0.0)
     bound = (t_max,) * 3 + (0.5 * t_max * veh.length,) * 3
     cfg = ControllerConfig(gains=scaled_gains(veh), w_hat_bound=bound)  # type: ignore[arg-type]
     return replace(cfg, **overrides)  # type: ignore[arg-type]
 
 
-@dataclass(frozen=True)
-class ControlLaw:
-    """One evaluation of the control law: the commanded tau and every internal for logs/tests."""
+class ControlLaw(NamedTuple):
+    """One evaluation of the control law: the commanded tau and every internal for logs/tests.
 
-    tau: Vec6  # N, N m: tau_1,5,6 from (36)-(38), tau_2,3,4 as the actuators will make them
-    z1: tuple[float, float, float]
-    z2: Vec6
-    alpha: Vec6
-    alpha_dot: Vec6
-    nu_dot: Vec6  # the model's nu_dot used in the loop resolution
+    A NamedTuple rather than a dataclass: built every control period, it must be cheap.
+    """
+
+    tau: np.ndarray  # N, N m: tau_1,5,6 of (36)-(38), tau_2,3,4 as the actuators make them
+    z1: np.ndarray  # (3)
+    z2: np.ndarray  # (6)
+    alpha: np.ndarray  # (6)
+    alpha_dot: np.ndarray  # (6)
+    nu_dot: np.ndarray  # the model's nu_dot used in the loop resolution
     v2: float  # V2 = 1/2 z1^T z1 + 1/2 z2^T M z2
     v2_dot_nominal: float  # -z1^T K z1 - z2^T C z2
     d_int_u: float
-    d_alpha234: tuple[float, float, float]
-    d_w_hat: Vec6
+    d_alpha234: np.ndarray  # (3)
+    d_w_hat: np.ndarray  # (6)
 
 
 # --------------------------------------------------------------------------- the law
 
 
-def _solve3(a: Sequence[Sequence[float]], b: Sequence[float]) -> tuple[float, float, float]:
-    """Cramer's rule for a 3x3 system (a small, well-conditioned solve per step)."""
-    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = a
-    c11 = a22 * a33 - a23 * a32
-    c12 = a23 * a31 - a21 * a33
-    c13 = a21 * a32 - a22 * a31
-    det = a11 * c11 + a12 * c12 + a13 * c13
-    b1, b2, b3 = b
-    x1 = (b1 * c11 + b2 * (a13 * a32 - a12 * a33) + b3 * (a12 * a23 - a13 * a22)) / det
-    x2 = (b1 * c12 + b2 * (a11 * a33 - a13 * a31) + b3 * (a13 * a21 - a11 * a23)) / det
-    x3 = (b1 * c13 + b2 * (a12 * a31 - a11 * a32) + b3 * (a11 * a22 - a12 * a21)) / det
-    return (x1, x2, x3)
+@jit
+def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cramer's rule for a 3x3 system (the one small joint solve per step)."""
+    c = np.empty((3, 3))  # cofactors
+    c[0, 0] = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
+    c[0, 1] = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
+    c[0, 2] = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
+    c[1, 0] = a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]
+    c[1, 1] = a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]
+    c[1, 2] = a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]
+    c[2, 0] = a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]
+    c[2, 1] = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
+    c[2, 2] = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    det = a[0, 0] * c[0, 0] + a[0, 1] * c[0, 1] + a[0, 2] * c[0, 2]
+    x = np.empty(3)
+    for j in range(3):
+        x[j] = (b[0] * c[0, j] + b[1] * c[1, j] + b[2] * c[2, j]) / det
+    return x
 
 
 def roll_per_thrust(veh: Vehicle, rpm: float, u: float) -> float:
     """kappa = Q(n)/T(n) at the operating point: tau_4 = kappa tau_1 (exact when kt1 = kq1 = 0)."""
     prop = veh.propeller
     n = max(abs(rpm), 1.0)
-    t = thrust(prop, n, u)
+    t = thrust(veh, n, u)
     if abs(t) < 1e-9:
         return prop.kq0 / (prop.kt0 * (1.0 - prop.thrust_deduction))
-    return propeller_torque(prop, n, u) / t
+    return propeller_torque(veh, n, u) / t
+
+
+# output layout of _control_law
+_O_TAU, _O_Z1, _O_Z2, _O_ALPHA, _O_ADOT, _O_NUDOT = 0, 6, 9, 15, 21, 27
+_O_V2, _O_V2DOT, _O_DINT, _O_DA234, _O_DWHAT, _O_SIZE = 33, 34, 35, 36, 39, 45
+
+
+@jit
+def _control_law(
+    p: np.ndarray,
+    k: np.ndarray,
+    c: np.ndarray,
+    gamma: np.ndarray,
+    exact: bool,
+    adapt: bool,
+    cs: np.ndarray,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    los: np.ndarray,
+    u_d: float,
+    kappa: float,
+    tau_actual: np.ndarray,
+) -> np.ndarray:
+    """Kernel of control_law. cs = (int_u, alpha_2..4, w_hat (6)); los as guidance._los."""
+    out = np.zeros(_O_SIZE)
+    phi, theta = eta[3], eta[4]
+    u, p_, q, r = nu[0], nu[3], nu[4], nu[5]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    theta_d, psi_d, theta_d_dot, psi_d_dot = los[1], los[2], los[3], los[4]
+    theta_dd0, psi_dd0 = los[5], los[6]
+
+    # z1 (Sec. IV) and its derivative from the Euler rates (8)-(10) of the measured nu
+    z1 = np.empty(3)
+    z1[0], z1[1], z1[2] = cs[0], theta - theta_d, eta[5] - psi_d
+    phi_dot = p_ + sf * st / ct * q + cf * st / ct * r
+    theta_dot = cf * q - sf * r
+    psi_dot = (sf * q + cf * r) / ct
+    z1_dot = np.empty(3)
+    z1_dot[0], z1_dot[1], z1_dot[2] = u - u_d, theta_dot - theta_d_dot, psi_dot - psi_d_dot
+
+    # (32): alpha_1,5,6 = A [b], b = (u_d, theta_d_dot, psi_d_dot) - K z1
+    b0, b1, b2 = u_d - k[0] * z1[0], theta_d_dot - k[1] * z1[1], psi_d_dot - k[2] * z1[2]
+    a22, a23, a32, a33 = cf, ct * sf, -sf, ct * cf
+    alpha = np.empty(6)
+    alpha[0] = b0
+    alpha[1:4] = cs[1:4]
+    alpha[4] = a22 * b1 + a23 * b2
+    alpha[5] = a32 * b1 + a33 * b2
+    z2 = nu - alpha  # (31)
+
+    # d/dt alpha_1,5,6 = A_dot b + A b_dot = a0 + B nu1_dot (theta_d_ddot, psi_d_ddot: guidance)
+    da22, da23 = -sf * phi_dot, -st * theta_dot * sf + ct * cf * phi_dot
+    da32, da33 = -cf * phi_dot, -st * theta_dot * cf - ct * sf * phi_dot
+    bd0 = -k[0] * z1_dot[0]  # u_d is piecewise constant
+    bd1, bd2 = theta_dd0 - k[1] * z1_dot[1], psi_dd0 - k[2] * z1_dot[2]
+    a0 = np.empty(3)
+    a0[0] = bd0
+    a0[1] = da22 * b1 + da23 * b2 + a22 * bd1 + a23 * bd2
+    a0[2] = da32 * b1 + da33 * b2 + a32 * bd1 + a33 * bd2
+    bmat = np.zeros((3, 3))
+    for j in range(3):
+        bmat[1, j] = a22 * los[7 + j] + a23 * los[10 + j]
+        bmat[2, j] = a32 * los[7 + j] + a33 * los[10 + j]
+
+    # s = C z2 + F^T z1: with it, (36)-(39) all read M alpha_dot = tau - N + w_hat^b + s
+    s = c * z2
+    s[0] += z1[0]
+    s[4] += cf * z1[1] + sf / ct * z1[2]
+    s[5] += -sf * z1[1] + cf / ct * z1[2]
+    n = _n_vector(p, eta, nu)
+    wb = j_inverse_apply(eta, cs[4:10])  # w_hat^b = J^-1 w_hat
+    minv_s = _mat6(p, _P_MINV, s)
+    rows = (0, 4, 5)
+
+    if exact:
+        # tau = E tau156 with tau_2 = tau_6/x_r, tau_3 = -tau_5/x_s, tau_4 = kappa tau_1;
+        # nu_dot = P tau156 + q0 with P = M^-1 E, q0 = M^-1 (w_hat^b - N)
+        e = np.zeros((3, 6))
+        e[0, 0], e[0, 3] = 1.0, kappa
+        e[1, 2], e[1, 4] = -1.0 / p[_P_XS], 1.0
+        e[2, 1], e[2, 5] = 1.0 / p[_P_XR], 1.0
+        pc = np.empty((3, 6))
+        for j in range(3):
+            pc[j] = _mat6(p, _P_MINV, e[j])
+        q0 = _mat6(p, _P_MINV, wb - n)
+        # rows 1,5,6 of alpha_dot = nu_dot + M^-1 s must equal a0 + B nu_dot_1,2,3
+        lhs = np.empty((3, 3))
+        rhs = np.empty(3)
+        for i in range(3):
+            ri = rows[i]
+            for j in range(3):
+                lhs[i, j] = pc[j, ri] - (
+                    bmat[i, 0] * pc[j, 0] + bmat[i, 1] * pc[j, 1] + bmat[i, 2] * pc[j, 2]
+                )
+            rhs[i] = (
+                a0[i] - minv_s[ri] - q0[ri]
+                + bmat[i, 0] * q0[0] + bmat[i, 1] * q0[1] + bmat[i, 2] * q0[2]
+            )  # fmt: skip
+        t156 = _solve3(lhs, rhs)
+        tau = t156[0] * e[0] + t156[1] * e[1] + t156[2] * e[2]
+        nu_dot = q0 + t156[0] * pc[0] + t156[1] * pc[1] + t156[2] * pc[2]
+        alpha_dot = nu_dot + minv_s
+    else:
+        # "actuator": tau_2..4 (and nu_dot) from the actuators' actual wrench
+        nu_dot = _mat6(p, _P_MINV, tau_actual + wb - n)
+        alpha_dot = np.empty(6)
+        for i in range(3):
+            alpha_dot[rows[i]] = a0[i] + (
+                bmat[i, 0] * nu_dot[0] + bmat[i, 1] * nu_dot[1] + bmat[i, 2] * nu_dot[2]
+            )
+        # (39): M_{234,234} alpha_dot_234 = -n + tau + w_hat^b + c z2 - M_{234,156} alpha_dot_156
+        m234 = np.empty((3, 3))
+        rhs39 = np.empty(3)
+        for i in range(3):
+            ri = 1 + i
+            for j in range(3):
+                m234[i, j] = p[_P_M + 6 * ri + 1 + j]
+            rhs39[i] = -n[ri] + tau_actual[ri] + wb[ri] + c[ri] * z2[ri]
+            for kk in range(3):
+                rhs39[i] -= p[_P_M + 6 * ri + rows[kk]] * alpha_dot[rows[kk]]
+        alpha_dot[1:4] = _solve3(m234, rhs39)
+        m_ad = _mat6(p, _P_M, alpha_dot)
+        # (36)-(38): tau_i = n_i + e_i^T M alpha_dot - s_i - w_hat^b_i, i in 1, 5, 6
+        tau = tau_actual.copy()
+        for i in rows:
+            tau[i] = n[i] + m_ad[i] - s[i] - wb[i]
+
+    out[_O_TAU : _O_TAU + 6] = tau
+    out[_O_Z1 : _O_Z1 + 3] = z1
+    out[_O_Z2 : _O_Z2 + 6] = z2
+    out[_O_ALPHA : _O_ALPHA + 6] = alpha
+    out[_O_ADOT : _O_ADOT + 6] = alpha_dot
+    out[_O_NUDOT : _O_NUDOT + 6] = nu_dot
+    out[_O_V2] = 0.5 * (z1 @ z1) + 0.5 * (z2 @ _mat6(p, _P_M, z2))
+    out[_O_V2DOT] = -(k @ (z1 * z1)) - (c @ (z2 * z2))
+    out[_O_DINT] = z1_dot[0]
+    out[_O_DA234 : _O_DA234 + 3] = alpha_dot[1:4]
+    if adapt:  # (41): d/dt w_hat = Gamma J^-T z2
+        out[_O_DWHAT : _O_DWHAT + 6] = gamma * j_inverse_transpose_apply(eta, z2)
+    return out
+
+
+_ZERO6 = np.zeros(6)
 
 
 def control_law(
@@ -187,127 +345,32 @@ def control_law(
     kappa: propeller roll torque per thrust (exact loop); tau_actual: the actuators' actual
     wrench (loop = "actuator").
     """
+    exact = cfg.loop == "exact"
+    if not exact and tau_actual is None:
+        raise ValueError('loop "actuator" needs tau_actual')
     g = cfg.gains
-    m, minv = veh.m, veh.m_inv
-    phi, theta = eta[3], eta[4]
-    u, v, w, p, q, r = nu
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    k1, k2, k3 = g.k
-
-    # z1 and its derivative (the Euler rates (8)-(10) of the measured nu)
-    z1 = (cs.int_u, theta - los.theta_d, eta[5] - los.psi_d)
-    phi_dot = p + sf * st / ct * q + cf * st / ct * r
-    theta_dot = cf * q - sf * r
-    psi_dot = (sf * q + cf * r) / ct
-    z1_dot = (u - u_d, theta_dot - los.theta_d_dot, psi_dot - los.psi_d_dot)
-
-    # (32): alpha_1,5,6 = A [b], b = (u_d, theta_d_dot, psi_d_dot) - K z1
-    b = (u_d - k1 * z1[0], los.theta_d_dot - k2 * z1[1], los.psi_d_dot - k3 * z1[2])
-    a22, a23, a32, a33 = cf, ct * sf, -sf, ct * cf
-    alpha1 = b[0]
-    alpha5 = a22 * b[1] + a23 * b[2]
-    alpha6 = a32 * b[1] + a33 * b[2]
-    a2, a3, a4 = cs.alpha234
-    alpha = (alpha1, a2, a3, a4, alpha5, alpha6)
-    z2 = tuple(nu[i] - alpha[i] for i in range(6))
-
-    # d/dt alpha_1,5,6 = A_dot b + A b_dot, b_dot affine in nu1_dot via theta_d_ddot, psi_d_ddot
-    da22, da23 = -sf * phi_dot, -st * theta_dot * sf + ct * cf * phi_dot
-    da32, da33 = -cf * phi_dot, -st * theta_dot * cf - ct * sf * phi_dot
-    bd = (0.0 - k1 * z1_dot[0], los.theta_dd0 - k2 * z1_dot[1], los.psi_dd0 - k3 * z1_dot[2])
-    a0 = (
-        bd[0],
-        da22 * b[1] + da23 * b[2] + a22 * bd[1] + a23 * bd[2],
-        da32 * b[1] + da33 * b[2] + a32 * bd[1] + a33 * bd[2],
-    )
-    gt, gp = los.g_theta, los.g_psi
-    bmat = (
-        (0.0, 0.0, 0.0),
-        tuple(a22 * gt[j] + a23 * gp[j] for j in range(3)),
-        tuple(a32 * gt[j] + a33 * gp[j] for j in range(3)),
-    )
-
-    # s = C z2 + F^T z1: with it, (36)-(39) read M alpha_dot = tau - N + w_hat^b + s
-    c = g.c
-    s = [c[i] * z2[i] for i in range(6)]
-    s[0] += z1[0]
-    s[4] += cf * z1[1] + sf / ct * z1[2]
-    s[5] += -sf * z1[1] + cf / ct * z1[2]
-    n = n_vector(veh, eta, nu)
-    wb = j_inverse_apply(eta, cs.w_hat)
-    minv_s = mat6_vec(minv, s)
-
-    if cfg.loop == "exact":
-        # tau = E tau156: columns tau_1 -> (1,0,0,kappa,0,0), tau_5 -> (0,0,-1/x_s,0,1,0),
-        # tau_6 -> (0,1/x_r,0,0,0,1). nu_dot = P tau156 + q0, P = M^-1 E, q0 = M^-1 (wb - N).
-        xs, xr = veh.dive_planes.x, veh.rudder.x
-        cols = (
-            (1.0, 0.0, 0.0, kappa, 0.0, 0.0),
-            (0.0, 0.0, -1.0 / xs, 0.0, 1.0, 0.0),
-            (0.0, 1.0 / xr, 0.0, 0.0, 0.0, 1.0),
-        )
-        pcols = [mat6_vec(minv, col) for col in cols]
-        q0 = mat6_vec(minv, [wb[i] - n[i] for i in range(6)])
-        # rows 1,5,6 of alpha_dot = nu_dot + M^-1 s must equal a0 + B nu_dot_1,2,3
-        rows = (0, 4, 5)
-        lhs = [
-            [pcols[j][rows[i]] - sum(bmat[i][k] * pcols[j][k] for k in range(3)) for j in range(3)]
-            for i in range(3)
-        ]
-        rhs = [
-            a0[i] - minv_s[rows[i]] - q0[rows[i]] + sum(bmat[i][k] * q0[k] for k in range(3))
-            for i in range(3)
-        ]
-        t1, t5, t6 = _solve3(lhs, rhs)
-        tau = tuple(cols[0][i] * t1 + cols[1][i] * t5 + cols[2][i] * t6 for i in range(6))
-        nu_dot = tuple(
-            q0[i] + pcols[0][i] * t1 + pcols[1][i] * t5 + pcols[2][i] * t6 for i in range(6)
-        )
-        alpha_dot = tuple(nu_dot[i] + minv_s[i] for i in range(6))
-    else:
-        if tau_actual is None:
-            raise ValueError('loop "actuator" needs tau_actual')
-        nu_dot = mat6_vec(minv, [tau_actual[i] + wb[i] - n[i] for i in range(6)])
-        ad156 = [a0[i] + sum(bmat[i][k] * nu_dot[k] for k in range(3)) for i in range(3)]
-        # (39): M_{234,234} alpha_dot_234 = -n + tau + w_hat^b + c z2 - M_{234,156} alpha_dot_156
-        idx, oth = (1, 2, 3), (0, 4, 5)
-        m234 = [[m[6 * i + j] for j in idx] for i in idx]
-        rhs39 = [
-            -n[i]
-            + tau_actual[i]
-            + wb[i]
-            + c[i] * z2[i]
-            - sum(m[6 * i + oth[k]] * ad156[k] for k in range(3))
-            for i in idx
-        ]
-        ad234 = _solve3(m234, rhs39)
-        alpha_dot = (ad156[0], ad234[0], ad234[1], ad234[2], ad156[1], ad156[2])
-        m_ad = mat6_vec(m, alpha_dot)
-        # (36)-(38): tau_i = n_i + e_i^T M alpha_dot - s_i - w_hat^b_i for i in 1, 5, 6
-        tau_l = list(tau_actual)
-        for i in oth:
-            tau_l[i] = n[i] + m_ad[i] - s[i] - wb[i]
-        tau = tuple(tau_l)
-
-    # (41): d/dt w_hat = Gamma J^-T z2
-    jt = j_inverse_transpose_apply(eta, z2)
-    d_w_hat = tuple(g.gamma[i] * jt[i] for i in range(6)) if cfg.adapt else (0.0,) * 6
-    mz2 = mat6_vec(m, z2)
-    v2 = 0.5 * (z1[0] ** 2 + z1[1] ** 2 + z1[2] ** 2) + 0.5 * sum(z2[i] * mz2[i] for i in range(6))
-    v2_dot = -(k1 * z1[0] ** 2 + k2 * z1[1] ** 2 + k3 * z1[2] ** 2) - sum(
-        c[i] * z2[i] ** 2 for i in range(6)
-    )
+    los_a = np.array(
+        (los.e, los.theta_d, los.psi_d, los.theta_d_dot, los.psi_d_dot, los.theta_dd0,
+         los.psi_dd0) + tuple(los.g_theta) + tuple(los.g_psi)
+    )  # fmt: skip
+    cs_a = np.array((cs.int_u,) + tuple(cs.alpha234) + tuple(cs.w_hat))
+    o = _control_law(
+        veh.p, np.asarray(g.k, dtype=np.float64), np.asarray(g.c, dtype=np.float64),
+        np.asarray(g.gamma, dtype=np.float64), exact, cfg.adapt, cs_a,
+        np.asarray(eta, dtype=np.float64), np.asarray(nu, dtype=np.float64), los_a,
+        float(u_d), float(kappa),
+        _ZERO6 if tau_actual is None else np.asarray(tau_actual, dtype=np.float64),
+    )  # fmt: skip
     return ControlLaw(
-        tau=tau,  # type: ignore[arg-type]
-        z1=z1,
-        z2=z2,  # type: ignore[arg-type]
-        alpha=alpha,
-        alpha_dot=alpha_dot,  # type: ignore[arg-type]
-        nu_dot=nu_dot,  # type: ignore[arg-type]
-        v2=v2,
-        v2_dot_nominal=v2_dot,
-        d_int_u=z1_dot[0],
-        d_alpha234=(alpha_dot[1], alpha_dot[2], alpha_dot[3]),
-        d_w_hat=d_w_hat,  # type: ignore[arg-type]
+        tau=o[_O_TAU : _O_TAU + 6],
+        z1=o[_O_Z1 : _O_Z1 + 3],
+        z2=o[_O_Z2 : _O_Z2 + 6],
+        alpha=o[_O_ALPHA : _O_ALPHA + 6],
+        alpha_dot=o[_O_ADOT : _O_ADOT + 6],
+        nu_dot=o[_O_NUDOT : _O_NUDOT + 6],
+        v2=float(o[_O_V2]),
+        v2_dot_nominal=float(o[_O_V2DOT]),
+        d_int_u=float(o[_O_DINT]),
+        d_alpha234=o[_O_DA234 : _O_DA234 + 3],
+        d_w_hat=o[_O_DWHAT : _O_DWHAT + 6],
     )

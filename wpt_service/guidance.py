@@ -22,8 +22,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import NamedTuple
 
-from wpt_service.kinematics import mat_vec, rotation
+import numpy as np
+
+from wpt_service.kinematics import jit, mat3_vec, rotation
 
 DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
 DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
@@ -46,9 +49,11 @@ class Waypoint:
         return (self.north, self.east, self.down)
 
 
-@dataclass(frozen=True)
-class LosAngles:
-    """LOS angles (15)-(16), their rates and their second derivatives (affine in nu1_dot)."""
+class LosAngles(NamedTuple):
+    """LOS angles (15)-(16), their rates and their second derivatives (affine in nu1_dot).
+
+    A NamedTuple rather than a dataclass: built every control period, it must be cheap.
+    """
 
     e: float  # way-point tracking error (11), m
     theta_d: float
@@ -74,6 +79,71 @@ def nearest_branch(angle: float, reference: float) -> float:
     return angle + 2.0 * math.pi * round((reference - angle) / (2.0 * math.pi))
 
 
+@jit
+def _los(
+    wp: np.ndarray, eta: np.ndarray, nu: np.ndarray, psi_reference: float, theta_max: float
+) -> np.ndarray:
+    """Kernel of los_angles: (e, theta_d, psi_d, rates, dd0's, g_theta (3), g_psi (3))."""
+    rot = rotation(eta[3], eta[4], eta[5])
+    d = wp - eta[0:3]
+    dd = -mat3_vec(rot, nu[0:3])  # d_dot = -p_dot = -R nu_1
+    omega_x_nu1 = np.empty(3)
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    omega_x_nu1[0], omega_x_nu1[1], omega_x_nu1[2] = q * w - r * v, r * u - p * w, p * v - q * u
+    d2 = -mat3_vec(rot, omega_x_nu1)  # constant part of d_ddot = -R (omega x nu1 + nu1_dot)
+    dx, dy, dz = d[0], d[1], d[2]
+    ddx, ddy, ddz = dd[0], dd[1], dd[2]
+    out = np.zeros(13)
+
+    # psi_d = atan2(dy, dx), eq. (16) as corrected in NOTES.md
+    hh = dx * dx + dy * dy
+    h = math.sqrt(hh)
+    g_psi = np.zeros(3)  # d psi_ddot / d d_ddot
+    if h < 1e-9:  # way-point straight above or below: psi_d undefined, hold the reference
+        psi_d, psi_dot, psi_dd0 = psi_reference, 0.0, 0.0
+    else:
+        raw = math.atan2(dy, dx)
+        psi_d = raw + 2.0 * math.pi * np.round((psi_reference - raw) / (2.0 * math.pi))
+        psi_dot = (dx * ddy - dy * ddx) / hh
+        hh_dot = 2.0 * (dx * ddx + dy * ddy)
+        psi_dd0 = (dx * d2[1] - dy * d2[0]) / hh - psi_dot * hh_dot / hh
+        g_psi[0], g_psi[1] = -dy / hh, dx / hh
+
+    # theta_los = atan2(b, a) with a = h, b = -dz: eq. (15)
+    a, b = h, -dz
+    rr = a * a + b * b
+    ga = np.zeros(3)
+    if h < 1e-9:
+        a_dot, a_dd0 = 0.0, 0.0
+    else:
+        a_dot = (dx * ddx + dy * ddy) / h
+        a_dd0 = (ddx * ddx + ddy * ddy + dx * d2[0] + dy * d2[1]) / h - a_dot * a_dot / h
+        ga[0], ga[1] = dx / h, dy / h
+    b_dot, b_dd0 = -ddz, -d2[2]
+    gb = np.zeros(3)
+    gb[2] = -1.0
+    th = math.atan2(b, a)
+    th_dot = (a * b_dot - b * a_dot) / rr
+    rr_dot = 2.0 * (a * a_dot + b * b_dot)
+    th_dd0 = (a * b_dd0 - b * a_dd0) / rr - th_dot * rr_dot / rr
+    g_th = (a * gb - b * ga) / rr
+
+    # smooth bound theta_d = theta_max tanh(theta_los / theta_max)
+    tnh = math.tanh(th / theta_max)
+    sech2 = 1.0 - tnh * tnh
+    out[0] = math.sqrt(rr)
+    out[1] = theta_max * tnh
+    out[2] = psi_d
+    out[3] = sech2 * th_dot
+    out[4] = psi_dot
+    out[5] = sech2 * th_dd0 - 2.0 * sech2 * tnh / theta_max * th_dot * th_dot
+    out[6] = psi_dd0
+    # d/d(d_ddot) -> d/d(nu1_dot): d_ddot = const - R nu1_dot
+    out[7:10] = -mat3_vec(rot, sech2 * g_th, True)
+    out[10:13] = -mat3_vec(rot, g_psi, True)
+    return out
+
+
 def los_angles(
     wp: Sequence[float],
     eta: Sequence[float],
@@ -86,71 +156,23 @@ def los_angles(
     Rates follow from p_dot = R(Theta) nu_1, eq. (5)-(7); second derivatives from
     p_ddot = R (omega x nu_1 + nu1_dot).
     """
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    u, v, w, p, q, r = nu
-    rot = rotation(phi, theta, psi)
-    dx, dy, dz = wp[0] - eta[0], wp[1] - eta[1], wp[2] - eta[2]
-    vx, vy, vz = mat_vec(rot, (u, v, w))
-    # d_dot = -p_dot; d_ddot = -R (omega x nu1) - R nu1_dot
-    ddx, ddy, ddz = -vx, -vy, -vz
-    cx, cy, cz = q * w - r * v, r * u - p * w, p * v - q * u
-    a0x, a0y, a0z = mat_vec(rot, (cx, cy, cz))
-    d2x, d2y, d2z = -a0x, -a0y, -a0z  # constant part of d_ddot
-
-    # psi_d = atan2(dy, dx), eq. (16) as corrected in NOTES.md
-    hh = dx * dx + dy * dy
-    h = math.sqrt(hh)
-    if h < 1e-9:  # way-point straight above or below: psi_d undefined, hold the reference
-        psi_d, psi_dot, psi_dd0, g_psi_d = psi_reference, 0.0, 0.0, (0.0, 0.0, 0.0)
-    else:
-        psi_d = nearest_branch(math.atan2(dy, dx), psi_reference)
-        cross_dot = dx * ddy - dy * ddx
-        psi_dot = cross_dot / hh
-        hh_dot = 2.0 * (dx * ddx + dy * ddy)
-        psi_dd0 = (dx * d2y - dy * d2x) / hh - psi_dot * hh_dot / hh
-        g_psi_d = (-dy / hh, dx / hh, 0.0)  # d psi_ddot / d d_ddot
-
-    # theta_los = atan2(b, a), a = h, b = -dz, eq. (15)
-    a, b = h, -dz
-    rr = a * a + b * b
-    e = math.sqrt(rr)
-    if h < 1e-9:
-        a_dot, a_dd0, ga = 0.0, 0.0, (0.0, 0.0, 0.0)
-    else:
-        a_dot = (dx * ddx + dy * ddy) / h
-        a_dd0 = (ddx * ddx + ddy * ddy + dx * d2x + dy * d2y) / h - a_dot * a_dot / h
-        ga = (dx / h, dy / h, 0.0)
-    b_dot, b_dd0, gb = -ddz, -d2z, (0.0, 0.0, -1.0)
-    th = math.atan2(b, a)
-    th_dot = (a * b_dot - b * a_dot) / rr
-    rr_dot = 2.0 * (a * a_dot + b * b_dot)
-    th_dd0 = (a * b_dd0 - b * a_dd0) / rr - th_dot * rr_dot / rr
-    g_th_d = tuple((a * gb[i] - b * ga[i]) / rr for i in range(3))
-
-    # smooth bound theta_d = theta_max tanh(theta_los / theta_max)
-    tnh = math.tanh(th / theta_max)
-    sech2 = 1.0 - tnh * tnh
-    theta_d = theta_max * tnh
-    theta_dot = sech2 * th_dot
-    theta_dd0 = sech2 * th_dd0 - 2.0 * sech2 * tnh / theta_max * th_dot * th_dot
-    g_th_d = tuple(sech2 * g for g in g_th_d)
-
-    # map d/d(d_ddot) to d/d(nu1_dot): d_ddot = const - R nu1_dot
-    def to_nu(g: Sequence[float]) -> tuple[float, float, float]:
-        return tuple(  # type: ignore[return-value]
-            -(g[0] * rot[0][j] + g[1] * rot[1][j] + g[2] * rot[2][j]) for j in range(3)
-        )
-
+    o = _los(
+        np.asarray(wp, dtype=np.float64),
+        np.asarray(eta, dtype=np.float64),
+        np.asarray(nu, dtype=np.float64),
+        float(psi_reference),
+        float(theta_max),
+    )
     return LosAngles(
-        e=e,
-        theta_d=theta_d,
-        psi_d=psi_d,
-        theta_d_dot=theta_dot,
-        psi_d_dot=psi_dot,
-        theta_dd0=theta_dd0,
-        psi_dd0=psi_dd0,
-        g_theta=to_nu(g_th_d),
-        g_psi=to_nu(g_psi_d),
+        e=o[0],
+        theta_d=o[1],
+        psi_d=o[2],
+        theta_d_dot=o[3],
+        psi_d_dot=o[4],
+        theta_dd0=o[5],
+        psi_dd0=o[6],
+        g_theta=(o[7], o[8], o[9]),
+        g_psi=(o[10], o[11], o[12]),
     )
 
 

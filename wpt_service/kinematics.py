@@ -3,102 +3,101 @@
 Conventions (NOTES.md): NED inertial frame, FRD body frame, zyx Euler angles,
 eta = (x, y, z, phi, theta, psi), nu = (u, v, w, p, q, r).
 
-Everything here is pure and works on plain floats: the plant calls these
-functions four times per RK4 step, and scalar code is several times faster
-than small numpy arrays (FACTS.md: ~30 us vs ~180 us per model derivative).
+Pure functions, compiled with numba (`jit` below) because the plant and the controller call
+them several times per step; with NUMBA_DISABLE_JIT=1 the same code runs as plain Python.
+Vectors are float64 numpy arrays; scalars are floats.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
-Vec3 = tuple[float, float, float]
-Mat3 = tuple[Vec3, Vec3, Vec3]
+import numba
+import numpy as np
 
 
-def rotation(phi: float, theta: float, psi: float) -> Mat3:
+def jit(fn):
+    """numba's nopython compilation, cached on disk next to the module."""
+    return numba.njit(cache=True, fastmath=False)(fn)
+
+
+@jit
+def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """R(Theta): body -> NED rotation, the corrected (5)-(7) of NOTES.md."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    return (
-        (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st),
-        (sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf),
-        (-st, ct * sf, ct * cf),
-    )
+    r = np.empty((3, 3))
+    r[0, 0], r[0, 1], r[0, 2] = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r[1, 0], r[1, 1], r[1, 2] = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r[2, 0], r[2, 1], r[2, 2] = -st, ct * sf, ct * cf
+    return r
 
 
-def euler_rate_matrix(phi: float, theta: float) -> Mat3:
-    """T(Theta): body rates -> Euler-angle rates, eq. (8)-(10) (8 as corrected in NOTES.md).
+@jit
+def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
+    """T(Theta): body rates -> Euler-angle rates, eq. (8)-(10) ((8) as corrected in NOTES.md).
 
     Singular at |theta| = 90 deg; guidance keeps theta_d well inside that.
     """
     cf, sf = math.cos(phi), math.sin(phi)
     ct, tt = math.cos(theta), math.tan(theta)
-    return (
-        (1.0, sf * tt, cf * tt),
-        (0.0, cf, -sf),
-        (0.0, sf / ct, cf / ct),
-    )
+    t = np.empty((3, 3))
+    t[0, 0], t[0, 1], t[0, 2] = 1.0, sf * tt, cf * tt
+    t[1, 0], t[1, 1], t[1, 2] = 0.0, cf, -sf
+    t[2, 0], t[2, 1], t[2, 2] = 0.0, sf / ct, cf / ct
+    return t
 
 
-def euler_rate_matrix_inverse(phi: float, theta: float) -> Mat3:
-    """T(Theta)^-1: Euler-angle rates -> body rates (inverse of (8)-(10))."""
+@jit
+def euler_rate_matrix_inverse(phi: float, theta: float) -> np.ndarray:
+    """T(Theta)^-1: Euler-angle rates -> body rates (the inverse of (8)-(10))."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
-    return (
-        (1.0, 0.0, -st),
-        (0.0, cf, ct * sf),
-        (0.0, -sf, ct * cf),
-    )
+    t = np.empty((3, 3))
+    t[0, 0], t[0, 1], t[0, 2] = 1.0, 0.0, -st
+    t[1, 0], t[1, 1], t[1, 2] = 0.0, cf, ct * sf
+    t[2, 0], t[2, 1], t[2, 2] = 0.0, -sf, ct * cf
+    return t
 
 
-def mat_vec(a: Mat3, x: Sequence[float]) -> Vec3:
-    """a @ x for a 3x3 tuple matrix."""
-    return (
-        a[0][0] * x[0] + a[0][1] * x[1] + a[0][2] * x[2],
-        a[1][0] * x[0] + a[1][1] * x[1] + a[1][2] * x[2],
-        a[2][0] * x[0] + a[2][1] * x[1] + a[2][2] * x[2],
-    )
+@jit
+def mat3_vec(a: np.ndarray, x: np.ndarray, transpose: bool = False) -> np.ndarray:
+    """a @ x (or a.T @ x) for a 3x3 matrix and a 3-vector."""
+    out = np.empty(3)
+    for i in range(3):
+        if transpose:
+            out[i] = a[0, i] * x[0] + a[1, i] * x[1] + a[2, i] * x[2]
+        else:
+            out[i] = a[i, 0] * x[0] + a[i, 1] * x[1] + a[i, 2] * x[2]
+    return out
 
 
-def mat_t_vec(a: Mat3, x: Sequence[float]) -> Vec3:
-    """a.T @ x for a 3x3 tuple matrix."""
-    return (
-        a[0][0] * x[0] + a[1][0] * x[1] + a[2][0] * x[2],
-        a[0][1] * x[0] + a[1][1] * x[1] + a[2][1] * x[2],
-        a[0][2] * x[0] + a[1][2] * x[1] + a[2][2] * x[2],
-    )
-
-
-def eta_dot(eta: Sequence[float], nu: Sequence[float]) -> tuple[float, ...]:
+@jit
+def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Eq. (1): eta_dot = J(eta) nu with J = blockdiag(R(Theta), T(Theta))."""
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    p_dot = mat_vec(rotation(phi, theta, psi), nu[0:3])
-    th_dot = mat_vec(euler_rate_matrix(phi, theta), nu[3:6])
-    return p_dot + th_dot
+    out = np.empty(6)
+    out[0:3] = mat3_vec(rotation(eta[3], eta[4], eta[5]), nu[0:3])
+    out[3:6] = mat3_vec(euler_rate_matrix(eta[3], eta[4]), nu[3:6])
+    return out
 
 
-def j_inverse_apply(eta: Sequence[float], w: Sequence[float]) -> tuple[float, ...]:
-    """J^-1(eta) w, the body-frame image of an inertial generalized force, eq. (2)."""
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    f = mat_t_vec(rotation(phi, theta, psi), w[0:3])
-    m = mat_vec(euler_rate_matrix_inverse(phi, theta), w[3:6])
-    return f + m
+@jit
+def j_inverse_apply(eta: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """J^-1(eta) w: the body-frame image of an inertial generalized force, eq. (2)."""
+    out = np.empty(6)
+    out[0:3] = mat3_vec(rotation(eta[3], eta[4], eta[5]), w[0:3], True)
+    out[3:6] = mat3_vec(euler_rate_matrix_inverse(eta[3], eta[4]), w[3:6])
+    return out
 
 
-def j_inverse_transpose_apply(eta: Sequence[float], z: Sequence[float]) -> tuple[float, ...]:
+@jit
+def j_inverse_transpose_apply(eta: np.ndarray, z: np.ndarray) -> np.ndarray:
     """J^-T(eta) z, used by the update law (41): d/dt w_hat = Gamma J^-T z2."""
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    f = mat_vec(rotation(phi, theta, psi), z[0:3])  # (R^T)^T = R
-    m = mat_t_vec(euler_rate_matrix_inverse(phi, theta), z[3:6])
-    return f + m
-
-
-def j_apply(eta: Sequence[float], x: Sequence[float]) -> tuple[float, ...]:
-    """J(eta) x: maps a body-frame generalized vector to the inertial frame, eq. (1)."""
-    return eta_dot(eta, x)
+    out = np.empty(6)
+    out[0:3] = mat3_vec(rotation(eta[3], eta[4], eta[5]), z[0:3])  # (R^T)^T = R
+    out[3:6] = mat3_vec(euler_rate_matrix_inverse(eta[3], eta[4]), z[3:6], True)
+    return out
 
 
 def wrap_pi(a: float) -> float:
@@ -121,7 +120,7 @@ def quaternion_from_euler(
     )
 
 
-def euler_from_quaternion(q: Sequence[float]) -> Vec3:
+def euler_from_quaternion(q: tuple[float, float, float, float]) -> tuple[float, float, float]:
     """zyx Euler angles (phi, theta, psi) of a unit quaternion (w, x, y, z)."""
     w, x, y, z = q
     phi = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))

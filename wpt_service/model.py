@@ -1,8 +1,10 @@
 """The vehicle model of the paper, eq. (2): M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau + J^-1 w.
 
-Pure functions over plain floats, plus a frozen `Vehicle` that carries one parameter
-set loaded from a TOML data file (``wpt_service/vehicles/*.toml``), in which every number
-has its unit and its source.
+Pure functions, plus a frozen `Vehicle` that carries one parameter set loaded from a TOML
+data file (``wpt_service/vehicles/*.toml``), in which every number has its unit and its
+source. The numeric kernels (leading underscore) are compiled with numba and read the
+parameters from `Vehicle.p`, a packed float64 vector whose layout is given by the `_P_*`
+offsets below; the public functions take a `Vehicle` and arrays or sequences of floats.
 
 - M = M_RB + M_A, constant, symmetric positive definite: the paper's assumption (3),
   checked when a vehicle is loaded.
@@ -27,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wpt_service.kinematics import j_inverse_apply, mat_t_vec, rotation
+from wpt_service.kinematics import j_inverse_apply, jit, mat3_vec, rotation
 
 VEHICLE_NAMES = ("nps-auv2", "remus100")
 DEFAULT_VEHICLE = "nps-auv2"
@@ -75,9 +77,9 @@ class Fin:
     time_constant: float  # s, servo lag
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Vehicle:
-    """One parameter set of the model (2). Matrices are row-major 36-tuples."""
+    """One parameter set of the model (2). Matrices are 6x6 arrays; `p` packs everything."""
 
     name: str
     description: str
@@ -89,10 +91,10 @@ class Vehicle:
     buoyancy: float  # N
     r_g: tuple[float, float, float]  # m
     r_b: tuple[float, float, float]  # m
-    m_rb: tuple[float, ...]
-    m_a: tuple[float, ...]
-    m: tuple[float, ...]
-    m_inv: tuple[float, ...]
+    m_rb: np.ndarray
+    m_a: np.ndarray
+    m: np.ndarray
+    m_inv: np.ndarray
     munk_moment: bool
     d_linear: Vec6
     d_low_speed: Vec6
@@ -103,10 +105,11 @@ class Vehicle:
     propeller: Propeller
     rudder: Fin
     dive_planes: Fin
+    p: np.ndarray  # packed parameters for the kernels (layout: _P_* below)
 
     def mass_matrix(self) -> np.ndarray:
         """M = M_RB + M_A as a 6x6 array."""
-        return np.array(self.m).reshape(6, 6)
+        return self.m.copy()
 
 
 # --------------------------------------------------------------------------- loading
@@ -222,7 +225,7 @@ def vehicle_from_dict(data: dict, where: str = "vehicle") -> Vehicle:
             for k in ("max_rpm", "time_constant", "thrust_deduction", "kt0", "kt1", "kq0", "kq1")
         }
     )
-    return Vehicle(
+    fields = dict(
         name=str(data.get("name", where)),
         description=str(data.get("description", "")),
         length=num(sect("hull"), "length", "hull"),
@@ -233,10 +236,10 @@ def vehicle_from_dict(data: dict, where: str = "vehicle") -> Vehicle:
         buoyancy=num(rb, "buoyancy", "rigid_body"),
         r_g=r_g,  # type: ignore[arg-type]
         r_b=vec(rb, "r_b", "rigid_body", 3),  # type: ignore[arg-type]
-        m_rb=tuple(m_rb.ravel()),
-        m_a=tuple(m_a.ravel()),
-        m=tuple(m_total.ravel()),
-        m_inv=tuple(np.linalg.inv(m_total).ravel()),
+        m_rb=m_rb,
+        m_a=m_a,
+        m=m_total,
+        m_inv=np.linalg.inv(m_total),
         munk_moment=bool(_number(sect("coriolis"), "munk_moment", f"{where}[coriolis]")),
         d_linear=d_linear,  # type: ignore[arg-type]
         d_low_speed=d_ls,  # type: ignore[arg-type]
@@ -247,52 +250,239 @@ def vehicle_from_dict(data: dict, where: str = "vehicle") -> Vehicle:
         rudder=fin("rudder"),
         dive_planes=fin("dive_planes"),
     )
+    return Vehicle(**fields, p=pack_parameters(**fields))  # type: ignore[arg-type]
+
+
+# packed parameter vector: offsets (the kernels read p[_P_...])
+_P_M, _P_MINV, _P_MRB, _P_MA = 0, 36, 72, 108  # 6x6 row-major each
+_P_MUNK = 144  # 1.0: full C_A; 0.0: rotational block only
+_P_DLIN, _P_DLS, _P_DECAY, _P_DQ, _P_DLIFT = 145, 151, 157, 158, 164  # 6, 6, 1, 6, 9
+_P_W, _P_B, _P_RG, _P_RB = 173, 174, 175, 178  # 1, 1, 3, 3
+_P_NMAX, _P_TN, _P_TDED, _P_KT0, _P_KT1, _P_KQ0, _P_KQ1 = 181, 182, 183, 184, 185, 186, 187
+_P_YD, _P_XR, _P_RMAX, _P_RRATE, _P_RTC = 188, 189, 190, 191, 192  # rudder
+_P_ZD, _P_XS, _P_SMAX, _P_SRATE, _P_STC = 193, 194, 195, 196, 197  # dive planes
+_P_SIZE = 198
+
+
+def pack_parameters(**f: object) -> np.ndarray:
+    """The float64 vector the kernels read (see the _P_* offsets)."""
+    p = np.zeros(_P_SIZE)
+    for off, key in ((_P_M, "m"), (_P_MINV, "m_inv"), (_P_MRB, "m_rb"), (_P_MA, "m_a")):
+        p[off : off + 36] = np.asarray(f[key]).ravel()
+    p[_P_MUNK] = 1.0 if f["munk_moment"] else 0.0
+    p[_P_DLIN : _P_DLIN + 6] = f["d_linear"]
+    p[_P_DLS : _P_DLS + 6] = f["d_low_speed"]
+    p[_P_DECAY] = f["low_speed_decay"]
+    p[_P_DQ : _P_DQ + 6] = f["d_quadratic"]
+    p[_P_DLIFT : _P_DLIFT + 9] = f["d_lift"]
+    p[_P_W], p[_P_B] = f["weight"], f["buoyancy"]
+    p[_P_RG : _P_RG + 3], p[_P_RB : _P_RB + 3] = f["r_g"], f["r_b"]
+    pr = f["propeller"]
+    assert isinstance(pr, Propeller)
+    p[_P_NMAX : _P_KQ1 + 1] = (
+        pr.max_rpm, pr.time_constant, pr.thrust_deduction, pr.kt0, pr.kt1, pr.kq0, pr.kq1
+    )  # fmt: skip
+    for off, key in ((_P_YD, "rudder"), (_P_ZD, "dive_planes")):
+        fin_ = f[key]
+        assert isinstance(fin_, Fin)
+        p[off : off + 5] = (
+            fin_.force_coefficient, fin_.x, fin_.max_angle, fin_.max_rate, fin_.time_constant
+        )  # fmt: skip
+    p.flags.writeable = False
+    return p
+
+
+def _f64(x: Sequence[float] | np.ndarray) -> np.ndarray:
+    return np.asarray(x, dtype=np.float64)
 
 
 # --------------------------------------------------------------------------- dynamics
 
 
-def _m2c_product(mf: Sequence[float], nu: Sequence[float], translational: bool = True) -> Vec6:
+@jit
+def _mat6(p: np.ndarray, off: int, x: np.ndarray) -> np.ndarray:
+    """(the 6x6 matrix packed at p[off:off+36]) @ x."""
+    out = np.empty(6)
+    for i in range(6):
+        k = off + 6 * i
+        out[i] = (
+            p[k] * x[0] + p[k + 1] * x[1] + p[k + 2] * x[2]
+            + p[k + 3] * x[3] + p[k + 4] * x[4] + p[k + 5] * x[5]
+        )  # fmt: skip
+    return out
+
+
+@jit
+def _m2c(p: np.ndarray, off: int, nu: np.ndarray, translational: bool) -> np.ndarray:
     """C(nu) nu for C = [[0, -S(a1)], [-S(a1), -S(a2)]], a = M nu (Fossen 2021, eq. 3.63).
 
     Rows 1-3 are nu2 x a1, rows 4-6 are nu1 x a1 + nu2 x a2. With translational=False the
     off-diagonal blocks are dropped (C = blockdiag(0, -S(a2))), which is still skew.
     """
-    u, v, w, p, q, r = nu
-    a1, a2, a3, a4, a5, a6 = mat6_vec(mf, nu)
-    m4 = q * a6 - r * a5
-    m5 = r * a4 - p * a6
-    m6 = p * a5 - q * a4
-    if not translational:
-        return (0.0, 0.0, 0.0, m4, m5, m6)
-    return (
-        q * a3 - r * a2,
-        r * a1 - p * a3,
-        p * a2 - q * a1,
-        v * a3 - w * a2 + m4,
-        w * a1 - u * a3 + m5,
-        u * a2 - v * a1 + m6,
-    )
+    u, v, w, p_, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    a = _mat6(p, off, nu)
+    out = np.zeros(6)
+    out[3] = q * a[5] - r * a[4]
+    out[4] = r * a[3] - p_ * a[5]
+    out[5] = p_ * a[4] - q * a[3]
+    if translational:
+        out[0] = q * a[2] - r * a[1]
+        out[1] = r * a[0] - p_ * a[2]
+        out[2] = p_ * a[1] - q * a[0]
+        out[3] += v * a[2] - w * a[1]
+        out[4] += w * a[0] - u * a[2]
+        out[5] += u * a[1] - v * a[0]
+    return out
+
+
+@jit
+def _coriolis(p: np.ndarray, nu: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
+    """C_RB(nu) nu + C_A(nu_r) nu_r."""
+    return _m2c(p, _P_MRB, nu, True) + _m2c(p, _P_MA, nu_r, p[_P_MUNK] > 0.5)
+
+
+@jit
+def _damping(p: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """D(nu) nu: linear, low-speed linear (faded as exp(-k U)), |u|-scaled lift, quadratic."""
+    u, v, w, p_, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    fade = math.exp(-p[_P_DECAY] * math.sqrt(u * u + v * v + w * w))
+    out = np.empty(6)
+    for i in range(6):
+        out[i] = (p[_P_DLIN + i] + p[_P_DLS + i] * fade) * nu[i] + p[_P_DQ + i] * abs(nu[i]) * nu[i]
+    yv, yr, nv, nr = p[_P_DLIFT], p[_P_DLIFT + 1], p[_P_DLIFT + 2], p[_P_DLIFT + 3]
+    zw, zq, mw, mq, kp = (
+        p[_P_DLIFT + 4], p[_P_DLIFT + 5], p[_P_DLIFT + 6], p[_P_DLIFT + 7], p[_P_DLIFT + 8]
+    )  # fmt: skip
+    au = abs(u)
+    out[1] += au * (yv * v + yr * r)
+    out[2] += au * (zw * w + zq * q)
+    out[3] += au * kp * p_
+    out[4] += au * (mw * w + mq * q)
+    out[5] += au * (nv * v + nr * r)
+    return out
+
+
+@jit
+def _restoring(p: np.ndarray, eta: np.ndarray) -> np.ndarray:
+    """g(eta), weight and buoyancy (Fossen 2021, eq. 4.6)."""
+    cf, sf = math.cos(eta[3]), math.sin(eta[3])
+    ct, st = math.cos(eta[4]), math.sin(eta[4])
+    wt, b = p[_P_W], p[_P_B]
+    dx = p[_P_RG] * wt - p[_P_RB] * b
+    dy = p[_P_RG + 1] * wt - p[_P_RB + 1] * b
+    dz = p[_P_RG + 2] * wt - p[_P_RB + 2] * b
+    out = np.empty(6)
+    out[0] = (wt - b) * st
+    out[1] = -(wt - b) * ct * sf
+    out[2] = -(wt - b) * ct * cf
+    out[3] = -dy * ct * cf + dz * ct * sf
+    out[4] = dz * st + dx * ct * cf
+    out[5] = -dx * ct * sf - dy * st
+    return out
+
+
+@jit
+def _n_vector(p: np.ndarray, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
+    """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39)."""
+    return _coriolis(p, nu, nu) + _damping(p, nu) + _restoring(p, eta)
+
+
+@jit
+def _nu_dot(
+    p: np.ndarray,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    tau: np.ndarray,
+    w_body: np.ndarray,
+    current_ned: np.ndarray,
+) -> np.ndarray:
+    """Eq. (2) solved for nu_dot; w_body = J^-1(eta) w.
+
+    With a constant, irrotational current (m/s, NED; zeros for none) the hydrodynamic terms
+    see the relative velocity nu_r = nu - nu_c (Fossen 2021, eq. 10.2). The current is not
+    part of the paper's model: it is the simulator's unmodelled disturbance.
+    """
+    if current_ned[0] == 0.0 and current_ned[1] == 0.0 and current_ned[2] == 0.0:
+        return _mat6(p, _P_MINV, tau + w_body - _n_vector(p, eta, nu))
+    vc = mat3_vec(rotation(eta[3], eta[4], eta[5]), current_ned, True)
+    nu_r = nu.copy()
+    nu_r[0:3] -= vc
+    p_, q, r = nu[3], nu[4], nu[5]
+    ncd = np.zeros(6)  # d/dt of the body-frame current: nu_c x omega
+    ncd[0] = vc[1] * r - vc[2] * q
+    ncd[1] = vc[2] * p_ - vc[0] * r
+    ncd[2] = vc[0] * q - vc[1] * p_
+    rhs = (
+        tau + w_body - _coriolis(p, nu, nu_r) - _damping(p, nu_r) - _restoring(p, eta)
+        + _mat6(p, _P_MA, ncd)
+    )  # fmt: skip
+    return _mat6(p, _P_MINV, rhs)
+
+
+@jit
+def _thrust(p: np.ndarray, n_rpm: float, u: float) -> float:
+    """T(n, u) in N: (1 - t)(kt0 n|n| + kt1 u |n|) for n > 0, (1 - t) kt0 n|n| otherwise."""
+    n = n_rpm / 60.0
+    if n > 0.0:
+        return (1.0 - p[_P_TDED]) * (p[_P_KT0] * n * n + p[_P_KT1] * u * n)
+    return (1.0 - p[_P_TDED]) * p[_P_KT0] * n * abs(n)
+
+
+@jit
+def _torque(p: np.ndarray, n_rpm: float, u: float) -> float:
+    """Q(n, u) in N m: the propeller's roll moment on the hull."""
+    n = n_rpm / 60.0
+    if n > 0.0:
+        return p[_P_KQ0] * n * n + p[_P_KQ1] * u * n
+    return p[_P_KQ0] * n * abs(n)
+
+
+@jit
+def _rpm_for_thrust(p: np.ndarray, t_des: float, u: float) -> float:
+    """The inverse of T(n, u) for tau_1 (unsaturated)."""
+    t = t_des / (1.0 - p[_P_TDED])
+    kt0 = p[_P_KT0]
+    if t <= 0.0:
+        return -60.0 * math.sqrt(-t / kt0)
+    b = p[_P_KT1] * u
+    return 60.0 * (-b + math.sqrt(b * b + 4.0 * kt0 * t)) / (2.0 * kt0)
+
+
+@jit
+def _actuator_wrench(p: np.ndarray, n_rpm: float, d_r: float, d_s: float, u: float) -> np.ndarray:
+    """tau(n, delta_r, delta_s) of Section V with NOTES.md's lever-arm signs.
+
+    Fin forces go as u^2 (paper); tau6 = x_r Y and tau5 = -x_s Z (fins aft: x < 0).
+    """
+    u2 = u * u
+    y = p[_P_YD] * u2 * d_r
+    z = p[_P_ZD] * u2 * d_s
+    out = np.empty(6)
+    out[0] = _thrust(p, n_rpm, u)
+    out[1] = y
+    out[2] = z
+    out[3] = _torque(p, n_rpm, u)
+    out[4] = -p[_P_XS] * z
+    out[5] = p[_P_XR] * y
+    return out
+
+
+# --------------------------------------------------------------------------- public API
 
 
 def coriolis_product(
     veh: Vehicle, nu: Sequence[float], nu_r: Sequence[float] | None = None
-) -> Vec6:
+) -> np.ndarray:
     """C(nu) nu = C_RB(nu) nu + C_A(nu_r) nu_r; nu_r (relative to a current) defaults to nu."""
-    if nu_r is None and veh.munk_moment:
-        return _m2c_product(veh.m, nu)  # C is linear in M: C_RB + C_A = C(M_RB + M_A)
-    crb = _m2c_product(veh.m_rb, nu)
-    ca = _m2c_product(veh.m_a, nu if nu_r is None else nu_r, veh.munk_moment)
-    return tuple(x + y for x, y in zip(crb, ca, strict=True))  # type: ignore[return-value]
+    nu_a = _f64(nu)
+    return _coriolis(veh.p, nu_a, nu_a if nu_r is None else _f64(nu_r))
 
 
 def coriolis_matrix(veh: Vehicle, nu: Sequence[float]) -> np.ndarray:
-    """C(nu) as a 6x6 array (for tests and analysis; the hot path uses coriolis_product)."""
-    out = np.zeros((6, 6))
+    """C(nu) as a 6x6 array (for tests and analysis; the kernels use the product form)."""
 
-    def blocks(mf: tuple[float, ...], translational: bool) -> np.ndarray:
-        mm = np.array(mf).reshape(6, 6)
-        a = mm @ np.asarray(nu, dtype=float)
+    def blocks(mm: np.ndarray, translational: bool) -> np.ndarray:
+        a = mm @ _f64(nu)
         c = np.zeros((6, 6))
         if translational:
             c[0:3, 3:6] = -_skew(a[0:3])
@@ -300,76 +490,33 @@ def coriolis_matrix(veh: Vehicle, nu: Sequence[float]) -> np.ndarray:
         c[3:6, 3:6] = -_skew(a[3:6])
         return c
 
-    out += blocks(veh.m_rb, True)
-    out += blocks(veh.m_a, veh.munk_moment)
-    return out
+    return blocks(veh.m_rb, True) + blocks(veh.m_a, veh.munk_moment)
 
 
-def damping_product(veh: Vehicle, nu: Sequence[float]) -> Vec6:
-    """D(nu) nu: linear, low-speed linear, |u|-scaled lift and quadratic terms."""
-    u, v, w, p, q, r = nu
-    dl, ds, dq = veh.d_linear, veh.d_low_speed, veh.d_quadratic
-    fade = math.exp(-veh.low_speed_decay * math.sqrt(u * u + v * v + w * w))
-    yv, yr, nv, nr, zw, zq, mw, mq, kp = veh.d_lift
-    au = abs(u)
-    return (
-        (dl[0] + ds[0] * fade) * u + dq[0] * abs(u) * u,
-        (dl[1] + ds[1] * fade) * v + au * (yv * v + yr * r) + dq[1] * abs(v) * v,
-        (dl[2] + ds[2] * fade) * w + au * (zw * w + zq * q) + dq[2] * abs(w) * w,
-        (dl[3] + ds[3] * fade) * p + au * kp * p + dq[3] * abs(p) * p,
-        (dl[4] + ds[4] * fade) * q + au * (mw * w + mq * q) + dq[4] * abs(q) * q,
-        (dl[5] + ds[5] * fade) * r + au * (nv * v + nr * r) + dq[5] * abs(r) * r,
-    )
+def damping_product(veh: Vehicle, nu: Sequence[float]) -> np.ndarray:
+    """D(nu) nu."""
+    return _damping(veh.p, _f64(nu))
 
 
-def restoring(veh: Vehicle, eta: Sequence[float]) -> Vec6:
-    """g(eta), weight and buoyancy (Fossen 2021, eq. 4.6)."""
-    phi, theta = eta[3], eta[4]
-    cf, sf, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-    wt, b = veh.weight, veh.buoyancy
-    xg, yg, zg = veh.r_g
-    xb, yb, zb = veh.r_b
-    dx, dy, dz = xg * wt - xb * b, yg * wt - yb * b, zg * wt - zb * b
-    return (
-        (wt - b) * st,
-        -(wt - b) * ct * sf,
-        -(wt - b) * ct * cf,
-        -dy * ct * cf + dz * ct * sf,
-        dz * st + dx * ct * cf,
-        -dx * ct * sf - dy * st,
-    )
+def restoring(veh: Vehicle, eta: Sequence[float]) -> np.ndarray:
+    """g(eta)."""
+    return _restoring(veh.p, _f64(eta))
+
+
+def n_vector(veh: Vehicle, eta: Sequence[float], nu: Sequence[float]) -> np.ndarray:
+    """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta)."""
+    return _n_vector(veh.p, _f64(eta), _f64(nu))
 
 
 def potential_energy(veh: Vehicle, eta: Sequence[float]) -> float:
-    """U(eta) with g = dU/deta mapped to the body, for W = B (energy checks)."""
+    """U(eta) whose gradient, mapped to the body, is g(eta) for W = B (energy checks)."""
     phi, theta = eta[3], eta[4]
-    bg = [g - b for g, b in zip(veh.r_g, veh.r_b, strict=True)]
+    bg = np.subtract(veh.r_g, veh.r_b)
     third_row = (-math.sin(theta), math.cos(theta) * math.sin(phi), math.cos(theta) * math.cos(phi))
-    return -veh.weight * sum(a * b for a, b in zip(third_row, bg, strict=True))
+    return -veh.weight * float(np.dot(third_row, bg))
 
 
-def n_vector(veh: Vehicle, eta: Sequence[float], nu: Sequence[float]) -> Vec6:
-    """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39)."""
-    c1, c2, c3, c4, c5, c6 = coriolis_product(veh, nu)
-    d1, d2, d3, d4, d5, d6 = damping_product(veh, nu)
-    g1, g2, g3, g4, g5, g6 = restoring(veh, eta)
-    return (c1 + d1 + g1, c2 + d2 + g2, c3 + d3 + g3, c4 + d4 + g4, c5 + d5 + g5, c6 + d6 + g6)
-
-
-def mat6_vec(mf: Sequence[float], x: Sequence[float]) -> Vec6:
-    """mf @ x for a row-major 36-tuple matrix (unrolled: this is the plant's hot path)."""
-    x0, x1, x2, x3, x4, x5 = x
-    (m00, m01, m02, m03, m04, m05, m10, m11, m12, m13, m14, m15,
-     m20, m21, m22, m23, m24, m25, m30, m31, m32, m33, m34, m35,
-     m40, m41, m42, m43, m44, m45, m50, m51, m52, m53, m54, m55) = mf  # fmt: skip
-    return (
-        m00 * x0 + m01 * x1 + m02 * x2 + m03 * x3 + m04 * x4 + m05 * x5,
-        m10 * x0 + m11 * x1 + m12 * x2 + m13 * x3 + m14 * x4 + m15 * x5,
-        m20 * x0 + m21 * x1 + m22 * x2 + m23 * x3 + m24 * x4 + m25 * x5,
-        m30 * x0 + m31 * x1 + m32 * x2 + m33 * x3 + m34 * x4 + m35 * x5,
-        m40 * x0 + m41 * x1 + m42 * x2 + m43 * x3 + m44 * x4 + m45 * x5,
-        m50 * x0 + m51 * x1 + m52 * x2 + m53 * x3 + m54 * x4 + m55 * x5,
-    )
+_NO_CURRENT = np.zeros(3)
 
 
 def nu_dot(
@@ -377,77 +524,32 @@ def nu_dot(
     eta: Sequence[float],
     nu: Sequence[float],
     tau: Sequence[float],
-    w: Sequence[float] | None = None,
+    w: Sequence[float] = (0.0,) * 6,
     current_ned: Sequence[float] | None = None,
-    w_body: Sequence[float] | None = None,
-) -> Vec6:
-    """Eq. (2) solved for nu_dot, with w the constant inertial disturbance (J^-1 w in body).
-
-    `w_body` = J^-1(eta) w may be passed instead of w when the caller already has it.
-    With a constant, irrotational current (m/s, NED) the hydrodynamic terms see the relative
-    velocity nu_r = nu - nu_c (Fossen 2021, eq. 10.2); the current is not part of the paper's
-    model and is the simulator's unmodelled disturbance.
-    """
-    if w_body is None:
-        w_body = j_inverse_apply(eta, w) if w is not None else (0.0,) * 6
-    if current_ned is None:
-        n = n_vector(veh, eta, nu)
-        return mat6_vec(veh.m_inv, [tau[i] + w_body[i] - n[i] for i in range(6)])
-    uc, vc, wc = mat_t_vec(rotation(eta[3], eta[4], eta[5]), current_ned)
-    nu_r = (nu[0] - uc, nu[1] - vc, nu[2] - wc, nu[3], nu[4], nu[5])
-    p, q, r = nu[3], nu[4], nu[5]
-    # d/dt of the body-frame current for a constant inertial current: nu_c x omega
-    ncd = (vc * r - wc * q, wc * p - uc * r, uc * q - vc * p, 0.0, 0.0, 0.0)
-    c = coriolis_product(veh, nu, nu_r)
-    d = damping_product(veh, nu_r)
-    g = restoring(veh, eta)
-    ma_ncd = mat6_vec(veh.m_a, ncd)
-    rhs = [tau[i] + w_body[i] - c[i] - d[i] - g[i] + ma_ncd[i] for i in range(6)]
-    return mat6_vec(veh.m_inv, rhs)
+) -> np.ndarray:
+    """Eq. (2) solved for nu_dot, with w the constant inertial disturbance (N, N m)."""
+    eta_a = _f64(eta)
+    cur = _NO_CURRENT if current_ned is None else _f64(current_ned)
+    return _nu_dot(veh.p, eta_a, _f64(nu), _f64(tau), j_inverse_apply(eta_a, _f64(w)), cur)
 
 
-# --------------------------------------------------------------------------- actuators
-
-
-def thrust(prop: Propeller, n_rpm: float, u: float) -> float:
+def thrust(prop_or_veh: Vehicle, n_rpm: float, u: float) -> float:
     """T(n, u) in N."""
-    n = n_rpm / 60.0
-    if n > 0.0:
-        return (1.0 - prop.thrust_deduction) * (prop.kt0 * n * n + prop.kt1 * u * n)
-    return (1.0 - prop.thrust_deduction) * prop.kt0 * n * abs(n)
+    return float(_thrust(prop_or_veh.p, float(n_rpm), float(u)))
 
 
-def propeller_torque(prop: Propeller, n_rpm: float, u: float) -> float:
-    """Q(n, u) in N m, the propeller's roll moment on the hull."""
-    n = n_rpm / 60.0
-    if n > 0.0:
-        return prop.kq0 * n * n + prop.kq1 * u * n
-    return prop.kq0 * n * abs(n)
+def propeller_torque(veh: Vehicle, n_rpm: float, u: float) -> float:
+    """Q(n, u) in N m."""
+    return float(_torque(veh.p, float(n_rpm), float(u)))
 
 
-def rpm_for_thrust(prop: Propeller, t_des: float, u: float) -> float:
-    """The inverse of T(n, u) for tau_1: the rpm that gives t_des at surge u (unsaturated)."""
-    t = t_des / (1.0 - prop.thrust_deduction)
-    if t <= 0.0:
-        return -60.0 * math.sqrt(-t / prop.kt0)
-    b = prop.kt1 * u
-    n = (-b + math.sqrt(b * b + 4.0 * prop.kt0 * t)) / (2.0 * prop.kt0)
-    return 60.0 * n
+def rpm_for_thrust(veh: Vehicle, t_des: float, u: float) -> float:
+    """The rpm that gives thrust t_des at surge u (unsaturated)."""
+    return float(_rpm_for_thrust(veh.p, float(t_des), float(u)))
 
 
-def actuator_wrench(veh: Vehicle, n_rpm: float, delta_r: float, delta_s: float, u: float) -> Vec6:
-    """tau(n, delta_r, delta_s) of Section V with NOTES.md's lever-arm signs.
-
-    Fin forces go as u^2 (paper); tau6 = x_r Y and tau5 = -x_s Z (fins aft: x < 0).
-    """
-    u2 = u * u
-    y = veh.rudder.force_coefficient * u2 * delta_r
-    z = veh.dive_planes.force_coefficient * u2 * delta_s
-    return (
-        thrust(veh.propeller, n_rpm, u),
-        y,
-        z,
-        propeller_torque(veh.propeller, n_rpm, u),
-        -veh.dive_planes.x * z,
-        veh.rudder.x * y,
-    )
+def actuator_wrench(
+    veh: Vehicle, n_rpm: float, delta_r: float, delta_s: float, u: float
+) -> np.ndarray:
+    """tau(n, delta_r, delta_s) at surge u."""
+    return _actuator_wrench(veh.p, float(n_rpm), float(delta_r), float(delta_s), float(u))

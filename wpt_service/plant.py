@@ -19,14 +19,20 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from wpt_service.kinematics import (
-    euler_rate_matrix,
-    euler_rate_matrix_inverse,
-    mat_t_vec,
-    mat_vec,
-    rotation,
+import numpy as np
+
+from wpt_service.kinematics import eta_dot, j_inverse_apply, jit, mat3_vec, rotation
+from wpt_service.model import (
+    _P_RRATE,
+    _P_RTC,
+    _P_SRATE,
+    _P_STC,
+    _P_TN,
+    ActuatorCommand,
+    Vehicle,
+    _actuator_wrench,
+    _nu_dot,
 )
-from wpt_service.model import ActuatorCommand, Vehicle, actuator_wrench, nu_dot
 
 #: Default origin of the simulated world (for geodetic conversions), at the surface.
 DEFAULT_ORIGIN_LAT_DEG = 63.4400  # deg N (issue 2)
@@ -50,12 +56,14 @@ class PlantState:
     rudder: float = 0.0
     dive: float = 0.0
 
-    def as_vector(self) -> tuple[float, ...]:
-        return self.eta + self.nu + (self.rpm, self.rudder, self.dive)
+    def as_vector(self) -> np.ndarray:
+        return np.array(tuple(self.eta) + tuple(self.nu) + (self.rpm, self.rudder, self.dive))
 
     @classmethod
     def from_vector(cls, t: float, x: Sequence[float]) -> PlantState:
-        return cls(t=t, eta=tuple(x[0:6]), nu=tuple(x[6:12]), rpm=x[12], rudder=x[13], dive=x[14])
+        xl = [float(v) for v in x]
+        return cls(t=t, eta=tuple(xl[0:6]), nu=tuple(xl[6:12]), rpm=xl[12], rudder=xl[13],
+                   dive=xl[14])  # fmt: skip
 
 
 def saturate_command(veh: Vehicle, cmd: ActuatorCommand) -> ActuatorCommand:
@@ -73,48 +81,71 @@ def saturate_command(veh: Vehicle, cmd: ActuatorCommand) -> ActuatorCommand:
     )
 
 
+@jit
+def _clip(x: float, lim: float) -> float:
+    return max(-lim, min(lim, x))
+
+
+@jit
+def _derivative(
+    x: np.ndarray, cmd: np.ndarray, p: np.ndarray, w: np.ndarray, current: np.ndarray
+) -> np.ndarray:
+    """Eq. (1), eq. (2) and the actuator dynamics; cmd = (rpm, rudder, dive), saturated."""
+    eta, nu = x[0:6], x[6:12]
+    out = np.empty(15)
+    out[0:6] = eta_dot(eta, nu)  # (1)
+    u_flow = nu[0]  # the fins see the flow: relative surge if there is a current
+    if current[0] != 0.0 or current[1] != 0.0 or current[2] != 0.0:
+        u_flow -= mat3_vec(rotation(eta[3], eta[4], eta[5]), current, True)[0]
+    tau = _actuator_wrench(p, x[12], x[13], x[14], u_flow)
+    out[6:12] = _nu_dot(p, eta, nu, tau, j_inverse_apply(eta, w), current)  # (2)
+    out[12] = (cmd[0] - x[12]) / p[_P_TN]
+    out[13] = _clip((cmd[1] - x[13]) / p[_P_RTC], p[_P_RRATE])
+    out[14] = _clip((cmd[2] - x[14]) / p[_P_STC], p[_P_SRATE])
+    return out
+
+
+@jit
+def _rk4_steps(
+    x: np.ndarray,
+    cmd: np.ndarray,
+    p: np.ndarray,
+    w: np.ndarray,
+    current: np.ndarray,
+    h: float,
+    n: int,
+) -> np.ndarray:
+    """n classical Runge-Kutta steps of length h, the command held."""
+    for _ in range(n):
+        k1 = _derivative(x, cmd, p, w, current)
+        k2 = _derivative(x + 0.5 * h * k1, cmd, p, w, current)
+        k3 = _derivative(x + 0.5 * h * k2, cmd, p, w, current)
+        k4 = _derivative(x + h * k3, cmd, p, w, current)
+        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+    return x
+
+
+def _env_arrays(env: Environment) -> tuple[np.ndarray, np.ndarray]:
+    w = np.asarray(env.disturbance, dtype=np.float64)
+    cur = np.zeros(3) if env.current_ned is None else np.asarray(env.current_ned, dtype=np.float64)
+    return w, cur
+
+
 def plant_derivative(
     t: float, x: Sequence[float], u: ActuatorCommand, params: tuple[Vehicle, Environment]
-) -> tuple[float, ...]:
+) -> np.ndarray:
     """f(t, x, u, params) of the plant: eq. (1), eq. (2) and the actuator dynamics.
 
     `u` must already be saturated (see saturate_command).
     """
     veh, env = params
-    eta = x[0:6]
-    nu = x[6:12]
-    n, d_r, d_s = x[12], x[13], x[14]
-    phi, theta, psi = eta[3], eta[4], eta[5]
-    rot = rotation(phi, theta, psi)
-    # (1): eta_dot = J(eta) nu
-    pos_dot = mat_vec(rot, nu[0:3])
-    ang_dot = mat_vec(euler_rate_matrix(phi, theta), nu[3:6])
-    # J^-1(eta) w, eq. (2); the moment part is zero for the usual force-only disturbances
-    w = env.disturbance
-    f_b = mat_t_vec(rot, w[0:3])
-    m_b = (
-        mat_vec(euler_rate_matrix_inverse(phi, theta), w[3:6])
-        if w[3] or w[4] or w[5]
-        else (0.0, 0.0, 0.0)
-    )
-    # the fins see the flow: relative surge if there is a current
-    u_flow = nu[0]
-    if env.current_ned is not None:
-        u_flow -= mat_t_vec(rot, env.current_ned)[0]
-    tau = actuator_wrench(veh, n, d_r, d_s, u_flow)
-    # (2)
-    acc = nu_dot(veh, eta, nu, tau, current_ned=env.current_ned, w_body=f_b + m_b)
-    prop, rud, dive = veh.propeller, veh.rudder, veh.dive_planes
-    n_dot = (u.rpm - n) / prop.time_constant
-    dr_dot = max(-rud.max_rate, min(rud.max_rate, (u.rudder - d_r) / rud.time_constant))
-    ds_dot = max(-dive.max_rate, min(dive.max_rate, (u.dive - d_s) / dive.time_constant))
-    return pos_dot + ang_dot + acc + (n_dot, dr_dot, ds_dot)
+    w, cur = _env_arrays(env)
+    cmd = np.array((u.rpm, u.rudder, u.dive))
+    return _derivative(np.asarray(x, dtype=np.float64), cmd, veh.p, w, cur)
 
 
-def rk4(
-    f, t: float, x: Sequence[float], u: ActuatorCommand, params: object, dt: float
-) -> tuple[float, ...]:
-    """One classical Runge-Kutta step of x_dot = f(t, x, u, params), u held."""
+def rk4(f, t: float, x: Sequence[float], u: object, params: object, dt: float) -> tuple:
+    """One classical Runge-Kutta step of x_dot = f(t, x, u, params), u held (generic)."""
     h2 = 0.5 * dt
     k1 = f(t, x, u, params)
     k2 = f(t + h2, [a + h2 * b for a, b in zip(x, k1)], u, params)
@@ -134,11 +165,7 @@ def step(
 ) -> PlantState:
     """Advance the plant by dt with the command held (after saturation), in RK4 substeps."""
     u = saturate_command(veh, command)
-    x = state.as_vector()
-    t = state.t
-    h = dt / substeps
-    params = (veh, env)
-    for _ in range(substeps):
-        x = rk4(plant_derivative, t, x, u, params, h)
-        t += h
-    return PlantState.from_vector(t, x)
+    w, cur = _env_arrays(env)
+    cmd = np.array((u.rpm, u.rudder, u.dive))
+    x = _rk4_steps(state.as_vector(), cmd, veh.p, w, cur, dt / substeps, substeps)
+    return PlantState.from_vector(state.t + dt, x)

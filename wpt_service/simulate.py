@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from wpt_service.autopilot import AutopilotState, autopilot_step
+from wpt_service.autopilot import NEUTRAL, AutopilotState, autopilot_step
 from wpt_service.controller import ControllerConfig
 from wpt_service.guidance import GuidanceEvent, Waypoint
 from wpt_service.model import Vehicle
@@ -73,6 +73,9 @@ def run_closed_loop(
     trace = Trace()
     events: list[GuidanceEvent] = []
     complete = False
+    if waypoints:  # compile (or load) the numba kernels before the clock starts
+        autopilot_step(model, cfg, ap, waypoints, state.eta, state.nu, state.t, dt)
+        step(state, NEUTRAL, dt, truth, env)
     wall0 = time.perf_counter()
     steps = round(duration / dt)
     for _ in range(steps):

@@ -1,0 +1,77 @@
+"""Controller cost per step and the closed-loop real-time factor (controller + plant, 50 Hz)."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from pathlib import Path
+
+from wpt_service.autopilot import AutopilotState, autopilot_step
+from wpt_service.controller import default_config
+from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_plan, to_ned
+from wpt_service.model import load_vehicle
+from wpt_service.plant import Environment, PlantState
+from wpt_service.simulate import run_closed_loop
+
+MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+REPEATS = 7
+STEPS = 2000
+
+
+def controller_cost(loop: str) -> list[float]:
+    """Seconds per autopilot_step (guidance, law, allocation, anti-windup) on moving states."""
+    veh = load_vehicle("nps-auv2")
+    cfg = default_config(veh, loop=loop)
+    wps = mission_waypoints(read_plan(MISSIONS / "case_study.plan"))
+    # states from a real run, so the code takes its real branches
+    home = to_ned(*read_plan(MISSIONS / "case_study.plan").home, DEFAULT_ORIGIN)
+    start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    res = run_closed_loop(veh, veh, cfg, wps, start, Environment((100.0,) * 3 + (0.0,) * 3),
+                          duration=STEPS * 0.02)  # fmt: skip
+    states = list(zip(res.trace.eta, res.trace.nu, strict=True))
+    out = []
+    for _ in range(REPEATS):
+        ap = AutopilotState()
+        t0 = time.perf_counter()
+        for k, (eta, nu) in enumerate(states):
+            ap = autopilot_step(veh, cfg, ap, wps, eta, nu, 0.02 * k, 0.02).state
+        out.append((time.perf_counter() - t0) / len(states))
+    return out
+
+
+def closed_loop(vehicle: str, plan: str, w: float) -> tuple[float, float, int]:
+    veh = load_vehicle(vehicle)
+    mission = read_plan(MISSIONS / plan)
+    wps = mission_waypoints(mission)
+    home = to_ned(*mission.home, DEFAULT_ORIGIN)
+    start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    walls, sim, reached = [], 0.0, 0
+    for _ in range(3):
+        res = run_closed_loop(veh, veh, default_config(veh), wps, start,
+                              Environment((w,) * 3 + (0.0,) * 3), duration=900)  # fmt: skip
+        walls.append(res.wall_time_s)
+        sim, reached = res.sim_time_s, len(res.events)
+    return sim, statistics.median(walls), reached
+
+
+def main() -> None:
+    print("controller: one autopilot step (LOS + law (32, 36-41) + allocation + anti-windup)")
+    print(f"{'loop':<10} {'median us':>10} {'min us':>8} {'max us':>8}")
+    for loop in ("exact", "actuator"):
+        t = controller_cost(loop)
+        print(f"{loop:<10} {statistics.median(t) * 1e6:>10.1f} {min(t) * 1e6:>8.1f}"
+              f" {max(t) * 1e6:>8.1f}")  # fmt: skip
+    print(f"({REPEATS} runs of {STEPS} steps; target <= 50 us per step)")
+    print()
+    print("closed loop: controller + plant at 50 Hz, whole mission (median of 3 runs)")
+    print(f"{'mission':<28} {'reached':>7} {'sim s':>7} {'wall s':>7} {'RTF':>7}")
+    for vehicle, plan, w in (("nps-auv2", "case_study.plan", 100.0),
+                             ("remus100", "remus_survey.plan", 5.0)):  # fmt: skip
+        sim, wall, reached = closed_loop(vehicle, plan, w)
+        print(f"{vehicle + ' ' + plan:<28} {reached:>7} {sim:>7.1f} {wall:>7.2f}"
+              f" {sim / wall:>6.0f}x")  # fmt: skip
+    print("(target >= 150x: the case study's ~260 s in under 2 s)")
+
+
+if __name__ == "__main__":
+    main()
