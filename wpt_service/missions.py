@@ -21,8 +21,15 @@ from pathlib import Path
 import pymap3d
 
 from wpt_service.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
+from wpt_service.mavlink import mavlink
 
-# MAVLink ids (common.xml)
+# MAVLink ids (common.xml), from pymavlink's dialect rather than typed by hand
+MAV_MISSION_UNSUPPORTED = mavlink.MAV_MISSION_UNSUPPORTED
+MAV_MISSION_UNSUPPORTED_FRAME = mavlink.MAV_MISSION_UNSUPPORTED_FRAME
+MAV_MISSION_INVALID_PARAM2 = mavlink.MAV_MISSION_INVALID_PARAM2
+MAV_MISSION_INVALID_PARAM5_X = mavlink.MAV_MISSION_INVALID_PARAM5_X
+MAV_MISSION_INVALID_PARAM6_Y = mavlink.MAV_MISSION_INVALID_PARAM6_Y
+MAV_MISSION_INVALID_PARAM7 = mavlink.MAV_MISSION_INVALID_PARAM7
 MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_FRAME_GLOBAL = 0
@@ -74,34 +81,49 @@ class Mission:
     cruise_speed: float = DEFAULT_SPEED_MPS
 
 
-def check_item(item: MissionItem, where: str) -> None:
-    """Raise MissionFileError if the item is not one we can fly."""
+def item_problem(item: MissionItem) -> tuple[int, str] | None:
+    """What makes an item unflyable, as (MAV_MISSION_RESULT, text); None if it is fine.
+
+    Shared by the file readers and the vehicle's mission server, so a file and an upload are
+    judged alike.
+    """
     if item.command not in SUPPORTED_COMMANDS:
-        raise MissionFileError(
-            f"{where}: command {item.command} is not supported "
-            f"(supported: {', '.join(f'{k} {v}' for k, v in SUPPORTED_COMMANDS.items())})"
-        )
+        known = ", ".join(f"{k} {v}" for k, v in SUPPORTED_COMMANDS.items())
+        return MAV_MISSION_UNSUPPORTED, f"command {item.command} is not supported ({known})"
     if item.command == MAV_CMD_NAV_WAYPOINT:
         if item.frame not in GLOBAL_FRAMES:
-            raise MissionFileError(
-                f"{where}: frame {item.frame} is not supported for NAV_WAYPOINT "
+            return MAV_MISSION_UNSUPPORTED_FRAME, (
+                f"frame {item.frame} is not supported for NAV_WAYPOINT "
                 "(use a global frame; altitude relative to home, negative is depth)"
             )
-        for name in ("lat", "lon", "alt", "param2"):
+        for name, code in (("lat", MAV_MISSION_INVALID_PARAM5_X),
+                           ("lon", MAV_MISSION_INVALID_PARAM6_Y),
+                           ("alt", MAV_MISSION_INVALID_PARAM7),
+                           ("param2", MAV_MISSION_INVALID_PARAM2)):  # fmt: skip
             if not math.isfinite(getattr(item, name)):
-                raise MissionFileError(f"{where}: {name} is not a finite number")
-        if not (-90.0 <= item.lat <= 90.0 and -180.0 <= item.lon <= 180.0):
-            raise MissionFileError(f"{where}: latitude/longitude out of range")
+                return code, f"{name} is not a finite number"
+        if not -90.0 <= item.lat <= 90.0:
+            return MAV_MISSION_INVALID_PARAM5_X, "latitude/longitude out of range"
+        if not -180.0 <= item.lon <= 180.0:
+            return MAV_MISSION_INVALID_PARAM6_Y, "latitude/longitude out of range"
         if item.alt > 0.5:
-            raise MissionFileError(
-                f"{where}: altitude {item.alt} m is above the surface (depth is negative altitude)"
+            return MAV_MISSION_INVALID_PARAM7, (
+                f"altitude {item.alt} m is above the surface (depth is negative altitude)"
             )
         if item.param2 < 0:
-            raise MissionFileError(f"{where}: negative acceptance radius {item.param2}")
+            return MAV_MISSION_INVALID_PARAM2, f"negative acceptance radius {item.param2}"
     if item.command == MAV_CMD_DO_CHANGE_SPEED and not (
         math.isfinite(item.param2) and item.param2 > 0
     ):
-        raise MissionFileError(f"{where}: DO_CHANGE_SPEED needs a speed > 0 m/s in param2")
+        return MAV_MISSION_INVALID_PARAM2, "DO_CHANGE_SPEED needs a speed > 0 m/s in param2"
+    return None
+
+
+def check_item(item: MissionItem, where: str) -> None:
+    """Raise MissionFileError if the item is not one we can fly."""
+    problem = item_problem(item)
+    if problem is not None:
+        raise MissionFileError(f"{where}: {problem[1]}")
 
 
 def _num(value: object, where: str) -> float:
@@ -226,6 +248,96 @@ def write_plan(mission: Mission, path: str | Path) -> None:
         },
     }
     Path(path).write_text(json.dumps(doc, indent=4) + "\n")
+
+
+WPL_HEADER = "QGC WPL 110"
+
+
+def read_wpl(path: str | Path) -> Mission:
+    """Read a QGC WPL 110 file: 12 tab- or space-separated columns per line; line 1 is home.
+
+    Columns: index, current, frame, command, param1-4, lat, lon, alt, autocontinue.
+    """
+    path = Path(path)
+    try:
+        lines = path.read_text().splitlines()
+    except OSError as exc:
+        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(f"{path}: not a text file: {exc}") from exc
+    if not lines or lines[0].strip() != WPL_HEADER:
+        raise MissionFileError(f"{path}: line 1: expected the header {WPL_HEADER!r}")
+    rows: list[tuple[int, list[str]]] = [
+        (n, line.split()) for n, line in enumerate(lines[1:], start=2) if line.strip()
+    ]
+    if not rows:
+        raise MissionFileError(f"{path}: no home line")
+    parsed = []
+    for n, cols in rows:
+        where = f"{path}: line {n}"
+        if len(cols) != 12:
+            raise MissionFileError(f"{where}: expected 12 columns, found {len(cols)}")
+        try:
+            ints = [int(cols[i]) for i in (0, 1, 2, 3, 11)]
+            floats = [float(x) for x in cols[4:11]]
+        except ValueError as exc:
+            raise MissionFileError(f"{where}: {exc}") from None
+        parsed.append((n, where, ints, floats))
+    for k, (_, where, ints, _) in enumerate(parsed):
+        if ints[0] != k:
+            raise MissionFileError(f"{where}: index {ints[0]}, expected {k}")
+    _, _, _, home_f = parsed[0]
+    home = (home_f[4], home_f[5], 0.0)
+    if not all(math.isfinite(x) for x in home):
+        raise MissionFileError(f"{parsed[0][1]}: home position must be finite")
+    items = []
+    for _, where, ints, f in parsed[1:]:
+        item = MissionItem(
+            seq=len(items), frame=ints[2], command=ints[3], param1=f[0], param2=f[1],
+            param3=f[2], param4=f[3], lat=f[4], lon=f[5], alt=f[6],
+            autocontinue=bool(ints[4]), current=len(items) == 0,
+        )  # fmt: skip
+        check_item(item, where)
+        items.append(item)
+    if not any(i.command == MAV_CMD_NAV_WAYPOINT for i in items):
+        raise MissionFileError(f"{path}: the mission has no NAV_WAYPOINT item")
+    return Mission(items=tuple(items), home=home)  # type: ignore[arg-type]
+
+
+def write_wpl(mission: Mission, path: str | Path) -> None:
+    """Write QGC WPL 110, tab-separated, full precision (repr of every float); line 1 is home."""
+    out = [WPL_HEADER]
+    home = (0, 1, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0, 0.0,
+            mission.home[0], mission.home[1], mission.home[2], 1)  # fmt: skip
+    rows = [home]
+    for i, it in enumerate(mission.items, start=1):
+        p4 = 0.0 if math.isnan(it.param4) else it.param4
+        rows.append((i, 0, it.frame, it.command, it.param1, it.param2, it.param3, p4,
+                     it.lat, it.lon, it.alt, int(it.autocontinue)))  # fmt: skip
+    for r in rows:
+        out.append("\t".join(repr(float(x)) if isinstance(x, float) else str(x) for x in r))
+    Path(path).write_text("\n".join(out) + "\n")
+
+
+def read_mission(path: str | Path) -> Mission:
+    """Read a mission file by its kind: QGC WPL 110 (by header) or a QGroundControl .plan."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(WPL_HEADER))
+    except OSError as exc:
+        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    if head == WPL_HEADER.encode():
+        return read_wpl(path)
+    return read_plan(path)
+
+
+def write_mission(mission: Mission, path: str | Path) -> None:
+    """Write .plan, or QGC WPL 110 when the name ends in .waypoints or .txt."""
+    if Path(path).suffix in (".waypoints", ".txt", ".wpl"):
+        write_wpl(mission, path)
+    else:
+        write_plan(mission, path)
 
 
 def to_ned(

@@ -1,0 +1,288 @@
+"""MAVLink messages over a transport: pymavlink's codec, the transport interface, UDP.
+
+Every MAVLink byte goes through pymavlink (MAVLink 2, the `common` dialect). A `Transport`
+moves datagrams; a `MavCodec` turns messages into bytes and back, with optional signing;
+`Link` is the two together. The Zenoh transport plugs in behind the same interface.
+
+Signing (MAVLink 2): when a key is set, unsigned, wrong-key and replayed frames are dropped
+and counted. pymavlink stores a stream's timestamp *before* it checks the signature, so one
+forged frame with a huge timestamp would lock the genuine sender out; `MavCodec` restores the
+stream's timestamp whenever a signature fails.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported anywhere
+
+import hashlib  # noqa: E402
+import select  # noqa: E402
+import socket  # noqa: E402
+import time  # noqa: E402
+from collections.abc import Iterable  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Protocol  # noqa: E402
+
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+Peer = tuple[str, int]
+Message = mavlink.MAVLink_message
+
+#: Seconds between the Unix epoch and MAVLink's signing epoch (2015-01-01 00:00:00 UTC).
+SIGNING_EPOCH_OFFSET_S = 1420070400
+
+
+class LinkError(RuntimeError):
+    """A transport that cannot be opened (bad URL, port in use, ...)."""
+
+
+def load_signing_key(path: str | Path) -> bytes:
+    """A 32-byte MAVLink 2 secret key: the file's SHA-256 if it is not exactly 32 bytes.
+
+    (MAVProxy derives keys from passphrases with SHA-256 the same way.)
+    """
+    data = Path(path).read_bytes()
+    if len(data) == 32:
+        return data
+    text = data.strip()
+    if not text:
+        raise LinkError(f"{path}: empty signing key file")
+    return hashlib.sha256(text).digest()
+
+
+class _SigningMAVLink(mavlink.MAVLink):
+    """pymavlink's MAVLink with the stream timestamp restored when a signature fails."""
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        key = (msgbuf[-13], srcSystem, srcComponent)
+        before = self.signing.stream_timestamps.get(key)
+        ok = super().check_signature(msgbuf, srcSystem, srcComponent)
+        if not ok:
+            if before is None:
+                self.signing.stream_timestamps.pop(key, None)
+            else:
+                self.signing.stream_timestamps[key] = before
+        return ok
+
+
+@dataclass
+class LinkStats:
+    received: int = 0  # good messages decoded
+    sent: int = 0
+    bad_frames: int = 0  # CRC errors, garbage, truncated frames
+    bad_signature: int = 0  # unsigned, wrong key or replayed, while signing is on
+    by_reason: dict[str, int] = field(default_factory=dict)
+
+
+class MavCodec:
+    """Encode for one (system, component); decode per peer (each has its own parse state)."""
+
+    def __init__(
+        self,
+        system: int,
+        component: int,
+        signing_key: bytes | None = None,
+        link_id: int = 0,
+        now_unix: float | None = None,
+    ) -> None:
+        self.system, self.component = system, component
+        self.signing_key = signing_key
+        self.link_id = link_id
+        self.stats = LinkStats()
+        self._encoder = self._new(now_unix)
+        self._decoders: dict[object, mavlink.MAVLink] = {}
+
+    def _new(self, now_unix: float | None = None) -> mavlink.MAVLink:
+        mav = _SigningMAVLink(None, srcSystem=self.system, srcComponent=self.component)
+        mav.robust_parsing = True
+        if self.signing_key is not None:
+            mav.signing.secret_key = self.signing_key
+            mav.signing.link_id = self.link_id
+            mav.signing.sign_outgoing = True
+            now = time.time() if now_unix is None else now_unix
+            mav.signing.timestamp = int((now - SIGNING_EPOCH_OFFSET_S) * 1e5)
+        return mav
+
+    @property
+    def mav(self) -> mavlink.MAVLink:
+        """The encoder: use its *_encode methods to build messages."""
+        return self._encoder
+
+    def encode(self, msg: Message) -> bytes:
+        self.stats.sent += 1
+        return bytes(msg.pack(self._encoder))
+
+    def decode(self, data: bytes, peer: object = None) -> list[Message]:
+        """Messages in a datagram; bad frames are dropped and counted, never raised."""
+        dec = self._decoders.get(peer)
+        if dec is None:
+            dec = self._decoders[peer] = self._new()
+            if self.signing_key is not None:
+                # share the replay state: a frame replayed to another decoder is still old
+                dec.signing.stream_timestamps = self._encoder.signing.stream_timestamps
+        try:
+            msgs = dec.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed input even when robust
+            msgs = []
+            self._count_bad(f"exception: {type(exc).__name__}")
+        out = []
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self._count_bad(str(getattr(m, "reason", "bad data")))
+            else:
+                out.append(m)
+        if self.signing_key is not None:
+            # keep our outgoing timestamp ahead of what we have accepted
+            self._encoder.signing.timestamp = max(
+                self._encoder.signing.timestamp, dec.signing.timestamp
+            )
+        self.stats.received += len(out)
+        return out
+
+    def _count_bad(self, reason: str) -> None:
+        if "sign" in reason.lower():
+            self.stats.bad_signature += 1
+        else:
+            self.stats.bad_frames += 1
+        self.stats.by_reason[reason] = self.stats.by_reason.get(reason, 0) + 1
+
+
+class Transport(Protocol):
+    """Moves datagrams. `send` goes to the transport's current peers."""
+
+    def send(self, data: bytes) -> None: ...
+
+    def send_to(self, data: bytes, peer: Peer) -> None: ...
+
+    def receive(self, timeout: float) -> list[tuple[bytes, Peer]]: ...
+
+    def fileno(self) -> int: ...
+
+    def close(self) -> None: ...
+
+
+def parse_hostport(text: str, what: str = "address") -> Peer:
+    host, sep, port = text.rpartition(":")
+    if not sep or not host:
+        raise LinkError(f"{what} {text!r}: expected HOST:PORT")
+    try:
+        p = int(port)
+    except ValueError:
+        raise LinkError(f"{what} {text!r}: port must be a number") from None
+    if not 0 < p < 65536:
+        raise LinkError(f"{what} {text!r}: port out of range")
+    return host, p
+
+
+class UdpTransport:
+    """UDP on one socket. Two modes, named as in pymavlink's URLs:
+
+    - ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral local port;
+    - ``udpin:HOST:PORT`` / server: bind HOST:PORT; `send` goes to every peer heard from in
+      the last `peer_timeout` seconds plus the fixed `outputs` (e.g. a GCS on 14550).
+    """
+
+    def __init__(
+        self,
+        bind: Peer | None = None,
+        target: Peer | None = None,
+        outputs: Iterable[Peer] = (),
+        peer_timeout: float = 10.0,
+    ) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind(bind if bind is not None else ("127.0.0.1", 0))
+        except OSError as exc:
+            self.sock.close()
+            raise LinkError(f"cannot bind UDP {bind}: {exc.strerror or exc}") from exc
+        self.sock.setblocking(False)
+        self.target = target
+        self.outputs = list(outputs)
+        self.peer_timeout = peer_timeout
+        self.peers: dict[Peer, float] = {}
+
+    @classmethod
+    def from_url(cls, url: str) -> UdpTransport:
+        kind, sep, rest = url.partition(":")
+        if not sep:
+            raise LinkError(f"connection {url!r}: expected udpout:HOST:PORT or udpin:HOST:PORT")
+        if kind == "udpout":
+            return cls(target=parse_hostport(rest, "udpout"))
+        if kind == "udpin":
+            return cls(bind=parse_hostport(rest, "udpin"))
+        raise LinkError(f"connection {url!r}: unsupported scheme {kind!r} (udpout, udpin)")
+
+    @property
+    def local_address(self) -> Peer:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        dests: list[Peer] = []
+        if self.target is not None:
+            dests.append(self.target)
+        now = time.monotonic()
+        dests += [p for p, seen in self.peers.items() if now - seen <= self.peer_timeout]
+        dests += [o for o in self.outputs if o not in dests]
+        for d in dests:
+            self.send_to(data, d)
+
+    def send_to(self, data: bytes, peer: Peer) -> None:
+        try:
+            self.sock.sendto(data, peer)
+        except OSError:
+            pass  # a peer that went away (ICMP port unreachable) is not our failure
+
+    def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
+        out: list[tuple[bytes, Peer]] = []
+        if timeout > 0:
+            ready, _, _ = select.select([self.sock], [], [], timeout)
+            if not ready:
+                return out
+        now = time.monotonic()
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
+                continue
+            self.peers[addr] = now
+            out.append((data, addr))
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class Link:
+    """MAVLink messages over a transport."""
+
+    def __init__(self, transport: Transport, codec: MavCodec) -> None:
+        self.transport = transport
+        self.codec = codec
+
+    @property
+    def mav(self) -> mavlink.MAVLink:
+        return self.codec.mav
+
+    def send(self, msg: Message, peer: Peer | None = None) -> None:
+        data = self.codec.encode(msg)
+        if peer is None:
+            self.transport.send(data)
+        else:
+            self.transport.send_to(data, peer)
+
+    def receive(self, timeout: float) -> list[tuple[Message, Peer]]:
+        out = []
+        for data, peer in self.transport.receive(timeout):
+            for m in self.codec.decode(data, peer):
+                out.append((m, peer))
+        return out
+
+    def close(self) -> None:
+        self.transport.close()

@@ -1,0 +1,456 @@
+"""The MAVLink mission micro-service, both sides, as state machines with no sockets.
+
+Each side takes messages and the time (`handle(msg, now)`, `tick(now)`) and returns the
+messages to send; the caller owns the link and the clock. Messages are pymavlink objects.
+
+Vehicle side (`MissionServer`), as the spec says and as PX4 does where the spec is loose:
+- upload: MISSION_COUNT -> MISSION_REQUEST_INT ... -> MISSION_ACK; the vehicle re-requests
+  the expected item every 0.25 s and gives up after 5 s of silence; out-of-order items are
+  ignored, a duplicate is answered with the request for the expected item; the new mission is
+  staged and swapped in atomically only when complete, so a failed or abandoned upload leaves
+  the old mission intact; if the final item arrives again the ACCEPTED ACK is re-sent; a
+  second uploader during a transfer gets MAV_MISSION_DENIED; count 0 clears;
+- download: MISSION_REQUEST_LIST -> MISSION_COUNT, MISSION_REQUEST(_INT) -> MISSION_ITEM(_INT);
+- MISSION_CLEAR_ALL; MISSION_SET_CURRENT (legacy) answered by MISSION_CURRENT;
+- float MISSION_ITEM / MISSION_REQUEST accepted as well as the _INT forms;
+- items judged by `missions.item_problem`, answered with the precise MAV_MISSION_RESULT.
+
+Service side (`MissionClient`): upload, download, clear, set current, with the spec's client
+timeouts (1.5 s for a handshake, 0.25 s per downloaded item) and retries (5 for a handshake;
+10 per item, since an item retry is cheap and a lossy link needs them). A lost final ACK is
+survived by downloading what the vehicle holds and comparing it, instead of reporting a
+false failure. Failures raise/hold a `MissionTransferError` carrying the MAV_MISSION_RESULT.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+
+from wpt_service.mavlink import Message, mavlink
+from wpt_service.missions import MissionItem, item_problem
+
+MISSION = mavlink.MAV_MISSION_TYPE_MISSION
+RESULT_NAMES = {
+    v: k
+    for k, v in vars(mavlink).items()
+    if k.startswith("MAV_MISSION_") and isinstance(v, int) and not k.startswith("MAV_MISSION_TYPE")
+}
+
+
+def result_name(code: int | None) -> str:
+    return "no result" if code is None else RESULT_NAMES.get(code, f"MAV_MISSION_RESULT {code}")
+
+
+# --------------------------------------------------------------------------- items <-> wire
+
+
+def item_to_int_msg(item: MissionItem, target: tuple[int, int], current: bool) -> Message:
+    return mavlink.MAVLink_mission_item_int_message(
+        target[0], target[1], item.seq, item.frame, item.command, int(current),
+        int(item.autocontinue), item.param1, item.param2, item.param3,
+        item.param4 if math.isfinite(item.param4) else math.nan,
+        int(round(item.lat * 1e7)), int(round(item.lon * 1e7)), item.alt, MISSION,
+    )  # fmt: skip
+
+
+def item_to_float_msg(item: MissionItem, target: tuple[int, int], current: bool) -> Message:
+    return mavlink.MAVLink_mission_item_message(
+        target[0], target[1], item.seq, item.frame, item.command, int(current),
+        int(item.autocontinue), item.param1, item.param2, item.param3, item.param4,
+        item.lat, item.lon, item.alt, MISSION,
+    )  # fmt: skip
+
+
+def item_from_msg(msg: Message) -> MissionItem:
+    """MISSION_ITEM_INT (x, y in 1e-7 deg) or MISSION_ITEM (x, y in deg) -> MissionItem."""
+    scale = 1e-7 if msg.get_type() == "MISSION_ITEM_INT" else 1.0
+    return MissionItem(
+        seq=msg.seq, frame=msg.frame, command=msg.command, param1=msg.param1,
+        param2=msg.param2, param3=msg.param3, param4=msg.param4, lat=msg.x * scale,
+        lon=msg.y * scale, alt=msg.z, autocontinue=bool(msg.autocontinue),
+        current=bool(msg.current),
+    )  # fmt: skip
+
+
+def same_items(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+    """Equal as flown: commands, frames, params and positions to the wire's 1e-7 deg."""
+    if len(a) != len(b):
+        return False
+
+    def key(i: MissionItem) -> tuple:
+        p4 = i.param4 if math.isfinite(i.param4) else None
+        return (i.seq, i.frame, i.command, round(i.param1, 5), round(i.param2, 5),
+                round(i.param3, 5), None if p4 is None else round(p4, 5), round(i.lat * 1e7),
+                round(i.lon * 1e7), round(i.alt, 3), i.autocontinue)  # fmt: skip
+
+    return all(key(x) == key(y) for x, y in zip(a, b, strict=True))
+
+
+def _ack(target: tuple[int, int], result: int) -> Message:
+    return mavlink.MAVLink_mission_ack_message(target[0], target[1], result, MISSION)
+
+
+# --------------------------------------------------------------------------- vehicle side
+
+
+@dataclass
+class _Upload:
+    partner: tuple[int, int]
+    count: int
+    items: list[MissionItem] = field(default_factory=list)
+    last_rx: float = 0.0
+    last_request: float = 0.0
+
+    @property
+    def expect(self) -> int:
+        return len(self.items)
+
+
+class MissionServer:
+    """The vehicle's side of the mission protocol (see the module docstring)."""
+
+    REREQUEST_S = 0.25  # PX4
+    GIVE_UP_S = 5.0  # PX4
+    CAPACITY = 2000  # items
+
+    def __init__(
+        self,
+        system: int = 1,
+        component: int = 1,
+        validate: Callable[[MissionItem], tuple[int, str] | None] = item_problem,
+    ) -> None:
+        self.system, self.component = system, component
+        self.validate = validate
+        self.mission: tuple[MissionItem, ...] = ()
+        self.current = 0
+        self.upload: _Upload | None = None
+        self._accepted: tuple[tuple[int, int], int] | None = None  # (partner, count)
+        self.events: list[str] = []  # for STATUSTEXT
+        self.on_change: Callable[[], None] | None = None
+
+    def _for_us(self, msg: Message) -> bool:
+        ts = getattr(msg, "target_system", 0)
+        tc = getattr(msg, "target_component", 0)
+        return ts in (0, self.system) and tc in (0, self.component)
+
+    def mission_current(self) -> Message:
+        total = len(self.mission)
+        if total == 0:
+            state = mavlink.MISSION_STATE_NO_MISSION
+        elif self.current >= total:
+            state = mavlink.MISSION_STATE_COMPLETE
+        else:
+            state = mavlink.MISSION_STATE_ACTIVE
+        return mavlink.MAVLink_mission_current_message(min(self.current, max(total - 1, 0)),
+                                                       total, state, 0)  # fmt: skip
+
+    def set_current(self, seq: int) -> bool:
+        if not 0 <= seq < max(len(self.mission), 1) or (not self.mission and seq != 0):
+            return False
+        self.current = seq
+        return True
+
+    def _swap(self, items: Sequence[MissionItem]) -> None:
+        self.mission = tuple(items)
+        self.current = 0
+        if self.on_change is not None:
+            self.on_change()
+
+    def handle(self, msg: Message, now: float) -> list[Message]:
+        kind = msg.get_type()
+        if not kind.startswith("MISSION_") or not self._for_us(msg):
+            return []
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        mtype = getattr(msg, "mission_type", MISSION)
+        if mtype != MISSION:
+            if kind == "MISSION_REQUEST_LIST":  # no fence or rally points here: report none
+                return [mavlink.MAVLink_mission_count_message(sender[0], sender[1], 0, mtype)]
+            if kind in ("MISSION_COUNT", "MISSION_CLEAR_ALL"):
+                return [mavlink.MAVLink_mission_ack_message(
+                    sender[0], sender[1], mavlink.MAV_MISSION_UNSUPPORTED, mtype)]  # fmt: skip
+            return []
+        if kind == "MISSION_COUNT":
+            return self._on_count(msg, sender, now)
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            return self._on_item(msg, sender, now)
+        if kind == "MISSION_REQUEST_LIST":
+            return [mavlink.MAVLink_mission_count_message(sender[0], sender[1],
+                                                          len(self.mission), MISSION)]  # fmt: skip
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            if not 0 <= msg.seq < len(self.mission):
+                return [_ack(sender, mavlink.MAV_MISSION_INVALID_SEQUENCE)]
+            item = self.mission[msg.seq]
+            conv = item_to_int_msg if kind == "MISSION_REQUEST_INT" else item_to_float_msg
+            return [conv(item, sender, msg.seq == self.current)]
+        if kind == "MISSION_CLEAR_ALL":
+            if self.upload is not None and self.upload.partner != sender:
+                return [_ack(sender, mavlink.MAV_MISSION_DENIED)]
+            self.upload = None
+            self._swap(())
+            self.events.append("mission cleared")
+            return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED)]
+        if kind == "MISSION_SET_CURRENT":
+            self.set_current(msg.seq)
+            return [self.mission_current()]
+        return []  # MISSION_ACK from a downloader, MISSION_CURRENT, ...
+
+    def _on_count(self, msg: Message, sender: tuple[int, int], now: float) -> list[Message]:
+        if self.upload is not None and self.upload.partner != sender:
+            return [_ack(sender, mavlink.MAV_MISSION_DENIED)]  # a second uploader
+        if msg.count == 0:
+            self.upload = None
+            self._swap(())
+            self._accepted = (sender, 0)
+            return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED)]
+        if msg.count > self.CAPACITY:
+            self.upload = None
+            return [_ack(sender, mavlink.MAV_MISSION_NO_SPACE)]
+        # a new transfer (or the same uploader restarting its own)
+        self.upload = _Upload(partner=sender, count=msg.count, last_rx=now, last_request=now)
+        self._accepted = None
+        return [self._request(now)]
+
+    def _request(self, now: float) -> Message:
+        up = self.upload
+        assert up is not None
+        up.last_request = now
+        return mavlink.MAVLink_mission_request_int_message(up.partner[0], up.partner[1],
+                                                           up.expect, MISSION)  # fmt: skip
+
+    def _on_item(self, msg: Message, sender: tuple[int, int], now: float) -> list[Message]:
+        up = self.upload
+        if up is None:
+            acc = self._accepted
+            if acc is not None and acc[0] == sender and msg.seq == acc[1] - 1:
+                return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED)]  # our ACK was lost
+            return []
+        if sender != up.partner:
+            return [_ack(sender, mavlink.MAV_MISSION_DENIED)]
+        up.last_rx = now
+        if msg.seq < up.expect:  # a duplicate: ask again for what we need
+            return [self._request(now)]
+        if msg.seq > up.expect:  # out of order: ignore, the re-request will come
+            return []
+        item = item_from_msg(msg)
+        problem = self.validate(item)
+        if problem is not None:
+            self.upload = None  # the old mission stays
+            self.events.append(f"mission item {msg.seq} rejected: {problem[1]}")
+            return [_ack(sender, problem[0])]
+        up.items.append(item)
+        if up.expect < up.count:
+            return [self._request(now)]
+        self.upload = None
+        self._accepted = (sender, up.count)
+        self._swap(up.items)
+        self.events.append(f"mission of {up.count} items accepted")
+        return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED)]
+
+    def tick(self, now: float) -> list[Message]:
+        up = self.upload
+        if up is None:
+            return []
+        if now - up.last_rx >= self.GIVE_UP_S:
+            self.upload = None  # abandoned: the old mission stays
+            self.events.append("mission upload timed out; previous mission kept")
+            return [_ack(up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED)]
+        if now - up.last_request >= self.REREQUEST_S:
+            return [self._request(now)]
+        return []
+
+
+# --------------------------------------------------------------------------- service side
+
+
+class MissionTransferError(RuntimeError):
+    """A mission operation failed; `result` is the MAV_MISSION_RESULT when the vehicle said."""
+
+    def __init__(self, message: str, result: int | None = None) -> None:
+        super().__init__(f"{message} ({result_name(result)})" if result is not None else message)
+        self.result = result
+
+
+class MissionClient:
+    """The service's side: one operation at a time (upload, download, clear, set current)."""
+
+    TIMEOUT_S = 1.5  # spec: default client timeout
+    ITEM_TIMEOUT_S = 0.25  # spec: per item
+    RETRIES = 5  # spec
+    ITEM_RETRIES = 10  # per downloaded item (see the module docstring)
+
+    def __init__(
+        self,
+        system: int = 255,
+        component: int = 190,
+        target: tuple[int, int] = (1, 1),
+    ) -> None:
+        self.system, self.component = system, component
+        self.target = target
+        self.op: str | None = None
+        self.done = False
+        self.error: MissionTransferError | None = None
+        self.items: list[MissionItem] = []  # download result
+        self._upload: list[MissionItem] = []
+        self._last: Message | None = None
+        self._deadline = 0.0
+        self._retries = 0
+        self._count = 0
+        self._final_sent = False
+        self._verifying = False
+        self.retransmissions = 0
+
+    # -- starting operations
+    def _start(self, op: str, msg: Message, now: float, timeout: float | None = None) -> list:
+        self.op, self.done, self.error = op, False, None
+        self._retries = 0
+        return self._send(msg, now, timeout)
+
+    def _send(self, msg: Message, now: float, timeout: float | None = None) -> list[Message]:
+        self._last = msg
+        self._deadline = now + (self.TIMEOUT_S if timeout is None else timeout)
+        return [msg]
+
+    def upload(self, items: Sequence[MissionItem], now: float) -> list[Message]:
+        self._upload = [replace(i, seq=k, current=k == 0) for k, i in enumerate(items)]
+        self._final_sent = self._verifying = False
+        t = self.target
+        return self._start("upload", mavlink.MAVLink_mission_count_message(
+            t[0], t[1], len(self._upload), MISSION), now)  # fmt: skip
+
+    def download(self, now: float) -> list[Message]:
+        self.items = []
+        t = self.target
+        return self._start(
+            "download", mavlink.MAVLink_mission_request_list_message(t[0], t[1], MISSION), now
+        )
+
+    def clear(self, now: float) -> list[Message]:
+        t = self.target
+        return self._start("clear", mavlink.MAVLink_mission_clear_all_message(t[0], t[1], MISSION),
+                           now)  # fmt: skip
+
+    def set_current(self, seq: int, now: float) -> list[Message]:
+        t = self.target
+        self._count = seq
+        return self._start(
+            "set_current",
+            mavlink.MAVLink_command_long_message(
+                t[0], t[1], mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0, seq, 0, 0, 0, 0, 0, 0
+            ),
+            now,
+        )
+
+    def _finish(self, error: MissionTransferError | None = None) -> list[Message]:
+        self.done, self.error = True, error
+        self._last = None
+        return []
+
+    # -- incoming
+    def handle(self, msg: Message, now: float) -> list[Message]:
+        if self.op is None or self.done:
+            return []
+        if (msg.get_srcSystem(), msg.get_srcComponent()) != self.target:
+            return []
+        if getattr(msg, "target_system", self.system) not in (0, self.system):
+            return []
+        kind = msg.get_type()
+        if getattr(msg, "mission_type", MISSION) != MISSION:
+            return []
+        if self.op == "upload" and not self._verifying:
+            return self._upload_handle(kind, msg, now)
+        if self.op == "download" or self._verifying:
+            return self._download_handle(kind, msg, now)
+        if self.op == "clear" and kind == "MISSION_ACK":
+            if msg.type == mavlink.MAV_MISSION_ACCEPTED:
+                return self._finish()
+            return self._finish(MissionTransferError("clear refused", msg.type))
+        if self.op == "set_current":
+            if kind == "COMMAND_ACK" and msg.command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+                if msg.result == mavlink.MAV_RESULT_ACCEPTED:
+                    return self._finish()
+                return self._finish(MissionTransferError(f"set current refused: MAV_RESULT "
+                                                         f"{msg.result}"))  # fmt: skip
+        return []
+
+    def _upload_handle(self, kind: str, msg: Message, now: float) -> list[Message]:
+        t = self.target
+        if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            if not 0 <= msg.seq < len(self._upload):
+                return []
+            self._retries = 0
+            self._final_sent = msg.seq == len(self._upload) - 1
+            conv = item_to_int_msg if kind == "MISSION_REQUEST_INT" else item_to_float_msg
+            return self._send(conv(self._upload[msg.seq], t, msg.seq == 0), now)
+        if kind == "MISSION_ACK":
+            if msg.type == mavlink.MAV_MISSION_ACCEPTED:
+                if self._final_sent or not self._upload:
+                    return self._finish()
+                return []  # an ACK for someone else's transfer, or a stale one
+            return self._finish(MissionTransferError("upload rejected", msg.type))
+        return []
+
+    def _download_handle(self, kind: str, msg: Message, now: float) -> list[Message]:
+        t = self.target
+        if kind == "MISSION_COUNT" and self._count_pending():
+            self._count = msg.count
+            self._retries = 0
+            if msg.count == 0:
+                return self._download_done(now)
+            return self._request_item(0, now)
+        if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and not self._count_pending():
+            if msg.seq != len(self.items):
+                return []  # a duplicate or out of order: the pending request stands
+            self.items.append(item_from_msg(msg))
+            self._retries = 0
+            if len(self.items) == self._count:
+                out = [_ack(t, mavlink.MAV_MISSION_ACCEPTED)]
+                return out + self._download_done(now)
+            return self._request_item(len(self.items), now)
+        if kind == "MISSION_ACK" and msg.type != mavlink.MAV_MISSION_ACCEPTED:
+            return self._finish(MissionTransferError("download refused", msg.type))
+        return []
+
+    def _count_pending(self) -> bool:
+        return self._last is not None and self._last.get_type() == "MISSION_REQUEST_LIST"
+
+    def _request_item(self, seq: int, now: float) -> list[Message]:
+        t = self.target
+        req = mavlink.MAVLink_mission_request_int_message(t[0], t[1], seq, MISSION)
+        return self._send(req, now, self.ITEM_TIMEOUT_S)
+
+    def _download_done(self, now: float) -> list[Message]:
+        if self._verifying:
+            # we asked because the final ACK never came: is what the vehicle holds ours?
+            self._verifying = False
+            if same_items(self.items, self._upload):
+                return self._finish()
+            return self._finish(MissionTransferError(
+                "upload unconfirmed: the vehicle holds a different mission"))  # fmt: skip
+        return self._finish()
+
+    # -- time
+    def tick(self, now: float) -> list[Message]:
+        if self.op is None or self.done or self._last is None or now < self._deadline:
+            return []
+        item_wait = self._last.get_type() == "MISSION_REQUEST_INT" and (
+            self.op == "download" or self._verifying
+        )
+        limit = self.ITEM_RETRIES if item_wait else self.RETRIES
+        if self._retries >= limit:
+            if self.op == "upload" and self._final_sent and not self._verifying:
+                # the final ACK is lost, or the vehicle never answered it: look, don't guess
+                self._verifying = True
+                self._retries = 0
+                self.items = []
+                t = self.target
+                return self._send(
+                    mavlink.MAVLink_mission_request_list_message(t[0], t[1], MISSION), now
+                )
+            return self._finish(MissionTransferError(f"{self.op} timed out: no answer from "
+                                                     f"system {self.target[0]}"))  # fmt: skip
+        self._retries += 1
+        self.retransmissions += 1
+        timeout = self.ITEM_TIMEOUT_S if item_wait else self.TIMEOUT_S
+        return self._send(self._last, now, timeout)
