@@ -1,110 +1,161 @@
-"""`wpt-sim`: the bundled software-in-the-loop vehicle.
-
-This first version runs the plant with a constant actuator command, paced against the wall
-clock (or X times faster), and prints the vehicle's state once per simulated second. The
-MAVLink and Zenoh interfaces build on the same plant.
-"""
+"""`wpt-sim`: the bundled software-in-the-loop vehicle, serving MAVLink over UDP."""
 
 from __future__ import annotations
 
 import argparse
+import logging
 import math
+import signal
 import sys
-import time
+import threading
 
-from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
-from wpt_service.plant import (
-    DEFAULT_ORIGIN_LAT_DEG,
-    DEFAULT_ORIGIN_LON_DEG,
-    ActuatorCommand,
-    Environment,
-    PlantState,
-    step,
+from sim_vehicle.server import serve
+from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
+from wpt_service.mavlink import (
+    Link,
+    LinkError,
+    MavCodec,
+    UdpTransport,
+    load_signing_key,
+    parse_hostport,
 )
+from wpt_service.missions import DEFAULT_ORIGIN, to_ned
+from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
+from wpt_service.plant import Environment, PlantState
+
+DEFAULT_MAVLINK = "127.0.0.1:14560"
 
 
-def parse_floats(text: str, n: int, what: str) -> tuple[float, ...]:
-    try:
-        values = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{what}: expected {n} comma-separated numbers") from None
-    if len(values) != n or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"{what}: expected {n} finite comma-separated numbers")
-    return values
+def floats(n: int, what: str):
+    def parse(text: str) -> tuple[float, ...]:
+        try:
+            values = tuple(float(x) for x in text.split(","))
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{what}: expected {n} comma-separated numbers"
+            ) from None
+        if len(values) != n or not all(math.isfinite(v) for v in values):
+            raise argparse.ArgumentTypeError(f"{what}: expected {n} finite numbers, got {text!r}")
+        return values
+
+    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="wpt-sim",
-        description="Software-in-the-loop 6-DOF AUV simulator (open-loop run of the plant).",
+        description=(
+            "Software-in-the-loop 6-DOF AUV that speaks MAVLink 2 over UDP: HEARTBEAT, "
+            "telemetry (ODOMETRY at the control rate), commands, the mission protocol and "
+            "actuator setpoints (SET_ACTUATOR_CONTROL_TARGET in OFFBOARD mode). It answers "
+            "every peer that has sent to it in the last 10 s and pushes to each --out."
+        ),
     )
     p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE)
-    p.add_argument("--rpm", type=float, default=0.0, help="propeller command, rpm (default 0)")
-    p.add_argument("--rudder", type=float, default=0.0, help="rudder command, deg")
-    p.add_argument("--dive", type=float, default=0.0, help="dive-plane command, deg")
-    p.add_argument("--u0", type=float, default=0.0, help="initial surge speed, m/s")
-    p.add_argument("--duration", type=float, default=60.0, help="simulated seconds (default 60)")
+    p.add_argument("--mavlink", default=DEFAULT_MAVLINK, metavar="HOST:PORT",
+                   help=f"UDP address to bind (default {DEFAULT_MAVLINK})")  # fmt: skip
     p.add_argument(
-        "--speed", type=float, default=1.0, help="X times real time; 0 = as fast as possible"
+        "--out",
+        action="append",
+        default=[],
+        metavar="HOST:PORT",
+        help="also push to this listener, e.g. QGroundControl on 127.0.0.1:14550",
     )
-    p.add_argument("--rate", type=float, default=50.0, help="plant steps per second (default 50)")
+    p.add_argument("--origin", type=floats(2, "--origin"), default=DEFAULT_ORIGIN,
+                   metavar="LAT,LON", help="world origin at the surface, deg (default "
+                   f"{DEFAULT_ORIGIN[0]:.4f},{DEFAULT_ORIGIN[1]:.4f})")  # fmt: skip
+    p.add_argument(
+        "--start",
+        type=floats(2, "--start"),
+        default=None,
+        metavar="LAT,LON",
+        help="start position at the surface, deg (default: the origin)",
+    )
     p.add_argument(
         "--disturbance",
-        type=lambda s: parse_floats(s, 6, "--disturbance"),
+        type=floats(6, "--disturbance"),
         default=(0.0,) * 6,
         metavar="Fx,Fy,Fz,Mx,My,Mz",
-        help="constant inertial disturbance w, N and N m (default 0)",
+        help="constant inertial disturbance, N, N m",
     )
     p.add_argument(
         "--current",
-        type=lambda s: parse_floats(s, 3, "--current"),
+        type=floats(3, "--current"),
         default=None,
         metavar="N,E,D",
-        help="constant current, m/s in NED (default none)",
+        help="constant current, m/s NED",
+    )
+    p.add_argument("--u0", type=float, default=0.0, help="initial surge speed, m/s")
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="X times real time (default 1); 0 = as fast as possible",
     )
     p.add_argument(
-        "--origin",
-        type=lambda s: parse_floats(s, 2, "--origin"),
-        default=(DEFAULT_ORIGIN_LAT_DEG, DEFAULT_ORIGIN_LON_DEG),
-        metavar="LAT,LON",
-        help=f"world origin, deg (default {DEFAULT_ORIGIN_LAT_DEG},{DEFAULT_ORIGIN_LON_DEG})",
+        "--rate",
+        type=float,
+        default=50.0,
+        help="plant steps and ODOMETRY per second of vehicle time (default 50)",
     )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop after this many seconds of vehicle time (default: run until signalled)",
+    )
+    p.add_argument(
+        "--signing-key",
+        default=None,
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, or a passphrase hashed with SHA-256)",
+    )
+    p.add_argument("-v", "--verbose", action="store_true")
+    p.epilog = (f"Setpoint failsafe: {SETPOINT_TIMEOUT_S:.1f} s without a valid setpoint in "
+                "OFFBOARD -> FAILSAFE mode, thrust zero, fins neutral.")  # fmt: skip
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.rate <= 0 or args.speed < 0 or args.duration <= 0:
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s wpt-sim %(levelname)s %(message)s")  # fmt: skip
+    if args.rate <= 0 or args.speed < 0 or (args.duration is not None and args.duration <= 0):
         print("wpt-sim: --rate and --duration must be > 0, --speed >= 0", file=sys.stderr)
         return 2
     try:
         veh = load_vehicle(args.vehicle)
-    except VehicleFileError as exc:
+        bind = parse_hostport(args.mavlink, "--mavlink")
+        outs = [parse_hostport(o, "--out") for o in args.out]
+        key = load_signing_key(args.signing_key) if args.signing_key else None
+        transport = UdpTransport(bind=bind, outputs=outs)
+    except (VehicleFileError, LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    env = Environment(disturbance=args.disturbance, current_ned=args.current)
-    cmd = ActuatorCommand(args.rpm, math.radians(args.rudder), math.radians(args.dive))
-    dt = 1.0 / args.rate
-    state = PlantState(nu=(args.u0, 0, 0, 0, 0, 0))
-    steps_per_print = max(1, round(args.rate))
-    start = time.monotonic()
-    print(f"{'t s':>7} {'x m':>9} {'y m':>9} {'z m':>7} {'psi deg':>8} {'u m/s':>6} {'rpm':>6}")
+    start = PlantState(nu=(args.u0, 0, 0, 0, 0, 0))
+    if args.start is not None:
+        n, e, _ = to_ned(args.start[0], args.start[1], 0.0, args.origin)
+        start = PlantState(eta=(n, e, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
+    sim = SimVehicle(veh, Environment(args.disturbance, args.current), args.origin, args.rate,
+                     start=start)  # fmt: skip
+    link = Link(transport, MavCodec(1, 1, signing_key=key))
+    stop = threading.Event()
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    host, port = transport.local_address
+    print(f"wpt-sim: {veh.name} on udp {host}:{port}, x{args.speed:g} real time", flush=True)
     try:
-        for k in range(1, round(args.duration * args.rate) + 1):
-            state = step(state, cmd, dt, veh, env)
-            if args.speed > 0:
-                delay = start + k * dt / args.speed - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-            if k % steps_per_print == 0:
-                x, y, z, _, _, psi = state.eta
-                print(
-                    f"{state.t:7.1f} {x:9.2f} {y:9.2f} {z:7.2f} {math.degrees(psi):8.1f}"
-                    f" {state.nu[0]:6.2f} {state.rpm:6.0f}",
-                    flush=True,
-                )
-    except KeyboardInterrupt:
-        return 130
+        serve(sim, link, args.speed, args.duration, stop)
+    finally:
+        st = link.codec.stats
+        print(f"wpt-sim: stopped at t = {sim.t:.2f} s; received {st.received}, "
+              f"dropped {st.bad_frames} bad frames, {st.bad_signature} bad signatures",
+              flush=True)  # fmt: skip
+        link.close()
     return 0
 
 

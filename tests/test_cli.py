@@ -64,8 +64,13 @@ def test_vehicles_lists_both_models() -> None:
     assert r.returncode == 0 and "nps-auv2" in r.stdout and "remus100" in r.stdout
 
 
-def test_wpt_sim_runs_the_plant_open_loop() -> None:
-    r = run("sim_vehicle.cli", "--rpm", "230", "--u0", "2", "--duration", "5", "--speed", "0")
-    assert r.returncode == 0, r.stderr
-    last = r.stdout.strip().splitlines()[-1].split()
-    assert float(last[0]) == 5.0 and float(last[1]) > 9.0  # ~2+ m/s north for 5 s
+def test_wpt_sim_help_documents_its_interface() -> None:
+    r = run("sim_vehicle.cli", "--help")
+    assert r.returncode == 0
+    for flag in ("--mavlink", "--out", "--speed", "--rate", "--signing-key", "--origin"):
+        assert flag in r.stdout
+
+
+def test_wpt_sim_refuses_bad_arguments() -> None:
+    r = run("sim_vehicle.cli", "--mavlink", "nonsense")
+    assert r.returncode == 2 and "HOST:PORT" in r.stderr

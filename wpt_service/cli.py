@@ -9,23 +9,33 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-import numpy as np
-
-from wpt_service.controller import LOOP_RESOLUTIONS, PAPER_GAINS, default_config
+from wpt_service.mavlink import LinkError, load_signing_key
+from wpt_service.mission_protocol import MissionTransferError
 from wpt_service.missions import (
     DEFAULT_ORIGIN,
+    Mission,
     MissionFileError,
     mission_waypoints,
+    read_mission,
     read_plan,
     to_ned,
+    write_mission,
 )
-from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
-from wpt_service.plant import Environment, PlantState
-from wpt_service.simulate import run_closed_loop, summarize
+from wpt_service.model_names import (
+    DEFAULT_VEHICLE,
+    LOOP_RESOLUTIONS,
+    VEHICLE_NAMES,
+    VehicleFileError,
+)
+
+# The math (numpy, numba) is imported inside the commands that fly: mission transfers
+# (`wpt upload` etc.) start in a fraction of the time without it.
 
 EXIT_OK = 0
 EXIT_NOT_COMPLETE = 1  # ran, but the mission did not complete
 EXIT_BAD_INPUT = 2  # bad arguments or a malformed file: nothing was run or sent
+EXIT_NO_VEHICLE = 3  # no heartbeat from a vehicle
+EXIT_TRANSFER_FAILED = 4  # the vehicle refused, or the link failed mid-transfer
 
 
 def floats(n: int, what: str):
@@ -45,6 +55,10 @@ def floats(n: int, what: str):
 
 def cmd_vehicles(args: argparse.Namespace) -> int:
     """Print the bundled vehicle models and their main figures."""
+    import numpy as np
+
+    from wpt_service.model import load_vehicle
+
     print(f"{'vehicle':<10} {'mass kg':>8} {'length m':>8} {'max rpm':>8} {'fin deg':>8}  M diag")
     for name in VEHICLE_NAMES:
         v = load_vehicle(name)
@@ -59,6 +73,11 @@ def cmd_vehicles(args: argparse.Namespace) -> int:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Fly a mission offline: the autopilot against the plant in one process."""
+    from wpt_service.controller import PAPER_GAINS, default_config
+    from wpt_service.model import load_vehicle
+    from wpt_service.plant import Environment, PlantState
+    from wpt_service.simulate import run_closed_loop, summarize
+
     veh = load_vehicle(args.vehicle)
     mission = read_plan(args.mission)
     origin = args.origin
@@ -103,6 +122,78 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                  title=f"{args.mission} ({veh.name}, w = {list(args.disturbance)})")  # fmt: skip
         print(f"wrote {args.plot}")
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
+
+
+def _connect(args: argparse.Namespace):
+    from wpt_service.connection import open_link, wait_heartbeat
+
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    link = open_link(args.connect, key)
+
+    def waiting(elapsed: float) -> None:
+        print(f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s)",
+              file=sys.stderr, flush=True)  # fmt: skip
+
+    target = wait_heartbeat(link, args.timeout, waiting)
+    return link, target
+
+
+def cmd_upload(args: argparse.Namespace) -> int:
+    """Upload a mission file (.plan or QGC WPL 110); the file is checked before anything is sent."""
+    from wpt_service.connection import upload
+
+    mission = read_mission(args.file)
+    link, target = _connect(args)
+    try:
+        upload(link, target, mission.items)
+    finally:
+        link.close()
+    print(f"uploaded {len(mission.items)} items from {args.file} to system {target[0]}")
+    return EXIT_OK
+
+
+def cmd_download(args: argparse.Namespace) -> int:
+    """Download the vehicle's mission to a file (.plan, or WPL for .waypoints/.txt)."""
+    from wpt_service.connection import download
+
+    link, target = _connect(args)
+    try:
+        items = download(link, target)
+    finally:
+        link.close()
+    write_mission(Mission(items=tuple(items), home=(*args.home, 0.0)), args.output)
+    print(f"downloaded {len(items)} items from system {target[0]} to {args.output}")
+    return EXIT_OK
+
+
+def cmd_clear(args: argparse.Namespace) -> int:
+    """Clear the vehicle's mission."""
+    from wpt_service.connection import clear
+
+    link, target = _connect(args)
+    try:
+        clear(link, target)
+    finally:
+        link.close()
+    print(f"cleared the mission of system {target[0]}")
+    return EXIT_OK
+
+
+def _add_connection_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--connect", required=True, metavar="URL",
+                   help="vehicle link in pymavlink's syntax: udpout:HOST:PORT (the simulator "
+                   "listens on udpout:127.0.0.1:14560) or udpin:HOST:PORT")  # fmt: skip
+    p.add_argument(
+        "--signing-key",
+        metavar="FILE",
+        help="MAVLink 2 signing key (32 bytes, or a passphrase hashed with SHA-256)",
+    )
+    p.add_argument(
+        "--timeout",
+        type=float,
+        default=10.0,
+        help="seconds to wait for the vehicle's heartbeat (default 10)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -168,6 +259,38 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="write the run's summary as JSON")
     p.add_argument("--plot", type=Path, help="write a Fig.-2-style PNG")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("upload", help="upload a mission file to a vehicle over MAVLink",
+                       description="Upload a mission (.plan or QGC WPL 110) with the MAVLink "
+                       "mission protocol. The file is checked first: a malformed file exits "
+                       "with status 2 and nothing is sent. Exit 3: no vehicle; 4: the vehicle "
+                       "refused (the MAV_MISSION_RESULT is printed) or the link failed.",
+                       )  # fmt: skip
+    p.add_argument("file", type=Path, help="mission file")
+    _add_connection_args(p)
+    p.set_defaults(func=cmd_upload)
+
+    p = sub.add_parser("download", help="download the vehicle's mission to a file")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        help="file to write: .plan, or QGC WPL 110 for .waypoints/.txt",
+    )
+    p.add_argument(
+        "--home",
+        type=floats(2, "--home"),
+        default=DEFAULT_ORIGIN,
+        metavar="LAT,LON",
+        help="plannedHomePosition to write (default: the simulated world's origin)",
+    )
+    _add_connection_args(p)
+    p.set_defaults(func=cmd_download)
+
+    p = sub.add_parser("clear", help="clear the vehicle's mission")
+    _add_connection_args(p)
+    p.set_defaults(func=cmd_clear)
     return parser
 
 
@@ -178,9 +301,19 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     try:
         return int(args.func(args))
-    except (VehicleFileError, MissionFileError) as exc:
+    except (VehicleFileError, MissionFileError, LinkError) as exc:
         print(f"wpt: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except MissionTransferError as exc:
+        print(f"wpt: {exc}", file=sys.stderr)
+        return EXIT_TRANSFER_FAILED
+    except Exception as exc:
+        from wpt_service.connection import VehicleNotFoundError
+
+        if isinstance(exc, VehicleNotFoundError):
+            print(f"wpt: {exc}", file=sys.stderr)
+            return EXIT_NO_VEHICLE
+        raise
 
 
 if __name__ == "__main__":

@@ -51,8 +51,7 @@ from wpt_service.model import (
 )
 
 Vec6 = tuple[float, float, float, float, float, float]
-LOOP_RESOLUTIONS = ("exact", "actuator")
-
+from wpt_service.model_names import LOOP_RESOLUTIONS  # noqa: E402
 
 # --------------------------------------------------------------------------- gains
 

@@ -27,26 +27,13 @@ from typing import NamedTuple
 import numpy as np
 
 from wpt_service.kinematics import jit, mat3_vec, rotation
+from wpt_service.missions import (  # noqa: F401  (re-exported: guidance works on way-points)
+    DEFAULT_ACCEPTANCE_RADIUS_M,
+    DEFAULT_SPEED_MPS,
+    Waypoint,
+)
 
-DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
-DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
 DEFAULT_THETA_MAX_RAD = math.radians(30.0)  # bound on |theta_d|
-
-
-@dataclass(frozen=True)
-class Waypoint:
-    """A way-point in local NED (m) with its sphere of acceptance and the surge speed toward it."""
-
-    north: float
-    east: float
-    down: float
-    acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M
-    speed: float = DEFAULT_SPEED_MPS  # u_d on the leg toward this way-point, m/s (> 0)
-    seq: int = -1  # the mission item this way-point came from (-1: none)
-
-    @property
-    def position(self) -> tuple[float, float, float]:
-        return (self.north, self.east, self.down)
 
 
 class LosAngles(NamedTuple):

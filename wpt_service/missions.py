@@ -18,10 +18,27 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-import pymap3d
-
-from wpt_service.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
 from wpt_service.mavlink import mavlink
+
+DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
+DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A way-point in local NED (m) with its sphere of acceptance and the surge speed toward it."""
+
+    north: float
+    east: float
+    down: float
+    acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M
+    speed: float = DEFAULT_SPEED_MPS  # u_d on the leg toward this way-point, m/s (> 0)
+    seq: int = -1  # the mission item this way-point came from (-1: none)
+
+    @property
+    def position(self) -> tuple[float, float, float]:
+        return (self.north, self.east, self.down)
+
 
 # MAVLink ids (common.xml), from pymavlink's dialect rather than typed by hand
 MAV_MISSION_UNSUPPORTED = mavlink.MAV_MISSION_UNSUPPORTED
@@ -344,6 +361,8 @@ def to_ned(
     lat: float, lon: float, alt: float, origin: Sequence[float]
 ) -> tuple[float, float, float]:
     """Geodetic (deg, deg, m relative to the surface) -> local NED (m) about origin (lat, lon)."""
+    import pymap3d  # imported here: it pulls in numpy, which mission transfers do not need
+
     n, e, d = pymap3d.geodetic2ned(lat, lon, alt, origin[0], origin[1], 0.0)
     return (float(n), float(e), float(d))
 
@@ -352,6 +371,8 @@ def from_ned(
     north: float, east: float, down: float, origin: Sequence[float]
 ) -> tuple[float, float, float]:
     """Local NED (m) about origin (lat, lon) -> geodetic (deg, deg, m)."""
+    import pymap3d
+
     lat, lon, alt = pymap3d.ned2geodetic(north, east, down, origin[0], origin[1], 0.0)
     return (float(lat), float(lon), float(alt))
 

@@ -30,15 +30,9 @@ from pathlib import Path
 import numpy as np
 
 from wpt_service.kinematics import j_inverse_apply, jit, mat3_vec, rotation
-
-VEHICLE_NAMES = ("nps-auv2", "remus100")
-DEFAULT_VEHICLE = "nps-auv2"
+from wpt_service.model_names import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError  # noqa: F401
 
 Vec6 = tuple[float, float, float, float, float, float]
-
-
-class VehicleFileError(ValueError):
-    """A vehicle data file is missing a number, a unit or a source, or breaks assumption (3)."""
 
 
 @dataclass(frozen=True)

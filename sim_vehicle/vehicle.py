@@ -1,0 +1,351 @@
+"""The simulated vehicle's MAVLink behaviour, with no sockets and no clock of its own.
+
+`SimVehicle` owns the plant, the mission server, the mode and the telemetry schedule. The
+caller (see `sim_vehicle.server`) feeds it messages and the time and sends what it returns.
+
+Identity: system 1, component 1 (MAV_COMP_ID_AUTOPILOT1), MAV_TYPE_SUBMARINE,
+MAV_AUTOPILOT_GENERIC. Modes (HEARTBEAT custom_mode, set with MAV_CMD_DO_SET_MODE and
+MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+
+| custom_mode | name | meaning |
+|---|---|---|
+| 0 | HOLD | thrust zero, fins neutral (the start-up mode) |
+| 1 | OFFBOARD | actuator setpoints from SET_ACTUATOR_CONTROL_TARGET are honoured when armed |
+| 2 | FAILSAFE | no valid setpoint for SETPOINT_TIMEOUT_S: thrust zero, fins neutral; leave it
+  only by a fresh hand-over (DO_SET_MODE to OFFBOARD) |
+
+Actuator setpoints: SET_ACTUATOR_CONTROL_TARGET, group_mlx 0, controls normalised to [-1, 1]:
+controls[0] = propeller rpm / max rpm, controls[1] = rudder / max angle, controls[2] =
+dive planes / max angle. The actual actuator state is published the same way in
+ACTUATOR_CONTROL_TARGET. The vehicle clips whatever it is sent to its own limits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import pymap3d
+
+from wpt_service.kinematics import quaternion_from_euler, rotation
+from wpt_service.mavlink import Message, mavlink
+from wpt_service.mission_protocol import MissionServer
+from wpt_service.model import ActuatorCommand, Vehicle
+from wpt_service.plant import Environment, PlantState, step
+
+MODE_HOLD, MODE_OFFBOARD, MODE_FAILSAFE = 0, 1, 2
+MODE_NAMES = {MODE_HOLD: "HOLD", MODE_OFFBOARD: "OFFBOARD", MODE_FAILSAFE: "FAILSAFE"}
+SETPOINT_TIMEOUT_S = 2.0  # like ArduSub's GCS failsafe (<= 2.5 s), in vehicle time
+FIRMWARE_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release
+
+#: Default telemetry intervals in seconds of vehicle time (ODOMETRY follows --rate).
+DEFAULT_INTERVALS = {
+    "ATTITUDE": 0.1,
+    "LOCAL_POSITION_NED": 0.1,
+    "GLOBAL_POSITION_INT": 0.2,
+    "ACTUATOR_CONTROL_TARGET": 0.1,
+    "SYS_STATUS": 1.0,
+    "MISSION_CURRENT": 1.0,
+    "HOME_POSITION": 5.0,
+    "GPS_GLOBAL_ORIGIN": 5.0,
+}
+MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in
+           list(DEFAULT_INTERVALS) + ["ODOMETRY", "HEARTBEAT", "AUTOPILOT_VERSION"]}  # fmt: skip
+MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
+
+
+@dataclass
+class VehicleCounters:
+    setpoints: int = 0
+    setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
+    handler_errors: int = 0  # messages whose handling raised (logged and dropped)
+    commands: dict[int, int] = field(default_factory=dict)
+
+
+class SimVehicle:
+    """Plant + mission server + modes + telemetry, driven by the caller's clock."""
+
+    def __init__(
+        self,
+        veh: Vehicle,
+        env: Environment = Environment(),
+        origin: tuple[float, float] = (63.44, 10.40),
+        rate: float = 50.0,
+        system: int = 1,
+        component: int = 1,
+        start: PlantState | None = None,
+    ) -> None:
+        self.veh, self.env, self.origin = veh, env, origin
+        self.system, self.component = system, component
+        self.dt = 1.0 / rate
+        self.state = start if start is not None else PlantState()
+        self.mission = MissionServer(system, component)
+        self.mission.on_change = self._mission_changed
+        self.armed = False
+        self.mode = MODE_HOLD
+        self.setpoint = ActuatorCommand()
+        self.setpoint_time = -math.inf
+        self.intervals: dict[str, float] = dict(DEFAULT_INTERVALS, ODOMETRY=self.dt)
+        self._next_due: dict[str, float] = {}
+        self.counters = VehicleCounters()
+        self._pending: list[Message] = []  # event messages to send with the next telemetry
+        self._last_current = 0
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def t(self) -> float:
+        return self.state.t
+
+    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
+        return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
+
+    def _mission_changed(self) -> None:
+        self._pending.append(self.mission.mission_current())
+
+    def command(self) -> ActuatorCommand:
+        """What the actuators are asked for now (the mode decides)."""
+        if self.armed and self.mode == MODE_OFFBOARD:
+            return self.setpoint
+        return ActuatorCommand()
+
+    # ------------------------------------------------------------------ physics
+    def advance(self) -> list[Message]:
+        """One plant step of dt (vehicle time); returns event messages (failsafe)."""
+        out: list[Message] = []
+        if (
+            self.armed
+            and self.mode == MODE_OFFBOARD
+            and (self.t - self.setpoint_time > SETPOINT_TIMEOUT_S)
+        ):
+            self.mode = MODE_FAILSAFE
+            self.setpoint = ActuatorCommand()
+            out.append(self.statustext(
+                f"FAILSAFE: no setpoint for {SETPOINT_TIMEOUT_S:.1f} s, thrust zero",
+                mavlink.MAV_SEVERITY_CRITICAL))  # fmt: skip
+        self.state = step(self.state, self.command(), self.dt, self.veh, self.env)
+        return out
+
+    # ------------------------------------------------------------------ messages in
+    def handle(self, msg: Message, now: float) -> list[Message]:
+        """A message from a peer; `now` is the vehicle time (s)."""
+        kind = msg.get_type()
+        if kind.startswith("MISSION_"):
+            out = self.mission.handle(msg, now)
+            out += self._drain_mission_events()
+            return out
+        if kind in ("COMMAND_LONG", "COMMAND_INT"):
+            return self._on_command(msg)
+        if kind == "SET_ACTUATOR_CONTROL_TARGET":
+            self._on_setpoint(msg)
+        return []
+
+    def _drain_mission_events(self) -> list[Message]:
+        events = [self.statustext(e) for e in self.mission.events]
+        self.mission.events.clear()
+        pending, self._pending = self._pending, []
+        return events + pending
+
+    def _on_setpoint(self, msg: Message) -> None:
+        if msg.target_system not in (0, self.system) or msg.group_mlx != 0:
+            self.counters.setpoints_ignored += 1
+            return
+        c = msg.controls
+        if not all(math.isfinite(x) for x in c[0:3]):
+            self.counters.setpoints_ignored += 1
+            return
+        if not (self.armed and self.mode == MODE_OFFBOARD):
+            self.counters.setpoints_ignored += 1
+            return
+        v = self.veh
+        self.setpoint = ActuatorCommand(
+            rpm=max(-1.0, min(1.0, c[0])) * v.propeller.max_rpm,
+            rudder=max(-1.0, min(1.0, c[1])) * v.rudder.max_angle,
+            dive=max(-1.0, min(1.0, c[2])) * v.dive_planes.max_angle,
+        )
+        self.setpoint_time = self.t
+        self.counters.setpoints += 1
+
+    def _ack(self, msg: Message, result: int) -> Message:
+        return mavlink.MAVLink_command_ack_message(
+            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+
+    def _on_command(self, msg: Message) -> list[Message]:
+        if msg.target_system not in (0, self.system):
+            return []
+        cmd = msg.command
+        self.counters.commands[cmd] = self.counters.commands.get(cmd, 0) + 1
+        ok, denied, unsupported = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED,
+                                   mavlink.MAV_RESULT_UNSUPPORTED)  # fmt: skip
+        out: list[Message] = []
+        if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            m = self.message_by_id(int(msg.param1))
+            if m is None:
+                return [self._ack(msg, denied)]
+            return [self._ack(msg, ok), m]
+        if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            return [self._ack(msg, ok), self.autopilot_version()]
+        if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            name = MSG_NAMES.get(int(msg.param1))
+            if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION"):
+                return [self._ack(msg, denied)]
+            us = msg.param2
+            if us < 0:
+                self.intervals.pop(name, None)
+            elif us == 0:
+                self.intervals[name] = self.dt if name == "ODOMETRY" else DEFAULT_INTERVALS[name]
+            else:
+                self.intervals[name] = us * 1e-6
+            self._next_due.pop(name, None)
+            return [self._ack(msg, ok)]
+        if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            arm = msg.param1 > 0.5
+            if arm and self.mode == MODE_FAILSAFE:
+                pass  # arming is allowed; control still needs a fresh hand-over
+            self.armed = arm
+            if not arm:
+                self.setpoint = ActuatorCommand()
+            out.append(self.statustext("armed" if arm else "disarmed"))
+            return [self._ack(msg, ok)] + out
+        if cmd == mavlink.MAV_CMD_DO_SET_MODE:
+            custom = int(msg.param2)
+            if not (int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) or custom not in (
+                MODE_HOLD,
+                MODE_OFFBOARD,
+            ):
+                return [self._ack(msg, denied)]
+            self.mode = custom
+            if custom == MODE_OFFBOARD:
+                self.setpoint_time = self.t  # the hand-over starts the setpoint watchdog
+            else:
+                self.setpoint = ActuatorCommand()
+            return [self._ack(msg, ok), self.statustext(f"mode {MODE_NAMES[custom]}")]
+        if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            seq = int(msg.param1)
+            if not self.mission.set_current(seq):
+                return [self._ack(msg, denied)]
+            return [self._ack(msg, ok)] + self._current_changed()
+        return [self._ack(msg, unsupported)]
+
+    def _current_changed(self) -> list[Message]:
+        out = []
+        new = self.mission.current
+        if new > self._last_current:
+            for seq in range(self._last_current, new):
+                out.append(mavlink.MAVLink_mission_item_reached_message(seq))
+        self._last_current = new
+        out.append(self.mission.mission_current())
+        return out
+
+    # ------------------------------------------------------------------ messages out
+    def heartbeat(self) -> Message:
+        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+        if self.armed:
+            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if self.mode == MODE_FAILSAFE:
+            status = mavlink.MAV_STATE_CRITICAL
+        elif self.armed:
+            status = mavlink.MAV_STATE_ACTIVE
+        else:
+            status = mavlink.MAV_STATE_STANDBY
+        return mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, base, self.mode, status, 3
+        )
+
+    def autopilot_version(self) -> Message:
+        caps = (mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+                | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+                | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT)  # fmt: skip
+        return mavlink.MAVLink_autopilot_version_message(
+            caps, FIRMWARE_VERSION, 0, 0, 0, b"\0" * 8, b"\0" * 8, b"\0" * 8, 0, 0, 1
+        )
+
+    def message_by_id(self, msg_id: int) -> Message | None:
+        name = MSG_NAMES.get(msg_id)
+        if name == "AUTOPILOT_VERSION":
+            return self.autopilot_version()
+        if name == "HEARTBEAT":
+            return self.heartbeat()
+        if name is None:
+            return None
+        return self.telemetry_message(name)
+
+    def geodetic(self) -> tuple[float, float, float]:
+        n, e, d = self.state.eta[0:3]
+        lat, lon, alt = pymap3d.ned2geodetic(n, e, d, self.origin[0], self.origin[1], 0.0)
+        return float(lat), float(lon), float(alt)
+
+    def telemetry_message(self, name: str) -> Message | None:
+        s = self.state
+        x, y, z, phi, theta, psi = s.eta
+        u, v, w, p, q, r = s.nu
+        t_us = int(round(s.t * 1e6))
+        t_ms = int(round(s.t * 1e3)) & 0xFFFFFFFF
+        vel = rotation(phi, theta, psi) @ (u, v, w)
+        if name == "ODOMETRY":
+            nan21 = [math.nan] + [0.0] * 20
+            return mavlink.MAVLink_odometry_message(
+                t_us, mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, x, y, z,
+                list(quaternion_from_euler(phi, theta, psi)), u, v, w, p, q, r, nan21, nan21,
+                0, mavlink.MAV_ESTIMATOR_TYPE_NAIVE, 100,
+            )  # fmt: skip
+        if name == "ATTITUDE":
+            psi_w = math.atan2(math.sin(psi), math.cos(psi))
+            return mavlink.MAVLink_attitude_message(t_ms, phi, theta, psi_w, p, q, r)
+        if name == "LOCAL_POSITION_NED":
+            return mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, *vel)
+        if name == "GLOBAL_POSITION_INT":
+            lat, lon, alt = self.geodetic()
+            hdg = int(round(math.degrees(psi) * 100)) % 36000
+            return mavlink.MAVLink_global_position_int_message(
+                t_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(round(alt * 1000)),
+                int(round(-z * 1000)), int(round(vel[0] * 100)), int(round(vel[1] * 100)),
+                int(round(vel[2] * 100)), hdg,
+            )  # fmt: skip
+        if name == "ACTUATOR_CONTROL_TARGET":
+            v = self.veh
+            controls = [s.rpm / v.propeller.max_rpm, s.rudder / v.rudder.max_angle,
+                        s.dive / v.dive_planes.max_angle, 0.0, 0.0, 0.0, 0.0, 0.0]  # fmt: skip
+            return mavlink.MAVLink_actuator_control_target_message(t_us, 0, controls)
+        if name == "SYS_STATUS":
+            sensors = 0
+            return mavlink.MAVLink_sys_status_message(sensors, sensors, sensors, 0, 0, -1, -1,
+                                                      0, 0, 0, 0, 0, 0)  # fmt: skip
+        if name == "MISSION_CURRENT":
+            return self.mission.mission_current()
+        if name == "HOME_POSITION":
+            return mavlink.MAVLink_home_position_message(
+                int(round(self.origin[0] * 1e7)), int(round(self.origin[1] * 1e7)), 0, 0.0, 0.0,
+                0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, t_us,
+            )  # fmt: skip
+        if name == "GPS_GLOBAL_ORIGIN":
+            return mavlink.MAVLink_gps_global_origin_message(
+                int(round(self.origin[0] * 1e7)), int(round(self.origin[1] * 1e7)), 0, t_us
+            )
+        return None
+
+    def due_telemetry(self) -> list[Message]:
+        """Telemetry whose interval has elapsed (vehicle time), plus pending events."""
+        out = self._drain_mission_events()
+        t = self.t
+        for name, interval in self.intervals.items():
+            due = self._next_due.get(name, t)
+            if t + 1e-9 >= due:
+                m = self.telemetry_message(name)
+                if m is not None:
+                    out.append(m)
+                # keep the phase: no drift, no burst after a pause
+                nxt = due + interval
+                self._next_due[name] = nxt if nxt > t else t + interval
+        return out
+
+    def status(self) -> dict[str, Any]:
+        return {
+            "t": self.t,
+            "mode": MODE_NAMES[self.mode],
+            "armed": self.armed,
+            "mission_items": len(self.mission.mission),
+            "current": self.mission.current,
+        }

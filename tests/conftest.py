@@ -1,0 +1,68 @@
+"""Shared fixtures: a real `wpt-sim` process on a free loopback port, ended by its PID."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass
+class SimProcess:
+    proc: subprocess.Popen
+    port: int
+
+    @property
+    def url(self) -> str:
+        return f"udpout:127.0.0.1:{self.port}"
+
+    def stop(self) -> str:
+        """SIGTERM, wait, and return what it printed."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+        try:
+            out, _ = self.proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, _ = self.proc.communicate()
+        return out
+
+
+def start_sim(*args: str, duration: float = 300.0) -> SimProcess:
+    port = free_udp_port()
+    cmd = [sys.executable, "-m", "sim_vehicle.cli", "--mavlink", f"127.0.0.1:{port}",
+           "--duration", str(duration), *args]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True, env=dict(os.environ))  # fmt: skip
+    # wait for its banner: it is bound and serving
+    line = proc.stdout.readline() if proc.stdout else ""
+    if "wpt-sim:" not in line:
+        proc.kill()
+        raise RuntimeError(
+            f"wpt-sim did not start: {line}{proc.stdout.read() if proc.stdout else ''}"
+        )
+    time.sleep(0.05)
+    return SimProcess(proc, port)
+
+
+@pytest.fixture
+def sim() -> Iterator[SimProcess]:
+    s = start_sim()
+    yield s
+    s.stop()

@@ -1,0 +1,238 @@
+"""`wpt-sim` as a MAVLink vehicle, over real UDP on loopback, against real processes."""
+
+from __future__ import annotations
+
+import random
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, start_sim
+from wpt_service.connection import download, open_link, upload, wait_heartbeat
+from wpt_service.mavlink import Link, MavCodec, UdpTransport, mavlink
+from wpt_service.mission_protocol import MissionTransferError, same_items
+from wpt_service.missions import read_mission
+
+MISSIONS = ROOT / "missions"
+
+
+def collect(link: Link, seconds: float, until=None) -> list:
+    out, end = [], time.monotonic() + seconds
+    while time.monotonic() < end:
+        batch = [m for m, _ in link.receive(0.02)]
+        out += batch
+        if until is not None and any(until(m) for m in batch):
+            return out
+    return out
+
+
+def command(link: Link, cmd: int, *params: float) -> list:
+    p = list(params) + [0.0] * (7 - len(params))
+    link.send(mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+    return collect(link, 2.0, lambda m: m.get_type() == "COMMAND_ACK" and m.command == cmd)
+
+
+def ack_of(msgs: list, cmd: int):
+    acks = [m for m in msgs if m.get_type() == "COMMAND_ACK" and m.command == cmd]
+    assert acks, f"no COMMAND_ACK for {cmd}"
+    return acks[-1].result
+
+
+def wpt(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wpt_service.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+
+
+@pytest.fixture
+def link(sim):
+    lk = open_link(sim.url)
+    wait_heartbeat(lk, 10)
+    yield lk
+    lk.close()
+
+
+def test_heartbeat_identifies_a_submarine(link) -> None:
+    hb = [m for m in collect(link, 1.5) if m.get_type() == "HEARTBEAT"]
+    assert hb and hb[0].type == mavlink.MAV_TYPE_SUBMARINE
+    assert hb[0].autopilot == mavlink.MAV_AUTOPILOT_GENERIC
+    assert hb[0].get_srcSystem() == 1 and hb[0].get_srcComponent() == 1
+    assert hb[0].system_status == mavlink.MAV_STATE_STANDBY  # disarmed
+
+
+def test_autopilot_version_advertises_mission_int_and_mavlink2(link) -> None:
+    msgs = command(link, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+    msgs += collect(link, 0.5)
+    av = [m for m in msgs if m.get_type() == "AUTOPILOT_VERSION"]
+    assert av and av[0].capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    assert av[0].capabilities & mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+
+
+def test_telemetry_streams_and_set_message_interval(link) -> None:
+    msgs = collect(link, 1.0)
+    kinds = {m.get_type() for m in msgs}
+    for k in ("ODOMETRY", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "SYS_STATUS",
+              "MISSION_CURRENT", "ACTUATOR_CONTROL_TARGET"):  # fmt: skip
+        assert k in kinds, k
+
+    def period_us(batch: list) -> float:
+        t = [m.time_usec for m in batch if m.get_type() == "ODOMETRY"]
+        return statistics.median(b - a for a, b in zip(t, t[1:], strict=False))
+
+    assert period_us(msgs) == pytest.approx(20_000, abs=1)  # 50 Hz of vehicle time
+    r = command(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY, 1e5)
+    assert ack_of(r, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL) == mavlink.MAV_RESULT_ACCEPTED
+    collect(link, 0.2)
+    assert period_us(collect(link, 1.0)) == pytest.approx(100_000, abs=1)  # 10 Hz
+    r = command(
+        link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN, 2e5
+    )
+    msgs = collect(link, 1.0)
+    assert sum(m.get_type() == "GPS_GLOBAL_ORIGIN" for m in msgs) >= 3
+
+
+def test_every_command_is_acknowledged_unknown_ones_unsupported(link) -> None:
+    r = command(link, mavlink.MAV_CMD_NAV_TAKEOFF)
+    assert ack_of(r, mavlink.MAV_CMD_NAV_TAKEOFF) == mavlink.MAV_RESULT_UNSUPPORTED
+
+
+def test_setpoints_are_honoured_only_when_armed_in_offboard_and_failsafe_trips(link) -> None:
+    def setpoint(rpm_frac: float) -> None:
+        link.send(mavlink.MAVLink_set_actuator_control_target_message(
+            0, 0, 1, 1, [rpm_frac, 0.0, 0.0, 0, 0, 0, 0, 0]))  # fmt: skip
+
+    setpoint(1.0)  # disarmed: ignored
+    act = [m for m in collect(link, 0.5) if m.get_type() == "ACTUATOR_CONTROL_TARGET"]
+    assert abs(act[-1].controls[0]) < 1e-6
+    assert ack_of(command(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), 400) == 0
+    r = command(link, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 1)
+    assert ack_of(r, mavlink.MAV_CMD_DO_SET_MODE) == mavlink.MAV_RESULT_ACCEPTED
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        setpoint(1.0)
+        collect(link, 0.05)
+    odo = [m for m in collect(link, 0.2) if m.get_type() == "ODOMETRY"]
+    assert odo[-1].vx > 0.05  # the propeller is pushing
+    # silence: after 2 s the vehicle fails safe, says so, and stops the propeller
+    msgs = collect(link, 3.5)
+    texts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
+    assert any("FAILSAFE" in t for t in texts)
+    hb = [m for m in msgs if m.get_type() == "HEARTBEAT"][-1]
+    assert hb.custom_mode == 2 and hb.system_status == mavlink.MAV_STATE_CRITICAL
+    act = [m for m in msgs if m.get_type() == "ACTUATOR_CONTROL_TARGET"][-1]
+    assert act.controls[0] < 0.5  # spinning down toward zero
+    setpoint(1.0)  # not honoured until a fresh hand-over
+    collect(link, 0.3)
+    act = [m for m in collect(link, 0.3) if m.get_type() == "ACTUATOR_CONTROL_TARGET"][-1]
+    assert act.controls[0] < 0.3
+
+
+def test_cli_upload_download_round_trip_in_both_formats(sim, tmp_path: Path) -> None:
+    r = wpt("upload", str(MISSIONS / "case_study.plan"), "--connect", sim.url)
+    assert r.returncode == 0, r.stderr
+    for name in ("back.plan", "back.waypoints"):
+        r = wpt("download", "--connect", sim.url, "-o", str(tmp_path / name))
+        assert r.returncode == 0, r.stderr
+        back = read_mission(tmp_path / name)
+        assert same_items(back.items, read_mission(MISSIONS / "case_study.plan").items)
+    # the WPL we wrote is a valid upload too
+    assert wpt("upload", str(tmp_path / "back.waypoints"), "--connect", sim.url).returncode == 0
+    assert wpt("clear", "--connect", sim.url).returncode == 0
+    r = wpt("download", "--connect", sim.url, "-o", str(tmp_path / "empty.plan"))
+    assert "downloaded 0 items" in r.stdout
+
+
+def test_a_malformed_file_exits_2_and_sends_nothing(tmp_path: Path) -> None:
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    listener.settimeout(0.5)
+    port = listener.getsockname()[1]
+    bad = tmp_path / "bad.waypoints"
+    bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t63.44\t10.4\t0\t1\n1\t0\t3\t16\t0\t4\n")
+    r = wpt("upload", str(bad), "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "2")
+    assert r.returncode == 2
+    assert f"{bad}: line 3: expected 12 columns" in r.stderr
+    with pytest.raises(socket.timeout):
+        listener.recvfrom(2048)
+    listener.close()
+
+
+def test_no_vehicle_exits_3_with_a_clear_message(tmp_path: Path) -> None:
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    listener.bind(("127.0.0.1", 0))
+    port = listener.getsockname()[1]
+    r = wpt("clear", "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "1.5")
+    listener.close()
+    assert r.returncode == 3 and "no HEARTBEAT" in r.stderr
+
+
+def test_garbage_is_dropped_and_counted_and_the_vehicle_keeps_answering() -> None:
+    s = start_sim()
+    try:
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        rng = random.Random(5)
+        codec = MavCodec(255, 190)
+        good = codec.encode(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3))
+        sent_bad = 0
+        for k in range(300):
+            kind = k % 3
+            if kind == 0:
+                data = bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 300)))
+            elif kind == 1:
+                data = good[: rng.randint(1, len(good) - 1)]  # truncated
+            else:
+                b = bytearray(good)
+                b[-1] ^= 0xFF  # bad CRC
+                data = bytes(b)
+            raw.sendto(data, ("127.0.0.1", s.port))
+            sent_bad += 1
+        lk = Link(UdpTransport(target=("127.0.0.1", s.port)), MavCodec(255, 190))
+        assert wait_heartbeat(lk, 5) == (1, 1)
+        r = command(lk, mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
+        assert ack_of(r, mavlink.MAV_CMD_REQUEST_MESSAGE) == mavlink.MAV_RESULT_ACCEPTED
+        lk.close()
+        raw.close()
+    finally:
+        out = s.stop()
+    assert s.proc.returncode == 0
+    dropped = int(out.split("dropped ")[1].split(" bad frames")[0])
+    assert dropped >= 200  # random bytes may hold no frame start at all; the rest are counted
+
+
+def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_nothing(
+    tmp_path: Path,
+) -> None:
+    key = tmp_path / "key"
+    key.write_text("correct horse battery staple")
+    s = start_sim("--signing-key", str(key))
+    try:
+        items = read_mission(MISSIONS / "case_study.plan").items
+        # without the key: the vehicle is heard (pymavlink reads signed frames) but refuses us
+        lk = open_link(s.url)
+        target = wait_heartbeat(lk, 5)
+        with pytest.raises(MissionTransferError):
+            upload(lk, target, items[:2])
+        lk.close()
+        # a forged frame: signed with the wrong key and a timestamp far in the future
+        from wpt_service.mavlink import load_signing_key
+
+        forger = MavCodec(255, 190, signing_key=b"\x01" * 32, now_unix=4e9)
+        raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        raw.sendto(forger.encode(mavlink.MAVLink_mission_clear_all_message(1, 1, 0)),
+                   ("127.0.0.1", s.port))  # fmt: skip
+        raw.close()
+        # with the key: accepted, and not locked out by the forged timestamp
+        lk = open_link(s.url, load_signing_key(key))
+        target = wait_heartbeat(lk, 5)
+        upload(lk, target, items)
+        assert same_items(download(lk, target), items)
+        lk.close()
+    finally:
+        out = s.stop()
+    assert "bad signatures" in out
+    rejected = int(out.split("bad frames, ")[1].split(" bad signatures")[0])
+    assert rejected >= 2

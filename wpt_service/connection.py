@@ -1,0 +1,117 @@
+"""The service's connection to a vehicle: open a link, find the vehicle, run mission operations.
+
+The mission protocol itself is the socket-free `MissionClient`; this module only feeds it
+the link's messages and the wall clock.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+
+from wpt_service.mavlink import Link, LinkError, MavCodec, Message, UdpTransport, mavlink
+from wpt_service.mission_protocol import MissionClient, MissionTransferError
+from wpt_service.missions import MissionItem
+
+GCS_SYSTEM = 255  # MAVLink's customary ground-station system id
+GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
+
+
+class VehicleNotFoundError(RuntimeError):
+    """No HEARTBEAT from a vehicle within the timeout."""
+
+
+def open_link(url: str, signing_key: bytes | None = None, system: int = GCS_SYSTEM) -> Link:
+    """A Link for a pymavlink-style URL (udpout:HOST:PORT or udpin:HOST:PORT)."""
+    return Link(UdpTransport.from_url(url), MavCodec(system, GCS_COMPONENT, signing_key))
+
+
+def gcs_heartbeat() -> Message:
+    return mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID,
+                                             0, 0, mavlink.MAV_STATE_ACTIVE, 3)  # fmt: skip
+
+
+def wait_heartbeat(
+    link: Link,
+    timeout: float = 10.0,
+    on_wait: Callable[[float], None] | None = None,
+) -> tuple[int, int]:
+    """Announce ourselves and wait for a vehicle's HEARTBEAT; returns its (system, component).
+
+    A vehicle over udpout only learns our address from what we send, so we send a HEARTBEAT
+    every second while we wait. `on_wait(elapsed)` is called once a second (progress text).
+    """
+    start = time.monotonic()
+    next_hb = start
+    while True:
+        now = time.monotonic()
+        if now - start > timeout:
+            raise VehicleNotFoundError(f"no HEARTBEAT from a vehicle within {timeout:.0f} s")
+        if now >= next_hb:
+            link.send(gcs_heartbeat())
+            # ask for a HEARTBEAT now rather than wait up to a second for the next one
+            link.send(mavlink.MAVLink_command_long_message(
+                0, 0, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_HEARTBEAT,
+                0, 0, 0, 0, 0, 0))  # fmt: skip
+            if on_wait is not None and now - start >= 1.0:
+                on_wait(now - start)
+            next_hb += 1.0
+        for msg, _ in link.receive(min(0.1, max(0.0, next_hb - now))):
+            if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
+                if msg.get_srcSystem() != 0:
+                    return msg.get_srcSystem(), msg.get_srcComponent()
+
+
+def run_mission_operation(
+    link: Link,
+    client: MissionClient,
+    first: Sequence[Message],
+    timeout: float = 60.0,
+    other: Callable[[Message], None] | None = None,
+) -> MissionClient:
+    """Drive `client` on the wall clock until its operation ends; raise its error if any."""
+    for m in first:
+        link.send(m)
+    start = time.monotonic()
+    while not client.done:
+        now = time.monotonic()
+        if now - start > timeout:
+            raise MissionTransferError(f"{client.op} did not finish within {timeout:.0f} s")
+        for m in client.tick(now):
+            link.send(m)
+        for msg, _ in link.receive(0.01):
+            for m in client.handle(msg, time.monotonic()):
+                link.send(m)
+            if other is not None:
+                other(msg)
+    if client.error is not None:
+        raise client.error
+    return client
+
+
+def upload(link: Link, target: tuple[int, int], items: Sequence[MissionItem]) -> None:
+    client = MissionClient(link.codec.system, link.codec.component, target)
+    run_mission_operation(link, client, client.upload(items, time.monotonic()))
+
+
+def download(link: Link, target: tuple[int, int]) -> list[MissionItem]:
+    client = MissionClient(link.codec.system, link.codec.component, target)
+    run_mission_operation(link, client, client.download(time.monotonic()))
+    return client.items
+
+
+def clear(link: Link, target: tuple[int, int]) -> None:
+    client = MissionClient(link.codec.system, link.codec.component, target)
+    run_mission_operation(link, client, client.clear(time.monotonic()))
+
+
+__all__ = [
+    "LinkError",
+    "VehicleNotFoundError",
+    "clear",
+    "download",
+    "open_link",
+    "run_mission_operation",
+    "upload",
+    "wait_heartbeat",
+]
