@@ -127,6 +127,19 @@ def test_duplicates_and_reordering_are_harmless(seed: int) -> None:
     run(net, vehicle, gcs, gcs.machine.upload(items, 0.0))
     assert gcs.machine.error is None
     assert same_items(vehicle.machine.mission, items)
+    # and duplicates do not multiply: at most one answer per copy that arrives
+    sent_items = sum(1 for d, t in net.sent if t == "MISSION_ITEM_INT")
+    assert sent_items <= 2 * len(items)
+
+
+def test_duplicated_link_does_not_amplify_traffic() -> None:
+    # every datagram delivered twice (a misconfigured link): the transfer stays linear
+    vehicle, gcs = make()
+    net = FakeNet(dup=1.0)
+    items = mission(200)
+    run(net, vehicle, gcs, gcs.machine.upload(items, 0.0))
+    assert gcs.machine.error is None and same_items(vehicle.machine.mission, items)
+    assert sum(1 for d, t in net.sent if t == "MISSION_ITEM_INT") <= 2 * len(items)
 
 
 def test_upload_retries_after_lost_request() -> None:

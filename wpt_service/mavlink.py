@@ -222,12 +222,15 @@ class UdpTransport:
         return self.sock.fileno()
 
     def send(self, data: bytes) -> None:
-        dests: list[Peer] = []
+        dests: dict[Peer, None] = {}  # ordered and without repeats: one copy per peer
         if self.target is not None:
-            dests.append(self.target)
+            dests[self.target] = None
         now = time.monotonic()
-        dests += [p for p, seen in self.peers.items() if now - seen <= self.peer_timeout]
-        dests += [o for o in self.outputs if o not in dests]
+        for p, seen in self.peers.items():
+            if now - seen <= self.peer_timeout:
+                dests[p] = None
+        for o in self.outputs:
+            dests[o] = None
         for d in dests:
             self.send_to(data, d)
 

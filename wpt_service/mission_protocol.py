@@ -113,6 +113,9 @@ class MissionServer:
 
     REREQUEST_S = 0.25  # PX4
     GIVE_UP_S = 5.0  # PX4
+    # a duplicate arriving sooner than this after our last request is the link's echo, not a
+    # retry: answering it too would let duplicates multiply round after round
+    DUPLICATE_HOLDOFF_S = 0.05
     CAPACITY = 2000  # items
 
     def __init__(
@@ -230,6 +233,8 @@ class MissionServer:
             return [_ack(sender, mavlink.MAV_MISSION_DENIED)]
         up.last_rx = now
         if msg.seq < up.expect:  # a duplicate: ask again for what we need
+            if now - up.last_request < self.DUPLICATE_HOLDOFF_S:
+                return []
             return [self._request(now)]
         if msg.seq > up.expect:  # out of order: ignore, the re-request will come
             return []
@@ -279,6 +284,7 @@ class MissionClient:
     ITEM_TIMEOUT_S = 0.25  # spec: per item
     RETRIES = 5  # spec
     ITEM_RETRIES = 10  # per downloaded item (see the module docstring)
+    DUPLICATE_HOLDOFF_S = 0.05  # as MissionServer's: a request repeated sooner is an echo
 
     def __init__(
         self,
@@ -299,6 +305,7 @@ class MissionClient:
         self._count = 0
         self._final_sent = False
         self._verifying = False
+        self._answered: tuple[int, float] = (-1, -math.inf)  # (seq, time) of our last item sent
         self.retransmissions = 0
 
     # -- starting operations
@@ -315,6 +322,7 @@ class MissionClient:
     def upload(self, items: Sequence[MissionItem], now: float) -> list[Message]:
         self._upload = [replace(i, seq=k, current=k == 0) for k, i in enumerate(items)]
         self._final_sent = self._verifying = False
+        self._answered = (-1, -math.inf)
         t = self.target
         return self._start("upload", mavlink.MAVLink_mission_count_message(
             t[0], t[1], len(self._upload), MISSION), now)  # fmt: skip
@@ -379,6 +387,9 @@ class MissionClient:
         if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
             if not 0 <= msg.seq < len(self._upload):
                 return []
+            if self._answered[0] == msg.seq and now - self._answered[1] < self.DUPLICATE_HOLDOFF_S:
+                return []  # the link's echo of a request we have just answered
+            self._answered = (msg.seq, now)
             self._retries = 0
             self._final_sent = msg.seq == len(self._upload) - 1
             conv = item_to_int_msg if kind == "MISSION_REQUEST_INT" else item_to_float_msg
