@@ -4,9 +4,13 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import bench_controller, bench_plant
+from benchmarks import bench_controller, bench_plant, bench_upload
 
-SUITES = {"plant": bench_plant.main, "controller": bench_controller.main}
+SUITES = {
+    "plant": bench_plant.main,
+    "controller": bench_controller.main,
+    "upload": bench_upload.main,
+}
 
 
 def main(argv: list[str]) -> int:

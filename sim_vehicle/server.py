@@ -11,6 +11,7 @@ from wpt_service.mavlink import Link
 
 log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
+SPIN_S = 0.003  # during a mission upload, poll without sleeping this long after a datagram
 
 
 def serve(
@@ -28,6 +29,7 @@ def serve(
     t0 = vehicle.t
     k = 0
     next_heartbeat = wall0
+    last_rx = -1.0
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -39,7 +41,12 @@ def serve(
                 next_heartbeat = now + HEARTBEAT_PERIOD_S
         deadline = wall0 + (k + 1) * dt / speed if speed > 0 else now
         timeout = max(0.0, min(deadline, next_heartbeat) - now)
-        for msg, peer in link.receive(timeout):
+        if vehicle.mission.upload is not None and now - last_rx < SPIN_S:
+            timeout = 0.0  # a transfer is a ping-pong: poll rather than sleep between items
+        batch = link.receive(timeout)
+        if batch:
+            last_rx = now
+        for msg, peer in batch:
             try:
                 replies = vehicle.handle(msg, vehicle.t)
             except Exception:  # a message we cannot handle must not stop the vehicle

@@ -115,3 +115,27 @@ def test_malformed_plans_name_the_file_item_and_problem(tmp_path: Path, doc, mat
 def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
     with pytest.raises(MissionFileError, match="cannot read"):
         read_plan(tmp_path / "nope.plan")
+
+
+def test_bundled_missions_exist_in_both_formats_and_agree() -> None:
+    from wpt_service.mission_protocol import same_items
+    from wpt_service.missions import read_mission
+
+    for name in ("case_study", "remus_survey"):
+        plan = read_mission(MISSIONS / f"{name}.plan")
+        wpl = read_mission(MISSIONS / f"{name}.waypoints")
+        assert same_items(plan.items, wpl.items)
+        assert plan.home[:2] == pytest.approx(wpl.home[:2], abs=1e-12)
+
+
+def test_wpl_accepts_spaces_and_names_the_bad_line(tmp_path: Path) -> None:
+    from wpt_service.missions import read_wpl
+
+    p = tmp_path / "m.txt"
+    p.write_text(
+        "QGC WPL 110\n0 1 0 16 0 0 0 0 63.44 10.4 0 1\n1 0 3 16 0 4 0 0 63.441 10.401 -5 1\n"
+    )
+    assert len(read_wpl(p).items) == 1
+    p.write_text("QGC WPL 110\n0 1 0 16 0 0 0 0 63.44 10.4 0 1\n1 0 3 16 0 4 0 0 x 10.401 -5 1\n")
+    with pytest.raises(MissionFileError, match=r"m.txt: line 3: could not convert"):
+        read_wpl(p)

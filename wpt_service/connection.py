@@ -17,6 +17,9 @@ GCS_SYSTEM = 255  # MAVLink's customary ground-station system id
 GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
 
 
+SPIN_S = 0.003  # poll without sleeping this long after the last datagram
+
+
 class VehicleNotFoundError(RuntimeError):
     """No HEARTBEAT from a vehicle within the timeout."""
 
@@ -73,13 +76,19 @@ def run_mission_operation(
     for m in first:
         link.send(m)
     start = time.monotonic()
+    last_rx = start
     while not client.done:
         now = time.monotonic()
         if now - start > timeout:
             raise MissionTransferError(f"{client.op} did not finish within {timeout:.0f} s")
         for m in client.tick(now):
             link.send(m)
-        for msg, _ in link.receive(0.01):
+        # poll without sleeping while the vehicle is answering (a transfer is a ping-pong of
+        # small datagrams: waking from select costs more than the work); sleep when it is quiet
+        batch = link.receive(0.0 if now - last_rx < SPIN_S else 0.005)
+        if batch:
+            last_rx = now
+        for msg, _ in batch:
             for m in client.handle(msg, time.monotonic()):
                 link.send(m)
             if other is not None:

@@ -1,0 +1,56 @@
+"""The codec: bad frames dropped and counted; MAVLink 2 signing with replay protection."""
+
+from __future__ import annotations
+
+from wpt_service.mavlink import MavCodec, mavlink
+
+KEY = bytes(range(32))
+
+
+def hb() -> mavlink.MAVLink_heartbeat_message:
+    return mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
+
+
+def test_signed_frames_with_the_key_are_accepted() -> None:
+    tx, rx = MavCodec(255, 190, KEY), MavCodec(1, 1, KEY)
+    msgs = rx.decode(tx.encode(hb()), "peer")
+    assert [m.get_type() for m in msgs] == ["HEARTBEAT"]
+    assert rx.stats.bad_signature == 0
+
+
+def test_unsigned_and_wrong_key_frames_are_rejected_and_counted() -> None:
+    rx = MavCodec(1, 1, KEY)
+    assert rx.decode(MavCodec(255, 190).encode(hb()), "a") == []
+    assert rx.decode(MavCodec(255, 190, b"\x07" * 32).encode(hb()), "b") == []
+    assert rx.stats.bad_signature == 2 and rx.stats.received == 0
+
+
+def test_a_replayed_frame_is_rejected() -> None:
+    tx, rx = MavCodec(255, 190, KEY), MavCodec(1, 1, KEY)
+    frame = tx.encode(hb())
+    assert len(rx.decode(frame, "p")) == 1
+    assert rx.decode(frame, "p") == []  # same timestamp again
+    assert rx.decode(frame, "another peer") == []  # the replay state is shared
+    assert rx.stats.bad_signature == 2
+
+
+def test_a_forged_frame_with_a_huge_timestamp_locks_nobody_out() -> None:
+    tx, rx = MavCodec(255, 190, KEY), MavCodec(1, 1, KEY)
+    assert len(rx.decode(tx.encode(hb()), "p")) == 1
+    # same stream (link id 0, system 255, component 190), wrong key, timestamp in 2096
+    forger = MavCodec(255, 190, b"\x01" * 32, now_unix=4e9)
+    assert rx.decode(forger.encode(hb()), "p") == []
+    # the genuine sender's next frame is still accepted
+    assert len(rx.decode(tx.encode(hb()), "p")) == 1
+
+
+def test_garbage_and_bad_crc_are_dropped_and_counted() -> None:
+    rx = MavCodec(1, 1)
+    good = MavCodec(255, 190).encode(hb())
+    bad = bytearray(good)
+    bad[-1] ^= 0xFF
+    assert rx.decode(bytes(bad), "p") == []
+    assert rx.decode(good[:7], "q") == []  # truncated: nothing to decode yet
+    rx.decode(b"\xfd" + b"\x00" * 40, "r")  # must not raise
+    assert rx.stats.bad_frames >= 1
+    assert len(rx.decode(good, "s")) == 1
