@@ -93,6 +93,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="X times real time (default 1); 0 = as fast as possible",
     )
     p.add_argument(
+        "--lockstep",
+        action="store_true",
+        help="advance one period only when the setpoint answering the latest state has "
+        "arrived (or after 0.5 s without one); ignores --speed",
+    )
+    p.add_argument(
         "--rate",
         type=float,
         default=50.0,
@@ -147,9 +153,10 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     host, port = transport.local_address
-    print(f"wpt-sim: {veh.name} on udp {host}:{port}, x{args.speed:g} real time", flush=True)
+    pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
+    print(f"wpt-sim: {veh.name} on udp {host}:{port}, {pace}", flush=True)
     try:
-        serve(sim, link, args.speed, args.duration, stop)
+        serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
     finally:
         st = link.codec.stats
         print(f"wpt-sim: stopped at t = {sim.t:.2f} s; received {st.received}, "

@@ -12,6 +12,9 @@ from wpt_service.mavlink import Link
 log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
 SPIN_S = 0.003  # during a mission upload, poll without sleeping this long after a datagram
+#: Lockstep: advance without an answer after this long (wall clock), so that clients that do
+#: not control the vehicle (a ground station, MAVSDK) never freeze it.
+LOCKSTEP_TIMEOUT_S = 0.5
 
 
 def serve(
@@ -20,16 +23,22 @@ def serve(
     speed: float = 1.0,
     duration: float | None = None,
     stop: threading.Event | None = None,
+    lockstep: bool = False,
 ) -> None:
     """Step the plant every dt/speed seconds (speed 0: as fast as possible), answer peers,
     publish telemetry on schedule and a HEARTBEAT every second, until `duration` seconds of
-    vehicle time have passed or `stop` is set."""
+    vehicle time have passed or `stop` is set.
+
+    Lockstep: step as soon as the setpoint answering the latest state (its time_usec equal to
+    the latest ODOMETRY's) has arrived, or after LOCKSTEP_TIMEOUT_S; `speed` is ignored.
+    """
     dt = vehicle.dt
     wall0 = time.monotonic()
     t0 = vehicle.t
     k = 0
     next_heartbeat = wall0
     last_rx = -1.0
+    last_step = wall0
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -39,10 +48,13 @@ def serve(
             next_heartbeat += HEARTBEAT_PERIOD_S
             if next_heartbeat < now:
                 next_heartbeat = now + HEARTBEAT_PERIOD_S
-        deadline = wall0 + (k + 1) * dt / speed if speed > 0 else now
+        if lockstep:
+            deadline = now if vehicle.answered else last_step + LOCKSTEP_TIMEOUT_S
+        else:
+            deadline = wall0 + (k + 1) * dt / speed if speed > 0 else now
         timeout = max(0.0, min(deadline, next_heartbeat) - now)
-        if vehicle.mission.upload is not None and now - last_rx < SPIN_S:
-            timeout = 0.0  # a transfer is a ping-pong: poll rather than sleep between items
+        if (vehicle.mission.upload is not None or lockstep) and now - last_rx < SPIN_S:
+            timeout = 0.0  # a ping-pong of small datagrams: poll rather than sleep
         batch = link.receive(timeout)
         if batch:
             last_rx = now
@@ -55,7 +67,10 @@ def serve(
                 continue
             for reply in replies:
                 link.send(reply)
+        if lockstep and vehicle.answered:
+            deadline = time.monotonic()
         if time.monotonic() >= deadline:
+            last_step = time.monotonic()
             for m in vehicle.advance():
                 log.warning("%s", m.text)
                 link.send(m)

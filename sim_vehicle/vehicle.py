@@ -86,7 +86,9 @@ class SimVehicle:
         self.mode = MODE_HOLD
         self.setpoint = ActuatorCommand()
         self.setpoint_time = -math.inf
-        self.intervals: dict[str, float] = dict(DEFAULT_INTERVALS, ODOMETRY=self.dt)
+        self.setpoint_stamp = -1  # time_usec of the state the last setpoint answers
+        # ODOMETRY first: in lockstep the controller starts on it while the rest is encoded
+        self.intervals: dict[str, float] = {"ODOMETRY": self.dt, **DEFAULT_INTERVALS}
         self._next_due: dict[str, float] = {}
         self.counters = VehicleCounters()
         self._pending: list[Message] = []  # event messages to send with the next telemetry
@@ -96,6 +98,16 @@ class SimVehicle:
     @property
     def t(self) -> float:
         return self.state.t
+
+    @property
+    def stamp(self) -> int:
+        """time_usec of the current state, as published in ODOMETRY."""
+        return int(round(self.state.t * 1e6))
+
+    @property
+    def answered(self) -> bool:
+        """Has the setpoint that answers the current state arrived (lockstep)?"""
+        return self.setpoint_stamp == self.stamp
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
         return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
@@ -164,6 +176,7 @@ class SimVehicle:
             dive=max(-1.0, min(1.0, c[2])) * v.dive_planes.max_angle,
         )
         self.setpoint_time = self.t
+        self.setpoint_stamp = int(msg.time_usec)
         self.counters.setpoints += 1
 
     def _ack(self, msg: Message, result: int) -> Message:
@@ -281,7 +294,7 @@ class SimVehicle:
         s = self.state
         x, y, z, phi, theta, psi = s.eta
         u, v, w, p, q, r = s.nu
-        t_us = int(round(s.t * 1e6))
+        t_us = self.stamp
         t_ms = int(round(s.t * 1e3)) & 0xFFFFFFFF
         vel = rotation(phi, theta, psi) @ (u, v, w)
         if name == "ODOMETRY":

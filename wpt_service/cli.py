@@ -179,6 +179,74 @@ def cmd_clear(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_run(args: argparse.Namespace) -> int:
+    """Fly a mission on a vehicle: upload (or download), arm, OFFBOARD, control, finish."""
+    import logging
+    import signal
+
+    from wpt_service.connection import open_link
+    from wpt_service.controller import PAPER_GAINS, default_config
+    from wpt_service.daemon import Service, ServiceError
+    from wpt_service.model import load_vehicle
+
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s wpt %(levelname)s %(message)s")  # fmt: skip
+    if args.rate <= 0:
+        print("wpt: --rate must be > 0", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    veh = load_vehicle(args.vehicle)
+    items = read_mission(args.mission).items if args.mission else None
+    cfg = default_config(veh, loop=args.loop)
+    if args.gains == "paper":
+        cfg = replace(cfg, gains=PAPER_GAINS)
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - closed below
+    link = open_link(args.connect, key)
+    link.tlog = tlog
+    service = Service(link, veh, cfg, items, rate=args.rate, heartbeat_timeout=args.timeout,
+                      out=lambda s: print(s, flush=True))  # fmt: skip
+    stopped_by: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
+        service.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    try:
+        complete = service.run()
+    except ServiceError as exc:
+        print(f"wpt: {exc}", file=sys.stderr)
+        service.finish()
+        return EXIT_TRANSFER_FAILED
+    finally:
+        link.close()
+        if tlog is not None:
+            tlog.close()
+    s = service.summary()
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
+    lat = s["latency_median_ms"]
+    print(f"reached {s['reached']}/{s['total']} way-points; w_hat = "
+          + ", ".join(f"{x:.1f}" for x in s["w_hat"])
+          + (f"; state-to-setpoint median {lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms"
+             if lat is not None else "")
+          + f"; {s['cycles']} cycles, {s['overruns']} overruns", flush=True)  # fmt: skip
+    if stopped_by:
+        return 128 + stopped_by[0]  # 130 SIGINT, 143 SIGTERM: stopped, thrust left at zero
+    return EXIT_OK if complete else EXIT_NOT_COMPLETE
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    """Draw the Fig.-2-style plot from a .tlog written by `wpt run --log`."""
+    from wpt_service.tlog import plot_tlog
+
+    plot_tlog(args.tlog, args.output, args.vehicle)
+    print(f"wrote {args.output}")
+    return EXIT_OK
+
+
 def _add_connection_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", required=True, metavar="URL",
                    help="vehicle link in pymavlink's syntax: udpout:HOST:PORT (the simulator "
@@ -291,6 +359,42 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("clear", help="clear the vehicle's mission")
     _add_connection_args(p)
     p.set_defaults(func=cmd_clear)
+
+    p = sub.add_parser(
+        "run",
+        help="fly a mission on a vehicle with the paper's controller",
+        description=(
+            "Wait for the vehicle, upload --mission (or download the vehicle's), arm, hand "
+            "over to OFFBOARD and run guidance + controller at --rate Hz of the vehicle's clock "
+            "on its ODOMETRY, sending SET_ACTUATOR_CONTROL_TARGET every cycle. Ends the mission "
+            "with thrust zero, fins neutral, HOLD, disarmed. Exit status: 0 mission complete; "
+            "1 stopped before completion; 2 bad input; 3 no vehicle; 4 the vehicle refused a "
+            "step; 130/143 stopped by SIGINT/SIGTERM (thrust left at zero)."
+        ),
+    )
+    _add_connection_args(p)
+    p.add_argument("--mission", type=Path, help="mission file (.plan or QGC WPL 110)")
+    p.add_argument("--rate", type=float, default=50.0, help="control rate, Hz (default 50)")
+    p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
+                   help="the model the controller uses")  # fmt: skip
+    p.add_argument("--gains", choices=("scaled", "paper"), default="scaled")
+    p.add_argument("--loop", choices=LOOP_RESOLUTIONS, default="exact")
+    p.add_argument(
+        "--log",
+        type=Path,
+        metavar="FILE.tlog",
+        help="log every MAVLink message in and out (MAVExplorer/pymavlink format)",
+    )
+    p.add_argument("--json", type=Path, help="write the run's summary as JSON")
+    p.add_argument("-v", "--verbose", action="store_true")
+    p.set_defaults(func=cmd_run, timeout=30.0)
+
+    p = sub.add_parser("plot", help="draw the Fig.-2-style plot from a .tlog")
+    p.add_argument("tlog", type=Path)
+    p.add_argument("-o", "--output", type=Path, required=True)
+    p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
+                   help="the vehicle flown (scales the actuator plot)")  # fmt: skip
+    p.set_defaults(func=cmd_plot)
     return parser
 
 

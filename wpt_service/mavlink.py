@@ -19,11 +19,12 @@ os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported anywhere
 import hashlib  # noqa: E402
 import select  # noqa: E402
 import socket  # noqa: E402
+import struct  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Iterable  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Protocol  # noqa: E402
+from typing import BinaryIO, Protocol  # noqa: E402
 
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
@@ -263,11 +264,20 @@ class UdpTransport:
 
 
 class Link:
-    """MAVLink messages over a transport."""
+    """MAVLink messages over a transport; optionally every byte in and out logged to a .tlog.
 
-    def __init__(self, transport: Transport, codec: MavCodec) -> None:
+    A .tlog (the format of MAVProxy, MAVExplorer and pymavlink's mavlogfile) is a sequence of
+    8-byte big-endian microseconds since the Unix epoch, each followed by MAVLink frames.
+    """
+
+    def __init__(self, transport: Transport, codec: MavCodec, tlog: BinaryIO | None = None) -> None:
         self.transport = transport
         self.codec = codec
+        self.tlog = tlog
+
+    def _log(self, data: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
 
     @property
     def mav(self) -> mavlink.MAVLink:
@@ -275,6 +285,7 @@ class Link:
 
     def send(self, msg: Message, peer: Peer | None = None) -> None:
         data = self.codec.encode(msg)
+        self._log(data)
         if peer is None:
             self.transport.send(data)
         else:
@@ -283,9 +294,12 @@ class Link:
     def receive(self, timeout: float) -> list[tuple[Message, Peer]]:
         out = []
         for data, peer in self.transport.receive(timeout):
+            self._log(data)
             for m in self.codec.decode(data, peer):
                 out.append((m, peer))
         return out
 
     def close(self) -> None:
         self.transport.close()
+        if self.tlog is not None:
+            self.tlog.flush()

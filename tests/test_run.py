@@ -1,0 +1,213 @@
+"""`wpt run` against `wpt-sim`: two real processes over UDP on loopback."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.conftest import ROOT, SimProcess, free_udp_port, start_sim
+from wpt_service.connection import open_link, wait_heartbeat
+from wpt_service.controller import default_config
+from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_mission
+from wpt_service.model import load_vehicle
+from wpt_service.plant import Environment, PlantState
+from wpt_service.simulate import run_closed_loop
+from wpt_service.tlog import read_tlog
+
+MISSIONS = ROOT / "missions"
+CASE = MISSIONS / "case_study.plan"
+PAPER_W = "100,100,100,0,0,0"
+HOME = read_mission(CASE).home
+
+
+def home_args() -> list[str]:
+    return ["--start", f"{HOME[0]!r},{HOME[1]!r}", "--u0", "1.5"]
+
+
+def start_run(sim: SimProcess, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
+                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)  # fmt: skip
+
+
+def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> list[str]:
+    lines, end = [], time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"{text!r} not seen; got {lines}")
+
+
+def vehicle_heartbeat(sim: SimProcess, seconds: float = 1.5):
+    lk = open_link(sim.url)
+    try:
+        wait_heartbeat(lk, 5)
+        hb, act, end = None, None, time.monotonic() + seconds
+        while time.monotonic() < end:
+            for m, _ in lk.receive(0.05):
+                if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
+                    hb = m
+                if m.get_type() == "ACTUATOR_CONTROL_TARGET":
+                    act = m
+        return hb, act
+    finally:
+        lk.close()
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    """The case study flown in lockstep with the paper's disturbance, logged to a tlog."""
+    tmp = tmp_path_factory.mktemp("run")
+    sim = start_sim("--lockstep", "--disturbance", PAPER_W, *home_args())
+    try:
+        r = subprocess.run([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
+                            "--mission", str(CASE), "--log", str(tmp / "run.tlog"),
+                            "--json", str(tmp / "run.json")], cwd=ROOT, capture_output=True,
+                           text=True, timeout=240)  # fmt: skip
+    finally:
+        sim.stop()
+    return r, tmp
+
+
+def test_case_study_over_udp_reaches_every_way_point(lockstep_run) -> None:
+    r, tmp = lockstep_run
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "reached 6/6 way-points" in r.stdout
+    for k in range(1, 7):
+        assert f"way-point {k}/6 reached" in r.stdout  # one progress line per way-point
+    import json
+
+    s = json.loads((tmp / "run.json").read_text())
+    assert np.allclose(s["w_hat"][:3], [100, 100, 100], rtol=0.05)
+
+
+def test_lockstep_over_udp_flies_the_same_trajectory_as_wpt_simulate(lockstep_run) -> None:
+    _, tmp = lockstep_run
+    log = read_tlog(tmp / "run.tlog")
+    assert len(log["t"]) > 10_000
+    # the in-process run from the state at which the service took control
+    veh = load_vehicle("nps-auv2")
+    wps = mission_waypoints(read_mission(CASE), DEFAULT_ORIGIN)
+    t0_idx = 0
+    start = PlantState(t=float(log["t"][t0_idx]), eta=tuple(log["eta"][t0_idx]),
+                       nu=tuple(log["nu"][t0_idx]))  # fmt: skip
+    env = Environment((100.0, 100.0, 100.0, 0.0, 0.0, 0.0))
+    res = run_closed_loop(veh, veh, default_config(veh), wps, start, env, duration=400)
+    sim_t = np.array(res.trace.t)
+    sim_p = np.array(res.trace.eta)[:, 0:3]
+    # compare at the vehicle times both have (ODOMETRY every 20 ms; float32 on the wire)
+    common = np.intersect1d(np.round(log["t"], 4), np.round(sim_t, 4))
+    assert len(common) > 10_000
+    a = log["eta"][np.isin(np.round(log["t"], 4), common), 0:3]
+    b = sim_p[np.isin(np.round(sim_t, 4), common)]
+    diff = np.abs(a - b).max()
+    print(
+        f"lockstep vs in-process: max position difference {diff:.2e} m over {len(common)} samples"
+    )
+    assert diff < 0.05, f"max position difference {diff:.4f} m"
+
+
+def test_tlog_is_read_back_by_pymavlink_and_plotted(lockstep_run, tmp_path: Path) -> None:
+    _, tmp = lockstep_run
+    from pymavlink import mavutil
+
+    mlog = mavutil.mavlink_connection(str(tmp / "run.tlog"), dialect="common")
+    kinds = set()
+    while (m := mlog.recv_match(blocking=False)) is not None:
+        kinds.add(m.get_type())
+    for k in ("ODOMETRY", "SET_ACTUATOR_CONTROL_TARGET", "MISSION_ITEM_INT", "DEBUG_VECT",
+              "COMMAND_LONG", "HEARTBEAT"):  # fmt: skip
+        assert k in kinds, k
+    out = tmp_path / "plot.png"
+    r = subprocess.run(
+        [sys.executable, "-m", "wpt_service.cli", "plot", str(tmp / "run.tlog"), "-o", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert r.returncode == 0, r.stderr
+    assert out.stat().st_size > 20_000
+
+
+def test_vehicle_failsafe_trips_when_the_service_is_killed() -> None:
+    sim = start_sim("--speed", "2", *home_args())
+    try:
+        run = start_run(sim, "--mission", str(CASE))
+        wait_for_line(run, "armed, OFFBOARD", 30)
+        time.sleep(1.0)
+        hb, act = vehicle_heartbeat(sim, 1.2)
+        assert hb.custom_mode == 1 and act.controls[0] > 0.1  # flying
+        run.send_signal(signal.SIGKILL)
+        run.wait(10)
+        time.sleep(1.5)  # 2 s of vehicle time at x2, and some margin
+        hb, act = vehicle_heartbeat(sim, 1.2)
+        assert hb.custom_mode == 2 and hb.system_status == 5  # FAILSAFE, MAV_STATE_CRITICAL
+        assert abs(act.controls[0]) < 0.05  # propeller stopped
+    finally:
+        out = sim.stop()
+    assert "FAILSAFE" in out
+
+
+def test_sigterm_leaves_thrust_at_zero() -> None:
+    sim = start_sim("--speed", "2", *home_args())
+    try:
+        run = start_run(sim, "--mission", str(CASE))
+        wait_for_line(run, "armed, OFFBOARD", 30)
+        time.sleep(1.0)
+        run.send_signal(signal.SIGTERM)
+        out, _ = run.communicate(timeout=20)
+        assert run.returncode == 143, out
+        hb, act = vehicle_heartbeat(sim, 1.2)
+        assert hb.custom_mode == 0 and not (hb.base_mode & 128)  # HOLD, disarmed
+        assert abs(act.controls[0]) < 0.05
+    finally:
+        sim.stop()
+
+
+def test_the_service_survives_a_vehicle_restart() -> None:
+    port = free_udp_port()
+
+    def sim_on_port() -> SimProcess:
+        cmd = [sys.executable, "-m", "sim_vehicle.cli", "--mavlink", f"127.0.0.1:{port}",
+               "--speed", "2", *home_args()]  # fmt: skip
+        proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)  # fmt: skip
+        assert "wpt-sim:" in proc.stdout.readline()
+        return SimProcess(proc, port)
+
+    sim = sim_on_port()
+    run = start_run(sim, "--mission", str(CASE), "-v")
+    try:
+        wait_for_line(run, "armed, OFFBOARD", 30)
+        time.sleep(1.0)
+        sim.proc.send_signal(signal.SIGKILL)
+        sim.proc.wait(10)
+        time.sleep(1.0)  # the service sees stale telemetry meanwhile
+        assert run.poll() is None
+        sim = sim_on_port()
+        # the service sets the new vehicle up again: armed, OFFBOARD, propeller turning
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:
+            hb, act = vehicle_heartbeat(sim, 1.2)
+            if hb.custom_mode == 1 and (hb.base_mode & 128) and act.controls[0] > 0.1:
+                break
+        else:
+            raise AssertionError("the service did not take the restarted vehicle over")
+        assert run.poll() is None
+    finally:
+        run.send_signal(signal.SIGTERM)
+        out, _ = run.communicate(timeout=20)
+        sim.stop()
+    assert run.returncode == 143, out
+    assert "stale" in out and "setting it up again" in out

@@ -1,0 +1,349 @@
+"""`wpt run`: fly a mission on a vehicle over MAVLink with the paper's controller.
+
+Sequence: find the vehicle (HEARTBEAT), upload the mission (or download the vehicle's), learn
+the local origin (GPS_GLOBAL_ORIGIN), arm, hand over to OFFBOARD, then control until the
+mission ends: thrust zero, fins neutral, mode HOLD, disarmed.
+
+Time follows the vehicle: the controller runs at control instants k*T of the vehicle's clock
+(ODOMETRY time_usec), triggered by the telemetry sample that reaches each instant, with the
+controller integrated over exactly T. So a vehicle running X times faster than real time, or
+in lockstep, flies the same mission as in real time. Each setpoint carries the time_usec of
+the sample it answers (lockstep simulators wait for it).
+
+Observers: every 0.2 s of vehicle time DEBUG_VECT "WPT_LOS" (x = way-point index, y = distance
+e in m, z = psi~ in rad), "WPT_WHATF" (w_hat forces, N) and "WPT_WHATM" (w_hat moments, N m);
+a way-point switch sends MAV_CMD_DO_SET_MISSION_CURRENT so the vehicle's MISSION_CURRENT and
+MISSION_ITEM_REACHED (and any ground station) follow the mission.
+
+Failsafes: telemetry older than STALE_S (wall clock) or with non-finite values drives no
+control: a neutral setpoint is sent and a line logged; control resumes with fresh samples. A
+vehicle that reboots (it comes back disarmed or without our mission) is set up again.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from wpt_service.autopilot import NEUTRAL, AutopilotState, StepResult, autopilot_step
+from wpt_service.connection import run_mission_operation, wait_heartbeat
+from wpt_service.controller import ControllerConfig
+from wpt_service.guidance import Waypoint
+from wpt_service.mavlink import Link, Message, mavlink
+from wpt_service.mission_protocol import MissionClient, MissionTransferError, same_items
+from wpt_service.missions import Mission, MissionItem, mission_waypoints
+from wpt_service.model import ActuatorCommand, Vehicle
+from wpt_service.telemetry import InvalidSampleError, VehicleSample, sample_from_odometry
+
+log = logging.getLogger("wpt")
+
+MODE_HOLD, MODE_OFFBOARD = 0, 1  # the vehicle's custom modes (see the README's interface)
+STALE_S = 0.25  # s of wall clock without ODOMETRY: no control, neutral setpoint
+DEBUG_PERIOD_S = 0.2  # s of vehicle time between DEBUG_VECT reports
+SPIN_S = 0.002  # poll without sleeping this long after the last datagram
+
+
+class ServiceError(RuntimeError):
+    """The vehicle refused a command or a setup step failed."""
+
+
+@dataclass
+class LoopTiming:
+    """State-to-setpoint latency per cycle (wall clock, s) and overruns (skipped instants)."""
+
+    latency: list[float] = field(default_factory=list)
+    overruns: int = 0
+    stale_events: int = 0
+    invalid_samples: int = 0
+
+
+def normalized(veh: Vehicle, cmd: ActuatorCommand) -> list[float]:
+    """SET_ACTUATOR_CONTROL_TARGET controls for a command (see the README's interface table)."""
+    return [cmd.rpm / veh.propeller.max_rpm, cmd.rudder / veh.rudder.max_angle,
+            cmd.dive / veh.dive_planes.max_angle, 0.0, 0.0, 0.0, 0.0, 0.0]  # fmt: skip
+
+
+class Service:
+    """One vehicle, one mission. `run()` blocks until the mission ends or `stop()` is called."""
+
+    def __init__(
+        self,
+        link: Link,
+        veh: Vehicle,
+        cfg: ControllerConfig,
+        items: Sequence[MissionItem] | None,
+        rate: float = 50.0,
+        out: Callable[[str], None] = print,
+        heartbeat_timeout: float = 30.0,
+    ) -> None:
+        self.link, self.veh, self.cfg = link, veh, cfg
+        self.items = list(items) if items is not None else None
+        self.period = 1.0 / rate
+        self.out = out
+        self.heartbeat_timeout = heartbeat_timeout
+        self.target = (1, 1)
+        self.origin: tuple[float, float] | None = None
+        self.waypoints: list[Waypoint] = []
+        self.ap = AutopilotState()
+        self.timing = LoopTiming()
+        self.complete = False
+        self._stop = False
+        self._next_t: float | None = None
+        self._psi: float | None = None
+        self._last_sample_wall = time.monotonic()
+        self._next_debug = 0.0
+        self._heartbeat: Message | None = None
+        self._latest_stamp = 0  # time_usec of the newest ODOMETRY seen
+        self._reached: list[tuple[int, float, float]] = []  # (index, t, distance)
+        self.last_result: StepResult | None = None
+
+    # ------------------------------------------------------------------ plumbing
+    def stop(self) -> None:
+        self._stop = True
+
+    def _send_gcs_heartbeat(self) -> None:
+        self.link.send(mavlink.MAVLink_heartbeat_message(
+            mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE,
+            3))  # fmt: skip
+
+    def command(self, cmd: int, *params: float, timeout: float = 1.0, retries: int = 3) -> int:
+        """COMMAND_LONG with retries; returns the MAV_RESULT of the vehicle's COMMAND_ACK."""
+        p = list(params) + [0.0] * (7 - len(params))
+        for confirmation in range(retries + 1):
+            self.link.send(mavlink.MAVLink_command_long_message(
+                self.target[0], self.target[1], cmd, confirmation, *p))  # fmt: skip
+            end = time.monotonic() + timeout
+            result = None
+            while result is None and time.monotonic() < end:
+                for msg, _ in self.link.receive(0.01):  # observe the whole batch
+                    self._observe(msg)
+                    if msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
+                        result = int(msg.result)
+            if result is not None:
+                return result
+        raise ServiceError(f"no COMMAND_ACK for command {cmd} from system {self.target[0]}")
+
+    def _observe(self, msg: Message) -> None:
+        kind = msg.get_type()
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target[0]:
+            self._heartbeat = msg
+        elif kind == "GPS_GLOBAL_ORIGIN" and self.origin is None:
+            self.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7)
+        elif kind == "ODOMETRY" and msg.get_srcSystem() == self.target[0]:
+            self._latest_stamp = int(msg.time_usec)
+        elif kind == "STATUSTEXT" and msg.get_srcSystem() == self.target[0]:
+            log.info("vehicle: %s", msg.text)
+
+    def _mission_op(self, start: Callable[[MissionClient, float], list]) -> MissionClient:
+        client = MissionClient(self.link.codec.system, self.link.codec.component, self.target)
+        return run_mission_operation(self.link, client, start(client, time.monotonic()),
+                                     other=self._observe)  # fmt: skip
+
+    # ------------------------------------------------------------------ setup
+    def setup(self) -> None:
+        """Find the vehicle, give it the mission, learn the origin, arm, hand over."""
+
+        def waiting(elapsed: float) -> None:
+            self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
+
+        self.target = wait_heartbeat(self.link, self.heartbeat_timeout, waiting)
+        if self.items is not None:
+            self._mission_op(lambda c, now: c.upload(self.items, now))
+            self.out(f"uploaded {len(self.items)} mission items to system {self.target[0]}")
+        else:
+            self.items = self._mission_op(lambda c, now: c.download(now)).items
+            self.out(f"downloaded {len(self.items)} mission items from system {self.target[0]}")
+        self.origin = None
+        result = self.command(
+            mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
+        )
+        end = time.monotonic() + 3.0
+        while self.origin is None and time.monotonic() < end:
+            for msg, _ in self.link.receive(0.01):
+                self._observe(msg)
+        if self.origin is None:
+            raise ServiceError(f"no GPS_GLOBAL_ORIGIN from the vehicle (request: {result})")
+        self.waypoints = mission_waypoints(Mission(items=tuple(self.items), home=(0, 0, 0)),
+                                           self.origin)  # fmt: skip
+        if not self.waypoints:
+            raise ServiceError("the mission has no way-points")
+        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY,
+                     self.period * 1e6)  # fmt: skip
+        self._hand_over()
+
+    def _hand_over(self) -> None:
+        if self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != mavlink.MAV_RESULT_ACCEPTED:
+            raise ServiceError("the vehicle refused to arm")
+        r = self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                         MODE_OFFBOARD)  # fmt: skip
+        if r != mavlink.MAV_RESULT_ACCEPTED:
+            raise ServiceError(f"the vehicle refused OFFBOARD mode (MAV_RESULT {r})")
+        self._heartbeat = None  # judge the vehicle by heartbeats from after the hand-over
+        self._last_sample_wall = time.monotonic()
+        # answer the newest state at once: a lockstep vehicle need not wait for its timeout
+        self.send_setpoint(NEUTRAL, self._latest_stamp)
+        self.out(f"armed, OFFBOARD: flying {len(self.waypoints)} way-points")
+
+    # ------------------------------------------------------------------ control
+    def send_setpoint(self, cmd: ActuatorCommand, t_usec: int) -> None:
+        self.link.send(mavlink.MAVLink_set_actuator_control_target_message(
+            t_usec, 0, self.target[0], self.target[1], normalized(self.veh, cmd)))  # fmt: skip
+
+    def control_cycle(self, sample: VehicleSample, received_wall: float) -> None:
+        """One control instant: guidance + controller + allocation, setpoint out."""
+        res = autopilot_step(self.veh, self.cfg, self.ap, self.waypoints, sample.eta, sample.nu,
+                             sample.t, self.period)  # fmt: skip
+        self.ap = res.state
+        self.last_result = res
+        self.send_setpoint(res.command, int(round(sample.t * 1e6)))
+        self.timing.latency.append(time.monotonic() - received_wall)
+        if res.event is not None:
+            self._on_reached(res, sample)
+        if res.complete:
+            self.complete = True
+            return
+        if sample.t >= self._next_debug and res.law is not None and res.los is not None:
+            self._next_debug = sample.t + DEBUG_PERIOD_S
+            self._debug(sample, res)
+
+    def _on_reached(self, res: StepResult, sample: VehicleSample) -> None:
+        ev = res.event
+        assert ev is not None
+        self._reached.append((ev.reached, ev.t, ev.distance))
+        w = self.ap.controller.w_hat
+        self.out(
+            f"way-point {ev.reached + 1}/{len(self.waypoints)} reached at t = {ev.t:.1f} s, "
+            f"{ev.distance:.2f} m; w_hat = ({w[0]:.0f}, {w[1]:.0f}, {w[2]:.0f}) N"
+        )
+        nxt = ev.reached + 1
+        seq = self.waypoints[min(nxt, len(self.waypoints) - 1)].seq
+        self.link.send(mavlink.MAVLink_command_long_message(
+            self.target[0], self.target[1], mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, 0, seq,
+            0, 0, 0, 0, 0, 0))  # fmt: skip
+
+    def _debug(self, sample: VehicleSample, res: StepResult) -> None:
+        t_us = int(round(sample.t * 1e6))
+        law, los = res.law, res.los
+        assert law is not None and los is not None
+        w = self.ap.controller.w_hat
+        for name, v in ((b"WPT_LOS", (float(self.ap.guidance.index), float(los.e),
+                                      float(law.z1[2]))),
+                        (b"WPT_WHATF", w[0:3]), (b"WPT_WHATM", w[3:6])):  # fmt: skip
+            self.link.send(mavlink.MAVLink_debug_vect_message(name, t_us, *map(float, v)))
+
+    def handle_odometry(self, msg: Message, received_wall: float) -> None:
+        try:
+            sample = sample_from_odometry(msg, self._psi)
+        except InvalidSampleError as exc:
+            self.timing.invalid_samples += 1
+            log.warning("ignored telemetry: %s; neutral setpoint", exc)
+            self.send_setpoint(NEUTRAL, int(msg.time_usec))
+            return
+        self._psi = sample.eta[5]
+        self._last_sample_wall = received_wall
+        if self._next_t is None or sample.t < self._next_t - 10 * self.period:
+            # first sample, or the vehicle's clock went back (it restarted): re-anchor
+            self._next_t = sample.t
+        if sample.t + 1e-7 < self._next_t:
+            return  # between control instants
+        skipped = int((sample.t - self._next_t) / self.period + 1e-6)
+        self.timing.overruns += skipped
+        self._next_t += (skipped + 1) * self.period
+        self.control_cycle(sample, received_wall)
+
+    def _vehicle_lost_control(self) -> bool:
+        """Disarmed (it rebooted) or out of OFFBOARD (it failed safe) since our hand-over."""
+        hb = self._heartbeat
+        if hb is None:
+            return False
+        return (
+            not (hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            or hb.custom_mode != MODE_OFFBOARD
+        )
+
+    def run(self) -> bool:
+        """Set up and fly; returns True when the mission completed."""
+        self.setup()
+        next_gcs_hb = time.monotonic()
+        last_rx = 0.0
+        while not self._stop and not self.complete:
+            now = time.monotonic()
+            if now >= next_gcs_hb:
+                self._send_gcs_heartbeat()
+                next_gcs_hb = now + 1.0
+            # poll without sleeping while telemetry flows (waking from select costs ~0.1 ms,
+            # which in lockstep is most of a cycle); sleep when the link is quiet
+            batch = self.link.receive(0.0 if now - last_rx < SPIN_S else 0.005)
+            if batch:
+                last_rx = now
+            for msg, _ in batch:
+                received = time.monotonic()
+                self._observe(msg)
+                if msg.get_type() == "ODOMETRY" and msg.get_srcSystem() == self.target[0]:
+                    self.handle_odometry(msg, received)
+                if self.complete:
+                    break
+            if self.complete:
+                break
+            now = time.monotonic()
+            if now - self._last_sample_wall > STALE_S:
+                self.timing.stale_events += 1
+                log.warning(
+                    "telemetry stale for %.2f s: neutral setpoint", now - self._last_sample_wall
+                )
+                self.send_setpoint(NEUTRAL, 0)
+                self._last_sample_wall = now  # one line per stale period, not per loop
+            if self._vehicle_lost_control():
+                self._recover()
+        self.finish()
+        return self.complete
+
+    def _recover(self) -> None:
+        """The vehicle came back disarmed (rebooted) or failed safe: set it up again."""
+        log.warning("vehicle left OFFBOARD control (restart or failsafe): setting it up again")
+        self._heartbeat = None
+        try:
+            held = self._mission_op(lambda c, now: c.download(now)).items
+            if not same_items(held, self.items or []):
+                self._mission_op(lambda c, now: c.upload(self.items, now))
+            self._hand_over()
+            self._next_t = None
+        except (MissionTransferError, ServiceError) as exc:
+            log.warning("recovery failed, will retry: %s", exc)
+
+    def finish(self) -> None:
+        """End of mission or shutdown: thrust zero, fins neutral, HOLD, disarm (best effort)."""
+        for _ in range(3):
+            self.send_setpoint(NEUTRAL, 0)
+        for cmd, params in ((mavlink.MAV_CMD_DO_SET_MODE,
+                             (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_HOLD)),
+                            (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0,))):  # fmt: skip
+            try:
+                self.command(cmd, *params, timeout=0.5, retries=2)
+            except ServiceError as exc:
+                log.warning("%s", exc)
+
+    def summary(self) -> dict:
+        lat = sorted(self.timing.latency)
+
+        def pct(p: float) -> float | None:
+            return None if not lat else lat[min(len(lat) - 1, int(p * len(lat)))]
+
+        return {
+            "reached": len(self._reached),
+            "total": len(self.waypoints),
+            "complete": self.complete,
+            "waypoints": [
+                {"index": i, "t_reached_s": round(t, 3), "passing_distance_m": round(d, 3)}
+                for i, t, d in self._reached
+            ],  # fmt: skip
+            "w_hat": [round(float(x), 3) for x in self.ap.controller.w_hat],
+            "cycles": len(lat),
+            "latency_median_ms": None if not lat else 1e3 * lat[len(lat) // 2],
+            "latency_p99_ms": None if not lat else 1e3 * pct(0.99),
+            "overruns": self.timing.overruns,
+            "stale_events": self.timing.stale_events,
+            "invalid_samples": self.timing.invalid_samples,
+        }

@@ -1,0 +1,77 @@
+"""Reading a .tlog written by `wpt run --log` (pymavlink's mavlogfile) and plotting it."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from wpt_service.mavlink import mavlink  # noqa: F401  (sets MAVLINK20 before mavutil)
+from wpt_service.missions import Mission, MissionItem, mission_waypoints
+from wpt_service.telemetry import sample_from_odometry
+
+
+def read_tlog(path: str | Path) -> dict:
+    """Vehicle samples, actual actuator state, the mission items sent and the origin."""
+    from pymavlink import mavutil
+
+    mlog = mavutil.mavlink_connection(str(path), dialect="common")
+    t, eta, nu, act_t, act = [], [], [], [], []
+    items: dict[int, MissionItem] = {}
+    origin = None
+    psi = None
+    while True:
+        m = mlog.recv_match(blocking=False)
+        if m is None:
+            break
+        kind = m.get_type()
+        if kind == "ODOMETRY" and m.get_srcSystem() == 1:
+            s = sample_from_odometry(m, psi)
+            psi = s.eta[5]
+            t.append(s.t)
+            eta.append(s.eta)
+            nu.append(s.nu)
+        elif kind == "ACTUATOR_CONTROL_TARGET":
+            act_t.append(m.time_usec * 1e-6)
+            act.append(tuple(m.controls[0:3]))
+        elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
+            items[m.seq] = MissionItem(
+                seq=m.seq,
+                frame=m.frame,
+                command=m.command,
+                param1=m.param1,
+                param2=m.param2,
+                param3=m.param3,
+                param4=m.param4,
+                lat=m.x * 1e-7,
+                lon=m.y * 1e-7,
+                alt=m.z,
+            )
+        elif kind == "GPS_GLOBAL_ORIGIN":
+            origin = (m.latitude * 1e-7, m.longitude * 1e-7)
+    return {
+        "t": np.array(t), "eta": np.array(eta), "nu": np.array(nu),
+        "actuator_t": np.array(act_t), "actuator": np.array(act),
+        "items": [items[k] for k in sorted(items)], "origin": origin,
+    }  # fmt: skip
+
+
+def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -> None:
+    from wpt_service.model import load_vehicle
+    from wpt_service.plotting import plot_run
+
+    d = read_tlog(path)
+    if len(d["t"]) == 0:
+        raise ValueError(f"{path}: no ODOMETRY in the log")
+    wps = []
+    if d["items"] and d["origin"] is not None:
+        wps = mission_waypoints(Mission(items=tuple(d["items"]), home=(0, 0, 0)), d["origin"])
+    veh = load_vehicle(vehicle)
+    # actuators (normalised) back to rpm and radians, resampled on the ODOMETRY times
+    act = np.zeros((len(d["t"]), 3))
+    if len(d["actuator_t"]):
+        scale = (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)
+        for k in range(3):
+            act[:, k] = np.interp(d["t"], d["actuator_t"], d["actuator"][:, k]) * scale[k]
+    u_d = np.array([w.speed for w in wps[:1]] * len(d["t"])) if wps else np.zeros(len(d["t"]))
+    plot_run(output, d["t"], d["eta"], d["nu"], u_d, act, wps, title=f"{path}")
