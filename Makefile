@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: demo demo-offline test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -13,9 +13,14 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# the case study over UDP: wpt-sim and wpt run as two processes, in lockstep
 demo: $(STAMP)
+	$(BIN)/python -m wpt_service.demo
+
+# the same mission in one process, no sockets
+demo-offline: $(STAMP)
 	$(BIN)/wpt simulate missions/case_study.plan --disturbance 100,100,100,0,0,0 \
-		--json out/case_study.json --plot out/case_study.png
+		--json out/case_study.json --plot out/case_study_offline.png
 
 test: $(STAMP)
 	$(BIN)/ruff check .

@@ -12,6 +12,7 @@ from wpt_service.mavlink import Link
 log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
 SPIN_S = 0.003  # during a mission upload, poll without sleeping this long after a datagram
+SPIN_AHEAD_S = 0.0005  # wake this long before a step's deadline and poll until it
 #: Lockstep: advance without an answer after this long (wall clock), so that clients that do
 #: not control the vehicle (a ground station, MAVSDK) never freeze it.
 LOCKSTEP_TIMEOUT_S = 0.5
@@ -52,7 +53,8 @@ def serve(
             deadline = now if vehicle.answered else last_step + LOCKSTEP_TIMEOUT_S
         else:
             deadline = wall0 + (k + 1) * dt / speed if speed > 0 else now
-        timeout = max(0.0, min(deadline, next_heartbeat) - now)
+        # sleep until just before the deadline, then poll: select alone wakes ~0.1-1 ms late
+        timeout = max(0.0, min(deadline - SPIN_AHEAD_S, next_heartbeat) - now)
         if (vehicle.mission.upload is not None or lockstep) and now - last_rx < SPIN_S:
             timeout = 0.0  # a ping-pong of small datagrams: poll rather than sleep
         batch = link.receive(timeout)

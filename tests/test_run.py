@@ -82,7 +82,7 @@ def lockstep_run(tmp_path_factory):
 def test_case_study_over_udp_reaches_every_way_point(lockstep_run) -> None:
     r, tmp = lockstep_run
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "reached 6/6 way-points" in r.stdout
+    assert "reached 6/6 in" in r.stdout
     for k in range(1, 7):
         assert f"way-point {k}/6 reached" in r.stdout  # one progress line per way-point
     import json

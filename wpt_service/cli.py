@@ -71,6 +71,25 @@ def cmd_vehicles(args: argparse.Namespace) -> int:
     return 0
 
 
+def print_summary(summary: dict) -> None:
+    """The per-way-point table and the one-line summary of a run (simulated or flown)."""
+    print(f"{'wp':>3} {'seq':>4} {'north':>8} {'east':>8} {'depth':>6} {'t s':>8} {'pass m':>7}"
+          f" {'max xtrack m':>12}")  # fmt: skip
+    for wp, leg in zip(summary["waypoints"], summary["legs"], strict=True):
+        t = "-" if wp["t_reached_s"] is None else f"{wp['t_reached_s']:.1f}"
+        d = "-" if wp["passing_distance_m"] is None else f"{wp['passing_distance_m']:.2f}"
+        xt = "-" if leg["max_cross_track_m"] is None else f"{leg['max_cross_track_m']:.2f}"
+        n, e, z = wp["ned_m"]
+        print(f"{wp['index'] + 1:>3} {wp['seq']:>4} {n:>8.1f} {e:>8.1f} {z:>6.1f} {t:>8} {d:>7}"
+              f" {xt:>12}")  # fmt: skip
+    print(
+        f"reached {summary['reached']}/{summary['total']} in {summary['sim_time_s']:.1f} s"
+        f" (wall {summary['wall_time_s']:.2f} s); surge rms {summary['surge_rms_mps']} m/s"
+        f" (all: {summary['surge_rms_all_mps']}); saturated {summary['saturation_fraction']:.1%}"
+    )
+    print("w_hat [N, N, N, N m, N m, N m]: " + ", ".join(f"{x:.1f}" for x in summary["w_hat"]))
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Fly a mission offline: the autopilot against the plant in one process."""
     from wpt_service.controller import PAPER_GAINS, default_config
@@ -95,21 +114,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["loop"] = cfg.loop
     summary["disturbance"] = list(args.disturbance)
     print(f"{args.mission}: {veh.name}, {cfg.loop} loop, gains {cfg.gains.rule}")
-    print(f"{'wp':>3} {'seq':>4} {'north':>8} {'east':>8} {'depth':>6} {'t s':>8} {'pass m':>7}"
-          f" {'max xtrack m':>12}")  # fmt: skip
-    for wp, leg in zip(summary["waypoints"], summary["legs"], strict=True):
-        t = "-" if wp["t_reached_s"] is None else f"{wp['t_reached_s']:.1f}"
-        d = "-" if wp["passing_distance_m"] is None else f"{wp['passing_distance_m']:.2f}"
-        xt = "-" if leg["max_cross_track_m"] is None else f"{leg['max_cross_track_m']:.2f}"
-        n, e, z = wp["ned_m"]
-        print(f"{wp['index'] + 1:>3} {wp['seq']:>4} {n:>8.1f} {e:>8.1f} {z:>6.1f} {t:>8} {d:>7}"
-              f" {xt:>12}")  # fmt: skip
-    print(
-        f"reached {summary['reached']}/{summary['total']} in {summary['sim_time_s']:.1f} s"
-        f" (wall {summary['wall_time_s']:.2f} s); surge rms {summary['surge_rms_mps']} m/s"
-        f" (all: {summary['surge_rms_all_mps']}); saturated {summary['saturation_fraction']:.1%}"
-    )
-    print("w_hat [N, N, N, N m, N m, N m]: " + ", ".join(f"{x:.1f}" for x in summary["w_hat"]))
+    print_summary(summary)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
@@ -224,15 +229,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         if tlog is not None:
             tlog.close()
     s = service.summary()
+    if s.get("waypoints"):
+        print_summary(s)
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
     lat = s["latency_median_ms"]
-    print(f"reached {s['reached']}/{s['total']} way-points; w_hat = "
-          + ", ".join(f"{x:.1f}" for x in s["w_hat"])
-          + (f"; state-to-setpoint median {lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms"
-             if lat is not None else "")
-          + f"; {s['cycles']} cycles, {s['overruns']} overruns", flush=True)  # fmt: skip
+    if lat is not None:
+        print(f"loop: {s['cycles']} cycles, {s['overruns']} overruns; state-to-setpoint median "
+              f"{lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms", flush=True)  # fmt: skip
     if stopped_by:
         return 128 + stopped_by[0]  # 130 SIGINT, 143 SIGTERM: stopped, thrust left at zero
     return EXIT_OK if complete else EXIT_NOT_COMPLETE

@@ -35,6 +35,7 @@ from wpt_service.mavlink import Link, Message, mavlink
 from wpt_service.mission_protocol import MissionClient, MissionTransferError, same_items
 from wpt_service.missions import Mission, MissionItem, mission_waypoints
 from wpt_service.model import ActuatorCommand, Vehicle
+from wpt_service.simulate import SimResult, Trace, summarize
 from wpt_service.telemetry import InvalidSampleError, VehicleSample, sample_from_odometry
 
 log = logging.getLogger("wpt")
@@ -96,7 +97,10 @@ class Service:
         self._next_debug = 0.0
         self._heartbeat: Message | None = None
         self._latest_stamp = 0  # time_usec of the newest ODOMETRY seen
-        self._reached: list[tuple[int, float, float]] = []  # (index, t, distance)
+        self.events: list = []  # GuidanceEvents, as wpt simulate records them
+        self.trace = Trace()  # the flown samples, as wpt simulate records them
+        self.sent_wall: list[tuple[float, float]] = []  # (vehicle time, wall time) per setpoint
+        self._wall0 = time.monotonic()
         self.last_result: StepResult | None = None
 
     # ------------------------------------------------------------------ plumbing
@@ -198,7 +202,10 @@ class Service:
         self.ap = res.state
         self.last_result = res
         self.send_setpoint(res.command, int(round(sample.t * 1e6)))
-        self.timing.latency.append(time.monotonic() - received_wall)
+        sent = time.monotonic()
+        self.timing.latency.append(sent - received_wall)
+        self.sent_wall.append((sample.t, sent))
+        self._record(sample, res)
         if res.event is not None:
             self._on_reached(res, sample)
         if res.complete:
@@ -208,10 +215,26 @@ class Service:
             self._next_debug = sample.t + DEBUG_PERIOD_S
             self._debug(sample, res)
 
+    def _record(self, sample: VehicleSample, res: StepResult) -> None:
+        tr = self.trace
+        tr.t.append(sample.t)
+        tr.eta.append(sample.eta)
+        tr.nu.append(sample.nu)
+        c = res.command
+        tr.command.append((c.rpm, c.rudder, c.dive))
+        tr.actual.append((c.rpm, c.rudder, c.dive))  # the service sees commands, not actuators
+        idx = self.ap.guidance.index
+        tr.u_d.append(self.waypoints[idx].speed)
+        tr.index.append(len(self.waypoints) if res.complete else idx)
+        tr.v2.append(res.law.v2 if res.law is not None else float("nan"))
+        tr.w_hat.append(self.ap.controller.w_hat)
+        tr.saturated.append(res.saturation.any)
+        tr.thrust_saturated.append(res.saturation.thrust)
+
     def _on_reached(self, res: StepResult, sample: VehicleSample) -> None:
         ev = res.event
         assert ev is not None
-        self._reached.append((ev.reached, ev.t, ev.distance))
+        self.events.append(ev)
         w = self.ap.controller.w_hat
         self.out(
             f"way-point {ev.reached + 1}/{len(self.waypoints)} reached at t = {ev.t:.1f} s, "
@@ -326,24 +349,24 @@ class Service:
                 log.warning("%s", exc)
 
     def summary(self) -> dict:
+        """wpt simulate's summary of the flown samples, plus the loop's timing."""
         lat = sorted(self.timing.latency)
-
-        def pct(p: float) -> float | None:
-            return None if not lat else lat[min(len(lat) - 1, int(p * len(lat)))]
-
-        return {
-            "reached": len(self._reached),
-            "total": len(self.waypoints),
-            "complete": self.complete,
-            "waypoints": [
-                {"index": i, "t_reached_s": round(t, 3), "passing_distance_m": round(d, 3)}
-                for i, t, d in self._reached
-            ],  # fmt: skip
-            "w_hat": [round(float(x), 3) for x in self.ap.controller.w_hat],
-            "cycles": len(lat),
-            "latency_median_ms": None if not lat else 1e3 * lat[len(lat) // 2],
-            "latency_p99_ms": None if not lat else 1e3 * pct(0.99),
-            "overruns": self.timing.overruns,
-            "stale_events": self.timing.stale_events,
-            "invalid_samples": self.timing.invalid_samples,
-        }
+        out: dict = {"reached": len(self.events), "total": len(self.waypoints)}
+        if self.trace.t:
+            res = SimResult(
+                vehicle=self.veh.name, waypoints=self.waypoints, start=self.trace.eta[0],
+                trace=self.trace, events=self.events, complete=self.complete,
+                sim_time_s=self.trace.t[-1] - self.trace.t[0],
+                wall_time_s=time.monotonic() - self._wall0,
+                final_w_hat=self.ap.controller.w_hat,
+            )  # fmt: skip
+            out = summarize(res)
+        out.update(
+            cycles=len(lat),
+            latency_median_ms=None if not lat else 1e3 * lat[len(lat) // 2],
+            latency_p99_ms=None if not lat else 1e3 * lat[min(len(lat) - 1, int(0.99 * len(lat)))],
+            overruns=self.timing.overruns,
+            stale_events=self.timing.stale_events,
+            invalid_samples=self.timing.invalid_samples,
+        )
+        return out
