@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import bench_controller, bench_plant, bench_upload
+from benchmarks import bench_controller, bench_plant, bench_run, bench_upload
 
 SUITES = {
     "plant": bench_plant.main,
     "controller": bench_controller.main,
     "upload": bench_upload.main,
+    "run": bench_run.main,
 }
 
 

@@ -175,6 +175,11 @@ class Service:
             raise ServiceError("the mission has no way-points")
         self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY,
                      self.period * 1e6)  # fmt: skip
+        # load the compiled kernels now, not in the first control cycle (~50 ms once)
+        wp = self.waypoints[0]
+        autopilot_step(self.veh, self.cfg, AutopilotState(), self.waypoints,
+                       (wp.north - 10.0, wp.east, wp.down, 0.0, 0.0, 0.0),
+                       (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, self.period)  # fmt: skip
         self._hand_over()
 
     def _hand_over(self) -> None:
