@@ -93,6 +93,20 @@ def build_parser() -> argparse.ArgumentParser:
         help="X times real time (default 1); 0 = as fast as possible",
     )
     p.add_argument(
+        "--zenoh",
+        action="store_true",
+        help="serve over Eclipse Zenoh instead of UDP (keys wpt/v1/vehicle/<ID>/...)",
+    )
+    p.add_argument(
+        "--vehicle-id",
+        default="1",
+        metavar="ID",
+        help="the vehicle's id in the Zenoh keys (default 1)",
+    )
+    p.add_argument("--zenoh-config", metavar="FILE",
+                   help="Zenoh's own JSON5 config; default: peer, no multicast scouting, "
+                   "listen on tcp/127.0.0.1:7447")  # fmt: skip
+    p.add_argument(
         "--lockstep",
         action="store_true",
         help="advance one period only when the setpoint answering the latest state has "
@@ -134,7 +148,23 @@ def main(argv: list[str] | None = None) -> int:
         bind = parse_hostport(args.mavlink, "--mavlink")
         outs = [parse_hostport(o, "--out") for o in args.out]
         key = load_signing_key(args.signing_key) if args.signing_key else None
-        transport = UdpTransport(bind=bind, outputs=outs)
+        if args.zenoh:
+            from wpt_service.zenoh_link import (
+                DEFAULT_ENDPOINT,
+                ZenohTransport,
+                make_config,
+                open_session,
+            )
+
+            if not args.vehicle_id.replace("-", "").replace("_", "").isalnum():
+                raise LinkError("--vehicle-id must be letters, digits, - or _")
+            session = open_session(make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT]))
+            transport = ZenohTransport(session, args.vehicle_id, "vehicle")
+            where = f"zenoh wpt/v1/vehicle/{args.vehicle_id}"
+        else:
+            transport = UdpTransport(bind=bind, outputs=outs)
+            host, port = transport.local_address
+            where = f"udp {host}:{port}"
     except (VehicleFileError, LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
@@ -152,16 +182,16 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    host, port = transport.local_address
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
-    print(f"wpt-sim: {veh.name} on udp {host}:{port}, {pace}", flush=True)
+    print(f"wpt-sim: {veh.name} on {where}, {pace}", flush=True)
     try:
         serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
     finally:
         st = link.codec.stats
+        bad_enc = getattr(transport, "bad_encoding", 0)
         print(f"wpt-sim: stopped at t = {sim.t:.2f} s; received {st.received}, "
-              f"dropped {st.bad_frames} bad frames, {st.bad_signature} bad signatures",
-              flush=True)  # fmt: skip
+              f"dropped {st.bad_frames} bad frames, {st.bad_signature} bad signatures, "
+              f"{bad_enc} samples of another encoding", flush=True)  # fmt: skip
         link.close()
     return 0
 

@@ -54,9 +54,11 @@ def serve(
         else:
             deadline = wall0 + (k + 1) * dt / speed if speed > 0 else now
         # sleep until just before the deadline, then poll: select alone wakes ~0.1-1 ms late
-        timeout = max(0.0, min(deadline - SPIN_AHEAD_S, next_heartbeat) - now)
+        ahead = SPIN_AHEAD_S if link.transport.supports_polling else 0.0
+        timeout = max(0.0, min(deadline - ahead, next_heartbeat) - now)
         if (vehicle.mission.upload is not None or lockstep) and now - last_rx < SPIN_S:
-            timeout = 0.0  # a ping-pong of small datagrams: poll rather than sleep
+            # a ping-pong of small datagrams: poll rather than sleep (where polling is cheap)
+            timeout = link.poll_timeout(False, timeout)
         batch = link.receive(timeout)
         if batch:
             last_rx = now

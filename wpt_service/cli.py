@@ -133,7 +133,7 @@ def _connect(args: argparse.Namespace):
     from wpt_service.connection import open_link, wait_heartbeat
 
     key = load_signing_key(args.signing_key) if args.signing_key else None
-    link = open_link(args.connect, key)
+    link = open_link(args.connect, key, zenoh_config=args.zenoh_config)
 
     def waiting(elapsed: float) -> None:
         print(f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s)",
@@ -206,7 +206,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, gains=PAPER_GAINS)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - closed below
-    link = open_link(args.connect, key)
+    link = open_link(args.connect, key, zenoh_config=args.zenoh_config, service=True)
     link.tlog = tlog
     service = Service(link, veh, cfg, items, rate=args.rate, heartbeat_timeout=args.timeout,
                       out=lambda s: print(s, flush=True))  # fmt: skip
@@ -252,10 +252,35 @@ def cmd_plot(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def cmd_router(args: argparse.Namespace) -> int:
+    """A Zenoh router (a zenoh-python session in router mode) until SIGINT/SIGTERM."""
+    import signal
+    import threading
+
+    from wpt_service.zenoh_link import DEFAULT_ENDPOINT, make_config, open_session
+
+    conf = make_config(args.zenoh_config, listen=[args.listen or DEFAULT_ENDPOINT], mode="router")
+    session = open_session(conf)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    print(f"wpt router: zenoh router {session.zid()} up", flush=True)
+    stop.wait()
+    session.close()
+    return EXIT_OK
+
+
 def _add_connection_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--connect", required=True, metavar="URL",
-                   help="vehicle link in pymavlink's syntax: udpout:HOST:PORT (the simulator "
-                   "listens on udpout:127.0.0.1:14560) or udpin:HOST:PORT")  # fmt: skip
+                   help="vehicle link: udpout:HOST:PORT (the simulator listens on "
+                   "udpout:127.0.0.1:14560), udpin:HOST:PORT, or zenoh[:ID] for vehicle ID "
+                   "(default 1) over Eclipse Zenoh")  # fmt: skip
+    p.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh's own JSON5 config (endpoints, mode, TLS, user/password); "
+        "default: peer, no multicast scouting, connect to tcp/127.0.0.1:7447",
+    )
     p.add_argument(
         "--signing-key",
         metavar="FILE",
@@ -393,6 +418,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", type=Path, help="write the run's summary as JSON")
     p.add_argument("-v", "--verbose", action="store_true")
     p.set_defaults(func=cmd_run, timeout=30.0)
+
+    p = sub.add_parser("router", help="run a Zenoh router for vehicles and services on other hosts",
+                       description="A zenoh-python session in router mode. Default: listen on "
+                       "tcp/127.0.0.1:7447, no multicast scouting.")  # fmt: skip
+    p.add_argument("--zenoh-config", metavar="FILE", help="Zenoh's own JSON5 config")
+    p.add_argument(
+        "--listen",
+        metavar="ENDPOINT",
+        help="endpoint to listen on without a config file (default tcp/127.0.0.1:7447)",
+    )
+    p.set_defaults(func=cmd_router)
 
     p = sub.add_parser("plot", help="draw the Fig.-2-style plot from a .tlog")
     p.add_argument("tlog", type=Path)

@@ -24,9 +24,35 @@ class VehicleNotFoundError(RuntimeError):
     """No HEARTBEAT from a vehicle within the timeout."""
 
 
-def open_link(url: str, signing_key: bytes | None = None, system: int = GCS_SYSTEM) -> Link:
-    """A Link for a pymavlink-style URL (udpout:HOST:PORT or udpin:HOST:PORT)."""
-    return Link(UdpTransport.from_url(url), MavCodec(system, GCS_COMPONENT, signing_key))
+def open_link(
+    url: str,
+    signing_key: bytes | None = None,
+    system: int = GCS_SYSTEM,
+    zenoh_config: str | None = None,
+    service: bool = False,
+) -> Link:
+    """A Link for udpout:HOST:PORT, udpin:HOST:PORT (pymavlink's syntax) or zenoh[:ID].
+
+    zenoh[:ID] reaches vehicle ID (default 1) over Eclipse Zenoh; `service` declares the
+    liveliness token of the service controlling it.
+    """
+    codec = MavCodec(system, GCS_COMPONENT, signing_key)
+    if url == "zenoh" or url.startswith("zenoh:"):
+        from wpt_service.zenoh_link import (
+            DEFAULT_ENDPOINT,
+            ZenohTransport,
+            make_config,
+            open_session,
+            service_key,
+        )
+
+        vehicle_id = url.partition(":")[2] or "1"
+        if not vehicle_id.replace("-", "").replace("_", "").isalnum():
+            raise LinkError(f"connection {url!r}: the vehicle id must be letters, digits, - or _")
+        session = open_session(make_config(zenoh_config, connect=[DEFAULT_ENDPOINT]))
+        token = service_key(vehicle_id) if service else None
+        return Link(ZenohTransport(session, vehicle_id, "client", token_key=token), codec)
+    return Link(UdpTransport.from_url(url), codec)
 
 
 def gcs_heartbeat() -> Message:
@@ -85,7 +111,7 @@ def run_mission_operation(
             link.send(m)
         # poll without sleeping while the vehicle is answering (a transfer is a ping-pong of
         # small datagrams: waking from select costs more than the work); sleep when it is quiet
-        batch = link.receive(0.0 if now - last_rx < SPIN_S else 0.005)
+        batch = link.receive(link.poll_timeout(now - last_rx >= SPIN_S, 0.005))
         if batch:
             last_rx = now
         for msg, _ in batch:

@@ -303,7 +303,7 @@ class Service:
                 next_gcs_hb = now + 1.0
             # poll without sleeping while telemetry flows (waking from select costs ~0.1 ms,
             # which in lockstep is most of a cycle); sleep when the link is quiet
-            batch = self.link.receive(0.0 if now - last_rx < SPIN_S else 0.005)
+            batch = self.link.receive(self.link.poll_timeout(now - last_rx >= SPIN_S, 0.005))
             if batch:
                 last_rx = now
             for msg, _ in batch:

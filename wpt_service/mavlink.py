@@ -151,15 +151,17 @@ class MavCodec:
 
 
 class Transport(Protocol):
-    """Moves datagrams. `send` goes to the transport's current peers."""
+    """Moves datagrams. `send` goes to the transport's current peers; `topic` is the message
+    name, which a keyed transport (Zenoh) uses to route and to choose the quality of service."""
 
-    def send(self, data: bytes) -> None: ...
+    #: whether receive(0) in a tight loop is cheap (UDP) or starves the transport (Zenoh)
+    supports_polling: bool
 
-    def send_to(self, data: bytes, peer: Peer) -> None: ...
+    def send(self, data: bytes, topic: str = "") -> None: ...
+
+    def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None: ...
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]: ...
-
-    def fileno(self) -> int: ...
 
     def close(self) -> None: ...
 
@@ -184,6 +186,8 @@ class UdpTransport:
     - ``udpin:HOST:PORT`` / server: bind HOST:PORT; `send` goes to every peer heard from in
       the last `peer_timeout` seconds plus the fixed `outputs` (e.g. a GCS on 14550).
     """
+
+    supports_polling = True
 
     def __init__(
         self,
@@ -222,7 +226,7 @@ class UdpTransport:
     def fileno(self) -> int:
         return self.sock.fileno()
 
-    def send(self, data: bytes) -> None:
+    def send(self, data: bytes, topic: str = "") -> None:
         dests: dict[Peer, None] = {}  # ordered and without repeats: one copy per peer
         if self.target is not None:
             dests[self.target] = None
@@ -235,7 +239,7 @@ class UdpTransport:
         for d in dests:
             self.send_to(data, d)
 
-    def send_to(self, data: bytes, peer: Peer) -> None:
+    def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:
         try:
             self.sock.sendto(data, peer)
         except OSError:
@@ -283,13 +287,18 @@ class Link:
     def mav(self) -> mavlink.MAVLink:
         return self.codec.mav
 
+    def poll_timeout(self, quiet: bool, timeout: float) -> float:
+        """The receive timeout for a loop that polls while traffic flows: 0 while it flows,
+        `timeout` when the link is quiet or the transport must not be polled."""
+        return timeout if quiet or not self.transport.supports_polling else 0.0
+
     def send(self, msg: Message, peer: Peer | None = None) -> None:
         data = self.codec.encode(msg)
         self._log(data)
         if peer is None:
-            self.transport.send(data)
+            self.transport.send(data, msg.get_type())
         else:
-            self.transport.send_to(data, peer)
+            self.transport.send_to(data, peer, msg.get_type())
 
     def receive(self, timeout: float) -> list[tuple[Message, Peer]]:
         out = []

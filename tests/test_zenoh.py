@@ -1,0 +1,198 @@
+"""The same vehicle interface over Eclipse Zenoh: end to end, many vehicles, a router,
+presence, malformed payloads and signing. Real processes, loopback endpoints only."""
+
+from __future__ import annotations
+
+import json
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zenoh
+
+from tests.conftest import ROOT, start_sim
+from wpt_service.connection import download, open_link, upload, wait_heartbeat
+from wpt_service.controller import default_config
+from wpt_service.mission_protocol import same_items
+from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_mission
+from wpt_service.model import load_vehicle
+from wpt_service.plant import Environment, PlantState
+from wpt_service.simulate import run_closed_loop
+from wpt_service.tlog import read_tlog
+from wpt_service.zenoh_link import ENCODING, make_config, vehicle_key
+
+CASE = ROOT / "missions" / "case_study.plan"
+REMUS = ROOT / "missions" / "remus_survey.plan"
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def client_config(tmp: Path, name: str, router_port: int) -> Path:
+    """Zenoh's own JSON5: client mode, only through the router, no scouting."""
+    p = tmp / f"{name}.json5"
+    p.write_text(json.dumps({"mode": "client",
+                             "connect": {"endpoints": [f"tcp/127.0.0.1:{router_port}"]},
+                             "scouting": {"multicast": {"enabled": False}}}))  # fmt: skip
+    return p
+
+
+@pytest.fixture
+def router():
+    port = free_tcp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "router", "--listen",
+                             f"tcp/127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    assert "router" in proc.stdout.readline()
+    yield port
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(10)
+
+
+def home_args(plan: Path) -> list[str]:
+    h = read_mission(plan).home
+    return ["--start", f"{h[0]!r},{h[1]!r}", "--u0", "1.5"]
+
+
+def wpt(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wpt_service.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+
+
+def test_case_study_over_zenoh_in_lockstep_matches_wpt_simulate(tmp_path: Path, router) -> None:
+    cfg_v = client_config(tmp_path, "vehicle", router)
+    cfg_s = client_config(tmp_path, "service", router)
+    sim = start_sim("--zenoh", "--vehicle-id", "cs", "--zenoh-config", str(cfg_v), "--lockstep",
+                    "--disturbance", "100,100,100,0,0,0", *home_args(CASE))  # fmt: skip
+    try:
+        r = wpt("run", "--connect", "zenoh:cs", "--zenoh-config", str(cfg_s), "--mission",
+                str(CASE), "--log", str(tmp_path / "z.tlog"))  # fmt: skip
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "reached 6/6 in" in r.stdout
+    log = read_tlog(tmp_path / "z.tlog")
+    veh = load_vehicle("nps-auv2")
+    start = PlantState(t=float(log["t"][0]), eta=tuple(log["eta"][0]), nu=tuple(log["nu"][0]))
+    res = run_closed_loop(veh, veh, default_config(veh), mission_waypoints(read_mission(CASE),
+                          DEFAULT_ORIGIN), start, Environment((100.0,) * 3 + (0.0,) * 3),
+                          duration=400)  # fmt: skip
+    t_sim = np.round(np.array(res.trace.t), 4)
+    t_log = np.round(log["t"], 4)
+    common = np.intersect1d(t_log, t_sim)
+    assert len(common) > 10_000
+    a = log["eta"][np.isin(t_log, common), 0:3]
+    b = np.array(res.trace.eta)[np.isin(t_sim, common), 0:3]
+    assert np.abs(a - b).max() < 0.05
+
+
+def test_two_vehicles_two_services_one_network_no_crosstalk(tmp_path: Path, router) -> None:
+    cfg = client_config(tmp_path, "any", router)
+    fleet = (("a", home_args(CASE)), ("b", ["--vehicle", "remus100", *home_args(REMUS)]))
+    sims = [start_sim("--zenoh", "--vehicle-id", vid, "--zenoh-config", str(cfg), "--lockstep",
+                      *args) for vid, args in fleet]  # fmt: skip
+    try:
+        runs = [subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect",
+                                  f"zenoh:{vid}", "--zenoh-config", str(cfg), "--mission",
+                                  str(plan), *extra], cwd=ROOT, stdout=subprocess.PIPE,
+                                 stderr=subprocess.STDOUT, text=True)
+                for vid, plan, extra in (("a", CASE, []),
+                                         ("b", REMUS, ["--vehicle", "remus100"]))]  # fmt: skip
+        outs = [p.communicate(timeout=300)[0] for p in runs]
+    finally:
+        for s in sims:
+            s.stop()
+    assert all(p.returncode == 0 for p in runs), outs
+    assert "reached 6/6 in" in outs[0] and "reached 6/6 in" in outs[1]
+    # each vehicle flew its own mission: nps at the case study's scale, REMUS at its own
+    assert "uploaded 7 mission items" in outs[0] and "uploaded 7 mission items" in outs[1]
+    assert "100.0" in outs[0].split("max xtrack m")[1].splitlines()[2]  # case-study way-point 2
+    assert "45.0" in outs[1].split("max xtrack m")[1].splitlines()[2]  # REMUS way-point 2
+
+
+def test_upload_through_a_router_and_presence_follows_the_process(tmp_path: Path, router) -> None:
+    cfg = client_config(tmp_path, "c", router)
+    observer = zenoh.open(make_config(cfg))
+    events: list[tuple[str, str]] = []
+    sub = observer.liveliness().declare_subscriber(
+        "wpt/v1/vehicle/*/alive", lambda s: events.append((str(s.kind), str(s.key_expr)))
+    )
+    sim = start_sim("--zenoh", "--vehicle-id", "p1", "--zenoh-config", str(cfg))
+    try:
+        deadline = time.monotonic() + 5
+        while not any("p1" in k for _, k in events) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert any("PUT" in kind and "p1" in k for kind, k in events)
+        link = open_link("zenoh:p1", zenoh_config=str(cfg))
+        target = wait_heartbeat(link, 10)
+        items = read_mission(CASE).items
+        upload(link, target, items)
+        assert same_items(download(link, target), items)
+        link.close()
+        sim.proc.send_signal(signal.SIGKILL)
+        sim.proc.wait(10)
+        t_kill = time.monotonic()
+        while not any("DELETE" in kind for kind, _ in events) and time.monotonic() - t_kill < 5:
+            time.sleep(0.01)
+        assert any("DELETE" in kind and "p1" in k for kind, k in events)
+        assert time.monotonic() - t_kill < 2.0
+    finally:
+        sim.stop()
+        sub.undeclare()
+        observer.close()
+
+
+def test_malformed_payloads_are_dropped_and_counted(tmp_path: Path, router) -> None:
+    cfg = client_config(tmp_path, "m", router)
+    sim = start_sim("--zenoh", "--vehicle-id", "m1", "--zenoh-config", str(cfg))
+    try:
+        s = zenoh.open(make_config(cfg))
+        good = s.declare_publisher(vehicle_key("m1", "rx"), encoding=zenoh.Encoding(ENCODING))
+        wrong = s.declare_publisher(vehicle_key("m1", "rx"), encoding=zenoh.Encoding.TEXT_PLAIN)
+        time.sleep(0.5)
+        for k in range(100):
+            good.put(bytes([0xFD, k % 256]) + b"\x00" * (k % 40))  # garbage "MAVLink"
+            wrong.put(b"hello")
+        time.sleep(0.5)
+        s.close()
+        link = open_link("zenoh:m1", zenoh_config=str(cfg))
+        assert wait_heartbeat(link, 10) == (1, 1)  # still answering
+        link.close()
+    finally:
+        out = sim.stop()
+    assert sim.proc.returncode == 0
+    assert "100 samples of another encoding" in out
+    assert int(out.split("dropped ")[1].split(" bad frames")[0]) >= 50
+
+
+def test_signing_works_over_zenoh_as_over_udp(tmp_path: Path, router) -> None:
+    from wpt_service.mavlink import load_signing_key
+    from wpt_service.mission_protocol import MissionTransferError
+
+    cfg = client_config(tmp_path, "s", router)
+    key = tmp_path / "key"
+    key.write_bytes(bytes(range(32)))
+    sim = start_sim("--zenoh", "--vehicle-id", "s1", "--zenoh-config", str(cfg), "--signing-key",
+                    str(key))  # fmt: skip
+    try:
+        items = read_mission(CASE).items
+        link = open_link("zenoh:s1", load_signing_key(key), zenoh_config=str(cfg))
+        target = wait_heartbeat(link, 10)
+        upload(link, target, items)
+        link.close()
+        link = open_link("zenoh:s1", zenoh_config=str(cfg))
+        target = wait_heartbeat(link, 10)
+        with pytest.raises(MissionTransferError):
+            upload(link, target, items[:2])
+        link.close()
+    finally:
+        out = sim.stop()
+    assert int(out.split("bad frames, ")[1].split(" bad signatures")[0]) >= 2

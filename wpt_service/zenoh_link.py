@@ -1,0 +1,183 @@
+"""Eclipse Zenoh transport: MAVLink 2 frames (pymavlink-encoded) as Zenoh payloads.
+
+The same `Transport` interface as UDP, so the mission protocol, commands, telemetry, signing
+and the controller run unchanged over Zenoh. Zenoh adds addressable keys and presence.
+
+Key expressions (version chunk `v1`, then the vehicle id):
+
+| key | what |
+|---|---|
+| `wpt/v1/vehicle/<id>/tx/<MSG>` | frames from the vehicle, one key per message name |
+|  | (`.../tx/ODOMETRY` for the state only, `.../tx/**` for everything) |
+| `wpt/v1/vehicle/<id>/rx` | frames into the vehicle, from every client |
+| `wpt/v1/vehicle/<id>/alive` | liveliness token of the vehicle process |
+| `wpt/v1/service/<id>/alive` | liveliness token of the service controlling vehicle `<id>` |
+
+Quality of service per stream: telemetry (ODOMETRY, ATTITUDE, positions, actuator state,
+HEARTBEAT, SYS_STATUS, DEBUG_VECT) and actuator setpoints are latest-value data:
+CongestionControl.DROP, express, priority REAL_TIME for ODOMETRY and setpoints, DATA for the
+rest. Commands, acknowledgements, mission traffic and STATUSTEXT must not be lost:
+CongestionControl.BLOCK, reliable, priority INTERACTIVE_HIGH.
+
+Every sample carries the encoding `application/mavlink2`; a sample with another encoding is
+dropped and counted, as is any payload the MAVLink codec cannot decode.
+
+Configuration is Zenoh's own JSON5 (`--zenoh-config FILE`: endpoints, mode, TLS/mTLS,
+user/password, ACLs). Without a file: peer mode, multicast scouting off, loopback endpoints
+only: the vehicle listens on tcp/127.0.0.1:7447, clients connect to it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import zenoh
+
+from wpt_service.mavlink import LinkError, Peer
+
+PREFIX = "wpt/v1"
+ENCODING = "application/mavlink2"
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+LATEST_VALUE = frozenset({"ODOMETRY", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
+                          "ACTUATOR_CONTROL_TARGET", "SYS_STATUS", "HEARTBEAT", "DEBUG_VECT",
+                          "SET_ACTUATOR_CONTROL_TARGET"})  # fmt: skip
+REAL_TIME = frozenset({"ODOMETRY", "SET_ACTUATOR_CONTROL_TARGET"})
+CHANNEL_CAPACITY = 4096  # samples buffered between receive() calls
+SPIN_S = 0.002  # receive() polls the channel this long before it starts to sleep
+IDLE_SLEEP_S = 0.0005  # and then sleeps this long between polls
+
+
+def vehicle_key(vehicle_id: str, *parts: str) -> str:
+    return "/".join((PREFIX, "vehicle", vehicle_id, *parts))
+
+
+def service_key(vehicle_id: str) -> str:
+    return "/".join((PREFIX, "service", vehicle_id, "alive"))
+
+
+def make_config(
+    config_file: str | Path | None = None,
+    listen: list[str] | None = None,
+    connect: list[str] | None = None,
+    mode: str = "peer",
+) -> zenoh.Config:
+    """Zenoh's own JSON5 file if given; otherwise loopback-only peer defaults."""
+    if config_file is not None:
+        try:
+            return zenoh.Config.from_file(str(config_file))
+        except Exception as exc:
+            raise LinkError(f"{config_file}: not a usable Zenoh config: {exc}") from exc
+    conf = zenoh.Config()
+    conf.insert_json5("mode", json.dumps(mode))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps(listen or ["tcp/127.0.0.1:0"]))
+    conf.insert_json5("connect/endpoints", json.dumps(connect or []))
+    return conf
+
+
+def open_session(conf: zenoh.Config) -> zenoh.Session:
+    try:
+        return zenoh.open(conf)
+    except Exception as exc:
+        raise LinkError(f"cannot open a Zenoh session: {exc}") from exc
+
+
+def _qos(topic: str) -> dict:
+    if topic in LATEST_VALUE:
+        prio = zenoh.Priority.REAL_TIME if topic in REAL_TIME else zenoh.Priority.DATA
+        return dict(congestion_control=zenoh.CongestionControl.DROP, express=True, priority=prio)
+    return dict(congestion_control=zenoh.CongestionControl.BLOCK,
+                priority=zenoh.Priority.INTERACTIVE_HIGH,
+                reliability=zenoh.Reliability.RELIABLE)  # fmt: skip
+
+
+class ZenohTransport:
+    """One side of a vehicle's Zenoh interface: role "vehicle" (the simulator) or "client".
+
+    Samples are taken from a Zenoh FIFO channel by the caller's thread, not handed to a
+    Python callback: callbacks run on Zenoh's threads and need the GIL, which a busy caller
+    holds (measured: 5.5 ms round trips with a callback and a polling caller, against
+    0.15 ms). receive() polls the channel for up to SPIN_S, then sleeps IDLE_SLEEP_S between
+    polls until its timeout.
+    """
+
+    supports_polling = True
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        vehicle_id: str,
+        role: str,
+        token_key: str | None = None,
+    ) -> None:
+        if role not in ("vehicle", "client"):
+            raise ValueError(f"role must be 'vehicle' or 'client', not {role!r}")
+        self.session, self.vehicle_id, self.role = session, vehicle_id, role
+        self.bad_encoding = 0
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        listen = (
+            vehicle_key(vehicle_id, "rx")
+            if role == "vehicle"
+            else vehicle_key(vehicle_id, "tx", "**")
+        )
+        self._sub = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
+        if token_key is None and role == "vehicle":
+            token_key = vehicle_key(vehicle_id, "alive")
+        self._token = session.liveliness().declare_token(token_key) if token_key else None
+
+    def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
+        if str(sample.encoding) != ENCODING:
+            self.bad_encoding += 1  # not a MAVLink 2 frame: dropped and counted
+            return
+        out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))
+
+    def _publisher(self, topic: str) -> zenoh.Publisher:
+        key = topic if self.role == "vehicle" else ("express" if topic in LATEST_VALUE else "")
+        pub = self._publishers.get(key)
+        if pub is None:
+            if self.role == "vehicle":
+                where = vehicle_key(self.vehicle_id, "tx", topic or "UNKNOWN")
+            else:
+                where = vehicle_key(self.vehicle_id, "rx")
+            pub = self.session.declare_publisher(where, encoding=zenoh.Encoding(ENCODING),
+                                                 **_qos(topic))  # fmt: skip
+            self._publishers[key] = pub
+        return pub
+
+    def send(self, data: bytes, topic: str = "") -> None:
+        self._publisher(topic).put(data)
+
+    def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:
+        self.send(data, topic)  # Zenoh routes by key, not by address
+
+    def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
+        out: list[tuple[bytes, Peer]] = []
+        start = time.monotonic()
+        while True:
+            sample = self._sub.try_recv()
+            while sample is not None:
+                self._take(sample, out)
+                sample = self._sub.try_recv()
+            if out:
+                return out
+            waited = time.monotonic() - start
+            if waited >= timeout:
+                return out
+            if waited >= SPIN_S:
+                time.sleep(min(IDLE_SLEEP_S, timeout - waited))
+
+    def close(self) -> None:
+        for pub in self._publishers.values():
+            pub.undeclare()
+        self._sub.undeclare()
+        if self._token is not None:
+            self._token.undeclare()
+        self.session.close()
+
+
+def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:
+    """Is a live vehicle process declared under this id?"""
+    replies = session.liveliness().get(vehicle_key(vehicle_id, "alive"), timeout=timeout)
+    return any(r.ok is not None for r in replies)
