@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import bench_controller, bench_plant, bench_run, bench_upload
+from benchmarks import bench_controller, bench_plant, bench_run, bench_upload, bench_zenoh
 
 SUITES = {
     "plant": bench_plant.main,
     "controller": bench_controller.main,
     "upload": bench_upload.main,
     "run": bench_run.main,
+    "zenoh": bench_zenoh.main,
 }
 
 

@@ -40,6 +40,7 @@ def serve(
     next_heartbeat = wall0
     last_rx = -1.0
     last_step = wall0
+    published = None  # wall time the latest state went out (lockstep: latency to its answer)
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -73,6 +74,9 @@ def serve(
                 link.send(reply)
         if lockstep and vehicle.answered:
             deadline = time.monotonic()
+            if published is not None:
+                vehicle.counters.answer_latency.append(deadline - published)
+                published = None
         if time.monotonic() >= deadline:
             last_step = time.monotonic()
             for m in vehicle.advance():
@@ -81,3 +85,4 @@ def serve(
             k += 1
             for m in vehicle.due_telemetry():
                 link.send(m)
+            published = time.monotonic()
