@@ -196,3 +196,102 @@ def test_signing_works_over_zenoh_as_over_udp(tmp_path: Path, router) -> None:
     finally:
         out = sim.stop()
     assert int(out.split("bad frames, ")[1].split(" bad signatures")[0]) >= 2
+
+
+def _openssl(*args: str, cwd: Path) -> None:
+    subprocess.run(["openssl", *args], cwd=cwd, check=True, capture_output=True, timeout=60)
+
+
+@pytest.fixture
+def pki(tmp_path: Path) -> Path:
+    """Two CAs; a server certificate for localhost signed by the first."""
+    import shutil
+
+    if shutil.which("openssl") is None:
+        pytest.skip("the openssl command is needed to make test certificates")
+    for ca in ("ca1", "ca2"):
+        _openssl("req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", f"{ca}.key", "-out",
+                 f"{ca}.pem", "-days", "2", "-subj", f"/CN={ca}", cwd=tmp_path)  # fmt: skip
+    _openssl("req", "-newkey", "rsa:2048", "-nodes", "-keyout", "srv.key", "-out", "srv.csr",
+             "-subj", "/CN=localhost", cwd=tmp_path)  # fmt: skip
+    (tmp_path / "ext.cnf").write_text("subjectAltName=DNS:localhost,IP:127.0.0.1\n")
+    _openssl("x509", "-req", "-in", "srv.csr", "-CA", "ca1.pem", "-CAkey", "ca1.key",
+             "-CAcreateserial", "-out", "srv.pem", "-days", "2", "-extfile", "ext.cnf",
+             cwd=tmp_path)  # fmt: skip
+    return tmp_path
+
+
+def _secured_router(tmp: Path, listen: str, transport: dict) -> subprocess.Popen:
+    cfg = tmp / "router.json5"
+    cfg.write_text(json.dumps({"mode": "router", "listen": {"endpoints": [listen]},
+                               "scouting": {"multicast": {"enabled": False}},
+                               "transport": transport}))  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "router", "--zenoh-config",
+                             str(cfg)], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    assert "router" in proc.stdout.readline()
+    return proc
+
+
+def _client(tmp: Path, name: str, endpoint: str, transport: dict) -> Path:
+    p = tmp / f"{name}.json5"
+    p.write_text(json.dumps({"mode": "client",
+                             "connect": {"endpoints": [endpoint], "exit_on_failure": True,
+                                         "timeout_ms": 2000},
+                             "scouting": {"multicast": {"enabled": False}},
+                             "transport": transport}))  # fmt: skip
+    return p
+
+
+def _fly_clear(tmp: Path, endpoint: str, vehicle: dict, good: dict, bad: dict) -> None:
+    sim = start_sim("--zenoh", "--vehicle-id", "sec", "--zenoh-config",
+                    str(_client(tmp, "veh", endpoint, vehicle)))  # fmt: skip
+    try:
+        ok = wpt("clear", "--connect", "zenoh:sec", "--zenoh-config",
+                 str(_client(tmp, "good", endpoint, good)), timeout=60)  # fmt: skip
+        assert ok.returncode == 0, ok.stdout + ok.stderr
+        refused = wpt("clear", "--connect", "zenoh:sec", "--zenoh-config",
+                      str(_client(tmp, "bad", endpoint, bad)), timeout=60)  # fmt: skip
+        assert refused.returncode != 0
+        assert "cannot open a Zenoh session" in refused.stderr
+    finally:
+        sim.stop()
+
+
+def test_tls_a_client_with_the_wrong_ca_cannot_connect(pki: Path) -> None:
+    port = free_tcp_port()
+    endpoint = f"tls/localhost:{port}"
+    router = _secured_router(
+        pki,
+        endpoint,
+        {
+            "link": {
+                "tls": {
+                    "listen_private_key": str(pki / "srv.key"),
+                    "listen_certificate": str(pki / "srv.pem"),
+                }
+            }
+        },
+    )
+    try:
+        ca = lambda name: {"link": {"tls": {"root_ca_certificate": str(pki / name)}}}  # noqa: E731
+        _fly_clear(pki, endpoint, ca("ca1.pem"), ca("ca1.pem"), ca("ca2.pem"))
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(10)
+
+
+def test_user_password_a_wrong_password_is_refused(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    (tmp_path / "users.txt").write_text("vehicle:v-secret\nservice:s-secret\n")
+    router = _secured_router(
+        tmp_path, endpoint, {"auth": {"usrpwd": {"dictionary_file": str(tmp_path / "users.txt")}}}
+    )
+    try:
+        cred = lambda u, p: {"auth": {"usrpwd": {"user": u, "password": p}}}  # noqa: E731
+        _fly_clear(tmp_path, endpoint, cred("vehicle", "v-secret"), cred("service", "s-secret"),
+                   cred("service", "guess"))  # fmt: skip
+    finally:
+        router.send_signal(signal.SIGTERM)
+        router.wait(10)
