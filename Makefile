@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo demo-offline test lint bench clean
+.PHONY: demo demo-offline test lint bench docker clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,10 @@ test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
+
+# the container image (docker/build.sh: offline wheels, a bootstrapped base if needed)
+docker: $(STAMP)
+	PYTHON=$(BIN)/python docker/build.sh
 
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks

@@ -179,6 +179,13 @@ def parse_hostport(text: str, what: str = "address") -> Peer:
     return host, p
 
 
+def _is_loopback(host: str) -> bool:
+    try:
+        return socket.gethostbyname(host).startswith("127.")
+    except OSError:
+        return False
+
+
 class UdpTransport:
     """UDP on one socket. Two modes, named as in pymavlink's URLs:
 
@@ -197,8 +204,15 @@ class UdpTransport:
         peer_timeout: float = 10.0,
     ) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        if bind is None:
+            # a client's ephemeral port: on loopback when the target is, otherwise on the
+            # interface the kernel routes through (a socket bound to 127.0.0.1 cannot reach
+            # another host, e.g. the simulator's container by its service name)
+            local = "127.0.0.1" if target is None or _is_loopback(target[0]) else ""
+            bind = (local, 0)
+        self.send_errors = 0
         try:
-            self.sock.bind(bind if bind is not None else ("127.0.0.1", 0))
+            self.sock.bind(bind)
         except OSError as exc:
             self.sock.close()
             raise LinkError(f"cannot bind UDP {bind}: {exc.strerror or exc}") from exc
@@ -243,7 +257,7 @@ class UdpTransport:
         try:
             self.sock.sendto(data, peer)
         except OSError:
-            pass  # a peer that went away (ICMP port unreachable) is not our failure
+            self.send_errors += 1  # e.g. a peer that went away (ICMP port unreachable)
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
         out: list[tuple[bytes, Peer]] = []

@@ -1,0 +1,34 @@
+# One image for every role (wpt-sim, wpt run, wpt router): the roles share all their code
+# and dependencies, so one image is smaller in total and cannot drift between roles.
+#
+#   docker build -f docker/Dockerfile -t wpt .                       # online: wheels from PyPI
+#   make docker                                                       # offline, see build.sh
+ARG BASE=python:3.11-slim
+FROM ${BASE}
+
+# wheels built on the host (docker/build.sh); empty for an online build
+COPY docker/wheels/ /tmp/wheels/
+COPY pyproject.toml README.md /src/
+COPY wpt_service /src/wpt_service
+COPY sim_vehicle /src/sim_vehicle
+COPY missions /missions
+
+RUN set -eux; \
+    python3 -m venv /opt/wpt; \
+    if ls /tmp/wheels/*.whl >/dev/null 2>&1; then \
+        /opt/wpt/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels wpt; \
+    else \
+        /opt/wpt/bin/pip install --no-cache-dir /src; \
+    fi; \
+    rm -rf /tmp/wheels /src; \
+    useradd --create-home --uid 10001 wpt; \
+    mkdir -p /logs && chown wpt /logs
+
+USER wpt
+ENV PATH=/opt/wpt/bin:$PATH \
+    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    PYTHONUNBUFFERED=1
+WORKDIR /home/wpt
+# the interpreter and the package import: the image can run any role
+HEALTHCHECK --interval=30s --timeout=10s CMD ["python3", "-c", "import wpt_service.mavlink, sim_vehicle.vehicle"]
+CMD ["wpt", "--help"]
