@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import signal
 import sys
 import threading
 
 from sim_vehicle.server import serve
 from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
+from wpt_service.cli import floats
 from wpt_service.mavlink import (
     Link,
     LinkError,
@@ -24,21 +24,6 @@ from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, 
 from wpt_service.plant import Environment, PlantState
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
-
-
-def floats(n: int, what: str):
-    def parse(text: str) -> tuple[float, ...]:
-        try:
-            values = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{what}: expected {n} comma-separated numbers"
-            ) from None
-        if len(values) != n or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"{what}: expected {n} finite numbers, got {text!r}")
-        return values
-
-    return parse
 
 
 def build_parser() -> argparse.ArgumentParser:
