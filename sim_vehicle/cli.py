@@ -10,7 +10,7 @@ import threading
 
 from sim_vehicle.server import serve
 from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
-from wpt_service.cli import floats
+from wpt_service.cli import add_environment_args, floats
 from wpt_service.mavlink import (
     Link,
     LinkError,
@@ -56,20 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LAT,LON",
         help="start position at the surface, deg (default: the origin)",
     )
-    p.add_argument(
-        "--disturbance",
-        type=floats(6, "--disturbance"),
-        default=(0.0,) * 6,
-        metavar="Fx,Fy,Fz,Mx,My,Mz",
-        help="constant inertial disturbance, N, N m",
-    )
-    p.add_argument(
-        "--current",
-        type=floats(3, "--current"),
-        default=None,
-        metavar="N,E,D",
-        help="constant current, m/s NED",
-    )
+    add_environment_args(p)
     p.add_argument("--u0", type=float, default=0.0, help="initial surge speed, m/s")
     p.add_argument(
         "--speed",

@@ -215,9 +215,7 @@ class SimVehicle:
             self._next_due.pop(name, None)
             return [self._ack(msg, ok)]
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            arm = msg.param1 > 0.5
-            if arm and self.mode == MODE_FAILSAFE:
-                pass  # arming is allowed; control still needs a fresh hand-over
+            arm = msg.param1 > 0.5  # arming in FAILSAFE is allowed: control needs a hand-over
             self.armed = arm
             if not arm:
                 self.setpoint = ActuatorCommand()

@@ -81,7 +81,7 @@ def _compose_cmd() -> list[str] | None:
 def test_the_stack_flies_the_case_study_to_completion(transport: str) -> None:
     reason = _have_docker()
     if reason is not None:
-        pytest.skip(f"{reason}: the stack test runs where Docker is (see the docker/ README)")
+        pytest.skip(f"{reason}: run it where a Docker daemon and Compose are (README, Containers)")
     if subprocess.run(["docker", "image", "inspect", "wpt:latest"],
                       capture_output=True).returncode != 0:  # fmt: skip
         r = subprocess.run(["bash", str(DOCKER / "build.sh")], cwd=ROOT, capture_output=True,

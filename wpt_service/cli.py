@@ -71,6 +71,40 @@ def cmd_vehicles(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_environment_args(p: argparse.ArgumentParser) -> None:
+    """--disturbance and --current: what the plant feels and the controller does not know."""
+    p.add_argument(
+        "--disturbance",
+        type=floats(6, "--disturbance"),
+        default=(0.0,) * 6,
+        metavar="Fx,Fy,Fz,Mx,My,Mz",
+        help="constant inertial disturbance w of eq. (2), N and N m (default 0)",
+    )
+    p.add_argument(
+        "--current",
+        type=floats(3, "--current"),
+        default=None,
+        metavar="N,E,D",
+        help="constant current in m/s, NED (unmodelled by the controller; default none)",
+    )
+
+
+def add_controller_args(p: argparse.ArgumentParser) -> None:
+    """--gains and --loop: the controller's gain set and algebraic-loop resolution."""
+    p.add_argument(
+        "--gains",
+        choices=("scaled", "paper"),
+        default="scaled",
+        help="scaled from the mass matrix (default) or the paper's literal K=35, C=50, Gamma=10",
+    )
+    p.add_argument(
+        "--loop",
+        choices=LOOP_RESOLUTIONS,
+        default="exact",
+        help="algebraic-loop resolution: exact joint solve (default) or actuator state",
+    )
+
+
 def print_summary(summary: dict) -> None:
     """The per-way-point table and the one-line summary of a run (simulated or flown)."""
     print(f"{'wp':>3} {'seq':>4} {'north':>8} {'east':>8} {'depth':>6} {'t s':>8} {'pass m':>7}"
@@ -315,20 +349,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("mission", type=Path, help="QGroundControl .plan file")
     p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE)
-    p.add_argument(
-        "--disturbance",
-        type=floats(6, "--disturbance"),
-        default=(0.0,) * 6,
-        metavar="Fx,Fy,Fz,Mx,My,Mz",
-        help="constant inertial disturbance w of eq. (2), N and N m (default 0)",
-    )
-    p.add_argument(
-        "--current",
-        type=floats(3, "--current"),
-        default=None,
-        metavar="N,E,D",
-        help="constant current in m/s, NED (unmodelled by the controller; default none)",
-    )
+    add_environment_args(p)
     p.add_argument("--u0", type=float, default=1.5, help="initial surge speed, m/s (default 1.5)")
     p.add_argument(
         "--duration", type=float, default=900.0, help="simulated seconds at most (default 900)"
@@ -341,18 +362,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="LAT,LON",
         help="local NED origin, deg (default: the simulated world's 63.4400,10.4000)",
     )
-    p.add_argument(
-        "--gains",
-        choices=("scaled", "paper"),
-        default="scaled",
-        help="scaled from the mass matrix (default) or the paper's literal K=35, C=50, Gamma=10",
-    )
-    p.add_argument(
-        "--loop",
-        choices=LOOP_RESOLUTIONS,
-        default="exact",
-        help="algebraic-loop resolution: exact joint solve (default) or actuator state",
-    )
+    add_controller_args(p)
     p.add_argument("--no-adapt", action="store_true", help="switch the adaptive law (41) off")
     p.add_argument("--json", type=Path, help="write the run's summary as JSON")
     p.add_argument("--plot", type=Path, help="write a Fig.-2-style PNG")
@@ -407,8 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=50.0, help="control rate, Hz (default 50)")
     p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
                    help="the model the controller uses")  # fmt: skip
-    p.add_argument("--gains", choices=("scaled", "paper"), default="scaled")
-    p.add_argument("--loop", choices=LOOP_RESOLUTIONS, default="exact")
+    add_controller_args(p)
     p.add_argument(
         "--log",
         type=Path,

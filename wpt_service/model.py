@@ -527,9 +527,9 @@ def nu_dot(
     return _nu_dot(veh.p, eta_a, _f64(nu), _f64(tau), j_inverse_apply(eta_a, _f64(w)), cur)
 
 
-def thrust(prop_or_veh: Vehicle, n_rpm: float, u: float) -> float:
+def thrust(veh: Vehicle, n_rpm: float, u: float) -> float:
     """T(n, u) in N."""
-    return float(_thrust(prop_or_veh.p, float(n_rpm), float(u)))
+    return float(_thrust(veh.p, float(n_rpm), float(u)))
 
 
 def propeller_torque(veh: Vehicle, n_rpm: float, u: float) -> float:

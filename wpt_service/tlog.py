@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from wpt_service.mavlink import mavlink  # noqa: F401  (sets MAVLINK20 before mavutil)
+from wpt_service.mission_protocol import item_from_msg
 from wpt_service.missions import Mission, MissionItem, mission_waypoints
 from wpt_service.telemetry import sample_from_odometry
 
@@ -35,18 +36,7 @@ def read_tlog(path: str | Path) -> dict:
             act_t.append(m.time_usec * 1e-6)
             act.append(tuple(m.controls[0:3]))
         elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
-            items[m.seq] = MissionItem(
-                seq=m.seq,
-                frame=m.frame,
-                command=m.command,
-                param1=m.param1,
-                param2=m.param2,
-                param3=m.param3,
-                param4=m.param4,
-                lat=m.x * 1e-7,
-                lon=m.y * 1e-7,
-                alt=m.z,
-            )
+            items[m.seq] = item_from_msg(m)
         elif kind == "GPS_GLOBAL_ORIGIN":
             origin = (m.latitude * 1e-7, m.longitude * 1e-7)
     return {
