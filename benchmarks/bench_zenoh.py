@@ -1,7 +1,9 @@
 """Zenoh against UDP in the same run: lockstep real-time factor for the case study, and the
 state-to-setpoint round trip as the vehicle sees it (state published -> its setpoint back).
 
-Each transport flies the whole case study in lockstep, alternately, twice.
+Each transport flies the whole case study in lockstep, in turn, REPEATS times: UDP, Zenoh with
+Zenoh's default transport (peer over TCP, QoS priorities on), and Zenoh with the low-latency
+profile shipped in `config/zenoh/lowlatency-*.json5` (no QoS lanes, no tx pipeline).
 """
 
 from __future__ import annotations
@@ -15,10 +17,13 @@ import tempfile
 import time
 from pathlib import Path
 
+import zenoh
+
 from tests.conftest import ROOT, start_sim
 from wpt_service.missions import read_mission
 
 CASE = ROOT / "missions" / "case_study.plan"
+PROFILE = ROOT / "config" / "zenoh" / "lowlatency-vehicle.json5"
 
 
 def free_tcp_port() -> int:
@@ -27,15 +32,24 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+REPEATS = 3
+TRANSPORTS = ("udp", "zenoh", "zenoh-lowlatency")
+
+
 def fly(transport: str, tmp: Path) -> tuple[float, float, float, float]:
     h = read_mission(CASE).home
     common = ["--lockstep", "--start", f"{h[0]!r},{h[1]!r}", "--u0", "1.5",
               "--disturbance", "100,100,100,0,0,0"]  # fmt: skip
     extra_run: list[str] = []
-    if transport == "zenoh":
+    if transport.startswith("zenoh"):
         port = free_tcp_port()
         vcfg, scfg = tmp / "v.json5", tmp / "s.json5"
-        base = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
+        base: dict = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
+        if transport == "zenoh-lowlatency":
+            # the shipped profile's transport section, on this run's free port
+            base["transport"] = json.loads(
+                zenoh.Config.from_file(str(PROFILE)).get_json("transport")
+            )
         endpoint = f"tcp/127.0.0.1:{port}"
         vcfg.write_text(json.dumps({**base, "listen": {"endpoints": [endpoint]}}))
         scfg.write_text(json.dumps({**base, "listen": {"endpoints": ["tcp/127.0.0.1:0"]},
@@ -64,23 +78,24 @@ def fly(transport: str, tmp: Path) -> tuple[float, float, float, float]:
 
 def main() -> None:
     tmp = Path(tempfile.mkdtemp())
-    rows: dict[str, list] = {"udp": [], "zenoh": []}
-    for _ in range(2):
-        for transport in ("udp", "zenoh"):
+    rows: dict[str, list] = {t: [] for t in TRANSPORTS}
+    for _ in range(REPEATS):
+        for transport in TRANSPORTS:
             rows[transport].append(fly(transport, tmp))
             time.sleep(0.5)
-    print("lockstep case study (254 s of mission), UDP and Zenoh side by side, median of 2")
-    print(f"{'transport':<10} {'RTF':>6} {'round trip median ms':>21} {'p99 ms':>8}"
+    print(f"lockstep case study (254 s of mission), side by side, median of {REPEATS}")
+    print(f"{'transport':<17} {'RTF':>6} {'round trip median ms':>21} {'p99 ms':>8}"
           f" {'in-service p99 ms':>18}")  # fmt: skip
     med = {}
     for name, r in rows.items():
         med[name] = [statistics.median(x[i] for x in r) for i in range(4)]
         m = med[name]
-        print(f"{name:<10} {m[0]:>5.0f}x {m[1]:>21.3f} {m[2]:>8.3f} {m[3]:>18.3f}")
-    print(
-        f"Zenoh/UDP: real-time factor {med['udp'][0] / med['zenoh'][0]:.2f}x slower, "
-        f"round trip {med['zenoh'][1] / med['udp'][1]:.2f}x (target: within 1.5x on both)"
-    )
+        print(f"{name:<17} {m[0]:>5.0f}x {m[1]:>21.3f} {m[2]:>8.3f} {m[3]:>18.3f}")
+    for name in TRANSPORTS[1:]:
+        print(
+            f"{name}/udp: real-time factor {med['udp'][0] / med[name][0]:.2f}x slower, "
+            f"round trip {med[name][1] / med['udp'][1]:.2f}x (target: within 1.5x on both)"
+        )
 
 
 if __name__ == "__main__":

@@ -94,6 +94,38 @@ def test_case_study_over_zenoh_in_lockstep_matches_wpt_simulate(tmp_path: Path, 
     assert np.abs(a - b).max() < 0.05
 
 
+def profile_on_port(tmp: Path, name: str, port: int) -> Path:
+    """A shipped config/zenoh profile with its loopback port replaced by a free one."""
+    conf = zenoh.Config.from_file(str(ROOT / "config" / "zenoh" / f"{name}.json5"))
+    doc = {k: json.loads(conf.get_json(k)) for k in ("mode", "listen", "connect", "scouting",
+                                                      "transport")}  # fmt: skip
+    for side in ("listen", "connect"):
+        doc[side]["endpoints"] = [e.replace(":7447", f":{port}") for e in doc[side]["endpoints"]]
+    p = tmp / f"{name}.json5"
+    p.write_text(json.dumps(doc))
+    return p
+
+
+def test_the_shipped_low_latency_profile_flies_the_case_study(tmp_path: Path) -> None:
+    port = free_tcp_port()
+    cfg_v = profile_on_port(tmp_path, "lowlatency-vehicle", port)
+    cfg_s = profile_on_port(tmp_path, "lowlatency-service", port)
+    for cfg in (cfg_v, cfg_s):
+        conf = zenoh.Config.from_file(str(cfg))
+        assert json.loads(conf.get_json("transport/unicast/lowlatency")) is True
+        assert all("127.0.0.1" in e for e in json.loads(conf.get_json("listen/endpoints")))
+    sim = start_sim("--zenoh", "--vehicle-id", "ll", "--zenoh-config", str(cfg_v), "--lockstep",
+                    "--disturbance", "100,100,100,0,0,0", *home_args(CASE))  # fmt: skip
+    try:
+        r = wpt("run", "--connect", "zenoh:ll", "--zenoh-config", str(cfg_s), "--mission",
+                str(CASE))  # fmt: skip
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "uploaded 7 mission items" in r.stdout
+    assert "reached 6/6 in" in r.stdout
+
+
 def test_two_vehicles_two_services_one_network_no_crosstalk(tmp_path: Path, router) -> None:
     cfg = client_config(tmp_path, "any", router)
     fleet = (("a", home_args(CASE)), ("b", ["--vehicle", "remus100", *home_args(REMUS)]))

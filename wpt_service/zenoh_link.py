@@ -30,6 +30,7 @@ only: the vehicle listens on tcp/127.0.0.1:7447, clients connect to it.
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -47,6 +48,10 @@ REAL_TIME = frozenset({"ODOMETRY", "SET_ACTUATOR_CONTROL_TARGET"})
 CHANNEL_CAPACITY = 4096  # samples buffered between receive() calls
 SPIN_S = 0.002  # receive() polls the channel this long before it starts to sleep
 IDLE_SLEEP_S = 0.0005  # and then sleeps this long between polls
+#: Give the CPU to other runnable threads between polls. Zenoh's own threads (socket reader,
+#: tx pipeline) must run for a sample to reach the channel; on a 2-core machine two spinning
+#: processes starved them: 17 % of lockstep round trips took 1-14 ms, 0.1-1.7 % with the yield.
+_yield_cpu = getattr(os, "sched_yield", lambda: time.sleep(0))
 
 
 def vehicle_key(vehicle_id: str, *parts: str) -> str:
@@ -99,8 +104,8 @@ class ZenohTransport:
     Samples are taken from a Zenoh FIFO channel by the caller's thread, not handed to a
     Python callback: callbacks run on Zenoh's threads and need the GIL, which a busy caller
     holds (measured: 5.5 ms round trips with a callback and a polling caller, against
-    0.15 ms). receive() polls the channel for up to SPIN_S, then sleeps IDLE_SLEEP_S between
-    polls until its timeout.
+    0.15 ms). receive() polls the channel for up to SPIN_S, yielding the CPU between polls,
+    then sleeps IDLE_SLEEP_S between polls until its timeout.
     """
 
     supports_polling = True
@@ -162,6 +167,7 @@ class ZenohTransport:
                 sample = self._sub.try_recv()
             if out:
                 return out
+            _yield_cpu()
             waited = time.monotonic() - start
             if waited >= timeout:
                 return out
