@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import signal
 import sys
 import threading
+from collections.abc import Sequence
 
 from sim_vehicle.server import serve
 from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
@@ -24,6 +26,7 @@ from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, 
 from wpt_service.plant import Environment, PlantState
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
+MAX_START_RANGE_M = 100e3  # the tangent plane's curvature drop at 100 km is ~0.8 km
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -108,12 +111,30 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def position_problem(origin: Sequence[float], start: Sequence[float] | None) -> str | None:
+    """Why --origin/--start cannot be simulated, or None. The plant lives in the origin's
+    tangent plane, which is only a faithful local frame near the origin."""
+    for what, (lat, lon) in (("--origin", origin), ("--start", start or origin)):
+        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
+            return f"{what} {lat},{lon}: latitude must be in [-90, 90], longitude in [-180, 180]"
+    if start is not None:
+        n, e, _ = to_ned(start[0], start[1], 0.0, origin)
+        if math.hypot(n, e) > MAX_START_RANGE_M:
+            return (f"--start is {math.hypot(n, e) / 1e3:.0f} km from --origin; the simulator's "
+                    f"local frame reaches {MAX_START_RANGE_M / 1e3:.0f} km")  # fmt: skip
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s wpt-sim %(levelname)s %(message)s")  # fmt: skip
     if args.rate <= 0 or args.speed < 0 or (args.duration is not None and args.duration <= 0):
         print("wpt-sim: --rate and --duration must be > 0, --speed >= 0", file=sys.stderr)
+        return 2
+    problem = position_problem(args.origin, args.start)
+    if problem:
+        print(f"wpt-sim: {problem}", file=sys.stderr)
         return 2
     try:
         veh = load_vehicle(args.vehicle)

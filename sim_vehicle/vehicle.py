@@ -26,11 +26,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-import pymap3d
-
 from wpt_service.kinematics import quaternion_from_euler, rotation
 from wpt_service.mavlink import Message, mavlink
 from wpt_service.mission_protocol import MissionServer
+from wpt_service.missions import from_ned
 from wpt_service.model import ActuatorCommand, Vehicle
 from wpt_service.plant import Environment, PlantState, step
 
@@ -287,8 +286,7 @@ class SimVehicle:
 
     def geodetic(self) -> tuple[float, float, float]:
         n, e, d = self.state.eta[0:3]
-        lat, lon, alt = pymap3d.ned2geodetic(n, e, d, self.origin[0], self.origin[1], 0.0)
-        return float(lat), float(lon), float(alt)
+        return from_ned(n, e, d, self.origin)
 
     def telemetry_message(self, name: str) -> Message | None:
         s = self.state

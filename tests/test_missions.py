@@ -6,12 +6,16 @@ import json
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wpt_service.missions import (
     DEFAULT_ORIGIN,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
     Mission,
     MissionFileError,
+    MissionItem,
     from_ned,
     mission_waypoints,
     read_plan,
@@ -79,8 +83,27 @@ def test_write_then_read_round_trips_at_full_precision(tmp_path: Path) -> None:
 def test_ned_geodetic_round_trip() -> None:
     lat, lon, alt = from_ned(123.4, -56.7, 8.9, DEFAULT_ORIGIN)
     assert to_ned(lat, lon, alt, DEFAULT_ORIGIN) == pytest.approx((123.4, -56.7, 8.9), abs=1e-6)
-    # depth is negative altitude (up to the earth's curvature: ~1 mm at 140 m)
-    assert alt == pytest.approx(-8.9, abs=5e-3)
+    assert alt == -8.9  # depth is exactly negative altitude
+
+
+@pytest.mark.parametrize("origin", [DEFAULT_ORIGIN, (0.0, 0.0), (-75.0, 170.0)])
+@pytest.mark.parametrize(("dist", "tol"), [(5e3, 1e-4), (20e3, 2e-3), (100e3, 0.2)])
+def test_geodetic_inverse_holds_far_from_the_origin(origin, dist: float, tol: float) -> None:
+    for bearing in np.radians(np.arange(0, 360, 30)):
+        n, e = dist * np.cos(bearing), dist * np.sin(bearing)
+        lat, lon, alt = from_ned(n, e, 10.0, origin)
+        back = to_ned(lat, lon, alt, origin)
+        assert math.hypot(back[0] - n, back[1] - e) < tol
+        assert back[2] == 10.0
+
+
+def test_a_surface_way_point_10_km_away_stays_at_the_surface() -> None:
+    # the tangent plane's own "down" would put it 7.8 m deep (the earth's curvature)
+    lat, lon, _ = from_ned(10e3, 0.0, 0.0, DEFAULT_ORIGIN)
+    item = MissionItem(seq=0, frame=MAV_FRAME_GLOBAL_RELATIVE_ALT, command=MAV_CMD_NAV_WAYPOINT,
+                       lat=lat, lon=lon, alt=-10.0, current=True)  # fmt: skip
+    wp = mission_waypoints(Mission(items=(item,), home=(*DEFAULT_ORIGIN, 0.0)))[0]
+    assert wp.position == pytest.approx((10e3, 0.0, 10.0), abs=1e-3)
 
 
 @pytest.mark.parametrize(

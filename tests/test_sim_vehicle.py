@@ -236,3 +236,35 @@ def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_not
     assert "bad signatures" in out
     rejected = int(out.split("bad frames, ")[1].split(" bad signatures")[0])
     assert rejected >= 2
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--start=-50,0"], "km from --origin"),
+        (["--origin", "95,0"], "latitude must be in [-90, 90]"),
+        (["--start", "63.44,190"], "longitude in [-180, 180]"),
+    ],
+)
+def test_a_start_outside_the_local_frame_is_refused(args: list[str], message: str, capsys) -> None:
+    from sim_vehicle.cli import main
+
+    # before anything binds: the default UDP port is not touched
+    assert main([*args, "--duration", "1"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_telemetry_far_from_the_origin_still_encodes() -> None:
+    from sim_vehicle.vehicle import SimVehicle
+    from wpt_service.missions import DEFAULT_ORIGIN
+    from wpt_service.model import load_vehicle
+    from wpt_service.plant import Environment, PlantState
+
+    start = PlantState(eta=(99e3, -5e3, 20.0, 0.0, 0.0, 0.0), nu=(1.5, 0, 0, 0, 0, 0))
+    sim = SimVehicle(load_vehicle("nps-auv2"), Environment(), DEFAULT_ORIGIN, 50.0, start=start)
+    codec = MavCodec(1, 1)
+    for name in ("GLOBAL_POSITION_INT", "LOCAL_POSITION_NED", "ODOMETRY"):
+        msg = sim.telemetry_message(name)
+        assert msg is not None and codec.encode(msg)
+    gpi = sim.telemetry_message("GLOBAL_POSITION_INT")
+    assert gpi.relative_alt == -20000  # depth is negative altitude, in mm

@@ -357,24 +357,39 @@ def write_mission(mission: Mission, path: str | Path) -> None:
         write_plan(mission, path)
 
 
+EARTH_MEAN_RADIUS_M = 6_371_008.8  # IUGG mean radius R1 of the WGS-84 ellipsoid (Moritz 2000)
+
+
 def to_ned(
     lat: float, lon: float, alt: float, origin: Sequence[float]
 ) -> tuple[float, float, float]:
-    """Geodetic (deg, deg, m relative to the surface) -> local NED (m) about origin (lat, lon)."""
+    """Geodetic (deg, deg, m relative to the surface) -> local NED (m) about origin (lat, lon).
+
+    North and east are the surface point's coordinates in the origin's tangent plane (WGS-84);
+    down is exactly -alt, the module's depth convention. (The tangent plane's own down
+    coordinate would add the earth's curvature, d^2 / 2R: 2 m at 5 km, 8 m at 10 km.)
+    """
     import pymap3d  # imported here: it pulls in numpy, which mission transfers do not need
 
-    n, e, d = pymap3d.geodetic2ned(lat, lon, alt, origin[0], origin[1], 0.0)
-    return (float(n), float(e), float(d))
+    n, e, _ = pymap3d.geodetic2ned(lat, lon, 0.0, origin[0], origin[1], 0.0)
+    return (float(n), float(e), -float(alt))
 
 
 def from_ned(
     north: float, east: float, down: float, origin: Sequence[float]
 ) -> tuple[float, float, float]:
-    """Local NED (m) about origin (lat, lon) -> geodetic (deg, deg, m)."""
+    """Local NED (m) about origin (lat, lon) -> geodetic (deg, deg, m); inverse of `to_ned`.
+
+    The surface point whose tangent-plane projection is (north, east). The point straight
+    below the tangent-plane point (north, east, 0) projects short by a factor ~(1 - h/R),
+    h = rho^2 / 2R its height over the surface; so aim farther by that factor. Inverse error
+    (tests/test_missions.py): 20 um at 5 km, 1.1 mm at 20 km, 0.14 m at 100 km.
+    """
     import pymap3d
 
-    lat, lon, alt = pymap3d.ned2geodetic(north, east, down, origin[0], origin[1], 0.0)
-    return (float(lat), float(lon), float(alt))
+    scale = 1.0 + (north * north + east * east) / (2.0 * EARTH_MEAN_RADIUS_M**2)
+    lat, lon, _ = pymap3d.ned2geodetic(north * scale, east * scale, 0.0, origin[0], origin[1], 0.0)
+    return (float(lat), float(lon), -float(down))
 
 
 def mission_waypoints(mission: Mission, origin: Sequence[float] = DEFAULT_ORIGIN) -> list[Waypoint]:
