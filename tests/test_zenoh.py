@@ -94,6 +94,15 @@ def test_case_study_over_zenoh_in_lockstep_matches_wpt_simulate(tmp_path: Path, 
     assert np.abs(a - b).max() < 0.05
 
 
+def peer_config(tmp: Path, port: int) -> Path:
+    """Zenoh's default transport, peer mode, connecting to a loopback port."""
+    p = tmp / "peer.json5"
+    p.write_text(json.dumps({"mode": "peer", "scouting": {"multicast": {"enabled": False}},
+                             "listen": {"endpoints": ["tcp/127.0.0.1:0"]},
+                             "connect": {"endpoints": [f"tcp/127.0.0.1:{port}"]}}))  # fmt: skip
+    return p
+
+
 def profile_on_port(tmp: Path, name: str, port: int) -> Path:
     """A shipped config/zenoh profile with its loopback port replaced by a free one."""
     conf = zenoh.Config.from_file(str(ROOT / "config" / "zenoh" / f"{name}.json5"))
@@ -117,6 +126,12 @@ def test_the_shipped_low_latency_profile_flies_the_case_study(tmp_path: Path) ->
     sim = start_sim("--zenoh", "--vehicle-id", "ll", "--zenoh-config", str(cfg_v), "--lockstep",
                     "--disturbance", "100,100,100,0,0,0", *home_args(CASE))  # fmt: skip
     try:
+        # a peer on Zenoh's default transport still talks to the low-latency vehicle
+        plain = open_link("zenoh:ll", zenoh_config=str(peer_config(tmp_path, port)))
+        target = wait_heartbeat(plain, 10)
+        upload(plain, target, read_mission(REMUS).items)
+        assert same_items(download(plain, target), read_mission(REMUS).items)
+        plain.close()
         r = wpt("run", "--connect", "zenoh:ll", "--zenoh-config", str(cfg_s), "--mission",
                 str(CASE))  # fmt: skip
     finally:

@@ -24,7 +24,8 @@ dropped and counted, as is any payload the MAVLink codec cannot decode.
 
 Configuration is Zenoh's own JSON5 (`--zenoh-config FILE`: endpoints, mode, TLS/mTLS,
 user/password, ACLs). Without a file: peer mode, multicast scouting off, loopback endpoints
-only: the vehicle listens on tcp/127.0.0.1:7447, clients connect to it.
+only: the vehicle listens on tcp/127.0.0.1:7447, clients connect to it. The low-latency
+profile in config/zenoh/ trades the priority lanes for one thread hand-off less per message.
 """
 
 from __future__ import annotations
