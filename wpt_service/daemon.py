@@ -100,7 +100,6 @@ class Service:
         self.events: list = []  # GuidanceEvents, as wpt simulate records them
         self.trace = Trace()  # the flown samples, as wpt simulate records them
         self.sent_wall: list[tuple[float, float]] = []  # (vehicle time, wall time) per setpoint
-        self._wall0 = time.monotonic()
         self.last_result: StepResult | None = None
 
     # ------------------------------------------------------------------ plumbing
@@ -362,7 +361,8 @@ class Service:
                 vehicle=self.veh.name, waypoints=self.waypoints, start=self.trace.eta[0],
                 trace=self.trace, events=self.events, complete=self.complete,
                 sim_time_s=self.trace.t[-1] - self.trace.t[0],
-                wall_time_s=time.monotonic() - self._wall0,
+                # the same span in wall time: first to last control cycle (not setup, not end)
+                wall_time_s=self.sent_wall[-1][1] - self.sent_wall[0][1],
                 final_w_hat=self.ap.controller.w_hat,
             )  # fmt: skip
             out = summarize(res)
