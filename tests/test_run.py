@@ -14,11 +14,11 @@ import pytest
 from tests.conftest import ROOT, SimProcess, free_udp_port, start_sim
 from wpt_service.connection import open_link, wait_heartbeat
 from wpt_service.controller import default_config
-from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_mission
+from wpt_service.missions import DEFAULT_ORIGIN, Waypoint, mission_waypoints, read_mission
 from wpt_service.model import load_vehicle
 from wpt_service.plant import Environment, PlantState
 from wpt_service.simulate import run_closed_loop
-from wpt_service.tlog import read_tlog
+from wpt_service.tlog import desired_speed, read_tlog
 
 MISSIONS = ROOT / "missions"
 CASE = MISSIONS / "case_study.plan"
@@ -138,6 +138,17 @@ def test_tlog_is_read_back_by_pymavlink_and_plotted(lockstep_run, tmp_path: Path
     )
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 20_000
+    # the service's way-point index, as the plot's u_d follows it: 0, 1, ..., 5 in order
+    idx = read_tlog(tmp / "run.tlog")["wp_index"]
+    assert list(dict.fromkeys(idx.tolist())) == [0, 1, 2, 3, 4, 5]
+
+
+def test_plotted_u_d_follows_the_way_point_being_steered_for() -> None:
+    wps = [Waypoint(0, 0, 0, speed=1.0), Waypoint(1, 0, 0, speed=2.0), Waypoint(2, 0, 0, speed=3.0)]
+    t = np.array([0.0, 0.5, 1.0, 1.5, 2.0, 9.0])
+    u_d = desired_speed(t, np.array([0.4, 1.0, 1.9]), np.array([0, 1, 2]), wps)
+    assert u_d.tolist() == [1.0, 1.0, 2.0, 2.0, 3.0, 3.0]
+    assert desired_speed(t, np.array([]), np.array([], dtype=int), wps).tolist() == [1.0] * 6
 
 
 def test_vehicle_failsafe_trips_when_the_service_is_killed() -> None:

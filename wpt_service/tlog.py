@@ -2,22 +2,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from wpt_service.mavlink import mavlink  # noqa: F401  (sets MAVLINK20 before mavutil)
 from wpt_service.mission_protocol import item_from_msg
-from wpt_service.missions import Mission, MissionItem, mission_waypoints
+from wpt_service.missions import Mission, MissionItem, Waypoint, mission_waypoints
 from wpt_service.telemetry import sample_from_odometry
 
 
 def read_tlog(path: str | Path) -> dict:
-    """Vehicle samples, actual actuator state, the mission items sent and the origin."""
+    """Vehicle samples, actual actuator state, the mission items sent, the origin, and the
+    service's way-point index over time (its WPT_LOS DEBUG_VECT: x = index)."""
     from pymavlink import mavutil
 
     mlog = mavutil.mavlink_connection(str(path), dialect="common")
-    t, eta, nu, act_t, act = [], [], [], [], []
+    t, eta, nu, act_t, act, wp_t, wp = [], [], [], [], [], [], []
     items: dict[int, MissionItem] = {}
     origin = None
     psi = None
@@ -37,13 +39,32 @@ def read_tlog(path: str | Path) -> dict:
             act.append(tuple(m.controls[0:3]))
         elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
             items[m.seq] = item_from_msg(m)
+        elif kind == "DEBUG_VECT" and m.name == "WPT_LOS":
+            wp_t.append(m.time_usec * 1e-6)
+            wp.append(int(round(m.x)))
         elif kind == "GPS_GLOBAL_ORIGIN":
             origin = (m.latitude * 1e-7, m.longitude * 1e-7)
     return {
         "t": np.array(t), "eta": np.array(eta), "nu": np.array(nu),
         "actuator_t": np.array(act_t), "actuator": np.array(act),
         "items": [items[k] for k in sorted(items)], "origin": origin,
+        "wp_index_t": np.array(wp_t), "wp_index": np.array(wp, dtype=int),
     }  # fmt: skip
+
+
+def desired_speed(
+    t: np.ndarray, index_t: np.ndarray, index: np.ndarray, waypoints: Sequence[Waypoint]
+) -> np.ndarray:
+    """u_d at each time: the speed of the way-point the service was steering for (its last
+    report at or before t; before the first report, the first way-point's)."""
+    if not waypoints:
+        return np.zeros(len(t))
+    speeds = np.array([w.speed for w in waypoints])
+    if len(index_t) == 0:
+        return np.full(len(t), speeds[0])
+    k = np.searchsorted(index_t, t, side="right") - 1
+    idx = np.where(k >= 0, index[np.clip(k, 0, None)], 0)
+    return speeds[np.clip(idx, 0, len(speeds) - 1)]
 
 
 def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -> None:
@@ -63,5 +84,5 @@ def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -
         scale = (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)
         for k in range(3):
             act[:, k] = np.interp(d["t"], d["actuator_t"], d["actuator"][:, k]) * scale[k]
-    u_d = np.array([w.speed for w in wps[:1]] * len(d["t"])) if wps else np.zeros(len(d["t"]))
+    u_d = desired_speed(d["t"], d["wp_index_t"], d["wp_index"], wps)
     plot_run(output, d["t"], d["eta"], d["nu"], u_d, act, wps, title=f"{path}")
