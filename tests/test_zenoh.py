@@ -8,6 +8,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -24,7 +25,14 @@ from wpt_service.model import load_vehicle
 from wpt_service.plant import Environment, PlantState
 from wpt_service.simulate import run_closed_loop
 from wpt_service.tlog import read_tlog
-from wpt_service.zenoh_link import ENCODING, make_config, vehicle_key
+from wpt_service.zenoh_link import (
+    ENCODING,
+    WAKE_ENCODING,
+    ZenohTransport,
+    make_config,
+    open_session,
+    vehicle_key,
+)
 
 CASE = ROOT / "missions" / "case_study.plan"
 REMUS = ROOT / "missions" / "remus_survey.plan"
@@ -342,3 +350,48 @@ def test_user_password_a_wrong_password_is_refused(tmp_path: Path) -> None:
     finally:
         router.send_signal(signal.SIGTERM)
         router.wait(10)
+
+
+@pytest.fixture
+def vehicle_and_client():
+    """A vehicle-side and a client-side transport, two sessions on a loopback port."""
+    port = free_tcp_port()
+    veh = ZenohTransport(
+        open_session(make_config(listen=[f"tcp/127.0.0.1:{port}"])), "w", "vehicle"
+    )
+    cli = ZenohTransport(
+        open_session(make_config(connect=[f"tcp/127.0.0.1:{port}"])), "w", "client"
+    )
+    time.sleep(0.5)  # the sessions meet and declare their subscribers
+    yield veh, cli
+    cli.close()
+    veh.close()
+
+
+def test_a_blocked_receive_returns_at_its_timeout(vehicle_and_client) -> None:
+    veh, _ = vehicle_and_client
+    for timeout in (0.0, 0.01, 0.1):
+        t0 = time.monotonic()
+        assert veh.receive(timeout) == []
+        assert timeout <= time.monotonic() - t0 < timeout + 0.5
+    assert veh.bad_encoding == 0  # its own wake-ups are not counted as foreign samples
+
+
+def test_a_blocked_receive_wakes_on_a_sample(vehicle_and_client) -> None:
+    veh, cli = vehicle_and_client
+    threading.Timer(0.1, cli.send, (b"\xfd frame", "COMMAND_LONG")).start()
+    t0 = time.monotonic()
+    got = veh.receive(10.0)
+    assert [d for d, _ in got] == [b"\xfd frame"]
+    assert time.monotonic() - t0 < 5.0  # woken by the sample, not by the timeout
+
+
+def test_a_foreign_wake_up_sample_is_counted_not_obeyed(vehicle_and_client) -> None:
+    veh, cli = vehicle_and_client
+    pub = cli.session.declare_publisher(vehicle_key("w", "rx"),
+                                        encoding=zenoh.Encoding(WAKE_ENCODING))  # fmt: skip
+    pub.put(b"not the nonce")
+    time.sleep(0.2)
+    assert veh.receive(0.05) == []
+    assert veh.bad_encoding == 1
+    pub.undeclare()

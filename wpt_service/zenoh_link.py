@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 from pathlib import Path
 
@@ -46,9 +47,9 @@ LATEST_VALUE = frozenset({"ODOMETRY", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_
                           "ACTUATOR_CONTROL_TARGET", "SYS_STATUS", "HEARTBEAT", "DEBUG_VECT",
                           "SET_ACTUATOR_CONTROL_TARGET"})  # fmt: skip
 REAL_TIME = frozenset({"ODOMETRY", "SET_ACTUATOR_CONTROL_TARGET"})
+WAKE_ENCODING = "application/x-wpt-wake"  # session-local wake-ups (never leave the process)
 CHANNEL_CAPACITY = 4096  # samples buffered between receive() calls
-SPIN_S = 0.002  # receive() polls the channel this long before it starts to sleep
-IDLE_SLEEP_S = 0.0005  # and then sleeps this long between polls
+SPIN_S = 0.002  # receive() polls the channel this long before it blocks
 #: Give the CPU to other runnable threads between polls. Zenoh's own threads (socket reader,
 #: tx pipeline) must run for a sample to reach the channel; on a 2-core machine two spinning
 #: processes starved them: 17 % of lockstep round trips took 1-14 ms, 0.1-1.7 % with the yield.
@@ -99,14 +100,63 @@ def _qos(topic: str) -> dict:
                 reliability=zenoh.Reliability.RELIABLE)  # fmt: skip
 
 
+class _Waker:
+    """Ends a blocking `Handler.recv()` at a deadline: zenoh-python's recv() has no timeout,
+    so this thread publishes a session-local sample to the blocked subscriber when the armed
+    deadline passes. It sleeps on a condition variable otherwise, and needs the GIL only when
+    it fires, that is while the owner is blocked and the GIL free."""
+
+    def __init__(self, publisher: zenoh.Publisher) -> None:
+        self._pub = publisher
+        self.nonce = os.urandom(16)  # a wake-up's payload: anything else is a foreign sample
+        self._cond = threading.Condition()
+        self._deadline: float | None = None  # armed deadline (time.monotonic)
+        self._until: float | None = None  # what the thread sleeps toward; None: no deadline
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="zenoh-waker", daemon=True)
+        self._thread.start()
+
+    def arm(self, deadline: float) -> None:
+        with self._cond:
+            self._deadline = deadline
+            if self._until is None or deadline < self._until:
+                self._cond.notify()
+
+    def disarm(self) -> None:
+        with self._cond:
+            self._deadline = None
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify()
+        self._thread.join(timeout=1.0)
+
+    def _run(self) -> None:
+        with self._cond:
+            while not self._closed:
+                deadline, now = self._deadline, time.monotonic()
+                if deadline is None:
+                    self._until = None
+                    self._cond.wait()
+                elif deadline > now:
+                    self._until = deadline
+                    self._cond.wait(deadline - now)
+                else:
+                    self._deadline = self._until = None
+                    self._pub.put(self.nonce)
+
+
 class ZenohTransport:
     """One side of a vehicle's Zenoh interface: role "vehicle" (the simulator) or "client".
 
     Samples are taken from a Zenoh FIFO channel by the caller's thread, not handed to a
     Python callback: callbacks run on Zenoh's threads and need the GIL, which a busy caller
     holds (measured: 5.5 ms round trips with a callback and a polling caller, against
-    0.15 ms). receive() polls the channel for up to SPIN_S, yielding the CPU between polls,
-    then sleeps IDLE_SLEEP_S between polls until its timeout.
+    0.15 ms). receive() polls the channel for up to SPIN_S, yielding the CPU between polls
+    (the answer to a lockstep step comes well within it), then blocks in the channel's recv(),
+    which releases the GIL and wakes on the next sample or on the `_Waker` at the timeout.
+    (Sleeping in 0.5 ms slices instead made real-time states 0.3 ms later than over UDP.)
     """
 
     supports_polling = True
@@ -129,15 +179,25 @@ class ZenohTransport:
             else vehicle_key(vehicle_id, "tx", "**")
         )
         self._sub = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
+        wake_key = vehicle_key(vehicle_id, "rx" if role == "vehicle" else "tx/_wake")
+        self._waker = _Waker(session.declare_publisher(
+            wake_key, encoding=zenoh.Encoding(WAKE_ENCODING),
+            allowed_destination=zenoh.Locality.SESSION_LOCAL))  # fmt: skip
         if token_key is None and role == "vehicle":
             token_key = vehicle_key(vehicle_id, "alive")
         self._token = session.liveliness().declare_token(token_key) if token_key else None
 
     def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
         if str(sample.encoding) != ENCODING:
-            self.bad_encoding += 1  # not a MAVLink 2 frame: dropped and counted
+            if not self._is_wake(sample):
+                self.bad_encoding += 1  # not a MAVLink 2 frame: dropped and counted
             return
         out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))
+
+    def _is_wake(self, sample: zenoh.Sample) -> bool:
+        return (
+            str(sample.encoding) == WAKE_ENCODING and sample.payload.to_bytes() == self._waker.nonce
+        )
 
     def _publisher(self, topic: str) -> zenoh.Publisher:
         key = topic if self.role == "vehicle" else ("express" if topic in LATEST_VALUE else "")
@@ -161,6 +221,7 @@ class ZenohTransport:
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
         out: list[tuple[bytes, Peer]] = []
         start = time.monotonic()
+        deadline = start + timeout
         while True:
             sample = self._sub.try_recv()
             while sample is not None:
@@ -168,14 +229,19 @@ class ZenohTransport:
                 sample = self._sub.try_recv()
             if out:
                 return out
-            _yield_cpu()
-            waited = time.monotonic() - start
-            if waited >= timeout:
+            _yield_cpu()  # also when polled with timeout 0: the caller's loop is a spin too
+            now = time.monotonic()
+            if now >= deadline:
                 return out
-            if waited >= SPIN_S:
-                time.sleep(min(IDLE_SLEEP_S, timeout - waited))
+            if now - start < SPIN_S:
+                continue
+            self._waker.arm(deadline)
+            sample = self._sub.recv()  # blocks without the GIL: a sample, or the waker's
+            self._waker.disarm()
+            self._take(sample, out)
 
     def close(self) -> None:
+        self._waker.close()
         for pub in self._publishers.values():
             pub.undeclare()
         self._sub.undeclare()
