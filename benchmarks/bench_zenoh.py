@@ -1,5 +1,6 @@
 """Zenoh against UDP in the same run: lockstep real-time factor for the case study, and the
-state-to-setpoint round trip as the vehicle sees it (state published -> its setpoint back).
+state-to-setpoint round trip as the vehicle sees it (state published -> its setpoint back),
+in lockstep and in real time.
 
 Each transport flies the whole case study in lockstep, in turn, REPEATS times: UDP, Zenoh with
 Zenoh's default transport (peer over TCP, QoS priorities on), and Zenoh with the low-latency
@@ -9,6 +10,7 @@ profile shipped in `config/zenoh/lowlatency-*.json5` (no QoS lanes, no tx pipeli
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import statistics
 import subprocess
@@ -33,13 +35,24 @@ def free_tcp_port() -> int:
 
 
 REPEATS = 3
+REALTIME_S = 20.0  # wall seconds of each real-time flight
 TRANSPORTS = ("udp", "zenoh", "zenoh-lowlatency")
 
 
-def fly(transport: str, tmp: Path) -> tuple[float, float, float, float]:
+def round_trip(sim_output: str) -> tuple[float, float]:
+    """The simulator's state-to-setpoint round trip (median, p99 in ms), as it printed them."""
+    line = [x for x in sim_output.splitlines() if "round trip" in x][0]
+    med = float(line.split("median ")[1].split(" ms")[0])
+    p99 = float(line.split("p99 ")[1].split(" ms")[0])
+    return med, p99
+
+
+def fly(transport: str, tmp: Path, lockstep: bool) -> tuple[float, float, float, float]:
+    """(real-time factor, round trip median ms, p99 ms, in-service p99 ms); real time: the
+    first REALTIME_S seconds of the mission, real-time factor 1."""
     h = read_mission(CASE).home
-    common = ["--lockstep", "--start", f"{h[0]!r},{h[1]!r}", "--u0", "1.5",
-              "--disturbance", "100,100,100,0,0,0"]  # fmt: skip
+    common = ["--lockstep" if lockstep else "--speed=1", "--start", f"{h[0]!r},{h[1]!r}",
+              "--u0", "1.5", "--disturbance", "100,100,100,0,0,0"]  # fmt: skip
     extra_run: list[str] = []
     if transport.startswith("zenoh"):
         port = free_tcp_port()
@@ -60,42 +73,63 @@ def fly(transport: str, tmp: Path) -> tuple[float, float, float, float]:
     else:
         sim = start_sim(*common)
         url = sim.url
+    out = tmp / f"{transport}.json"
     try:
-        out = tmp / f"{transport}.json"
-        r = subprocess.run([sys.executable, "-m", "wpt_service.cli", "run", "--connect", url,
-                            *extra_run, "--mission", str(CASE), "--json", str(out)], cwd=ROOT,
-                           capture_output=True, text=True, timeout=600)  # fmt: skip
-        assert r.returncode == 0, r.stdout + r.stderr
+        run = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", url,
+                                *extra_run, "--mission", str(CASE), "--json", str(out)],
+                               cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)  # fmt: skip
+        try:
+            text = run.communicate(timeout=None if lockstep else REALTIME_S)[0]
+        except subprocess.TimeoutExpired:
+            run.send_signal(signal.SIGTERM)  # real time: stop after REALTIME_S
+            text = run.communicate(timeout=30)[0]
+        assert run.returncode == (0 if lockstep else 143), text
     finally:
-        text = sim.stop()
+        sim_text = sim.stop()
     s = json.loads(out.read_text())
-    line = [x for x in text.splitlines() if "round trip" in x][0]
-    med = float(line.split("median ")[1].split(" ms")[0])
-    p99 = float(line.split("p99 ")[1].split(" ms")[0])
+    med, p99 = round_trip(sim_text)
     # the mission's vehicle time over the wall time of the control phase
     return s["sim_time_s"] / s["wall_time_s"], med, p99, s["latency_p99_ms"]
 
 
-def main() -> None:
-    tmp = Path(tempfile.mkdtemp())
-    rows: dict[str, list] = {t: [] for t in TRANSPORTS}
-    for _ in range(REPEATS):
-        for transport in TRANSPORTS:
-            rows[transport].append(fly(transport, tmp))
-            time.sleep(0.5)
-    print(f"lockstep case study (254 s of mission), side by side, median of {REPEATS}")
+def table(title: str, rows: dict[str, list], rtf: bool) -> dict[str, list[float]]:
+    print(title)
     print(f"{'transport':<17} {'RTF':>6} {'round trip median ms':>21} {'p99 ms':>8}"
           f" {'in-service p99 ms':>18}")  # fmt: skip
     med = {}
     for name, r in rows.items():
         med[name] = [statistics.median(x[i] for x in r) for i in range(4)]
         m = med[name]
-        print(f"{name:<17} {m[0]:>5.0f}x {m[1]:>21.3f} {m[2]:>8.3f} {m[3]:>18.3f}")
+        speed = f"{m[0]:>5.0f}x" if rtf else f"{'1x':>6}"
+        print(f"{name:<17} {speed} {m[1]:>21.3f} {m[2]:>8.3f} {m[3]:>18.3f}")
+    return med
+
+
+def main() -> None:
+    tmp = Path(tempfile.mkdtemp())
+    lock: dict[str, list] = {t: [] for t in TRANSPORTS}
+    real: dict[str, list] = {t: [] for t in TRANSPORTS}
+    for _ in range(REPEATS):
+        for transport in TRANSPORTS:
+            lock[transport].append(fly(transport, tmp, lockstep=True))
+            time.sleep(0.5)
+    for transport in TRANSPORTS:
+        real[transport].append(fly(transport, tmp, lockstep=False))
+        time.sleep(0.5)
+    med = table(f"lockstep case study (254 s of mission), side by side, median of {REPEATS}",
+                lock, rtf=True)  # fmt: skip
     for name in TRANSPORTS[1:]:
         print(
             f"{name}/udp: real-time factor {med['udp'][0] / med[name][0]:.2f}x slower, "
             f"round trip {med[name][1] / med['udp'][1]:.2f}x (target: within 1.5x on both)"
         )
+    print()
+    med = table(f"real time, 50 Hz, the first {REALTIME_S:.0f} s of the case study, one run each",
+                real, rtf=False)  # fmt: skip
+    for name in TRANSPORTS[1:]:
+        print(f"{name}/udp: round trip {med[name][1] / med['udp'][1]:.2f}x, "
+              f"p99 {med[name][2] / med['udp'][2]:.2f}x")  # fmt: skip
 
 
 if __name__ == "__main__":

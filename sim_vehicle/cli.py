@@ -187,9 +187,11 @@ def main(argv: list[str] | None = None) -> int:
               f"{bad_enc} samples of another encoding", flush=True)  # fmt: skip
         lat = sorted(sim.counters.answer_latency)
         if lat:
-            print(f"wpt-sim: lockstep state-to-setpoint round trip over {len(lat)} steps: "
+            print(f"wpt-sim: state-to-setpoint round trip over {len(lat)} steps: "
                   f"median {1e3 * lat[len(lat) // 2]:.3f} ms, "
-                  f"p99 {1e3 * lat[int(0.99 * (len(lat) - 1))]:.3f} ms", flush=True)  # fmt: skip
+                  f"p99 {1e3 * lat[int(0.99 * (len(lat) - 1))]:.3f} ms; "
+                  f"{sim.counters.unanswered} states unanswered before the next step",
+                  flush=True)  # fmt: skip
         link.close()
     return 0
 

@@ -40,7 +40,7 @@ def serve(
     next_heartbeat = wall0
     last_rx = -1.0
     last_step = wall0
-    published = None  # wall time the latest state went out (lockstep: latency to its answer)
+    published = None  # wall time the latest state went out, until its answer arrives
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -72,12 +72,15 @@ def serve(
                 continue
             for reply in replies:
                 link.send(reply)
-        if lockstep and vehicle.answered:
-            deadline = time.monotonic()
-            if published is not None:
-                vehicle.counters.answer_latency.append(deadline - published)
+        if vehicle.answered:
+            if published is not None:  # the state-to-setpoint round trip, as the vehicle sees it
+                vehicle.counters.answer_latency.append(time.monotonic() - published)
                 published = None
+            if lockstep:
+                deadline = time.monotonic()
         if time.monotonic() >= deadline:
+            if published is not None and vehicle.counters.answer_latency:
+                vehicle.counters.unanswered += 1
             last_step = time.monotonic()
             for m in vehicle.advance():
                 log.warning("%s", m.text)

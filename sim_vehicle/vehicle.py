@@ -59,8 +59,9 @@ class VehicleCounters:
     setpoints: int = 0
     setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
     handler_errors: int = 0  # messages whose handling raised (logged and dropped)
-    # lockstep: wall seconds from publishing a state to receiving the setpoint that answers it
+    # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)
+    unanswered: int = 0  # states not answered before the next step (once answers flow)
     commands: dict[int, int] = field(default_factory=dict)
 
 
