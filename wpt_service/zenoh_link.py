@@ -133,18 +133,23 @@ class _Waker:
         self._thread.join(timeout=1.0)
 
     def _run(self) -> None:
-        with self._cond:
-            while not self._closed:
+        while True:
+            with self._cond:
+                if self._closed:
+                    return
                 deadline, now = self._deadline, time.monotonic()
                 if deadline is None:
                     self._until = None
                     self._cond.wait()
-                elif deadline > now:
+                    continue
+                if deadline > now:
                     self._until = deadline
                     self._cond.wait(deadline - now)
-                else:
-                    self._deadline = self._until = None
-                    self._pub.put(self.nonce)
+                    continue
+                self._deadline = self._until = None
+            # outside the lock: a full channel blocks put() until the owner takes a sample,
+            # and the owner takes the lock (disarm) right after it does
+            self._pub.put(self.nonce)
 
 
 class ZenohTransport:
