@@ -4,15 +4,14 @@
 #   docker build -f docker/Dockerfile -t wpt .                       # online: wheels from PyPI
 #   make docker                                                       # offline, see build.sh
 ARG BASE=python:3.11-slim
-FROM ${BASE}
 
+# Stage 1 installs into a venv; only the venv reaches the image (not the wheels or sources).
+FROM ${BASE} AS install
 # wheels built on the host (docker/build.sh); empty for an online build
 COPY docker/wheels/ /tmp/wheels/
 COPY pyproject.toml README.md /src/
 COPY wpt_service /src/wpt_service
 COPY sim_vehicle /src/sim_vehicle
-COPY missions /missions
-
 RUN set -eux; \
     python3 -m venv /opt/wpt; \
     if ls /tmp/wheels/*.whl >/dev/null 2>&1; then \
@@ -20,9 +19,12 @@ RUN set -eux; \
     else \
         /opt/wpt/bin/pip install --no-cache-dir /src; \
     fi; \
-    rm -rf /tmp/wheels /src; \
-    useradd --create-home --uid 10001 wpt; \
-    mkdir -p /logs && chown wpt /logs
+    /opt/wpt/bin/pip uninstall --yes pip
+
+FROM ${BASE}
+COPY --from=install /opt/wpt /opt/wpt
+COPY missions /missions
+RUN useradd --create-home --uid 10001 wpt && mkdir -p /logs && chown wpt /logs
 
 USER wpt
 ENV PATH=/opt/wpt/bin:$PATH \
