@@ -88,4 +88,5 @@ def serve(
             k += 1
             for m in vehicle.due_telemetry():
                 link.send(m)
-            published = time.monotonic()
+                if m.get_type() == "ODOMETRY":
+                    published = time.monotonic()  # the state is out: its round trip starts

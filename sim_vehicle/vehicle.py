@@ -23,6 +23,7 @@ ACTUATOR_CONTROL_TARGET. The vehicle clips whatever it is sent to its own limits
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -338,20 +339,22 @@ class SimVehicle:
             )
         return None
 
-    def due_telemetry(self) -> list[Message]:
-        """Telemetry whose interval has elapsed (vehicle time), plus pending events."""
-        out = self._drain_mission_events()
+    def due_telemetry(self) -> Iterator[Message]:
+        """Telemetry whose interval has elapsed (vehicle time), then pending events; built one
+        at a time, so that the caller sends ODOMETRY (first in `intervals`) before the rest is
+        built (GLOBAL_POSITION_INT's geodesy alone costs ~0.2 ms: built first, it made the
+        state 0.9 ms late at the p99 in real time)."""
         t = self.t
-        for name, interval in self.intervals.items():
+        for name, interval in list(self.intervals.items()):
             due = self._next_due.get(name, t)
             if t + 1e-9 >= due:
-                m = self.telemetry_message(name)
-                if m is not None:
-                    out.append(m)
                 # keep the phase: no drift, no burst after a pause
                 nxt = due + interval
                 self._next_due[name] = nxt if nxt > t else t + interval
-        return out
+                m = self.telemetry_message(name)
+                if m is not None:
+                    yield m
+        yield from self._drain_mission_events()
 
     def status(self) -> dict[str, Any]:
         return {
