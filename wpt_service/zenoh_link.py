@@ -31,6 +31,7 @@ profile in config/zenoh/ trades the priority lanes for one thread hand-off less 
 from __future__ import annotations
 
 import json
+import math
 import os
 import threading
 import time
@@ -49,7 +50,7 @@ LATEST_VALUE = frozenset({"ODOMETRY", "ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_
 REAL_TIME = frozenset({"ODOMETRY", "SET_ACTUATOR_CONTROL_TARGET"})
 WAKE_ENCODING = "application/x-wpt-wake"  # session-local wake-ups (never leave the process)
 CHANNEL_CAPACITY = 4096  # samples buffered between receive() calls
-SPIN_S = 0.002  # receive() polls the channel this long before it blocks
+SPIN_S = 0.002  # receive() polls until this long after the last sample in or out, then blocks
 #: Give the CPU to other runnable threads between polls. Zenoh's own threads (socket reader,
 #: tx pipeline) must run for a sample to reach the channel; on a 2-core machine two spinning
 #: processes starved them: 17 % of lockstep round trips took 1-14 ms, 0.1-1.7 % with the yield.
@@ -158,8 +159,9 @@ class ZenohTransport:
     Samples are taken from a Zenoh FIFO channel by the caller's thread, not handed to a
     Python callback: callbacks run on Zenoh's threads and need the GIL, which a busy caller
     holds (measured: 5.5 ms round trips with a callback and a polling caller, against
-    0.15 ms). receive() polls the channel for up to SPIN_S, yielding the CPU between polls
-    (the answer to a lockstep step comes well within it), then blocks in the channel's recv(),
+    0.15 ms). receive() polls the channel, yielding the CPU between polls, until SPIN_S after
+    the last sample in or out (the answer to a state or a setpoint comes well within it),
+    then blocks in the channel's recv(),
     which releases the GIL and wakes on the next sample or on the `_Waker` at the timeout.
     (Sleeping in 0.5 ms slices instead made real-time states 0.3 ms later than over UDP.)
     """
@@ -177,6 +179,7 @@ class ZenohTransport:
             raise ValueError(f"role must be 'vehicle' or 'client', not {role!r}")
         self.session, self.vehicle_id, self.role = session, vehicle_id, role
         self.bad_encoding = 0
+        self._last_traffic = -math.inf  # time.monotonic() of the last sample taken or sent
         self._publishers: dict[str, zenoh.Publisher] = {}
         listen = (
             vehicle_key(vehicle_id, "rx")
@@ -219,26 +222,27 @@ class ZenohTransport:
 
     def send(self, data: bytes, topic: str = "") -> None:
         self._publisher(topic).put(data)
+        self._last_traffic = time.monotonic()
 
     def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:
         self.send(data, topic)  # Zenoh routes by key, not by address
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
         out: list[tuple[bytes, Peer]] = []
-        start = time.monotonic()
-        deadline = start + timeout
+        deadline = time.monotonic() + timeout
         while True:
             sample = self._sub.try_recv()
             while sample is not None:
                 self._take(sample, out)
                 sample = self._sub.try_recv()
             if out:
+                self._last_traffic = time.monotonic()
                 return out
             _yield_cpu()  # also when polled with timeout 0: the caller's loop is a spin too
             now = time.monotonic()
             if now >= deadline:
                 return out
-            if now - start < SPIN_S:
+            if now - self._last_traffic < SPIN_S:  # an answer is likely imminent: keep polling
                 continue
             self._waker.arm(deadline)
             sample = self._sub.recv()  # blocks without the GIL: a sample, or the waker's
