@@ -44,6 +44,7 @@ MODE_HOLD, MODE_OFFBOARD = 0, 1  # the vehicle's custom modes (see the README's 
 STALE_S = 0.25  # s of wall clock without ODOMETRY: no control, neutral setpoint
 DEBUG_PERIOD_S = 0.2  # s of vehicle time between DEBUG_VECT reports
 SPIN_S = 0.002  # poll without sleeping this long after the last datagram
+WAKE_AHEAD_S = 0.001  # and from this long before the next state is due (waking costs more)
 
 
 class ServiceError(RuntimeError):
@@ -301,8 +302,11 @@ class Service:
                 self._send_gcs_heartbeat()
                 next_gcs_hb = now + 1.0
             # poll without sleeping while telemetry flows (waking from select costs ~0.1 ms,
-            # which in lockstep is most of a cycle); sleep when the link is quiet
-            batch = self.link.receive(self.link.poll_timeout(now - last_rx >= SPIN_S, 0.005))
+            # which in lockstep is most of a cycle) and just before the next state is due;
+            # sleep when the link is quiet
+            due = self._last_sample_wall + self.period - WAKE_AHEAD_S - now
+            quiet = now - last_rx >= SPIN_S and due > 0
+            batch = self.link.receive(self.link.poll_timeout(quiet, min(0.005, max(due, 0.0))))
             if batch:
                 last_rx = now
             for msg, _ in batch:
