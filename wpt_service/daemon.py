@@ -304,9 +304,11 @@ class Service:
             # poll without sleeping while telemetry flows (waking from select costs ~0.1 ms,
             # which in lockstep is most of a cycle) and just before the next state is due;
             # sleep when the link is quiet
-            due = self._last_sample_wall + self.period - WAKE_AHEAD_S - now
-            quiet = now - last_rx >= SPIN_S and due > 0
-            batch = self.link.receive(self.link.poll_timeout(quiet, min(0.005, max(due, 0.0))))
+            wake = self._last_sample_wall + self.period - WAKE_AHEAD_S  # the next state, early
+            expecting = wake <= now <= wake + WAKE_AHEAD_S + SPIN_S  # not when it is overdue
+            quiet = now - last_rx >= SPIN_S and not expecting
+            timeout = min(0.005, wake - now) if now < wake else 0.005
+            batch = self.link.receive(self.link.poll_timeout(quiet, timeout))
             if batch:
                 last_rx = now
             for msg, _ in batch:
