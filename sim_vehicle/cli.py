@@ -111,18 +111,23 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def position_problem(origin: Sequence[float], start: Sequence[float] | None) -> str | None:
-    """Why --origin/--start cannot be simulated, or None. The plant lives in the origin's
-    tangent plane, which is only a faithful local frame near the origin."""
+def start_ned(origin: Sequence[float], start: Sequence[float] | None) -> tuple[float, float]:
+    """The start's north and east about the origin, m; ValueError if it cannot be simulated
+    (the plant lives in the origin's tangent plane, a faithful local frame only near it)."""
     for what, (lat, lon) in (("--origin", origin), ("--start", start or origin)):
         if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            return f"{what} {lat},{lon}: latitude must be in [-90, 90], longitude in [-180, 180]"
-    if start is not None:
-        n, e, _ = to_ned(start[0], start[1], 0.0, origin)
-        if math.hypot(n, e) > MAX_START_RANGE_M:
-            return (f"--start is {math.hypot(n, e) / 1e3:.0f} km from --origin; the simulator's "
-                    f"local frame reaches {MAX_START_RANGE_M / 1e3:.0f} km")  # fmt: skip
-    return None
+            raise ValueError(
+                f"{what} {lat},{lon}: latitude must be in [-90, 90], longitude in [-180, 180]"
+            )
+    if start is None:
+        return (0.0, 0.0)
+    n, e, _ = to_ned(start[0], start[1], 0.0, origin)
+    if math.hypot(n, e) > MAX_START_RANGE_M:
+        km, reach = math.hypot(n, e) / 1e3, MAX_START_RANGE_M / 1e3
+        raise ValueError(
+            f"--start is {km:.0f} km from --origin; the local frame reaches {reach:.0f} km"
+        )
+    return (n, e)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -132,9 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.rate <= 0 or args.speed < 0 or (args.duration is not None and args.duration <= 0):
         print("wpt-sim: --rate and --duration must be > 0, --speed >= 0", file=sys.stderr)
         return 2
-    problem = position_problem(args.origin, args.start)
-    if problem:
-        print(f"wpt-sim: {problem}", file=sys.stderr)
+    try:
+        north, east = start_ned(args.origin, args.start)
+    except ValueError as exc:
+        print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
     try:
         veh = load_vehicle(args.vehicle)
@@ -161,10 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     except (VehicleFileError, LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    start = PlantState(nu=(args.u0, 0, 0, 0, 0, 0))
-    if args.start is not None:
-        n, e, _ = to_ned(args.start[0], args.start[1], 0.0, args.origin)
-        start = PlantState(eta=(n, e, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
+    start = PlantState(eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
     sim = SimVehicle(veh, Environment(args.disturbance, args.current), args.origin, args.rate,
                      start=start)  # fmt: skip
     link = Link(transport, MavCodec(1, 1, signing_key=key))

@@ -109,7 +109,7 @@ class SimVehicle:
 
     @property
     def answered(self) -> bool:
-        """Has the setpoint that answers the current state arrived (lockstep)?"""
+        """Has the setpoint that answers the current state arrived?"""
         return self.setpoint_stamp == self.stamp
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:

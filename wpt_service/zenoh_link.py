@@ -161,9 +161,9 @@ class ZenohTransport:
     holds (measured: 5.5 ms round trips with a callback and a polling caller, against
     0.15 ms). receive() polls the channel, yielding the CPU between polls, until SPIN_S after
     the last sample in or out (the answer to a state or a setpoint comes well within it),
-    then blocks in the channel's recv(),
-    which releases the GIL and wakes on the next sample or on the `_Waker` at the timeout.
-    (Sleeping in 0.5 ms slices instead made real-time states 0.3 ms later than over UDP.)
+    then blocks in the channel's recv(), which releases the GIL and wakes on the next sample
+    or on the `_Waker` at the timeout. (Sleeping in 0.5 ms slices instead made real-time
+    states 0.3 ms later than over UDP.)
     """
 
     supports_polling = True
@@ -196,16 +196,11 @@ class ZenohTransport:
         self._token = session.liveliness().declare_token(token_key) if token_key else None
 
     def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
-        if str(sample.encoding) != ENCODING:
-            if not self._is_wake(sample):
-                self.bad_encoding += 1  # not a MAVLink 2 frame: dropped and counted
-            return
-        out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))
-
-    def _is_wake(self, sample: zenoh.Sample) -> bool:
-        return (
-            str(sample.encoding) == WAKE_ENCODING and sample.payload.to_bytes() == self._waker.nonce
-        )
+        encoding = str(sample.encoding)
+        if encoding == ENCODING:
+            out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))
+        elif encoding != WAKE_ENCODING or sample.payload.to_bytes() != self._waker.nonce:
+            self.bad_encoding += 1  # not a MAVLink 2 frame (nor our wake-up): dropped, counted
 
     def _publisher(self, topic: str) -> zenoh.Publisher:
         key = topic if self.role == "vehicle" else ("express" if topic in LATEST_VALUE else "")
