@@ -1,28 +1,42 @@
 # Two commands set everything up on a fresh machine: `make demo` and `make test`.
-# Both create and fill a local virtual environment (.venv) on first use.
+# Both create and fill a local virtual environment (.venv) on first use, then compile the
+# numeric kernels into numba's cache (again whenever the sources change), so that no command
+# compiles on its first run.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+KERNELS := $(VENV)/.compiled
 
-.PHONY: demo demo-offline test lint bench docker clean
+.PHONY: demo demo-offline test lint bench docker clean compile
 
 $(STAMP): pyproject.toml
+	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
+		{ echo "make: wpt needs Python >= 3.11 ($(PYTHON) is older or missing); run e.g. make PYTHON=python3.11"; exit 1; }
+	@echo "make: setting up $(VENV) (first run only: about a minute of pip, then ~15 s compiling)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[dev]'
+	$(BIN)/pip install --progress-bar off -e '.[dev]' | grep -E '^(Collecting|Successfully)' || true
+	@$(BIN)/python -c 'import wpt_service.cli' || { echo "make: the install failed (see above)"; exit 1; }
 	touch $(STAMP)
 
+# numba's kernel cache, refilled when a kernel's source changes
+$(KERNELS): $(STAMP) $(wildcard wpt_service/*.py)
+	$(BIN)/wpt compile
+	@touch $(KERNELS)
+
+compile: $(KERNELS)
+
 # the case study over UDP: wpt-sim and wpt run as two processes, in lockstep
-demo: $(STAMP)
+demo: $(KERNELS)
 	$(BIN)/python -m wpt_service.demo
 
 # the same mission in one process, no sockets
-demo-offline: $(STAMP)
+demo-offline: $(KERNELS)
 	$(BIN)/wpt simulate missions/case_study.plan --disturbance 100,100,100,0,0,0 \
 		--json out/case_study.json --plot out/case_study_offline.png
 
-test: $(STAMP)
+test: $(KERNELS)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
@@ -31,7 +45,7 @@ test: $(STAMP)
 docker: $(STAMP)
 	PYTHON=$(BIN)/python docker/build.sh
 
-bench: $(STAMP)
+bench: $(KERNELS)
 	$(BIN)/python -m benchmarks
 
 clean:

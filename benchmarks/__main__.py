@@ -4,9 +4,17 @@ from __future__ import annotations
 
 import sys
 
-from benchmarks import bench_controller, bench_plant, bench_run, bench_upload, bench_zenoh
+from benchmarks import (
+    bench_controller,
+    bench_plant,
+    bench_run,
+    bench_startup,
+    bench_upload,
+    bench_zenoh,
+)
 
 SUITES = {
+    "startup": bench_startup.main,
     "plant": bench_plant.main,
     "controller": bench_controller.main,
     "upload": bench_upload.main,

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import signal
 import sys
 import threading
@@ -12,7 +11,7 @@ from collections.abc import Sequence
 
 from sim_vehicle.server import serve
 from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
-from wpt_service.cli import add_environment_args, floats
+from wpt_service.cli import add_environment_args
 from wpt_service.mavlink import (
     Link,
     LinkError,
@@ -22,11 +21,25 @@ from wpt_service.mavlink import (
     parse_hostport,
 )
 from wpt_service.missions import DEFAULT_ORIGIN, to_ned
-from wpt_service.model import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError, load_vehicle
+from wpt_service.model import (
+    DEFAULT_VEHICLE,
+    VEHICLE_NAMES,
+    VehicleFileError,
+    load_vehicle,
+    top_speed,
+)
 from wpt_service.plant import Environment, PlantState
+from wpt_service.validation import latlon, number, range_problem
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
-MAX_START_RANGE_M = 100e3  # the tangent plane's curvature drop at 100 km is ~0.8 km
+
+
+class _Stop(BaseException):
+    """SIGINT/SIGTERM before the vehicle serves (while it compiles)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -49,21 +62,28 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="HOST:PORT",
         help="also push to this listener, e.g. QGroundControl on 127.0.0.1:14550",
     )
-    p.add_argument("--origin", type=floats(2, "--origin"), default=DEFAULT_ORIGIN,
+    p.add_argument("--origin", type=latlon("--origin"), default=DEFAULT_ORIGIN,
                    metavar="LAT,LON", help="world origin at the surface, deg (default "
                    f"{DEFAULT_ORIGIN[0]:.4f},{DEFAULT_ORIGIN[1]:.4f})")  # fmt: skip
     p.add_argument(
         "--start",
-        type=floats(2, "--start"),
+        type=latlon("--start"),
         default=None,
         metavar="LAT,LON",
-        help="start position at the surface, deg (default: the origin)",
+        help="start position at the surface, deg, within 100 km of the origin (default: the "
+        "origin)",
     )
     add_environment_args(p)
-    p.add_argument("--u0", type=float, default=0.0, help="initial surge speed, m/s")
+    p.add_argument(
+        "--u0",
+        type=number("--u0", 0.0),
+        default=0.0,
+        metavar="M/S",
+        help="initial surge speed, m/s, up to the vehicle's top speed (default 0)",
+    )
     p.add_argument(
         "--speed",
-        type=float,
+        type=number("--speed", 0.0, 1e4),
         default=1.0,
         help="X times real time (default 1); 0 = as fast as possible",
     )
@@ -89,13 +109,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--rate",
-        type=float,
+        type=number("--rate", 0.0, 1000.0, lo_open=True),
         default=50.0,
         help="plant steps and ODOMETRY per second of vehicle time (default 50)",
     )
     p.add_argument(
         "--duration",
-        type=float,
+        type=number("--duration", 0.0, 1e7, lo_open=True),
         default=None,
         help="stop after this many seconds of vehicle time (default: run until signalled)",
     )
@@ -114,19 +134,12 @@ def build_parser() -> argparse.ArgumentParser:
 def start_ned(origin: Sequence[float], start: Sequence[float] | None) -> tuple[float, float]:
     """The start's north and east about the origin, m; ValueError if it cannot be simulated
     (the plant lives in the origin's tangent plane, a faithful local frame only near it)."""
-    for what, (lat, lon) in (("--origin", origin), ("--start", start or origin)):
-        if not (-90.0 <= lat <= 90.0 and -180.0 <= lon <= 180.0):
-            raise ValueError(
-                f"{what} {lat},{lon}: latitude must be in [-90, 90], longitude in [-180, 180]"
-            )
     if start is None:
         return (0.0, 0.0)
     n, e, _ = to_ned(start[0], start[1], 0.0, origin)
-    if math.hypot(n, e) > MAX_START_RANGE_M:
-        km, reach = math.hypot(n, e) / 1e3, MAX_START_RANGE_M / 1e3
-        raise ValueError(
-            f"--start is {km:.0f} km from --origin; the local frame reaches {reach:.0f} km"
-        )
+    problem = range_problem(n, e, "--start", origin)
+    if problem is not None:
+        raise ValueError(problem)
     return (n, e)
 
 
@@ -134,9 +147,21 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s wpt-sim %(levelname)s %(message)s")  # fmt: skip
-    if args.rate <= 0 or args.speed < 0 or (args.duration is not None and args.duration <= 0):
-        print("wpt-sim: --rate and --duration must be > 0, --speed >= 0", file=sys.stderr)
-        return 2
+
+    def stop_now(signum: int, _frame: object) -> None:
+        raise _Stop(signum)
+
+    signal.signal(signal.SIGTERM, stop_now)
+    signal.signal(signal.SIGINT, stop_now)
+    try:
+        return _main(args)
+    except _Stop as exc:
+        print(f"wpt-sim: stopped by {signal.Signals(exc.signum).name} before serving",
+              file=sys.stderr)  # fmt: skip
+        return 128 + exc.signum
+
+
+def _main(args: argparse.Namespace) -> int:
     try:
         north, east = start_ned(args.origin, args.start)
     except ValueError as exc:
@@ -144,9 +169,23 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         veh = load_vehicle(args.vehicle)
+        if args.u0 > top_speed(veh):
+            raise LinkError(f"--u0 {args.u0:g} m/s is above {veh.name}'s top speed "
+                            f"{top_speed(veh):.2f} m/s")  # fmt: skip
         bind = parse_hostport(args.mavlink, "--mavlink")
         outs = [parse_hostport(o, "--out") for o in args.out]
         key = load_signing_key(args.signing_key) if args.signing_key else None
+        if args.zenoh and not args.vehicle_id.replace("-", "").replace("_", "").isalnum():
+            raise LinkError("--vehicle-id must be letters, digits, - or _")
+    except (VehicleFileError, LinkError, OSError) as exc:
+        print(f"wpt-sim: {exc}", file=sys.stderr)
+        return 2
+    # every kernel before binding and the first HEARTBEAT: a vehicle that compiles while it
+    # serves leaves its socket unread for seconds (a client's setup then times out)
+    from wpt_service.warmup import stderr_notifier, warm_up
+
+    warm_up("vehicle", stderr_notifier("wpt-sim"))
+    try:
         if args.zenoh:
             from wpt_service.zenoh_link import (
                 DEFAULT_ENDPOINT,
@@ -155,8 +194,6 @@ def main(argv: list[str] | None = None) -> int:
                 open_session,
             )
 
-            if not args.vehicle_id.replace("-", "").replace("_", "").isalnum():
-                raise LinkError("--vehicle-id must be letters, digits, - or _")
             session = open_session(make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT]))
             transport = ZenohTransport(session, args.vehicle_id, "vehicle")
             where = f"zenoh wpt/v1/vehicle/{args.vehicle_id}"
@@ -164,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
             transport = UdpTransport(bind=bind, outputs=outs)
             host, port = transport.local_address
             where = f"udp {host}:{port}"
-    except (VehicleFileError, LinkError, OSError) as exc:
+    except (LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
     start = PlantState(eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
@@ -172,8 +209,10 @@ def main(argv: list[str] | None = None) -> int:
                      start=start)  # fmt: skip
     link = Link(transport, MavCodec(1, 1, signing_key=key))
     stop = threading.Event()
+    stopped_by: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
         stop.set()
 
     signal.signal(signal.SIGTERM, on_signal)
@@ -196,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{sim.counters.unanswered} states unanswered before the next step",
                   flush=True)  # fmt: skip
         link.close()
-    return 0
+    return 128 + stopped_by[0] if stopped_by else 0
 
 
 if __name__ == "__main__":

@@ -30,9 +30,10 @@ from typing import Any
 from wpt_service.kinematics import quaternion_from_euler, rotation
 from wpt_service.mavlink import Message, mavlink
 from wpt_service.mission_protocol import MissionServer
-from wpt_service.missions import from_ned
-from wpt_service.model import ActuatorCommand, Vehicle
+from wpt_service.missions import MissionItem, from_ned, item_problem, to_ned
+from wpt_service.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.plant import Environment, PlantState, step
+from wpt_service.validation import range_problem
 
 MODE_HOLD, MODE_OFFBOARD, MODE_FAILSAFE = 0, 1, 2
 MODE_NAMES = {MODE_HOLD: "HOLD", MODE_OFFBOARD: "OFFBOARD", MODE_FAILSAFE: "FAILSAFE"}
@@ -83,7 +84,8 @@ class SimVehicle:
         self.system, self.component = system, component
         self.dt = 1.0 / rate
         self.state = start if start is not None else PlantState()
-        self.mission = MissionServer(system, component)
+        self.mission = MissionServer(system, component, validate=self._item_problem)
+        self.top_speed = top_speed(veh)
         self.mission.on_change = self._mission_changed
         self.armed = False
         self.mode = MODE_HOLD
@@ -114,6 +116,23 @@ class SimVehicle:
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
         return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
+
+    def _item_problem(self, item: MissionItem) -> tuple[int, str] | None:
+        """The file readers' rules, then this vehicle's own: a speed it can reach, way-points
+        inside its local frame."""
+        problem = item_problem(item)
+        if problem is not None:
+            return problem
+        if item.command == mavlink.MAV_CMD_DO_CHANGE_SPEED and item.param2 > self.top_speed:
+            return mavlink.MAV_MISSION_INVALID_PARAM2, (
+                f"speed {item.param2:g} m/s above the top speed {self.top_speed:.2f} m/s"
+            )
+        if item.command == mavlink.MAV_CMD_NAV_WAYPOINT:
+            n, e, _ = to_ned(item.lat, item.lon, item.alt, self.origin)
+            problem_text = range_problem(n, e, "way-point", self.origin)
+            if problem_text is not None:
+                return mavlink.MAV_MISSION_INVALID_PARAM5_X, problem_text
+        return None
 
     def _mission_changed(self) -> None:
         self._pending.append(self.mission.mission_current())

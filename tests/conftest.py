@@ -50,15 +50,26 @@ def start_sim(*args: str, duration: float = 300.0) -> SimProcess:
            "--duration", str(duration), *args]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, env=dict(os.environ))  # fmt: skip
-    # wait for its banner: it is bound and serving
-    line = proc.stdout.readline() if proc.stdout else ""
-    if "wpt-sim:" not in line:
-        proc.kill()
-        raise RuntimeError(
-            f"wpt-sim did not start: {line}{proc.stdout.read() if proc.stdout else ''}"
-        )
-    time.sleep(0.05)
+    wait_banner(proc)
     return SimProcess(proc, port)
+
+
+def wait_banner(proc: subprocess.Popen, timeout: float = 120.0) -> list[str]:
+    """Read wpt-sim's output up to its banner ("wpt-sim: VEHICLE on udp|zenoh ..."): it is
+    bound and serving. Lines before it (a first run's compile line) are returned too."""
+    lines: list[str] = []
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stdout.readline() if proc.stdout else ""
+        if not line:
+            break
+        lines.append(line)
+        if line.startswith("wpt-sim:") and (" on udp " in line or " on zenoh " in line):
+            time.sleep(0.05)
+            return lines
+    proc.kill()
+    rest = proc.stdout.read() if proc.stdout else ""
+    raise RuntimeError(f"wpt-sim did not start: {''.join(lines)}{rest}")
 
 
 @pytest.fixture

@@ -11,10 +11,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, SimProcess, free_udp_port, start_sim
+from tests.conftest import ROOT, SimProcess, free_udp_port, start_sim, wait_banner
 from wpt_service.connection import open_link, wait_heartbeat
 from wpt_service.controller import default_config
-from wpt_service.missions import DEFAULT_ORIGIN, Waypoint, mission_waypoints, read_mission
+from wpt_service.missions import (
+    DEFAULT_ORIGIN,
+    Mission,
+    Waypoint,
+    mission_waypoints,
+    read_mission,
+    waypoint_items,
+    write_plan,
+)
 from wpt_service.model import load_vehicle
 from wpt_service.plant import Environment, PlantState
 from wpt_service.simulate import run_closed_loop
@@ -194,7 +202,7 @@ def test_the_service_survives_a_vehicle_restart() -> None:
                "--speed", "2", *home_args()]  # fmt: skip
         proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)  # fmt: skip
-        assert "wpt-sim:" in proc.stdout.readline()
+        wait_banner(proc)
         return SimProcess(proc, port)
 
     sim = sim_on_port()
@@ -222,3 +230,90 @@ def test_the_service_survives_a_vehicle_restart() -> None:
         sim.stop()
     assert run.returncode == 143, out
     assert "stale" in out and "setting it up again" in out
+
+
+def test_a_vehicle_that_dies_mid_flight_ends_the_run_once_silent_for_link_timeout() -> None:
+    sim = start_sim("--speed", "2", *home_args())
+    try:
+        run = start_run(sim, "--mission", str(CASE), "--link-timeout", "2")
+        wait_for_line(run, "armed, OFFBOARD", 30)
+        time.sleep(1.0)
+        sim.proc.send_signal(signal.SIGKILL)
+        t0 = time.monotonic()
+        out, _ = run.communicate(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        sim.stop()
+    assert run.returncode == 1, out
+    assert "lost the vehicle at t = " in out and "silent for 2." in out
+    assert 1.8 < elapsed < 8.0
+    # a line when the telemetry goes stale and at each doubling: not four a second
+    assert 1 <= out.count("telemetry stale") <= 5, out
+    assert "Traceback" not in out
+
+
+def test_the_demo_reports_a_failed_run_and_draws_nothing(tmp_path: Path, monkeypatch) -> None:
+    """make demo's driver: a run that fails (here a speed above the vehicle's top speed, so
+    wpt run exits 2 before it connects) is reported, with no plot and a non-zero status."""
+    from wpt_service import demo
+
+    doc = CASE.read_text().replace('"cruiseSpeed": 2', '"cruiseSpeed": 40')
+    bad = tmp_path / "too_fast.plan"
+    bad.write_text(doc)
+    assert '"cruiseSpeed": 40' in doc
+    monkeypatch.setattr(demo, "MISSION", bad)
+    monkeypatch.setattr(demo, "ROOT", tmp_path)
+    assert demo.main() == 2
+    assert not (tmp_path / "out" / "case_study.png").exists()
+    assert not (tmp_path / "out" / "case_study_run.json").exists()
+
+
+def test_an_empty_kernel_cache_is_no_race(tmp_path: Path) -> None:
+    """Both processes started together on an empty numba cache (as compose starts them): each
+    compiles before it talks, says so once, and the mission flies."""
+    import os
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    m = Mission(items=waypoint_items([(25.0, 10.0, 3.0)], origin=DEFAULT_ORIGIN, speed=2.0),
+                home=(*DEFAULT_ORIGIN, 0.0))  # fmt: skip
+    write_plan(m, tmp_path / "short.plan")
+    port = free_udp_port()
+    sim = subprocess.Popen([sys.executable, "-m", "sim_vehicle.cli", "--mavlink",
+                            f"127.0.0.1:{port}", "--lockstep", "--u0", "1.5", "--duration",
+                            "300"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                           stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    try:
+        run = subprocess.run([sys.executable, "-m", "wpt_service.cli", "run", "--connect",
+                              f"udpout:127.0.0.1:{port}", "--mission",
+                              str(tmp_path / "short.plan")], cwd=ROOT, env=env,
+                             capture_output=True, text=True, timeout=300)  # fmt: skip
+    finally:
+        sim.send_signal(signal.SIGTERM)
+        sim_out, _ = sim.communicate(timeout=20)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "reached 1/1" in run.stdout
+    assert run.stderr.count("compiling kernels, first run only") == 1
+    assert "done in " in run.stderr
+    assert sim_out.count("compiling kernels, first run only") == 1
+    # the simulator compiled before its banner, i.e. before it bound its port
+    assert sim_out.index("compiling kernels") < sim_out.index(" on udp ")
+
+
+def test_warm_up_compiles_everything_a_flight_runs() -> None:
+    """After warm_up, closed loops on both vehicles, both loop resolutions, with a current,
+    compile nothing more: nothing is left to compile inside a control cycle."""
+    from wpt_service.warmup import compiled_count, kernels, warm_up
+
+    warm_up("all")
+    if not kernels():
+        pytest.skip("NUMBA_DISABLE_JIT: nothing is compiled")
+    before = compiled_count()
+    wps = mission_waypoints(read_mission(CASE), DEFAULT_ORIGIN)
+    for name in ("nps-auv2", "remus100"):
+        veh = load_vehicle(name)
+        for loop in ("exact", "actuator"):
+            start = PlantState(eta=(-50.0, 0.0, 0.0, 0.0, 0.0, 0.0), nu=(1.5, 0, 0, 0, 0, 0))
+            env = Environment((5.0, 5.0, 5.0, 0, 0, 0), (0.1, 0.1, 0.0))
+            cfg = default_config(veh, loop=loop)
+            run_closed_loop(veh, veh, cfg, wps[:2], start, env, 0.02, 3.0)
+    assert compiled_count() == before

@@ -16,7 +16,7 @@ from tests.conftest import ROOT, start_sim
 from wpt_service.connection import download, open_link, upload, wait_heartbeat
 from wpt_service.mavlink import Link, MavCodec, UdpTransport, mavlink
 from wpt_service.mission_protocol import MissionTransferError, same_items
-from wpt_service.missions import read_mission
+from wpt_service.missions import Mission, read_mission, waypoint_items, write_plan
 
 MISSIONS = ROOT / "missions"
 
@@ -143,7 +143,26 @@ def test_cli_upload_download_round_trip_in_both_formats(sim, tmp_path: Path) -> 
     assert wpt("upload", str(tmp_path / "back.waypoints"), "--connect", sim.url).returncode == 0
     assert wpt("clear", "--connect", sim.url).returncode == 0
     r = wpt("download", "--connect", sim.url, "-o", str(tmp_path / "empty.plan"))
-    assert "downloaded 0 items" in r.stdout
+    assert r.returncode == 1 and "holds no mission" in r.stderr
+    assert not (tmp_path / "empty.plan").exists()
+
+
+def test_download_takes_home_from_the_vehicle_unless_told(tmp_path: Path) -> None:
+    s = start_sim("--origin=-33.8600,151.2100")  # a vehicle far from the default origin
+    try:
+        assert wpt("upload", str(MISSIONS / "case_study.plan"), "--connect", s.url).returncode
+        # (the case study lies 15,000 km from that origin: the vehicle refuses it)
+        plan = tmp_path / "near.plan"
+        items = waypoint_items([(30.0, 20.0, 5.0)], origin=(-33.86, 151.21), speed=1.5)
+        write_plan(Mission(items=items, home=(-33.86, 151.21, 0.0)), plan)
+        assert wpt("upload", str(plan), "--connect", s.url).returncode == 0
+        r = wpt("download", "--connect", s.url, "-o", str(tmp_path / "back.plan"))
+        assert r.returncode == 0, r.stderr
+        assert read_mission(tmp_path / "back.plan").home[0:2] == pytest.approx((-33.86, 151.21))
+        r = wpt("download", "--connect", s.url, "-o", str(tmp_path / "b2.plan"), "--home", "1,2")
+        assert read_mission(tmp_path / "b2.plan").home[0:2] == (1.0, 2.0)
+    finally:
+        s.stop()
 
 
 def test_a_malformed_file_exits_2_and_sends_nothing(tmp_path: Path) -> None:
@@ -198,7 +217,7 @@ def test_garbage_is_dropped_and_counted_and_the_vehicle_keeps_answering() -> Non
         raw.close()
     finally:
         out = s.stop()
-    assert s.proc.returncode == 0
+    assert s.proc.returncode == 143  # stopped cleanly by SIGTERM, not crashed
     dropped = int(out.split("dropped ")[1].split(" bad frames")[0])
     assert dropped >= 200  # random bytes may hold no frame start at all; the rest are counted
 
@@ -241,16 +260,20 @@ def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_not
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["--start=-50,0"], "km from --origin"),
-        (["--origin", "95,0"], "latitude must be in [-90, 90]"),
-        (["--start", "63.44,190"], "longitude in [-180, 180]"),
+        (["--start=-50,0"], "km from the origin"),
+        (["--origin", "95,0"], "latitude 95 is outside [-90, 90]"),
+        (["--start", "63.44,190"], "longitude 190 is outside [-180, 180]"),
     ],
 )
 def test_a_start_outside_the_local_frame_is_refused(args: list[str], message: str, capsys) -> None:
     from sim_vehicle.cli import main
 
     # before anything binds: the default UDP port is not touched
-    assert main([*args, "--duration", "1"]) == 2
+    try:
+        status = main([*args, "--duration", "1"])
+    except SystemExit as exc:  # argparse's own refusal
+        status = exc.code
+    assert status == 2
     assert message in capsys.readouterr().err
 
 

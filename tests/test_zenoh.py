@@ -223,7 +223,7 @@ def test_malformed_payloads_are_dropped_and_counted(tmp_path: Path, router) -> N
         link.close()
     finally:
         out = sim.stop()
-    assert sim.proc.returncode == 0
+    assert sim.proc.returncode == 143  # stopped cleanly by SIGTERM, not crashed
     assert "100 samples of another encoding" in out
     assert int(out.split("dropped ")[1].split(" bad frames")[0]) >= 50
 

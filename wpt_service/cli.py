@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
+import signal
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -17,7 +18,6 @@ from wpt_service.missions import (
     MissionFileError,
     mission_waypoints,
     read_mission,
-    read_plan,
     to_ned,
     write_mission,
 )
@@ -27,48 +27,115 @@ from wpt_service.model_names import (
     VEHICLE_NAMES,
     VehicleFileError,
 )
+from wpt_service.validation import floats, latlon, number
+
+__version__ = "0.1.0"
 
 # The math (numpy, numba) is imported inside the commands that fly: mission transfers
 # (`wpt upload` etc.) start in a fraction of the time without it.
 
 EXIT_OK = 0
-EXIT_NOT_COMPLETE = 1  # ran, but the mission did not complete
-EXIT_BAD_INPUT = 2  # bad arguments or a malformed file: nothing was run or sent
+EXIT_NOT_COMPLETE = 1  # ran, but the mission did not complete (or diverged, or was lost)
+EXIT_BAD_INPUT = 2  # bad arguments, a malformed file or an unusable path: nothing run or sent
 EXIT_NO_VEHICLE = 3  # no heartbeat from a vehicle
 EXIT_TRANSFER_FAILED = 4  # the vehicle refused, or the link failed mid-transfer
+EXIT_INTERNAL = 70  # a bug (sysexits EX_SOFTWARE): one line, the traceback with WPT_DEBUG=1
 
 
-def floats(n: int, what: str):
-    """argparse type: n comma-separated finite numbers."""
+class BadInputError(ValueError):
+    """An argument or path that cannot be used: exit 2 before any work."""
 
-    def parse(text: str) -> tuple[float, ...]:
-        try:
-            values = tuple(float(x) for x in text.split(","))
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected {n} comma-separated numbers") from None
-        if len(values) != n or not all(math.isfinite(v) for v in values):
-            raise argparse.ArgumentTypeError(f"{what}: expected {n} finite numbers, got {text!r}")
-        return values
 
-    return parse
+class StoppedBySignal(BaseException):
+    """SIGINT or SIGTERM: the command stops, exit 128 + signal number."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def raise_interrupted(signum: int, _frame: object) -> None:
+    raise StoppedBySignal(signum)
+
+
+def check_output(path: Path | None, what: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Before any work: an output path (or "-", standard output) that can be written.
+
+    Creates missing parent directories (as writing would) and proves the file can be opened
+    for writing; a file that did not exist is removed again."""
+    if path is None or str(path) == "-":
+        return
+    if path.is_dir():
+        raise BadInputError(f"{what} {path}: is a directory (give a file name)")
+    if suffixes and path.suffix.lower() not in suffixes:
+        raise BadInputError(f"{what} {path}: expected a file name ending in {', '.join(suffixes)}")
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("ab"):
+            pass
+    except OSError as exc:
+        raise BadInputError(f"{what} {path}: cannot write: {exc.strerror or exc}") from None
+    if not existed:
+        path.unlink()
+
+
+def plot_suffixes() -> tuple[str, ...]:
+    """The image formats matplotlib can write (.png, .pdf, .svg, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(f".{k}" for k in sorted(FigureCanvasBase.get_supported_filetypes()))
+
+
+def write_json(path: Path, data: dict) -> None:
+    text = json.dumps(data, indent=2) + "\n"
+    if str(path) == "-":
+        sys.stdout.write(text)
+        return
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    print(f"wrote {path}")
+
+
+def warm_up_kernels(prog: str, role: str) -> None:
+    """Compile (or load) the kernels before the process talks to anyone (wpt_service.warmup)."""
+    from wpt_service.warmup import stderr_notifier, warm_up
+
+    warm_up(role, stderr_notifier(prog))
 
 
 def cmd_vehicles(args: argparse.Namespace) -> int:
     """Print the bundled vehicle models and their main figures."""
     import numpy as np
 
-    from wpt_service.model import load_vehicle
+    from wpt_service.model import load_vehicle, top_speed
 
-    print(f"{'vehicle':<10} {'mass kg':>8} {'length m':>8} {'max rpm':>8} {'fin deg':>8}  M diag")
+    print(f"{'vehicle':<10} {'mass kg':>8} {'length m':>8} {'max rpm':>8} {'top m/s':>8}"
+          f" {'fin deg':>8}  M diag")  # fmt: skip
     for name in VEHICLE_NAMES:
         v = load_vehicle(name)
         diag = " ".join(f"{x:.4g}" for x in np.diag(v.mass_matrix()))
         print(
             f"{name:<10} {v.mass:>8.1f} {v.length:>8.2f} {v.propeller.max_rpm:>8.0f}"
-            f" {np.degrees(v.rudder.max_angle):>8.0f}  {diag}"
+            f" {top_speed(v):>8.2f} {np.degrees(v.rudder.max_angle):>8.0f}  {diag}"
         )
         print(f"{'':<10} {v.description}")
     return 0
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    """Compile every kernel into numba's cache now (make runs this after installing)."""
+    from wpt_service.warmup import cache_is_cold, warm_up
+
+    if cache_is_cold():
+        print("wpt compile: compiling kernels, first run only (about 15 s) ...", flush=True)
+    w = warm_up("all")
+    if w.compiled:
+        what = f"compiled {w.compiled} kernel specialisations in {w.seconds:.1f} s"
+    else:
+        what = f"all {w.kernels} kernels were compiled already (loaded in {w.seconds:.1f} s)"
+    print(f"wpt compile: {what}; cache: {w.cache_dir or 'none (NUMBA_DISABLE_JIT)'}")
+    return EXIT_OK
 
 
 def add_environment_args(p: argparse.ArgumentParser) -> None:
@@ -126,19 +193,30 @@ def print_summary(summary: dict) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Fly a mission offline: the autopilot against the plant in one process."""
+    check_output(args.json, "--json", (".json",))
+    check_output(args.plot, "--plot", plot_suffixes() if args.plot else ())
+    mission = read_mission(args.mission)
     from wpt_service.controller import PAPER_GAINS, default_config
-    from wpt_service.model import load_vehicle
+    from wpt_service.model import load_vehicle, top_speed
     from wpt_service.plant import Environment, PlantState
     from wpt_service.simulate import run_closed_loop, summarize
+    from wpt_service.validation import check_mission_for_vehicle, range_problem
 
     veh = load_vehicle(args.vehicle)
-    mission = read_plan(args.mission)
     origin = args.origin
+    check_mission_for_vehicle(mission, veh, origin, args.mission)
+    if args.u0 > top_speed(veh):
+        raise BadInputError(f"--u0 {args.u0:g} m/s is above {veh.name}'s top speed "
+                       f"{top_speed(veh):.2f} m/s")  # fmt: skip
     waypoints = mission_waypoints(mission, origin)
     home = to_ned(mission.home[0], mission.home[1], 0.0, origin)
+    problem = range_problem(home[0], home[1], "the plan's home", origin)
+    if problem is not None:
+        raise BadInputError(f"{args.mission}: {problem} (give --origin near the mission)")
     cfg = default_config(veh, loop=args.loop, adapt=not args.no_adapt)
     if args.gains == "paper":
         cfg = replace(cfg, gains=PAPER_GAINS)
+    warm_up_kernels("wpt", "all")
     start = PlantState(eta=(home[0], home[1], 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
     env = Environment(disturbance=args.disturbance, current_ned=args.current)
     res = run_closed_loop(veh, veh, cfg, waypoints, start, env, 1.0 / args.rate, args.duration)
@@ -147,19 +225,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["gains"] = cfg.gains.rule
     summary["loop"] = cfg.loop
     summary["disturbance"] = list(args.disturbance)
-    print(f"{args.mission}: {veh.name}, {cfg.loop} loop, gains {cfg.gains.rule}")
-    print_summary(summary)
+    to_stdout = str(args.json) == "-"
+    say = (lambda text: print(text, file=sys.stderr)) if to_stdout else print
+    say(f"{args.mission}: {veh.name}, {cfg.loop} loop, gains {cfg.gains.rule}")
+    if res.diverged_at is not None:
+        print(f"wpt: diverged at t = {res.diverged_at:.2f} s ({res.diverged_because}); "
+              "no summary", file=sys.stderr)  # fmt: skip
+        if args.json and not to_stdout:
+            write_json(args.json, summary)
+        return EXIT_NOT_COMPLETE
+    if to_stdout:
+        sys.stdout, saved = sys.stderr, sys.stdout
+        try:
+            print_summary(summary)
+        finally:
+            sys.stdout = saved
+    else:
+        print_summary(summary)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
-        print(f"wrote {args.json}")
+        write_json(args.json, summary)
     if args.plot:
         from wpt_service.plotting import plot_run
 
         tr = res.trace.arrays()
         plot_run(args.plot, tr["t"], tr["eta"], tr["nu"], tr["u_d"], tr["actual"], waypoints,
                  title=f"{args.mission} ({veh.name}, w = {list(args.disturbance)})")  # fmt: skip
-        print(f"wrote {args.plot}")
+        say(f"wrote {args.plot}")
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
 
 
@@ -173,7 +264,11 @@ def _connect(args: argparse.Namespace):
         print(f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s)",
               file=sys.stderr, flush=True)  # fmt: skip
 
-    target = wait_heartbeat(link, args.timeout, waiting)
+    try:
+        target = wait_heartbeat(link, args.timeout, waiting)
+    except BaseException:
+        link.close()
+        raise
     return link, target
 
 
@@ -193,14 +288,25 @@ def cmd_upload(args: argparse.Namespace) -> int:
 
 def cmd_download(args: argparse.Namespace) -> int:
     """Download the vehicle's mission to a file (.plan, or WPL for .waypoints/.txt)."""
-    from wpt_service.connection import download
+    from wpt_service.connection import download, request_message
 
+    check_output(args.output, "-o")
     link, target = _connect(args)
     try:
         items = download(link, target)
+        home = args.home
+        if home is None and items:
+            msg = request_message(link, target, "HOME_POSITION")
+            if msg is None:
+                raise MissionTransferError("no HOME_POSITION from the vehicle (give --home)")
+            home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
     finally:
         link.close()
-    write_mission(Mission(items=tuple(items), home=(*args.home, 0.0)), args.output)
+    if not items:
+        print(f"wpt: system {target[0]} holds no mission; {args.output} not written",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_NOT_COMPLETE
+    write_mission(Mission(items=tuple(items), home=(*home, 0.0)), args.output)
     print(f"downloaded {len(items)} items from system {target[0]} to {args.output}")
     return EXIT_OK
 
@@ -221,43 +327,60 @@ def cmd_clear(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     """Fly a mission on a vehicle: upload (or download), arm, OFFBOARD, control, finish."""
     import logging
-    import signal
 
     from wpt_service.connection import open_link
     from wpt_service.controller import PAPER_GAINS, default_config
-    from wpt_service.daemon import Service, ServiceError
+    from wpt_service.daemon import FlightEndedError, MissionRangeError, Service, ServiceError
     from wpt_service.model import load_vehicle
+    from wpt_service.validation import check_mission_for_vehicle
 
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s wpt %(levelname)s %(message)s")  # fmt: skip
-    if args.rate <= 0:
-        print("wpt: --rate must be > 0", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    check_output(args.json, "--json", (".json",))
+    check_output(args.log, "--log", (".tlog",))
     veh = load_vehicle(args.vehicle)
-    items = read_mission(args.mission).items if args.mission else None
+    mission = read_mission(args.mission) if args.mission else None
+    if mission is not None:
+        # speeds against the vehicle now; ranges once the vehicle has told its origin
+        check_mission_for_vehicle(mission, veh, None, args.mission)
     cfg = default_config(veh, loop=args.loop)
     if args.gains == "paper":
         cfg = replace(cfg, gains=PAPER_GAINS)
     key = load_signing_key(args.signing_key) if args.signing_key else None
-    tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - closed below
+    warm_up_kernels("wpt", "service")  # before the vehicle hears from us
     link = open_link(args.connect, key, zenoh_config=args.zenoh_config, service=True)
+    tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - closed below
     link.tlog = tlog
-    service = Service(link, veh, cfg, items, rate=args.rate, heartbeat_timeout=args.timeout,
+    service = Service(link, veh, cfg, mission.items if mission else None, rate=args.rate,
+                      heartbeat_timeout=args.timeout, setup_timeout=args.setup_timeout,
+                      link_timeout=args.link_timeout,
                       out=lambda s: print(s, flush=True))  # fmt: skip
     stopped_by: list[int] = []
 
-    def on_signal(signum: int, _frame: object) -> None:
+    def on_signal(signum: int, frame: object) -> None:
         stopped_by.append(signum)
-        service.stop()
+        if not service.handed_over:
+            raise_interrupted(signum, frame)  # setup or a wait: stop where we are
+        service.stop()  # flying: leave the loop, then thrust zero, HOLD, disarm
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    ended: str | None = None
     try:
         complete = service.run()
+    except MissionRangeError as exc:
+        print(f"wpt: {args.mission}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     except ServiceError as exc:
         print(f"wpt: {exc}", file=sys.stderr)
         service.finish()
         return EXIT_TRANSFER_FAILED
+    except FlightEndedError as exc:
+        ended, complete = str(exc), False
+    except StoppedBySignal:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # one clean shutdown, not two
+        service.finish()
+        raise
     finally:
         link.close()
         if tlog is not None:
@@ -266,12 +389,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if s.get("waypoints"):
         print_summary(s)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(s, indent=2) + "\n")
+        write_json(args.json, s)
     lat = s["latency_median_ms"]
     if lat is not None:
         print(f"loop: {s['cycles']} cycles, {s['overruns']} overruns; state-to-setpoint median "
               f"{lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms", flush=True)  # fmt: skip
+    if ended is not None:
+        print(f"wpt: {ended}", file=sys.stderr)
     if stopped_by:
         return 128 + stopped_by[0]  # 130 SIGINT, 143 SIGTERM: stopped, thrust left at zero
     return EXIT_OK if complete else EXIT_NOT_COMPLETE
@@ -281,6 +405,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     """Draw the Fig.-2-style plot from a .tlog written by `wpt run --log`."""
     from wpt_service.tlog import plot_tlog
 
+    check_output(args.output, "-o", plot_suffixes())
     plot_tlog(args.tlog, args.output, args.vehicle)
     print(f"wrote {args.output}")
     return EXIT_OK
@@ -288,7 +413,6 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 def cmd_router(args: argparse.Namespace) -> int:
     """A Zenoh router (a zenoh-python session in router mode) until SIGINT/SIGTERM."""
-    import signal
     import threading
 
     from wpt_service.zenoh_link import DEFAULT_ENDPOINT, make_config, open_session
@@ -296,19 +420,26 @@ def cmd_router(args: argparse.Namespace) -> int:
     conf = make_config(args.zenoh_config, listen=[args.listen or DEFAULT_ENDPOINT], mode="router")
     session = open_session(conf)
     stop = threading.Event()
+    stopped_by: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
+        stop.set()
+
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: stop.set())
+        signal.signal(sig, on_signal)
     print(f"wpt router: zenoh router {session.zid()} up", flush=True)
     stop.wait()
     session.close()
-    return EXIT_OK
+    return 128 + stopped_by[0] if stopped_by else EXIT_OK
 
 
-def _add_connection_args(p: argparse.ArgumentParser) -> None:
+def _add_connection_args(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
     p.add_argument("--connect", required=True, metavar="URL",
                    help="vehicle link: udpout:HOST:PORT (the simulator listens on "
                    "udpout:127.0.0.1:14560), udpin:HOST:PORT, or zenoh[:ID] for vehicle ID "
-                   "(default 1) over Eclipse Zenoh")  # fmt: skip
+                   "(default 1) over Eclipse Zenoh; MAVSDK's udpout:// and udpin:// spellings "
+                   "mean the same")  # fmt: skip
     p.add_argument(
         "--zenoh-config",
         metavar="FILE",
@@ -322,50 +453,80 @@ def _add_connection_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--timeout",
-        type=float,
-        default=10.0,
-        help="seconds to wait for the vehicle's heartbeat (default 10)",
+        type=number("--timeout", 0.0, 86400.0, lo_open=True),
+        default=timeout,
+        metavar="S",
+        help=f"seconds to wait for the vehicle's heartbeat (default {timeout:g})",
     )
+
+
+def _add_output_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", type=Path, metavar="FILE.json",
+                   help="write the run's summary as JSON ('-': standard output)")  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="wpt",
-        description="Adaptive way-point tracking (Borhaug & Pettersen) for underactuated vehicles.",
+        description="Adaptive way-point tracking (Borhaug & Pettersen) for underactuated "
+        "vehicles: fly missions offline or on a vehicle over MAVLink/Zenoh, move missions.",
+        epilog="Exit status: 0 done; 1 the mission did not complete (or diverged, or the "
+        "vehicle was lost); 2 bad input (nothing was run or sent); 3 no vehicle; 4 the "
+        "vehicle refused or the link failed; 130/143 stopped by SIGINT/SIGTERM.",
     )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    p = sub.add_parser("vehicles", help="list the bundled vehicle models")
+    p = sub.add_parser("vehicles", help="list the bundled vehicle models",
+                       description="List the bundled vehicle models: mass, length, maximum "
+                       "rpm, top speed (steady surge at maximum rpm), fin limit and the "
+                       "diagonal of M (kg, kg m^2).")  # fmt: skip
     p.set_defaults(func=cmd_vehicles)
+
+    p = sub.add_parser(
+        "compile",
+        help="compile the numeric kernels into numba's cache",
+        description="Compile every numba kernel now (about 15 s), so that no "
+        "command compiles on its first run. make runs it after installing; the "
+        "cache is NUMBA_CACHE_DIR if set, else __pycache__ beside the modules.",
+    )
+    p.set_defaults(func=cmd_compile)
 
     p = sub.add_parser(
         "simulate",
         help="fly a mission offline against the bundled plant (no sockets)",
         description=(
             "Close the loop between the paper's LOS guidance + adaptive controller and the "
-            "6-DOF plant in one process. The vehicle starts at the plan's plannedHomePosition "
+            "6-DOF plant in one process. The vehicle starts at the plan's home position "
             "at the surface, heading north. Prints a per-way-point table; exit status 0 when "
-            "the mission completes, 1 when it does not within --duration, 2 on bad input."
+            "the mission completes, 1 when it does not within --duration or the state "
+            "diverges, 2 on bad input (checked before anything runs)."
         ),
     )
-    p.add_argument("mission", type=Path, help="QGroundControl .plan file")
-    p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE)
+    p.add_argument("mission", type=Path, help="mission file: QGroundControl .plan or QGC WPL 110")
+    p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
+                   help=f"the vehicle model (default {DEFAULT_VEHICLE})")  # fmt: skip
     add_environment_args(p)
-    p.add_argument("--u0", type=float, default=1.5, help="initial surge speed, m/s (default 1.5)")
-    p.add_argument(
-        "--duration", type=float, default=900.0, help="simulated seconds at most (default 900)"
-    )
-    p.add_argument("--rate", type=float, default=50.0, help="control rate, Hz (default 50)")
+    p.add_argument("--u0", type=number("--u0", 0.0), default=1.5, metavar="M/S",
+                   help="initial surge speed, m/s, up to the vehicle's top speed "
+                   "(default 1.5)")  # fmt: skip
+    p.add_argument("--duration", type=number("--duration", 0.0, 1e6, lo_open=True),
+                   default=900.0, metavar="S",
+                   help="simulated seconds at most (default 900)")  # fmt: skip
+    p.add_argument("--rate", type=number("--rate", 0.0, 1000.0, lo_open=True), default=50.0,
+                   metavar="HZ", help="control rate, Hz (default 50)")  # fmt: skip
     p.add_argument(
         "--origin",
-        type=floats(2, "--origin"),
+        type=latlon("--origin"),
         default=DEFAULT_ORIGIN,
         metavar="LAT,LON",
-        help="local NED origin, deg (default: the simulated world's 63.4400,10.4000)",
+        help="local NED origin, deg (default: the simulated world's 63.4400,10.4000); "
+        "the mission must lie within 100 km of it",
     )
     add_controller_args(p)
     p.add_argument("--no-adapt", action="store_true", help="switch the adaptive law (41) off")
-    p.add_argument("--json", type=Path, help="write the run's summary as JSON")
-    p.add_argument("--plot", type=Path, help="write a Fig.-2-style PNG")
+    _add_output_args(p)
+    p.add_argument("--plot", type=Path, metavar="FILE.png",
+                   help="write a Fig.-2-style plot (.png, .pdf, .svg, ...)")  # fmt: skip
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("upload", help="upload a mission file to a vehicle over MAVLink",
@@ -378,7 +539,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_connection_args(p)
     p.set_defaults(func=cmd_upload)
 
-    p = sub.add_parser("download", help="download the vehicle's mission to a file")
+    p = sub.add_parser(
+        "download",
+        help="download the vehicle's mission to a file",
+        description="Download the vehicle's mission with the MAVLink mission "
+        "protocol and write it (.plan, or QGC WPL 110 for .waypoints/.txt), "
+        "with the vehicle's HOME_POSITION as home. Exit 1: the vehicle holds no "
+        "mission (nothing written); 3: no vehicle; 4: the transfer failed.",
+    )
     p.add_argument(
         "-o",
         "--output",
@@ -388,15 +556,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--home",
-        type=floats(2, "--home"),
-        default=DEFAULT_ORIGIN,
+        type=latlon("--home"),
+        default=None,
         metavar="LAT,LON",
-        help="plannedHomePosition to write (default: the simulated world's origin)",
+        help="home position to write instead of the vehicle's HOME_POSITION, deg",
     )
     _add_connection_args(p)
     p.set_defaults(func=cmd_download)
 
-    p = sub.add_parser("clear", help="clear the vehicle's mission")
+    p = sub.add_parser("clear", help="clear the vehicle's mission",
+                       description="Clear the vehicle's mission (MISSION_CLEAR_ALL). Exit 3: "
+                       "no vehicle; 4: the vehicle refused or the link failed.")  # fmt: skip
     _add_connection_args(p)
     p.set_defaults(func=cmd_clear)
 
@@ -404,29 +574,42 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         help="fly a mission on a vehicle with the paper's controller",
         description=(
-            "Wait for the vehicle, upload --mission (or download the vehicle's), arm, hand "
-            "over to OFFBOARD and run guidance + controller at --rate Hz of the vehicle's clock "
-            "on its ODOMETRY, sending SET_ACTUATOR_CONTROL_TARGET every cycle. Ends the mission "
-            "with thrust zero, fins neutral, HOLD, disarmed. Exit status: 0 mission complete; "
-            "1 stopped before completion; 2 bad input; 3 no vehicle; 4 the vehicle refused a "
+            "Wait for the vehicle, learn its origin, upload --mission (or download the "
+            "vehicle's), arm, hand over to OFFBOARD and run guidance + controller at --rate Hz "
+            "of the vehicle's clock on its ODOMETRY, sending SET_ACTUATOR_CONTROL_TARGET every "
+            "cycle. Ends the mission with thrust zero, fins neutral, HOLD, disarmed. Exit "
+            "status: 0 mission complete; 1 stopped before completion (the vehicle was lost, or "
+            "its state diverged); 2 bad input; 3 no vehicle; 4 the vehicle refused a setup "
             "step; 130/143 stopped by SIGINT/SIGTERM (thrust left at zero)."
         ),
     )
-    _add_connection_args(p)
+    _add_connection_args(p, timeout=30.0)
     p.add_argument("--mission", type=Path, help="mission file (.plan or QGC WPL 110)")
-    p.add_argument("--rate", type=float, default=50.0, help="control rate, Hz (default 50)")
+    p.add_argument("--rate", type=number("--rate", 0.0, 1000.0, lo_open=True), default=50.0,
+                   metavar="HZ", help="control rate, Hz (default 50)")  # fmt: skip
     p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
                    help="the model the controller uses")  # fmt: skip
     add_controller_args(p)
+    p.add_argument(
+        "--setup-timeout",
+        type=number("--setup-timeout", 0.0, 3600.0),
+        default=60.0,
+        metavar="S",
+        help="retry each setup step (origin, upload, stream rate, arm, "
+        "OFFBOARD) for up to S seconds, e.g. while the vehicle boots (default 60)",
+    )
+    p.add_argument("--link-timeout", type=number("--link-timeout", 0.0, 3600.0, lo_open=True),
+                   default=10.0, metavar="S", help="end the run (exit 1) when the vehicle has "
+                   "been silent this long (default 10)")  # fmt: skip
     p.add_argument(
         "--log",
         type=Path,
         metavar="FILE.tlog",
         help="log every MAVLink message in and out (MAVExplorer/pymavlink format)",
     )
-    p.add_argument("--json", type=Path, help="write the run's summary as JSON")
+    _add_output_args(p)
     p.add_argument("-v", "--verbose", action="store_true")
-    p.set_defaults(func=cmd_run, timeout=30.0)
+    p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("router", help="run a Zenoh router for vehicles and services on other hosts",
                        description="A zenoh-python session in router mode. Default: listen on "
@@ -439,9 +622,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_router)
 
-    p = sub.add_parser("plot", help="draw the Fig.-2-style plot from a .tlog")
-    p.add_argument("tlog", type=Path)
-    p.add_argument("-o", "--output", type=Path, required=True)
+    p = sub.add_parser("plot", help="draw the Fig.-2-style plot from a .tlog",
+                       description="Draw the Fig.-2-style plot (trajectories, surge vs u_d, "
+                       "actuators) from a .tlog written by `wpt run --log`.")  # fmt: skip
+    p.add_argument("tlog", type=Path, help="telemetry log (.tlog) of a wpt run")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="FILE.png",
+                   help="image to write (.png, .pdf, .svg, ...)")  # fmt: skip
     p.add_argument("--vehicle", choices=VEHICLE_NAMES, default=DEFAULT_VEHICLE,
                    help="the vehicle flown (scales the actuator plot)")  # fmt: skip
     p.set_defaults(func=cmd_plot)
@@ -450,12 +636,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "rate", 1.0) <= 0 or getattr(args, "duration", 1.0) <= 0:
-        print("wpt: --rate and --duration must be > 0", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, raise_interrupted)
     try:
         return int(args.func(args))
-    except (VehicleFileError, MissionFileError, LinkError) as exc:
+    except StoppedBySignal as exc:
+        print(f"wpt: stopped by {exc}", file=sys.stderr)
+        return 128 + exc.signum
+    except (VehicleFileError, MissionFileError, LinkError, BadInputError) as exc:
         print(f"wpt: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except MissionTransferError as exc:
@@ -463,11 +651,19 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_TRANSFER_FAILED
     except Exception as exc:
         from wpt_service.connection import VehicleNotFoundError
+        from wpt_service.tlog import TlogError
 
         if isinstance(exc, VehicleNotFoundError):
             print(f"wpt: {exc}", file=sys.stderr)
             return EXIT_NO_VEHICLE
-        raise
+        if isinstance(exc, TlogError):
+            print(f"wpt: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if os.environ.get("WPT_DEBUG"):
+            raise
+        print(f"wpt: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
+              "WPT_DEBUG=1 shows the traceback)", file=sys.stderr)  # fmt: skip
+        return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

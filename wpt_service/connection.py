@@ -91,6 +91,25 @@ def wait_heartbeat(
                     return msg.get_srcSystem(), msg.get_srcComponent()
 
 
+def request_message(
+    link: Link, target: tuple[int, int], name: str, timeout: float = 1.5
+) -> Message | None:
+    """MAV_CMD_REQUEST_MESSAGE for message `name`, resent every 0.5 s; the message or None."""
+    msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+    end = time.monotonic() + timeout
+    next_send = 0.0
+    while time.monotonic() < end:
+        if time.monotonic() >= next_send:
+            link.send(mavlink.MAVLink_command_long_message(
+                target[0], target[1], mavlink.MAV_CMD_REQUEST_MESSAGE, 0, msg_id,
+                0, 0, 0, 0, 0, 0))  # fmt: skip
+            next_send = time.monotonic() + 0.5
+        for msg, _ in link.receive(0.05):
+            if msg.get_type() == name and msg.get_srcSystem() == target[0]:
+                return msg
+    return None
+
+
 def run_mission_operation(
     link: Link,
     client: MissionClient,
@@ -146,6 +165,7 @@ __all__ = [
     "clear",
     "download",
     "open_link",
+    "request_message",
     "run_mission_operation",
     "upload",
     "wait_heartbeat",

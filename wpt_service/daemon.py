@@ -15,14 +15,23 @@ e in m, z = psi~ in rad), "WPT_WHATF" (w_hat forces, N) and "WPT_WHATM" (w_hat m
 a way-point switch sends MAV_CMD_DO_SET_MISSION_CURRENT so the vehicle's MISSION_CURRENT and
 MISSION_ITEM_REACHED (and any ground station) follow the mission.
 
-Failsafes: telemetry older than STALE_S (wall clock) or with non-finite values drives no
-control: a neutral setpoint is sent and a line logged; control resumes with fresh samples. A
-vehicle that reboots (it comes back disarmed or without our mission) is set up again.
+Failsafes: telemetry older than STALE_S (wall clock) or implausible (non-finite, or far beyond
+what the vehicle can do) drives no control: a neutral setpoint is sent and a line logged (at
+0.25 s, then each time the silence doubles); after 1 s the ODOMETRY stream is requested
+again; a vehicle silent for `link_timeout` (default 10 s) ends the run ("lost the vehicle").
+Samples implausible for over 1 s, or a controller whose output stops being finite, end it as
+diverged. A vehicle that reboots (it comes back disarmed or without our mission) is set up
+again.
+
+Setup is patient: each step (upload, origin, stream rate, arm, OFFBOARD) is retried for up to
+`setup_timeout` seconds (a vehicle may still be booting), with a progress line per failure;
+a refusal that retrying cannot change (a mission the vehicle rejects) fails at once.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -33,10 +42,11 @@ from wpt_service.controller import ControllerConfig
 from wpt_service.guidance import Waypoint
 from wpt_service.mavlink import Link, Message, mavlink
 from wpt_service.mission_protocol import MissionClient, MissionTransferError, same_items
-from wpt_service.missions import Mission, MissionItem, mission_waypoints
-from wpt_service.model import ActuatorCommand, Vehicle
+from wpt_service.missions import Mission, MissionItem, mission_waypoints, to_ned
+from wpt_service.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.simulate import SimResult, Trace, summarize
 from wpt_service.telemetry import InvalidSampleError, VehicleSample, sample_from_odometry
+from wpt_service.validation import range_problem, state_problem
 
 log = logging.getLogger("wpt")
 
@@ -45,10 +55,22 @@ STALE_S = 0.25  # s of wall clock without ODOMETRY: no control, neutral setpoint
 DEBUG_PERIOD_S = 0.2  # s of vehicle time between DEBUG_VECT reports
 SPIN_S = 0.002  # poll without sleeping this long after the last datagram
 WAKE_AHEAD_S = 0.001  # and from this long before the next state is due (waking costs more)
+REREQUEST_AFTER_S = 1.0  # s without ODOMETRY: ask for the stream again
+DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has diverged
+LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
+SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
 
 
 class ServiceError(RuntimeError):
     """The vehicle refused a command or a setup step failed."""
+
+
+class MissionRangeError(ServiceError):
+    """The mission cannot be flown in the vehicle's local frame (bad input: nothing sent)."""
+
+
+class FlightEndedError(RuntimeError):
+    """The flight ended without completing: the vehicle was lost or its state diverged."""
 
 
 @dataclass
@@ -59,6 +81,14 @@ class LoopTiming:
     overruns: int = 0
     stale_events: int = 0
     invalid_samples: int = 0
+
+
+def msg_stamp(t: float) -> int:
+    """A vehicle time (s) as a uint64 time_usec, clamped: an absurd stamp echoed back must
+    not overflow the field."""
+    if not math.isfinite(t) or t <= 0.0:
+        return 0
+    return min(int(round(t * 1e6)), 2**64 - 1)
 
 
 def normalized(veh: Vehicle, cmd: ActuatorCommand) -> list[float]:
@@ -79,12 +109,22 @@ class Service:
         rate: float = 50.0,
         out: Callable[[str], None] = print,
         heartbeat_timeout: float = 30.0,
+        setup_timeout: float = SETUP_TIMEOUT_S,
+        link_timeout: float = LINK_TIMEOUT_S,
     ) -> None:
         self.link, self.veh, self.cfg = link, veh, cfg
         self.items = list(items) if items is not None else None
         self.period = 1.0 / rate
         self.out = out
         self.heartbeat_timeout = heartbeat_timeout
+        self.setup_timeout = setup_timeout
+        self.link_timeout = link_timeout
+        self.top_speed = top_speed(veh)
+        self.handed_over = False  # armed and in OFFBOARD by us: finish() must undo it
+        self.ended: str | None = None  # why the flight ended early (lost, diverged)
+        self._last_frame_wall = time.monotonic()  # any frame from the vehicle
+        self._stale_logged = 0.0  # the silence last reported, s
+        self._invalid_since: float | None = None  # wall time implausible samples began
         self.target = (1, 1)
         self.origin: tuple[float, float] | None = None
         self.waypoints: list[Waypoint] = []
@@ -131,6 +171,8 @@ class Service:
 
     def _observe(self, msg: Message) -> None:
         kind = msg.get_type()
+        if msg.get_srcSystem() == self.target[0]:
+            self._last_frame_wall = time.monotonic()
         if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target[0]:
             self._heartbeat = msg
         elif kind == "GPS_GLOBAL_ORIGIN" and self.origin is None:
@@ -146,19 +188,27 @@ class Service:
                                      other=self._observe)  # fmt: skip
 
     # ------------------------------------------------------------------ setup
-    def setup(self) -> None:
-        """Find the vehicle, give it the mission, learn the origin, arm, hand over."""
+    def _step(self, name: str, action: Callable[[], object]) -> object:
+        """Run one setup step, retrying for up to setup_timeout s; ServiceError naming the
+        step when it gives up. A mission the vehicle refuses (a MAV_MISSION_RESULT other than
+        a timeout) fails at once: retrying cannot change it."""
+        start = time.monotonic()
+        while True:
+            try:
+                return action()
+            except (ServiceError, MissionTransferError) as exc:
+                if isinstance(exc, MissionRangeError):
+                    raise
+                refused = isinstance(exc, MissionTransferError) and exc.result is not None
+                waited = time.monotonic() - start
+                if refused or waited >= self.setup_timeout:
+                    raise ServiceError(f"setup step '{name}' failed after {waited:.1f} s: "
+                                       f"{exc}") from exc  # fmt: skip
+                self.out(f"setup: {name}: {exc}; retrying ({waited:.0f} of "
+                         f"{self.setup_timeout:.0f} s)")  # fmt: skip
+                time.sleep(0.2)
 
-        def waiting(elapsed: float) -> None:
-            self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
-
-        self.target = wait_heartbeat(self.link, self.heartbeat_timeout, waiting)
-        if self.items is not None:
-            self._mission_op(lambda c, now: c.upload(self.items, now))
-            self.out(f"uploaded {len(self.items)} mission items to system {self.target[0]}")
-        else:
-            self.items = self._mission_op(lambda c, now: c.download(now)).items
-            self.out(f"downloaded {len(self.items)} mission items from system {self.target[0]}")
+    def _request_origin(self) -> tuple[float, float]:
         self.origin = None
         result = self.command(
             mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_GPS_GLOBAL_ORIGIN
@@ -169,26 +219,62 @@ class Service:
                 self._observe(msg)
         if self.origin is None:
             raise ServiceError(f"no GPS_GLOBAL_ORIGIN from the vehicle (request: {result})")
+        return self.origin
+
+    def _check_range(self, origin: tuple[float, float]) -> None:
+        """Every way-point of our mission within the vehicle's local frame (before upload)."""
+        for it in self.items or []:
+            if it.command != mavlink.MAV_CMD_NAV_WAYPOINT:
+                continue
+            n, e, _ = to_ned(it.lat, it.lon, it.alt, origin)
+            problem = range_problem(n, e, f"mission item {it.seq + 1}", origin)
+            if problem is not None:
+                raise MissionRangeError(f"{problem} (the vehicle's origin); nothing uploaded")
+
+    def setup(self) -> None:
+        """Find the vehicle, learn the origin, give it the mission, arm, hand over."""
+
+        def waiting(elapsed: float) -> None:
+            self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
+
+        self.target = wait_heartbeat(self.link, self.heartbeat_timeout, waiting)
+        self._last_frame_wall = time.monotonic()
+        origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
+        if self.items is not None:
+            self._check_range(origin)  # type: ignore[arg-type]
+            self._step("mission upload", lambda: self._mission_op(
+                lambda c, now: c.upload(self.items, now)))  # fmt: skip
+            self.out(f"uploaded {len(self.items)} mission items to system {self.target[0]}")
+        else:
+            client = self._step("mission download", lambda: self._mission_op(
+                lambda c, now: c.download(now)))  # fmt: skip
+            self.items = client.items  # type: ignore[attr-defined]
+            self.out(f"downloaded {len(self.items)} mission items from system {self.target[0]}")
+        self.origin = origin  # type: ignore[assignment]
         self.waypoints = mission_waypoints(Mission(items=tuple(self.items), home=(0, 0, 0)),
                                            self.origin)  # fmt: skip
         if not self.waypoints:
             raise ServiceError("the mission has no way-points")
-        self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY,
-                     self.period * 1e6)  # fmt: skip
-        # load the compiled kernels now, not in the first control cycle (~50 ms once)
-        wp = self.waypoints[0]
-        autopilot_step(self.veh, self.cfg, AutopilotState(), self.waypoints,
-                       (wp.north - 10.0, wp.east, wp.down, 0.0, 0.0, 0.0),
-                       (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, self.period)  # fmt: skip
-        self._hand_over()
+        self._step("telemetry rate (SET_MESSAGE_INTERVAL)", self._request_stream)
+        self._step("arm and OFFBOARD", self._hand_over)
+
+    def _request_stream(self) -> None:
+        r = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY,
+                         self.period * 1e6)  # fmt: skip
+        if r != mavlink.MAV_RESULT_ACCEPTED:
+            raise ServiceError(f"the vehicle refused ODOMETRY at {1 / self.period:g} Hz "
+                               f"(MAV_RESULT {r})")  # fmt: skip
 
     def _hand_over(self) -> None:
-        if self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1) != mavlink.MAV_RESULT_ACCEPTED:
-            raise ServiceError("the vehicle refused to arm")
+        r = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        if r != mavlink.MAV_RESULT_ACCEPTED:
+            raise ServiceError(f"the vehicle refused to arm (MAV_RESULT {r})")
+        self.handed_over = True  # armed: finish() disarms
         r = self.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
                          MODE_OFFBOARD)  # fmt: skip
         if r != mavlink.MAV_RESULT_ACCEPTED:
             raise ServiceError(f"the vehicle refused OFFBOARD mode (MAV_RESULT {r})")
+        self.handed_over = True
         self._heartbeat = None  # judge the vehicle by heartbeats from after the hand-over
         self._last_sample_wall = time.monotonic()
         # answer the newest state at once: a lockstep vehicle need not wait for its timeout
@@ -204,9 +290,13 @@ class Service:
         """One control instant: guidance + controller + allocation, setpoint out."""
         res = autopilot_step(self.veh, self.cfg, self.ap, self.waypoints, sample.eta, sample.nu,
                              sample.t, self.period)  # fmt: skip
+        c = res.command
+        if not all(math.isfinite(x) for x in (c.rpm, c.rudder, c.dive)):
+            self.ended = f"diverged at t = {sample.t:.2f} s: the controller's output is not finite"
+            return
         self.ap = res.state
         self.last_result = res
-        self.send_setpoint(res.command, int(round(sample.t * 1e6)))
+        self.send_setpoint(res.command, int(msg_stamp(sample.t)))
         sent = time.monotonic()
         self.timing.latency.append(sent - received_wall)
         self.sent_wall.append((sample.t, sent))
@@ -252,7 +342,7 @@ class Service:
             0, 0, 0, 0, 0, 0))  # fmt: skip
 
     def _debug(self, sample: VehicleSample, res: StepResult) -> None:
-        t_us = int(round(sample.t * 1e6))
+        t_us = msg_stamp(sample.t)
         law, los = res.law, res.los
         assert law is not None and los is not None
         w = self.ap.controller.w_hat
@@ -264,11 +354,21 @@ class Service:
     def handle_odometry(self, msg: Message, received_wall: float) -> None:
         try:
             sample = sample_from_odometry(msg, self._psi)
+            problem = state_problem(sample.eta, sample.nu, self.top_speed)
+            if problem is not None:
+                raise InvalidSampleError(f"implausible ODOMETRY: {problem}")
         except InvalidSampleError as exc:
             self.timing.invalid_samples += 1
-            log.warning("ignored telemetry: %s; neutral setpoint", exc)
-            self.send_setpoint(NEUTRAL, int(msg.time_usec))
+            if self._invalid_since is None:
+                self._invalid_since = received_wall
+                log.warning("ignored telemetry: %s; neutral setpoint", exc)
+            elif received_wall - self._invalid_since > DIVERGED_AFTER_S and self.ended is None:
+                t = self.trace.t[-1] if self.trace.t else msg.time_usec * 1e-6
+                self.ended = (f"diverged at t = {t:.2f} s: {exc} for "
+                              f"{received_wall - self._invalid_since:.1f} s")  # fmt: skip
+            self.send_setpoint(NEUTRAL, msg_stamp(msg.time_usec * 1e-6))
             return
+        self._invalid_since = None
         self._psi = sample.eta[5]
         self._last_sample_wall = received_wall
         if self._next_t is None or sample.t < self._next_t - 10 * self.period:
@@ -320,18 +420,38 @@ class Service:
                     break
             if self.complete:
                 break
-            now = time.monotonic()
-            if now - self._last_sample_wall > STALE_S:
-                self.timing.stale_events += 1
-                log.warning(
-                    "telemetry stale for %.2f s: neutral setpoint", now - self._last_sample_wall
-                )
-                self.send_setpoint(NEUTRAL, 0)
-                self._last_sample_wall = now  # one line per stale period, not per loop
+            self._watch_link(time.monotonic())
+            if self.ended is not None:
+                break
             if self._vehicle_lost_control():
                 self._recover()
         self.finish()
+        if self.ended is not None and not self.complete:
+            raise FlightEndedError(self.ended)
         return self.complete
+
+    def _watch_link(self, now: float) -> None:
+        """Stale telemetry: neutral setpoints, a line at 0.25 s and at each doubling of the
+        silence, the stream re-requested after 1 s; a silent vehicle ends the run."""
+        silent = now - self._last_frame_wall
+        if silent > self.link_timeout:
+            t = self.trace.t[-1] if self.trace.t else 0.0
+            self.ended = f"lost the vehicle at t = {t:.2f} s (silent for {silent:.1f} s)"
+            return
+        stale = now - self._last_sample_wall
+        if stale <= STALE_S:
+            self._stale_logged = 0.0
+            return
+        if self._stale_logged == 0.0:
+            self.timing.stale_events += 1
+        if stale >= max(STALE_S, 2 * self._stale_logged):
+            log.warning("telemetry stale for %.2f s: neutral setpoints", stale)
+            self._stale_logged = stale
+            self.send_setpoint(NEUTRAL, 0)
+            if stale >= REREQUEST_AFTER_S:  # the stream may have been stopped: ask again
+                self.link.send(mavlink.MAVLink_command_long_message(
+                    self.target[0], self.target[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                    mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6, 0, 0, 0, 0, 0))  # fmt: skip
 
     def _recover(self) -> None:
         """The vehicle came back disarmed (rebooted) or failed safe: set it up again."""
@@ -348,6 +468,9 @@ class Service:
 
     def finish(self) -> None:
         """End of mission or shutdown: thrust zero, fins neutral, HOLD, disarm (best effort)."""
+        if not self.handed_over:
+            return  # never armed by us: leave the vehicle as we found it
+        self.handed_over = False
         for _ in range(3):
             self.send_setpoint(NEUTRAL, 0)
         for cmd, params in ((mavlink.MAV_CMD_DO_SET_MODE,

@@ -1,7 +1,9 @@
 """`make demo`: wpt-sim and wpt run as two processes on loopback, the case study in lockstep.
 
-Prints the service's progress per way-point and its final summary, writes the plot and the
-tlog under out/, and stops both processes (by PID) whatever happens.
+Fills numba's kernel cache first (`wpt compile`: instant when make has done it), then prints the
+service's progress per way-point and its final summary, writes the plot and the tlog under
+out/, and stops both processes (by PID) whatever happens. A failed run is reported as such:
+no plot, exit status non-zero, and only paths that were written are printed.
 """
 
 from __future__ import annotations
@@ -25,9 +27,30 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    try:
+        proc.wait(10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+
+
 def main() -> int:
     out = ROOT / "out"
     out.mkdir(exist_ok=True)
+    tlog, summary, png = (
+        out / "case_study.tlog",
+        out / "case_study_run.json",
+        out / "case_study.png",
+    )
+    for stale in (tlog, summary, png):  # a failed run must not leave an old result in view
+        stale.unlink(missing_ok=True)
+    wpt = [sys.executable, "-m", "wpt_service.cli"]
+    if subprocess.run([*wpt, "compile"]).returncode != 0:
+        print("make demo: compiling the kernels failed", file=sys.stderr)
+        return 1
     home = read_mission(MISSION).home
     port = free_port()
     start = f"{home[0]!r},{home[1]!r}"
@@ -35,20 +58,21 @@ def main() -> int:
                             f"127.0.0.1:{port}", "--lockstep", "--start", start, "--u0", "1.5",
                             "--disturbance", DISTURBANCE])  # fmt: skip
     try:
-        run = subprocess.run([sys.executable, "-m", "wpt_service.cli", "run", "--connect",
-                              f"udpout:127.0.0.1:{port}", "--mission", str(MISSION), "--log",
-                              str(out / "case_study.tlog"), "--json",
-                              str(out / "case_study_run.json")], timeout=600)  # fmt: skip
+        run = subprocess.run([*wpt, "run", "--connect", f"udpout:127.0.0.1:{port}", "--mission",
+                              str(MISSION), "--log", str(tlog), "--json", str(summary)],
+                             timeout=600)  # fmt: skip
+    except KeyboardInterrupt:
+        print("make demo: interrupted", file=sys.stderr)
+        return 130
     finally:
-        sim.send_signal(signal.SIGTERM)
-        try:
-            sim.wait(10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-    subprocess.run([sys.executable, "-m", "wpt_service.cli", "plot", str(out / "case_study.tlog"),
-                    "-o", str(out / "case_study.png")], check=False)  # fmt: skip
-    print(f"tlog: {out / 'case_study.tlog'}; summary: {out / 'case_study_run.json'}")
-    return run.returncode
+        stop(sim)
+    if run.returncode != 0:
+        print(f"make demo: wpt run failed (exit {run.returncode}); no plot", file=sys.stderr)
+        return run.returncode
+    plot = subprocess.run([*wpt, "plot", str(tlog), "-o", str(png)])
+    written = [str(p) for p in (tlog, summary, png) if p.exists()]
+    print("make demo: wrote " + ", ".join(written))
+    return plot.returncode
 
 
 if __name__ == "__main__":

@@ -197,7 +197,7 @@ def update_guidance(
         state = replace(state, psi_reference=eta[5], anchored=True)
     wp = waypoints[state.index]
     e = math.dist(wp.position, eta[0:3])
-    if e > wp.acceptance_radius:
+    if not e <= wp.acceptance_radius:  # a NaN distance reaches nothing
         return state, None
     event = GuidanceEvent(reached=state.index, t=t, distance=e)
     if state.index + 1 >= len(waypoints):

@@ -44,7 +44,10 @@ def load_signing_key(path: str | Path) -> bytes:
 
     (MAVProxy derives keys from passphrases with SHA-256 the same way.)
     """
-    data = Path(path).read_bytes()
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise LinkError(f"signing key {path}: cannot read: {exc.strerror or exc}") from None
     if len(data) == 32:
         return data
     text = data.strip()
@@ -224,14 +227,26 @@ class UdpTransport:
 
     @classmethod
     def from_url(cls, url: str) -> UdpTransport:
+        """udpout:HOST:PORT or udpin:HOST:PORT (pymavlink's spelling); MAVSDK's udpout:// and
+        udpin:// mean the same and are accepted. The host must resolve (LinkError if not)."""
         kind, sep, rest = url.partition(":")
-        if not sep:
-            raise LinkError(f"connection {url!r}: expected udpout:HOST:PORT or udpin:HOST:PORT")
+        if rest.startswith("//"):
+            rest = rest[2:]
+        if not sep or kind not in ("udpout", "udpin"):
+            raise LinkError(
+                f"connection {url!r}: expected udpout:HOST:PORT (a vehicle listening there, "
+                "e.g. wpt-sim on udpout:127.0.0.1:14560), udpin:HOST:PORT (listen for one) or "
+                "zenoh[:ID]; serial and TCP links are not supported"
+            )
+        host, port = parse_hostport(rest, kind)
+        try:
+            socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+        except OSError as exc:
+            raise LinkError(f"connection {url!r}: cannot resolve host {host!r} "
+                            f"({exc.strerror or exc})") from None  # fmt: skip
         if kind == "udpout":
-            return cls(target=parse_hostport(rest, "udpout"))
-        if kind == "udpin":
-            return cls(bind=parse_hostport(rest, "udpin"))
-        raise LinkError(f"connection {url!r}: unsupported scheme {kind!r} (udpout, udpin)")
+            return cls(target=(host, port))
+        return cls(bind=(host, port))
 
     @property
     def local_address(self) -> Peer:

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from wpt_service.mavlink import mavlink
+from wpt_service.validation import latlon_problem
 
 DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
 DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
@@ -65,8 +66,14 @@ GLOBAL_FRAMES = {
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
 }
 
-#: World origin of the simulated world (issue 2): 63.4400 N, 10.4000 E at the surface.
+#: World origin of the simulated world: 63.4400 N, 10.4000 E at the surface.
 DEFAULT_ORIGIN = (63.4400, 10.4000)
+
+#: MISSION_COUNT.count is a uint16: no MAVLink mission holds more items (wpt-sim keeps 2000).
+MAX_MISSION_ITEMS = 65535
+#: Mission item parameters travel as float32 (MISSION_ITEM_INT param1-4, z).
+FLOAT32_MAX = 3.4028234663852886e38
+MAX_FILE_BYTES = 64 * 1024 * 1024  # a mission file larger than this is not a mission
 
 
 class MissionFileError(ValueError):
@@ -107,6 +114,16 @@ def item_problem(item: MissionItem) -> tuple[int, str] | None:
     if item.command not in SUPPORTED_COMMANDS:
         known = ", ".join(f"{k} {v}" for k, v in SUPPORTED_COMMANDS.items())
         return MAV_MISSION_UNSUPPORTED, f"command {item.command} is not supported ({known})"
+    codes = (mavlink.MAV_MISSION_INVALID_PARAM1, MAV_MISSION_INVALID_PARAM2,
+             mavlink.MAV_MISSION_INVALID_PARAM3, mavlink.MAV_MISSION_INVALID_PARAM4)  # fmt: skip
+    for k, code in enumerate(codes, start=1):
+        v = getattr(item, f"param{k}")
+        if math.isnan(v) and k == 4:
+            continue  # param4 (yaw) NaN: "keep the current heading", as MAVLink allows
+        if not (math.isfinite(v) and abs(v) <= FLOAT32_MAX):
+            return code, f"param{k} = {v!r} is not a finite float32 number"
+    if not (math.isfinite(item.alt) and abs(item.alt) <= FLOAT32_MAX):
+        return MAV_MISSION_INVALID_PARAM7, f"altitude {item.alt!r} is not a finite float32 number"
     if item.command == MAV_CMD_NAV_WAYPOINT:
         if item.frame not in GLOBAL_FRAMES:
             return MAV_MISSION_UNSUPPORTED_FRAME, (
@@ -147,19 +164,47 @@ def _num(value: object, where: str) -> float:
     if value is None:
         return math.nan
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise MissionFileError(f"{where}: expected a number, got {value!r}")
-    return float(value)
+        raise MissionFileError(f"{where}: expected a number, got {_short(value)}")
+    try:
+        return float(value)
+    except OverflowError:
+        raise MissionFileError(f"{where}: number out of range ({_short(value)})") from None
+
+
+def _short(value: object) -> str:
+    text = repr(value) if not isinstance(value, int) or abs(value) < 10**30 else "a huge integer"
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _read_text(path: Path) -> str:
+    """The file as text (UTF-8, a byte-order mark allowed), or MissionFileError."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise MissionFileError(f"{path}: {size} bytes: too large for a mission file")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(
+            f"{path}: not a text file (byte {exc.start} is not UTF-8): expected a "
+            "QGroundControl .plan or a QGC WPL 110 file"
+        ) from None
 
 
 def read_plan(path: str | Path) -> Mission:
     """Read a QGroundControl .plan file (fileType "Plan", version 1, mission version 2)."""
     path = Path(path)
+    text = _read_text(path)
     try:
-        data = json.loads(path.read_text())
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+        data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise MissionFileError(f"{path}: line {exc.lineno}: not valid JSON: {exc.msg}") from exc
+        raise MissionFileError(f"{path}: line {exc.lineno}: not valid JSON: {exc.msg}") from None
+    except (ValueError, RecursionError) as exc:  # numbers of > 4300 digits, nesting too deep
+        what = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+        raise MissionFileError(f"{path}: not a usable JSON document: {what}") from None
     if not isinstance(data, dict) or data.get("fileType") != "Plan":
         raise MissionFileError(f'{path}: not a QGroundControl plan (fileType must be "Plan")')
     if data.get("version") != 1:
@@ -175,9 +220,15 @@ def read_plan(path: str | Path) -> Mission:
     home_t = tuple(_num(x, f"{path}: plannedHomePosition") for x in home)
     if not all(math.isfinite(x) for x in home_t):
         raise MissionFileError(f"{path}: plannedHomePosition must be finite numbers")
+    problem = latlon_problem(home_t[0], home_t[1])
+    if problem is not None:
+        raise MissionFileError(f"{path}: plannedHomePosition: {problem}")
     raw = mission.get("items")
     if not isinstance(raw, list):
         raise MissionFileError(f"{path}: mission.items must be a list")
+    if len(raw) > MAX_MISSION_ITEMS:
+        raise MissionFileError(f"{path}: {len(raw)} items; a MAVLink mission holds at most "
+                               f"{MAX_MISSION_ITEMS}")  # fmt: skip
     items = []
     for i, it in enumerate(raw):
         where = f"{path}: mission item {i + 1}"
@@ -195,9 +246,14 @@ def read_plan(path: str | Path) -> Mission:
         if not (isinstance(params, list) and len(params) == 7):
             raise MissionFileError(f"{where}: params must be a list of 7 values")
         p = [_num(x, f"{where}: params[{k}]") for k, x in enumerate(params)]
-        for key in ("command", "frame"):
-            if not isinstance(it.get(key), int) or isinstance(it.get(key), bool):
-                raise MissionFileError(f"{where}: {key} must be an integer")
+        for key, hi in (("command", 65535), ("frame", 255)):
+            v = it.get(key)
+            if not isinstance(v, int) or isinstance(v, bool) or not 0 <= v <= hi:
+                raise MissionFileError(f"{where}: {key} must be an integer in [0, {hi}]")
+        auto = it.get("autoContinue", True)
+        if not isinstance(auto, bool):
+            raise MissionFileError(f"{where}: autoContinue must be true or false, "
+                                   f"got {_short(auto)}")  # fmt: skip
         item = MissionItem(
             seq=len(items),
             frame=it["frame"],
@@ -209,7 +265,7 @@ def read_plan(path: str | Path) -> Mission:
             lat=p[4],
             lon=p[5],
             alt=p[6],
-            autocontinue=bool(it.get("autoContinue", True)),
+            autocontinue=auto,
             current=len(items) == 0,
         )
         check_item(item, where)
@@ -276,12 +332,10 @@ def read_wpl(path: str | Path) -> Mission:
     Columns: index, current, frame, command, param1-4, lat, lon, alt, autocontinue.
     """
     path = Path(path)
-    try:
-        lines = path.read_text().splitlines()
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(f"{path}: not a text file: {exc}") from exc
+    lines = _read_text(path).splitlines()
+    if len(lines) > MAX_MISSION_ITEMS + 2:
+        raise MissionFileError(f"{path}: {len(lines) - 2} items; a MAVLink mission holds at "
+                               f"most {MAX_MISSION_ITEMS}")  # fmt: skip
     if not lines or lines[0].strip() != WPL_HEADER:
         raise MissionFileError(f"{path}: line 1: expected the header {WPL_HEADER!r}")
     rows: list[tuple[int, list[str]]] = [
@@ -298,15 +352,19 @@ def read_wpl(path: str | Path) -> Mission:
             ints = [int(cols[i]) for i in (0, 1, 2, 3, 11)]
             floats = [float(x) for x in cols[4:11]]
         except ValueError as exc:
-            raise MissionFileError(f"{where}: {exc}") from None
+            raise MissionFileError(f"{where}: {str(exc)[:80]}") from None
+        if not (0 <= ints[2] <= 255 and 0 <= ints[3] <= 65535 and ints[4] in (0, 1)):
+            raise MissionFileError(f"{where}: frame must be in [0, 255], command in [0, 65535], "
+                                   "autocontinue 0 or 1")  # fmt: skip
         parsed.append((n, where, ints, floats))
     for k, (_, where, ints, _) in enumerate(parsed):
         if ints[0] != k:
             raise MissionFileError(f"{where}: index {ints[0]}, expected {k}")
     _, _, _, home_f = parsed[0]
     home = (home_f[4], home_f[5], 0.0)
-    if not all(math.isfinite(x) for x in home):
-        raise MissionFileError(f"{parsed[0][1]}: home position must be finite")
+    problem = latlon_problem(home[0], home[1])
+    if problem is not None:
+        raise MissionFileError(f"{parsed[0][1]}: home position: {problem}")
     items = []
     for _, where, ints, f in parsed[1:]:
         item = MissionItem(
@@ -341,10 +399,10 @@ def read_mission(path: str | Path) -> Mission:
     path = Path(path)
     try:
         with path.open("rb") as f:
-            head = f.read(len(WPL_HEADER))
+            head = f.read(len(WPL_HEADER) + 3)
     except OSError as exc:
         raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    if head == WPL_HEADER.encode():
+    if head.removeprefix(b"\xef\xbb\xbf").startswith(WPL_HEADER.encode()):
         return read_wpl(path)
     return read_plan(path)
 

@@ -547,3 +547,22 @@ def actuator_wrench(
 ) -> np.ndarray:
     """tau(n, delta_r, delta_s) at surge u."""
     return _actuator_wrench(veh.p, float(n_rpm), float(delta_r), float(delta_s), float(u))
+
+
+def top_speed(veh: Vehicle) -> float:
+    """Steady surge speed at maximum rpm, m/s: T(n_max, u) = (D(u e1) u e1)_1, by bisection.
+
+    In pure surge C(nu) nu has no surge component, so thrust balances drag alone.
+    """
+    n = veh.propeller.max_rpm
+
+    def excess(u: float) -> float:
+        return thrust(veh, n, u) - float(damping_product(veh, (u, 0.0, 0.0, 0.0, 0.0, 0.0))[0])
+
+    lo, hi = 0.0, 1.0
+    while excess(hi) > 0.0 and hi < 100.0:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if excess(mid) > 0.0 else (lo, mid)
+    return 0.5 * (lo + hi)

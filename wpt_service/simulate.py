@@ -17,8 +17,9 @@ import numpy as np
 from wpt_service.autopilot import NEUTRAL, AutopilotState, autopilot_step
 from wpt_service.controller import ControllerConfig
 from wpt_service.guidance import GuidanceEvent, Waypoint
-from wpt_service.model import Vehicle
+from wpt_service.model import Vehicle, top_speed
 from wpt_service.plant import Environment, PlantState, step
+from wpt_service.validation import state_problem
 
 CONVERGENCE_TIME_S = 30.0  # surge rms is taken over t >= this (documented in the JSON)
 
@@ -54,6 +55,8 @@ class SimResult:
     sim_time_s: float
     wall_time_s: float
     final_w_hat: tuple[float, ...]
+    diverged_at: float | None = None  # vehicle time of the first implausible state, s
+    diverged_because: str = ""
 
 
 def run_closed_loop(
@@ -73,6 +76,8 @@ def run_closed_loop(
     trace = Trace()
     events: list[GuidanceEvent] = []
     complete = False
+    diverged: tuple[float, str] | None = None
+    top = top_speed(truth)
     if waypoints:  # compile (or load) the numba kernels before the clock starts
         autopilot_step(model, cfg, ap, waypoints, state.eta, state.nu, state.t, dt)
         step(state, NEUTRAL, dt, truth, env)
@@ -100,6 +105,10 @@ def run_closed_loop(
             complete = True
             break
         state = step(state, res.command, dt, truth, env, substeps=substeps)
+        problem = state_problem(state.eta, state.nu, top)
+        if problem is not None:  # the plant (or the loop) blew up: not a result to report
+            diverged = (state.t, problem)
+            break
     return SimResult(
         vehicle=truth.name,
         waypoints=list(waypoints),
@@ -110,6 +119,8 @@ def run_closed_loop(
         sim_time_s=state.t - start.t,
         wall_time_s=time.perf_counter() - wall0,
         final_w_hat=ap.controller.w_hat,
+        diverged_at=None if diverged is None else diverged[0],
+        diverged_because="" if diverged is None else diverged[1],
     )
 
 
@@ -170,6 +181,7 @@ def summarize(res: SimResult) -> dict:
         "reached": len(res.events),
         "total": len(res.waypoints),
         "complete": res.complete,
+        "diverged_at_s": None if res.diverged_at is None else round(res.diverged_at, 3),
         "waypoints": per_wp,
         "legs": legs,
         "surge_rms_mps": rms(err),

@@ -10,7 +10,11 @@ import numpy as np
 from wpt_service.mavlink import mavlink  # noqa: F401  (sets MAVLINK20 before mavutil)
 from wpt_service.mission_protocol import item_from_msg
 from wpt_service.missions import Mission, MissionItem, Waypoint, mission_waypoints
-from wpt_service.telemetry import sample_from_odometry
+from wpt_service.telemetry import InvalidSampleError, sample_from_odometry
+
+
+class TlogError(ValueError):
+    """A file that is not a readable .tlog of a flight: the message names it."""
 
 
 def read_tlog(path: str | Path) -> dict:
@@ -18,6 +22,14 @@ def read_tlog(path: str | Path) -> dict:
     service's way-point index over time (its WPT_LOS DEBUG_VECT: x = index)."""
     from pymavlink import mavutil
 
+    path = Path(path)
+    if not path.is_file():  # pymavlink would take any other name for a serial port
+        raise TlogError(f"{path}: no such file" if not path.exists() else f"{path}: not a file")
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        raise TlogError(f"{path}: cannot read: {exc.strerror or exc}") from None
     mlog = mavutil.mavlink_connection(str(path), dialect="common")
     t, eta, nu, act_t, act, wp_t, wp = [], [], [], [], [], [], []
     items: dict[int, MissionItem] = {}
@@ -29,7 +41,10 @@ def read_tlog(path: str | Path) -> dict:
             break
         kind = m.get_type()
         if kind == "ODOMETRY" and m.get_srcSystem() == 1:
-            s = sample_from_odometry(m, psi)
+            try:
+                s = sample_from_odometry(m, psi)
+            except InvalidSampleError:
+                continue  # the service ignored it too
             psi = s.eta[5]
             t.append(s.t)
             eta.append(s.eta)
@@ -73,7 +88,7 @@ def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -
 
     d = read_tlog(path)
     if len(d["t"]) == 0:
-        raise ValueError(f"{path}: no ODOMETRY in the log")
+        raise TlogError(f"{path}: no vehicle ODOMETRY in it: not a .tlog of a wpt run")
     wps = []
     if d["items"] and d["origin"] is not None:
         wps = mission_waypoints(Mission(items=tuple(d["items"]), home=(0, 0, 0)), d["origin"])

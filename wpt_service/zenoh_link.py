@@ -76,20 +76,37 @@ def make_config(
         try:
             return zenoh.Config.from_file(str(config_file))
         except Exception as exc:
-            raise LinkError(f"{config_file}: not a usable Zenoh config: {exc}") from exc
+            raise LinkError(
+                f"{config_file}: not a usable Zenoh config: {_zenoh_reason(exc)}"
+            ) from None
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
-    conf.insert_json5("listen/endpoints", json.dumps(listen or ["tcp/127.0.0.1:0"]))
-    conf.insert_json5("connect/endpoints", json.dumps(connect or []))
+    for key, endpoints in (("listen", listen or ["tcp/127.0.0.1:0"]), ("connect", connect or [])):
+        try:
+            conf.insert_json5(f"{key}/endpoints", json.dumps(endpoints))
+        except Exception as exc:  # zenoh.ZError, with Rust source paths in its text
+            raise LinkError(f"{key} endpoint {', '.join(endpoints)}: {_zenoh_reason(exc)} "
+                            "(expected e.g. tcp/127.0.0.1:7447)") from None  # fmt: skip
     return conf
+
+
+def _zenoh_reason(exc: Exception) -> str:
+    """The human part of a zenoh error: its message without Rust source locations."""
+    import re
+
+    text = str(exc)
+    m = re.search(r'msg: "([^"]*)"', text)
+    if m:
+        text = m.group(1)
+    return re.sub(r" at /\S+\.rs:\d+\.?", "", text).strip()
 
 
 def open_session(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except Exception as exc:
-        raise LinkError(f"cannot open a Zenoh session: {exc}") from exc
+        raise LinkError(f"cannot open a Zenoh session: {_zenoh_reason(exc)}") from None
 
 
 def _qos(topic: str) -> dict:

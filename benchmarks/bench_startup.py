@@ -1,0 +1,166 @@
+"""What a newcomer waits for: a first command after `make`, an empty kernel cache, a vehicle's
+first HEARTBEAT, and the per-step price of a CPU-portable cache (NUMBA_CPU_NAME=generic).
+
+Every figure is a whole process started as a user starts it (`python -m wpt_service.cli ...`).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from wpt_service.connection import open_link, wait_heartbeat
+
+ROOT = Path(__file__).resolve().parent.parent
+CASE = ROOT / "missions" / "case_study.plan"
+FIRST_COMMAND = [sys.executable, "-m", "wpt_service.cli", "simulate", str(CASE), "--duration", "1"]
+REPEATS = 5
+
+# One plant step and one autopilot step, timed in a process of their own after warm-up.
+_STEP_COST = """
+import statistics, time
+from wpt_service.warmup import warm_up
+warm_up("all")
+from wpt_service.autopilot import AutopilotState, autopilot_step
+from wpt_service.controller import default_config
+from wpt_service.guidance import Waypoint
+from wpt_service.model import ActuatorCommand, load_vehicle
+from wpt_service.plant import Environment, PlantState, step
+veh = load_vehicle("nps-auv2"); cfg = default_config(veh)
+env = Environment(disturbance=(100.0, 100.0, 100.0, 0.0, 0.0, 0.0))
+cmd = ActuatorCommand(rpm=180.0, rudder=0.05, dive=0.02)
+wps = [Waypoint(200.0, 50.0, 10.0)]
+plant, ctrl = [], []
+for _ in range(7):
+    s = PlantState(nu=(1.5, 0, 0, 0, 0, 0)); t0 = time.perf_counter()
+    for _ in range(1000):
+        s = step(s, cmd, 0.02, veh, env)
+    plant.append((time.perf_counter() - t0) / 1000)
+    ap = AutopilotState(); t0 = time.perf_counter()
+    for k in range(1000):
+        ap = autopilot_step(veh, cfg, ap, wps, s.eta, s.nu, 0.02 * k, 0.02).state
+    ctrl.append((time.perf_counter() - t0) / 1000)
+print(statistics.median(plant), statistics.median(ctrl))
+"""
+
+
+def _timed(cmd: list[str], env: dict[str, str] | None = None) -> tuple[float, str]:
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    return time.perf_counter() - t0, r.stdout + r.stderr
+
+
+def first_command_warm() -> list[float]:
+    subprocess.run([sys.executable, "-m", "wpt_service.cli", "compile"], cwd=ROOT,
+                   capture_output=True, timeout=300)  # fmt: skip
+    return [_timed(FIRST_COMMAND)[0] for _ in range(REPEATS)]
+
+
+def first_command_cold() -> tuple[float, float]:
+    """(wall time of the first command, its own compile time) with an empty cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        wall, out = _timed(FIRST_COMMAND, env)
+    compile_s = float("nan")
+    if "done in " in out:
+        compile_s = float(out.split("done in ")[1].split(" s")[0])
+    return wall, compile_s
+
+
+def heartbeat_after_start() -> list[float]:
+    """wpt-sim's start to the first HEARTBEAT a client receives (warm cache)."""
+    from tests.conftest import free_udp_port
+
+    out = []
+    for _ in range(REPEATS):
+        port = free_udp_port()
+        link = open_link(f"udpout:127.0.0.1:{port}")
+        t0 = time.perf_counter()
+        proc = subprocess.Popen([sys.executable, "-m", "sim_vehicle.cli", "--mavlink",
+                                 f"127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)  # fmt: skip
+        try:
+            wait_heartbeat(link, 60)
+            out.append(time.perf_counter() - t0)
+        finally:
+            proc.terminate()
+            proc.wait(10)
+            link.close()
+    return out
+
+
+def step_costs(cpu_name: str | None) -> tuple[float, float, float]:
+    """(compile s, plant step s, autopilot step s) in a fresh cache for this CPU target."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env.pop("NUMBA_CPU_NAME", None)
+        env.pop("NUMBA_CPU_FEATURES", None)
+        if cpu_name is not None:
+            env["NUMBA_CPU_NAME"] = cpu_name
+        t_compile, _ = _timed([sys.executable, "-m", "wpt_service.cli", "compile"], env)
+        r = subprocess.run([sys.executable, "-c", _STEP_COST], cwd=ROOT, env=env,
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+        plant, ctrl = (float(x) for x in r.stdout.split())
+    return t_compile, plant, ctrl
+
+
+def container_heartbeat() -> float | None:
+    """A new container's start to its first HEARTBEAT (image `wpt`), or None without Docker."""
+    if shutil.which("docker") is None:
+        return None
+    if subprocess.run(["docker", "image", "inspect", "wpt"], capture_output=True).returncode:
+        return None
+    from tests.conftest import free_udp_port
+
+    port = free_udp_port()
+    link = open_link(f"udpout:127.0.0.1:{port}")
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(["docker", "run", "--rm", "--network", "host", "wpt", "wpt-sim",
+                             "--mavlink", f"127.0.0.1:{port}", "--duration", "20"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        wait_heartbeat(link, 120)
+        return time.perf_counter() - t0
+    finally:
+        proc.terminate()
+        proc.wait(30)
+        link.close()
+
+
+def main() -> None:
+    print("startup: what a newcomer waits for (whole processes)")
+    warm = first_command_warm()
+    print(f"{'first `wpt simulate --duration 1` after make':<52} median "
+          f"{statistics.median(warm):5.2f} s (min {min(warm):.2f}, max {max(warm):.2f}; "
+          "target <= 2 s)")  # fmt: skip
+    wall, compile_s = first_command_cold()
+    print(f"{'the same with an empty NUMBA_CACHE_DIR':<52} {wall:12.1f} s "
+          f"(of which compiling {compile_s:.1f} s)")  # fmt: skip
+    hb = heartbeat_after_start()
+    print(f"{'wpt-sim start -> first HEARTBEAT (warm cache)':<52} median "
+          f"{statistics.median(hb):5.2f} s (max {max(hb):.2f})")  # fmt: skip
+    c = container_heartbeat()
+    if c is None:
+        print(f"{'new container start -> first HEARTBEAT':<52} not measured: no Docker engine "
+              "or no `wpt` image here (target <= 3 s)")  # fmt: skip
+    else:
+        print(f"{'new container start -> first HEARTBEAT':<52} {c:12.2f} s (target <= 3 s)")
+    print()
+    print("CPU target of the cached kernels (fresh cache each, same run)")
+    print(f"{'NUMBA_CPU_NAME':<16} {'compile s':>10} {'plant step us':>14} {'autopilot us':>13}")
+    host = step_costs(None)
+    generic = step_costs("generic")
+    for name, (tc, tp, ta) in (("(host)", host), ("generic", generic)):
+        print(f"{name:<16} {tc:>10.1f} {tp * 1e6:>14.1f} {ta * 1e6:>13.1f}")
+    ratio_p, ratio_a = generic[1] / host[1], generic[2] / host[2]
+    print(f"generic / host: plant {ratio_p:.2f}x, autopilot {ratio_a:.2f}x (medians of 7 x 1000)")
+
+
+if __name__ == "__main__":
+    main()

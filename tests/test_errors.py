@@ -1,0 +1,294 @@
+"""Every command's error paths, as a user meets them: one line naming the file, argument or
+step, the documented exit status, and never a Python traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, free_udp_port
+from wpt_service.missions import Mission, read_plan, waypoint_items, write_plan
+
+CASE = ROOT / "missions" / "case_study.plan"
+
+
+def plan_doc(items: list[dict] | None = None, home: list | None = None, **mission: object) -> dict:
+    doc = json.loads(CASE.read_text())
+    if items is not None:
+        doc["mission"]["items"] = items
+    if home is not None:
+        doc["mission"]["plannedHomePosition"] = home
+    doc["mission"].update(mission)
+    return doc
+
+
+def waypoint(lat: float = 63.4405, lon: float = 10.4, alt: float = -5.0, **extra: object) -> dict:
+    item = {"type": "SimpleItem", "command": 16, "frame": 3, "autoContinue": True,
+            "params": [0, 0, 0, None, lat, lon, alt]}  # fmt: skip
+    item.update(extra)
+    return item
+
+
+def speed(v: float) -> dict:
+    return {"type": "SimpleItem", "command": 178, "frame": 2, "autoContinue": True,
+            "params": [1, v, -1, 0, 0, 0, 0]}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    d = tmp_path_factory.mktemp("bad")
+    f: dict[str, Path] = {"dir": d}
+
+    def put(name: str, data: str | bytes) -> None:
+        p = d / name
+        (p.write_bytes if isinstance(data, bytes) else p.write_text)(data)  # type: ignore[operator]
+        f[name] = p
+
+    put("empty.tlog", b"")
+    put("binary.bin", bytes(range(256)) * 40)
+    put("binary.plan", b"\x89PNG\r\n\x1a\n" + bytes(range(256)))
+    put("deep.plan", "[" * 100_000 + "]" * 100_000)
+    huge = "1" + "0" * 400  # 10**400: no float holds it
+    put("bigint.plan", json.dumps(plan_doc([waypoint(lat=12345.5)])).replace("12345.5", huge))
+    digits = '"cruiseSpeed": ' + "7" * 5000  # beyond Python's 4300-digit int parsing limit
+    put("digits.plan", json.dumps(plan_doc(cruiseSpeed=0)).replace('"cruiseSpeed": 0', digits))
+    put("speed200.plan", json.dumps(plan_doc([speed(200.0), waypoint()])))
+    put("speed1e300.plan", json.dumps(plan_doc([speed(1e300), waypoint()])))
+    put("far.plan", json.dumps(plan_doc([waypoint(lat=10.0, lon=10.0)])))
+    put("home91.plan", json.dumps(plan_doc(home=[91.0, 10.4, 0])))
+    put("autocont.plan", json.dumps(plan_doc([waypoint(autoContinue="no")])))
+    put("many.plan", json.dumps(plan_doc([waypoint()] * 70_000)))
+    put("nan.waypoints", "QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t63.44\t10.4\t0\t1\n"
+                         "1\t0\t3\t16\tnan\t0\t0\t0\t63.4405\t10.4\t-5\t1\n")  # fmt: skip
+    put("binary.waypoints", b"QGC WPL 110\n\xff\xfe\x00garbage")
+    put("key32", os.urandom(32))
+    return f
+
+
+def wpt(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "wpt_service.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+
+
+def sim(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "sim_vehicle.cli", *args], cwd=ROOT,
+                          capture_output=True, text=True, timeout=timeout)  # fmt: skip
+
+
+NOWHERE = "udpout:127.0.0.1:9"  # discard port: nothing answers
+# (command, args with {placeholders} for the files above, exit status, text in stderr)
+CASES = [
+    ("wpt", ["plot", "/nope.tlog", "-o", "{dir}/p.png"], 2, "/nope.tlog: no such file"),
+    ("wpt", ["plot", "{empty.tlog}", "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
+    ("wpt", ["plot", str(CASE), "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
+    ("wpt", ["plot", "{binary.bin}", "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
+    ("wpt", ["plot", "{empty.tlog}", "-o", "/proc/nope/p.png"], 2, "-o /proc/nope/p.png: cannot"),
+    ("wpt", ["simulate", str(CASE), "--plot", "{dir}"], 2, "is a directory"),
+    ("wpt", ["simulate", str(CASE), "--plot", "{dir}/x.xyz"], 2, "expected a file name ending"),
+    ("wpt", ["simulate", str(CASE), "--json", "/proc/nope/x.json"], 2, "--json /proc/nope/x.json"),
+    ("wpt", ["simulate", str(CASE), "--json", "/dev/null/x.json"], 2, "cannot write"),
+    ("wpt", ["simulate", "{binary.plan}"], 2, "not a text file"),
+    ("wpt", ["simulate", "{binary.waypoints}"], 2, "not a text file"),
+    ("wpt", ["simulate", "/nope.plan"], 2, "/nope.plan: cannot read"),
+    ("wpt", ["simulate", "{deep.plan}"], 2, "nested too deeply"),
+    ("wpt", ["simulate", "{bigint.plan}"], 2, "params[4]: number out of range (a huge integer)"),
+    ("wpt", ["simulate", "{digits.plan}"], 2, "not a usable JSON document"),
+    ("wpt", ["simulate", "{speed200.plan}"], 2, "item 1: DO_CHANGE_SPEED 200 m/s is above"),
+    ("wpt", ["simulate", "{far.plan}"], 2, "km from the origin"),
+    ("wpt", ["simulate", "{home91.plan}"], 2, "latitude 91 is outside"),
+    ("wpt", ["simulate", "{autocont.plan}"], 2, "autoContinue must be true or false"),
+    ("wpt", ["simulate", "{many.plan}"], 2, "at most 65535"),
+    ("wpt", ["simulate", str(CASE), "--u0", "nan"], 2, "--u0: expected a finite number"),
+    ("wpt", ["simulate", str(CASE), "--u0", "1e9"], 2, "top speed"),
+    ("wpt", ["simulate", str(CASE), "--origin", "95,10"], 2, "latitude 95 is outside"),
+    ("wpt", ["simulate", str(CASE), "--duration", "inf"], 2, "--duration: expected a finite"),
+    ("wpt", ["simulate", str(CASE), "--rate", "0"], 2, "--rate: must be > 0"),
+    ("wpt", ["simulate", str(CASE), "--rate", "1"], 1, "diverged at t = "),
+    ("wpt", ["upload", "{nan.waypoints}", "--connect", NOWHERE], 2, "line 3: param1"),
+    ("wpt", ["upload", "{speed1e300.plan}", "--connect", NOWHERE], 2, "float32"),
+    (
+        "wpt",
+        ["upload", str(CASE), "--connect", NOWHERE, "--signing-key", "/nope"],
+        2,
+        "signing key /nope: cannot read",
+    ),
+    (
+        "wpt",
+        ["upload", str(CASE), "--connect", "udpout:no-such-host.invalid:14560"],
+        2,
+        "cannot resolve host",
+    ),
+    ("wpt", ["upload", str(CASE), "--connect", "tcp:127.0.0.1:5760"], 2, "expected udpout:"),
+    (
+        "wpt",
+        ["upload", str(CASE), "--connect", "udpout://127.0.0.1:9", "--timeout", "1"],
+        3,
+        "no HEARTBEAT",
+    ),
+    ("wpt", ["download", "--connect", NOWHERE, "-o", "/proc/nope/m.plan"], 2, "cannot write"),
+    ("wpt", ["run", "--connect", NOWHERE, "--mission", "{speed200.plan}"], 2, "top speed"),
+    (
+        "wpt",
+        ["run", "--connect", NOWHERE, "--mission", str(CASE), "--log", "{dir}"],
+        2,
+        "is a directory",
+    ),
+    ("wpt", ["router", "--listen", "bogus"], 2, "listen endpoint bogus"),
+    ("wpt-sim", ["--u0", "nan"], 2, "--u0: expected a finite number"),
+    ("wpt-sim", ["--u0", "1e9"], 2, "top speed"),
+    ("wpt-sim", ["--origin", "95,10"], 2, "latitude 95 is outside"),
+    ("wpt-sim", ["--start", "10,10"], 2, "km from the origin"),
+    ("wpt-sim", ["--signing-key", "/nope"], 2, "signing key /nope"),
+    ("wpt-sim", ["--mavlink", "nonsense"], 2, "HOST:PORT"),
+]
+
+
+@pytest.mark.parametrize(("prog", "args", "status", "text"), CASES,
+                         ids=[f"{c[0]} {' '.join(c[1])[:60]}" for c in CASES])  # fmt: skip
+def test_error_gives_one_clear_line_and_its_exit_status(
+    files: dict[str, Path], prog: str, args: list[str], status: int, text: str
+) -> None:
+    argv = []
+    for a in args:
+        for key, path in files.items():
+            a = a.replace("{" + key + "}", str(path))
+        argv.append(a)
+    r = (wpt if prog == "wpt" else sim)(*argv)
+    assert "Traceback" not in r.stderr + r.stdout, r.stderr
+    assert r.returncode == status, r.stdout + r.stderr
+    assert text in r.stderr, r.stderr
+
+
+def test_version_and_every_command_has_a_description() -> None:
+    r = wpt("--version")
+    assert r.returncode == 0 and r.stdout.startswith("wpt ")
+    for command in ("vehicles", "compile", "simulate", "upload", "download", "clear", "run",
+                    "router", "plot"):  # fmt: skip
+        r = wpt(command, "--help")
+        assert r.returncode == 0
+        usage, _, rest = r.stdout.partition("\n\n")
+        assert rest.split("\n\n")[0].strip() and not rest.startswith(("positional", "options"))
+
+
+def test_run_help_states_the_real_heartbeat_default() -> None:
+    r = wpt("run", "--help")
+    assert "(default 30)" in " ".join(r.stdout.split())
+
+
+def test_simulate_flies_wpl_files_like_plan_files(tmp_path: Path) -> None:
+    r = wpt("simulate", str(ROOT / "missions" / "case_study.waypoints"), "--duration", "2")
+    assert r.returncode == 1 and "reached 0/6" in r.stdout, r.stderr
+
+
+def test_simulate_json_dash_writes_the_summary_to_stdout(tmp_path: Path) -> None:
+    m = Mission(items=waypoint_items([(-10.0, 0.0, 2.0)], speed=2.0), home=(63.44, 10.4, 0.0))
+    write_plan(m, tmp_path / "s.plan")
+    r = wpt("simulate", str(tmp_path / "s.plan"), "--json", "-")
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["reached"] == 1
+    assert not (ROOT / "-").exists()
+
+
+def test_a_byte_order_mark_is_read_like_any_utf8(tmp_path: Path) -> None:
+    text = CASE.read_text()
+    (tmp_path / "bom.plan").write_bytes(b"\xef\xbb\xbf" + text.encode())
+    wpl = (ROOT / "missions" / "case_study.waypoints").read_text()
+    (tmp_path / "bom.waypoints").write_bytes(b"\xef\xbb\xbf" + wpl.encode())
+    from wpt_service.missions import read_mission
+
+    assert read_plan(tmp_path / "bom.plan").items == read_plan(CASE).items
+    assert len(read_mission(tmp_path / "bom.waypoints").items) == len(read_plan(CASE).items)
+
+
+def _wait_for(proc: subprocess.Popen, text: str, timeout: float) -> str:
+    seen, end = "", time.monotonic() + timeout
+    while time.monotonic() < end and text not in seen:
+        line = proc.stdout.readline() if proc.stdout else ""
+        if not line:
+            break
+        seen += line
+    return seen
+
+
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+@pytest.mark.parametrize("command", ["run", "upload"])
+def test_a_signal_during_the_heartbeat_wait_ends_the_command_at_once(
+    command: str, sig: int, status: int
+) -> None:
+    port = free_udp_port()  # nothing there
+    args = ["run", "--mission", str(CASE)] if command == "run" else ["upload", str(CASE)]
+    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", *args, "--connect",
+                             f"udpout:127.0.0.1:{port}", "--timeout", "60"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)  # fmt: skip
+    try:
+        seen = _wait_for(proc, "waiting for a vehicle heartbeat", 60)
+        assert "waiting" in seen
+        t0 = time.monotonic()
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=10)
+        assert time.monotonic() - t0 < 3.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == status, seen + out
+    assert "Traceback" not in seen + out
+    assert "stopped by" in out
+
+
+def test_wpt_sim_reports_the_signal_that_stopped_it() -> None:
+    proc = subprocess.Popen([sys.executable, "-m", "sim_vehicle.cli", "--mavlink",
+                             f"127.0.0.1:{free_udp_port()}"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        assert "on udp" in (proc.stdout.readline() if proc.stdout else "")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130 and "Traceback" not in err
+    assert "stopped at t =" in out
+
+
+def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None:
+    """A vehicle that sends HEARTBEAT and nothing else: `wpt run` retries the origin request
+    for --setup-timeout, printing progress, then exits 4 naming the step."""
+    from wpt_service.mavlink import MavCodec, mavlink
+
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    vehicle.setblocking(False)
+    port = vehicle.getsockname()[1]
+    codec = MavCodec(1, 1)
+    hb = codec.encode(mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 3, 3))  # fmt: skip
+    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect",
+                             f"udpout:127.0.0.1:{port}", "--mission", str(CASE),
+                             "--setup-timeout", "5"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        end = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < end:
+            try:
+                _, peer = vehicle.recvfrom(4096)
+                vehicle.sendto(hb, peer)
+            except BlockingIOError:
+                time.sleep(0.02)
+        out, err = proc.communicate(timeout=10)
+    finally:
+        vehicle.close()
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 4, out + err
+    assert "setup: origin (GPS_GLOBAL_ORIGIN)" in out and "retrying" in out
+    assert "setup step 'origin (GPS_GLOBAL_ORIGIN)' failed after" in err
+    assert "Traceback" not in out + err

@@ -1,0 +1,153 @@
+"""Compile (or load from numba's disk cache) every kernel a process will run, before it talks.
+
+The model, plant, guidance, control-law and allocation kernels are compiled by numba on their
+first call (~15 s here for all of them) and cached on disk (`NUMBA_CACHE_DIR`, else
+`__pycache__` beside the modules). A process that compiled lazily would do so inside its first
+control cycle or plant step, with its socket unread for seconds: a simulator that misses a
+service's commands, a service that misses its first deadlines. So each process calls
+`warm_up` before it binds or connects, and `make` (and the container build) fills the cache
+once after installing (`wpt compile`).
+
+Numba keys its cache on the CPU (name and features, `codegen.magic_tuple()`): a cache filled
+on one CPU model is silently recompiled on another. `NUMBA_CPU_NAME=generic` makes the cache
+portable across hosts of one architecture (the container image sets it; the per-step cost is
+measured by `python -m benchmarks startup`).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from types import ModuleType
+
+ROLES = ("service", "vehicle", "all")
+
+
+@dataclass(frozen=True)
+class WarmUp:
+    seconds: float  # wall time of the warm-up
+    compiled: int  # kernels compiled (cache misses); 0 when everything came from the cache
+    kernels: int  # compiled kernels known to the process
+    cache_dir: str  # where numba keeps them ("" when JIT is disabled)
+
+
+def _kernel_modules() -> list[ModuleType]:
+    from wpt_service import autopilot, controller, guidance, kinematics, model, plant
+
+    return [kinematics, model, plant, guidance, controller, autopilot]
+
+
+def kernels() -> list:
+    """Every numba dispatcher of the package (empty under NUMBA_DISABLE_JIT=1)."""
+    from numba.core.registry import CPUDispatcher
+
+    found: dict[int, object] = {}
+    for mod in _kernel_modules():
+        for obj in vars(mod).values():
+            if isinstance(obj, CPUDispatcher):
+                found[id(obj)] = obj
+    return list(found.values())
+
+
+def cache_dir() -> str:
+    """Where numba caches this package's kernels ("" when JIT is disabled)."""
+    for k in kernels():
+        try:
+            return str(k._cache._cache_path)  # numba internals: a hint for messages only
+        except AttributeError:
+            break
+    return os.environ.get("NUMBA_CACHE_DIR", "")
+
+
+def cache_is_cold() -> bool:
+    """True when some kernel has no cache index on disk yet (it will compile)."""
+    for k in kernels():
+        try:
+            index = k._cache._cache_file._index_path  # numba internals; a hint only
+        except AttributeError:
+            return False
+        if not os.path.exists(index):
+            return True
+    return False
+
+
+def compiled_count() -> int:
+    """Kernels compiled in this process so far (numba's cache misses)."""
+    return sum(sum(k.stats.cache_misses.values()) for k in kernels())
+
+
+def _exercise_service() -> None:
+    from wpt_service.autopilot import AutopilotState, autopilot_step
+    from wpt_service.controller import default_config
+    from wpt_service.guidance import Waypoint
+    from wpt_service.kinematics import euler_from_quaternion
+    from wpt_service.missions import to_ned
+    from wpt_service.model import load_vehicle
+
+    veh = load_vehicle("nps-auv2")
+    wps = [Waypoint(10.0, 0.0, 2.0), Waypoint(20.0, 5.0, 4.0)]
+    for loop in ("exact", "actuator"):
+        cfg = default_config(veh, loop=loop)
+        ap = AutopilotState()
+        for k in range(2):
+            res = autopilot_step(veh, cfg, ap, wps, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+                                 (1.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.02 * k, 0.02)  # fmt: skip
+            ap = res.state
+    euler_from_quaternion((1.0, 0.0, 0.0, 0.0))
+    to_ned(63.44, 10.40, -1.0, (63.44, 10.40))
+
+
+def _exercise_vehicle() -> None:
+    from wpt_service.kinematics import quaternion_from_euler, rotation
+    from wpt_service.missions import from_ned
+    from wpt_service.model import ActuatorCommand, load_vehicle
+    from wpt_service.plant import Environment, PlantState, step
+
+    veh = load_vehicle("nps-auv2")
+    state = PlantState(nu=(1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    for env in (Environment(), Environment(current_ned=(0.1, 0.0, 0.0))):
+        step(state, ActuatorCommand(rpm=100.0, rudder=0.1, dive=0.1), 0.02, veh, env)
+    rotation(0.0, 0.0, 0.0) @ (1.0, 0.0, 0.0)
+    quaternion_from_euler(0.0, 0.0, 0.0)
+    from_ned(1.0, 1.0, 1.0, (63.44, 10.40))
+
+
+def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> WarmUp:
+    """Run every kernel `role` needs once. On a cold cache, `notify` gets the start of a line
+    before and its end (the time) after; on a warm one it is not called."""
+    if role not in ROLES:
+        raise ValueError(f"role must be one of {ROLES}")
+    t0 = time.perf_counter()
+    cold = cache_is_cold()
+    if cold and notify is not None:
+        notify("compiling kernels, first run only (about 15 s) ... ")
+    before = compiled_count()
+    if role in ("service", "all"):
+        _exercise_service()
+    if role in ("vehicle", "all"):
+        _exercise_vehicle()
+    compiled = compiled_count() - before
+    seconds = time.perf_counter() - t0
+    if cold and notify is not None:
+        notify(f"done in {seconds:.1f} s\n")
+    elif compiled and notify is not None:  # an index was there but did not fit (another CPU)
+        notify(f"compiled {compiled} kernels in {seconds:.1f} s (not in the cache yet)\n")
+    return WarmUp(seconds=seconds, compiled=compiled, kernels=len(kernels()),
+                  cache_dir=cache_dir())  # fmt: skip
+
+
+def stderr_notifier(prog: str) -> Callable[[str], None]:
+    """A `notify` for warm_up that writes `prog: ...` to stderr as one line."""
+    import sys
+
+    def notify(text: str) -> None:
+        start = not text.endswith("\n") or text.startswith("compiled")
+        sys.stderr.write(f"{prog}: {text}" if start else text)
+        sys.stderr.flush()
+
+    return notify
+
+
+__all__ = ["ROLES", "WarmUp", "cache_dir", "cache_is_cold", "kernels", "stderr_notifier", "warm_up"]
