@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from wpt_service.connection import open_link, wait_heartbeat
+from wpt_service.connection import gcs_heartbeat, open_link
 
 ROOT = Path(__file__).resolve().parent.parent
 CASE = ROOT / "missions" / "case_study.plan"
@@ -73,6 +73,19 @@ def first_command_cold() -> tuple[float, float]:
     return wall, compile_s
 
 
+def _first_heartbeat(link, t0: float, timeout: float) -> float:
+    """Seconds from t0 to the vehicle's first HEARTBEAT, announcing ourselves every 20 ms
+    (a vehicle over udpout only answers a peer it has heard: wait_heartbeat's 1 s cadence
+    would quantise the figure to whole seconds)."""
+    end = t0 + timeout
+    while time.perf_counter() < end:
+        link.send(gcs_heartbeat())
+        for msg, _ in link.receive(0.02):
+            if msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == 1:
+                return time.perf_counter() - t0
+    raise TimeoutError("no HEARTBEAT")
+
+
 def heartbeat_after_start() -> list[float]:
     """wpt-sim's start to the first HEARTBEAT a client receives (warm cache)."""
     from tests.conftest import free_udp_port
@@ -86,8 +99,7 @@ def heartbeat_after_start() -> list[float]:
                                  f"127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)  # fmt: skip
         try:
-            wait_heartbeat(link, 60)
-            out.append(time.perf_counter() - t0)
+            out.append(_first_heartbeat(link, t0, 60))
         finally:
             proc.terminate()
             proc.wait(10)
@@ -125,8 +137,7 @@ def container_heartbeat() -> float | None:
                              "--mavlink", f"127.0.0.1:{port}", "--duration", "20"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        wait_heartbeat(link, 120)
-        return time.perf_counter() - t0
+        return _first_heartbeat(link, t0, 120)
     finally:
         proc.terminate()
         proc.wait(30)

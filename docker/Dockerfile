@@ -20,15 +20,24 @@ RUN set -eux; \
         /opt/wpt/bin/pip install --no-cache-dir /src; \
     fi; \
     /opt/wpt/bin/pip uninstall --yes pip
+# Compile every kernel into the image: a new container must not spend ~15 s compiling before
+# it can serve. NUMBA_CPU_NAME=generic keys the cache on x86-64 in general rather than on the
+# build host's CPU model and features, so it stays valid on any x86-64 host (numba silently
+# recompiles when the key differs); `python -m benchmarks startup` measures its per-step cost.
+ENV NUMBA_CACHE_DIR=/opt/wpt-cache NUMBA_CPU_NAME=generic
+RUN /opt/wpt/bin/wpt compile
 
 FROM ${BASE}
 COPY --from=install /opt/wpt /opt/wpt
+# numba uses a cache directory only if it can write to it: the runtime user owns it
+COPY --from=install --chown=10001:10001 /opt/wpt-cache /opt/wpt-cache
 COPY missions /missions
 RUN useradd --create-home --uid 10001 wpt && mkdir -p /logs && chown wpt /logs
 
 USER wpt
 ENV PATH=/opt/wpt/bin:$PATH \
-    NUMBA_CACHE_DIR=/tmp/numba-cache \
+    NUMBA_CACHE_DIR=/opt/wpt-cache \
+    NUMBA_CPU_NAME=generic \
     PYTHONUNBUFFERED=1
 WORKDIR /home/wpt
 # the interpreter and the package import: the image can run any role

@@ -292,3 +292,83 @@ def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None
     assert "setup: origin (GPS_GLOBAL_ORIGIN)" in out and "retrying" in out
     assert "setup step 'origin (GPS_GLOBAL_ORIGIN)' failed after" in err
     assert "Traceback" not in out + err
+
+
+class _RecordingLink:
+    """Just enough of a Link for the Service's sample and watchdog paths: records what it sends."""
+
+    def __init__(self) -> None:
+        from wpt_service.mavlink import MavCodec
+
+        self.codec = MavCodec(245, 190)
+        self.sent: list = []
+
+    def send(self, msg: object, peer: object = None) -> None:
+        self.codec.encode(msg)  # packs: a field out of range would raise here
+        self.sent.append(msg)
+
+
+def _service():
+    from wpt_service.controller import default_config
+    from wpt_service.daemon import Service
+    from wpt_service.guidance import Waypoint
+    from wpt_service.model import load_vehicle
+
+    veh = load_vehicle("nps-auv2")
+    svc = Service(_RecordingLink(), veh, default_config(veh), None, out=lambda s: None)  # type: ignore[arg-type]
+    svc.waypoints = [Waypoint(100.0, 0.0, 5.0)]
+    return svc
+
+
+def _odometry(t: float, vx: float = 1.5, time_usec: int | None = None):
+    from wpt_service.mavlink import mavlink
+
+    nan21 = [float("nan")] + [0.0] * 20
+    return mavlink.MAVLink_odometry_message(
+        int(t * 1e6) if time_usec is None else time_usec, 1, 12, 0.0, 0.0, 0.0,
+        [1.0, 0.0, 0.0, 0.0], vx, 0.0, 0.0, 0.0, 0.0, 0.0, nan21, nan21, 0, 0, 100)  # fmt: skip
+
+
+def test_implausible_samples_for_over_a_second_end_the_run_as_diverged() -> None:
+    svc = _service()
+    for k in range(40):  # 0.8 s of wall time: rejected, counted, not yet diverged
+        svc.handle_odometry(_odometry(0.02 * k, vx=3e38), received_wall=0.02 * k)
+    assert svc.timing.invalid_samples == 40 and svc.ended is None
+    assert not svc.trace.t  # none of them drove the controller
+    for k in range(40, 60):
+        svc.handle_odometry(_odometry(0.02 * k, vx=3e38), received_wall=0.02 * k)
+    assert svc.ended is not None and svc.ended.startswith("diverged at t = ")
+
+
+def test_a_good_sample_between_bad_ones_restarts_the_divergence_clock() -> None:
+    svc = _service()
+    for k in range(100):
+        vx = 1.5 if k % 25 == 0 else float("inf")
+        svc.handle_odometry(_odometry(0.02 * k, vx=vx), received_wall=0.02 * k)
+    assert svc.ended is None and svc.timing.invalid_samples == 96
+
+
+def test_an_absurd_time_stamp_is_answered_without_overflow() -> None:
+    svc = _service()
+    svc.handle_odometry(_odometry(0.0, time_usec=2**64 - 1), received_wall=0.0)
+    svc.handle_odometry(_odometry(0.0, vx=float("nan"), time_usec=2**64 - 1), received_wall=0.1)
+    stamps = [m.time_usec for m in svc.link.sent if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+    assert stamps and all(0 <= s < 2**64 for s in stamps)
+
+
+def test_a_silent_vehicle_is_logged_at_doublings_then_declared_lost(caplog) -> None:
+    import logging
+
+    svc = _service()
+    svc._last_frame_wall = svc._last_sample_wall = 0.0
+    with caplog.at_level(logging.WARNING, logger="wpt"):
+        now = 0.0
+        while svc.ended is None and now < 20.0:
+            now += 0.005  # the loop's 5 ms wake-ups
+            svc._watch_link(now)
+    stale = [r for r in caplog.records if "telemetry stale" in r.getMessage()]
+    assert 4 <= len(stale) <= 7  # 0.25, 0.5, 1, 2, 4, 8 s
+    assert svc.ended is not None and svc.ended.startswith("lost the vehicle at t = ")
+    assert 10.0 < now < 10.1
+    rerequests = [m for m in svc.link.sent if m.get_type() == "COMMAND_LONG"]
+    assert len(rerequests) >= 3  # the ODOMETRY stream asked for again from 1 s on

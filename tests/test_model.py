@@ -40,7 +40,8 @@ def test_mass_matrix_is_symmetric_positive_definite(name: str) -> None:
 
 
 def test_nps_mass_matrix_diagonal_matches_published_figures() -> None:
-    # FACTS.md: diag M with added mass ~ (6023, 9640, 23755, 4181, 50022, 20874), +-0.5 %
+    # diag M with added mass from npsauv.m's coefficients at rho = 1025:
+    # ~ (6023, 9640, 23755, 4181, 50022, 20874), +-0.5 %
     diag = np.diag(VEHICLES["nps-auv2"].mass_matrix())
     expected = np.array([6023, 9640, 23755, 4181, 50022, 20874])
     assert np.allclose(diag, expected, rtol=5e-3)

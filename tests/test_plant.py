@@ -76,14 +76,15 @@ def turning_radius(veh, rpm: float, rudder_deg: float, seconds: float) -> tuple[
 
 
 def test_nps_steady_turn_at_20_deg_rudder() -> None:
-    # ~2 m/s: thrust 55.4 u^2 = 222 N -> 153 rpm. FACTS.md: ~18 m at 20 deg, 2 m/s.
+    # ~2 m/s: thrust 55.4 u^2 = 222 N -> 153 rpm; Fossen's MSS model turns with ~18 m radius
+    # at 20 deg rudder and 2 m/s
     radius, speed = turning_radius(NPS, 153.0, 20.0, 120)
     assert 1.0 < speed < 2.2
     assert 10.0 < radius < 30.0
 
 
 def test_remus_steady_turn_at_15_deg_rudder() -> None:
-    # FACTS.md: minimum turning radius ~10 m
+    # Prestero 2001 / MSS remus100: minimum turning radius ~10 m
     radius, _ = turning_radius(REMUS, 1300.0, 15.0, 60)
     assert 5.0 < radius < 20.0
 

@@ -8,7 +8,7 @@ Allocation (the inverse of the actuator map for tau_1, tau_5, tau_6):
     n       = T^-1(tau_1, u)                      clipped to |n| <= n_max
     delta_r = tau_6 / (x_r Y_d u_g^2)             clipped to |delta| <= delta_max, rate-limited
     delta_s = -tau_5 / (x_s Z_d u_g^2)            clipped to |delta| <= delta_max, rate-limited
-with u_g = max(u, u_guard): fin authority goes as u^2 and vanishes at u = 0 (NOTES.md).
+with u_g = max(u, u_guard): fin authority goes as u^2 (paper, Sec. V) and vanishes at u = 0.
 
 Anti-windup (documented choice): conditional integration plus projection.
 - the surge integral int u~ is frozen while the thrust is clipped and u~ would push it further;

@@ -2,7 +2,7 @@
 
 Pure: no clock, no I/O. Positions are local NED (m).
 
-Direction (NOTES.md): (12)-(14) put the way-point *ahead* along (theta_d, psi_d):
+Direction (README, "Reading the paper"): (12)-(14) put the way-point *ahead* along (theta_d, psi_d):
 p_d - p = e (c theta_d c psi_d, c theta_d s psi_d, -s theta_d), so
     psi_d   = atan2(y_d - y, x_d - x)                                     (16, corrected)
     theta_d = atan2(z - z_d, sqrt((x - x_d)^2 + (y - y_d)^2))             (15)
@@ -82,7 +82,7 @@ def _los(
     ddx, ddy, ddz = dd[0], dd[1], dd[2]
     out = np.zeros(13)
 
-    # psi_d = atan2(dy, dx), eq. (16) as corrected in NOTES.md
+    # psi_d = atan2(dy, dx), eq. (16) with the direction of (12)-(14)
     hh = dx * dx + dy * dy
     h = math.sqrt(hh)
     g_psi = np.zeros(3)  # d psi_ddot / d d_ddot

@@ -1,6 +1,6 @@
 """Kinematics of the paper's model, eq. (1) and (5)-(10).
 
-Conventions (NOTES.md): NED inertial frame, FRD body frame, zyx Euler angles,
+Conventions (README, "Reading the paper"): NED inertial frame, FRD body frame, zyx Euler angles,
 eta = (x, y, z, phi, theta, psi), nu = (u, v, w, p, q, r).
 
 Pure functions, compiled with numba (`jit` below) because the plant and the controller call
@@ -23,7 +23,7 @@ def jit(fn):
 
 @jit
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
-    """R(Theta): body -> NED rotation, the corrected (5)-(7) of NOTES.md."""
+    """R(Theta): body -> NED, (5)-(7) as the standard zyx rotation (README, "Reading the paper")."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
@@ -36,7 +36,7 @@ def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
 
 @jit
 def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
-    """T(Theta): body rates -> Euler-angle rates, eq. (8)-(10) ((8) as corrected in NOTES.md).
+    """T(Theta): body rates -> Euler-angle rates, eq. (8)-(10) ((8) as read in the README).
 
     Singular at |theta| = 90 deg; guidance keeps theta_d well inside that.
     """

@@ -14,7 +14,7 @@ offsets below; the public functions take a `Vehicle` and arrays or sequences of 
 - D(nu) nu = (D_lin + D_ls exp(-k U)) nu + |u| D_lift nu + D_quad |nu| nu, dissipative
   when D_lift's symmetric part is positive semi-definite (checked when loaded).
 - g(eta): weight and buoyancy (Fossen 2021, eq. 4.6).
-- tau(n, delta_r, delta_s, u): HUGIN's actuator map of Section V as corrected in NOTES.md:
+- tau(n, delta_r, delta_s, u): HUGIN's actuator map of Section V (README, "Reading the paper"):
   tau = (T(n), Y_d u^2 d_r, Z_d u^2 d_s, Q(n), -x_s Z_d u^2 d_s, x_r Y_d u^2 d_r).
 """
 
@@ -444,7 +444,7 @@ def _rpm_for_thrust(p: np.ndarray, t_des: float, u: float) -> float:
 
 @jit
 def _actuator_wrench(p: np.ndarray, n_rpm: float, d_r: float, d_s: float, u: float) -> np.ndarray:
-    """tau(n, delta_r, delta_s) of Section V with NOTES.md's lever-arm signs.
+    """tau(n, delta_r, delta_s) of Section V, lever-arm signs as the README reads them.
 
     Fin forces go as u^2 (paper); tau6 = x_r Y and tau5 = -x_s Z (fins aft: x < 0).
     """
