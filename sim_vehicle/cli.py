@@ -227,6 +227,11 @@ def _main(args: argparse.Namespace) -> int:
         print(f"wpt-sim: stopped at t = {sim.t:.2f} s; received {st.received}, "
               f"dropped {st.bad_frames} bad frames, {st.bad_signature} bad signatures, "
               f"{bad_enc} samples of another encoding", flush=True)  # fmt: skip
+        c = sim.counters
+        print(f"wpt-sim: refused {c.setpoints_ignored} setpoints, {c.commands_denied} commands "
+              f"(bad parameters or unknown); {getattr(transport, 'oversized', 0)} oversized "
+              f"samples, {getattr(transport, 'foreign', 0)} foreign datagrams, "
+              f"{c.handler_errors} handler errors", flush=True)  # fmt: skip
         lat = sorted(sim.counters.answer_latency)
         if lat:
             print(f"wpt-sim: state-to-setpoint round trip over {len(lat)} steps: "

@@ -41,6 +41,7 @@ def serve(
     last_rx = -1.0
     last_step = wall0
     published = None  # wall time the latest state went out, until its answer arrives
+    errors: dict[str, int] = {}  # handler failures per message kind
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -63,12 +64,19 @@ def serve(
         batch = link.receive(timeout)
         if batch:
             last_rx = now
+        for m in vehicle.tick(time.monotonic()):  # re-requests; frees an abandoned upload
+            link.send(m)
         for msg, peer in batch:
             try:
-                replies = vehicle.handle(msg, vehicle.t)
+                replies = vehicle.handle(msg, vehicle.t, time.monotonic())
             except Exception:  # a message we cannot handle must not stop the vehicle
                 vehicle.counters.handler_errors += 1
-                log.exception("dropped %s from %s", msg.get_type(), peer)
+                kind = msg.get_type()
+                seen = errors[kind] = errors.get(kind, 0) + 1
+                if seen == 1:  # the first of a kind with its traceback, then counts at powers of 2
+                    log.exception("dropped %s from %s", kind, peer)
+                elif seen & (seen - 1) == 0:
+                    log.warning("dropped %d %s messages whose handling failed", seen, kind)
                 continue
             for reply in replies:
                 link.send(reply)

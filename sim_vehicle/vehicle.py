@@ -37,7 +37,7 @@ from wpt_service.validation import range_problem
 
 MODE_HOLD, MODE_OFFBOARD, MODE_FAILSAFE = 0, 1, 2
 MODE_NAMES = {MODE_HOLD: "HOLD", MODE_OFFBOARD: "OFFBOARD", MODE_FAILSAFE: "FAILSAFE"}
-SETPOINT_TIMEOUT_S = 2.0  # like ArduSub's GCS failsafe (<= 2.5 s), in vehicle time
+SETPOINT_TIMEOUT_S = 1.0  # s of vehicle time, as PX4's offboard loss timeout COM_OF_LOSS_T
 FIRMWARE_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release
 
 #: Default telemetry intervals in seconds of vehicle time (ODOMETRY follows --rate).
@@ -56,11 +56,27 @@ MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
+MIN_INTERVAL_US = 1e3  # SET_MESSAGE_INTERVAL: at most 1 kHz ...
+MAX_INTERVAL_US = 3.6e9  # ... and at least once an hour; anything else is DENIED
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def _whole(x: float | None, lo: int, hi: int) -> int | None:
+    """A command parameter that must be a whole number in [lo, hi]; None if it is not."""
+    if x is None or x != int(x) or not lo <= x <= hi:
+        return None
+    return int(x)
+
+
 @dataclass
 class VehicleCounters:
     setpoints: int = 0
     setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
     handler_errors: int = 0  # messages whose handling raised (logged and dropped)
+    commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
     # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)
     unanswered: int = 0  # states not answered before the next step (once answers flow)
@@ -161,11 +177,12 @@ class SimVehicle:
         return out
 
     # ------------------------------------------------------------------ messages in
-    def handle(self, msg: Message, now: float) -> list[Message]:
-        """A message from a peer; `now` is the vehicle time (s)."""
+    def handle(self, msg: Message, now: float, wall: float | None = None) -> list[Message]:
+        """A message from a peer; `now` is the vehicle time (s), `wall` the clock the mission
+        protocol's timeouts run on (a ground station's clock: real time; default `now`)."""
         kind = msg.get_type()
         if kind.startswith("MISSION_"):
-            out = self.mission.handle(msg, now)
+            out = self.mission.handle(msg, now if wall is None else wall)
             out += self._drain_mission_events()
             return out
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
@@ -173,6 +190,15 @@ class SimVehicle:
         if kind == "SET_ACTUATOR_CONTROL_TARGET":
             self._on_setpoint(msg)
         return []
+
+    def tick(self, wall: float) -> list[Message]:
+        """Time-driven protocol work on the protocol clock (see `handle`): the mission
+        server's re-requests every 0.25 s and its give-up after 5 s of silence, which frees
+        an abandoned transfer."""
+        out = self.mission.tick(wall)
+        if out:
+            out += self._drain_mission_events()
+        return out
 
     def _drain_mission_events(self) -> list[Message]:
         events = [self.statustext(e) for e in self.mission.events]
@@ -202,51 +228,63 @@ class SimVehicle:
         self.counters.setpoints += 1
 
     def _ack(self, msg: Message, result: int) -> Message:
+        if result != mavlink.MAV_RESULT_ACCEPTED:
+            self.counters.commands_denied += 1
         return mavlink.MAVLink_command_ack_message(
             msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )
 
     def _on_command(self, msg: Message) -> list[Message]:
+        """Every command addressed to us gets a COMMAND_ACK; parameters are checked before
+        use (non-finite or out of range: MAV_RESULT_DENIED, the spec's answer to invalid
+        parameters of a supported command)."""
         if msg.target_system not in (0, self.system):
             return []
         cmd = msg.command
         self.counters.commands[cmd] = self.counters.commands.get(cmd, 0) + 1
         ok, denied, unsupported = (mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED,
                                    mavlink.MAV_RESULT_UNSUPPORTED)  # fmt: skip
+        # COMMAND_INT carries param5/6 as integers x, y: only params 1-4 are used here
+        p1, p2 = _finite(msg.param1), _finite(msg.param2)
         out: list[Message] = []
         if cmd == mavlink.MAV_CMD_REQUEST_MESSAGE:
-            m = self.message_by_id(int(msg.param1))
+            msg_id = _whole(p1, 0, 2**24 - 1)
+            m = None if msg_id is None else self.message_by_id(msg_id)
             if m is None:
                 return [self._ack(msg, denied)]
             return [self._ack(msg, ok), m]
         if cmd == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             return [self._ack(msg, ok), self.autopilot_version()]
         if cmd == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            name = MSG_NAMES.get(int(msg.param1))
-            if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION"):
+            msg_id = _whole(p1, 0, 2**24 - 1)
+            name = None if msg_id is None else MSG_NAMES.get(msg_id)
+            if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION") or p2 is None:
                 return [self._ack(msg, denied)]
-            us = msg.param2
-            if us < 0:
+            # spec: -1 disables, 0 restores the default, else the interval in us
+            if p2 == -1:
                 self.intervals.pop(name, None)
-            elif us == 0:
+            elif p2 == 0:
                 self.intervals[name] = self.dt if name == "ODOMETRY" else DEFAULT_INTERVALS[name]
+            elif MIN_INTERVAL_US <= p2 <= MAX_INTERVAL_US:
+                self.intervals[name] = p2 * 1e-6
             else:
-                self.intervals[name] = us * 1e-6
+                return [self._ack(msg, denied)]
             self._next_due.pop(name, None)
             return [self._ack(msg, ok)]
         if cmd == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
-            arm = msg.param1 > 0.5  # arming in FAILSAFE is allowed: control needs a hand-over
+            if p1 is None:
+                return [self._ack(msg, denied)]
+            arm = p1 > 0.5  # arming in FAILSAFE is allowed: control needs a hand-over
             self.armed = arm
             if not arm:
                 self.setpoint = ActuatorCommand()
             out.append(self.statustext("armed" if arm else "disarmed"))
             return [self._ack(msg, ok)] + out
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
-            custom = int(msg.param2)
-            if not (int(msg.param1) & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED) or custom not in (
-                MODE_HOLD,
-                MODE_OFFBOARD,
-            ):
+            flags, custom = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
+            if (flags is None or custom is None
+                    or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+                    or custom not in (MODE_HOLD, MODE_OFFBOARD)):  # fmt: skip
                 return [self._ack(msg, denied)]
             self.mode = custom
             if custom == MODE_OFFBOARD:
@@ -255,8 +293,8 @@ class SimVehicle:
                 self.setpoint = ActuatorCommand()
             return [self._ack(msg, ok), self.statustext(f"mode {MODE_NAMES[custom]}")]
         if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq = int(msg.param1)
-            if not self.mission.set_current(seq):
+            seq = _whole(p1, 0, 65535)
+            if seq is None or not self.mission.set_current(seq):
                 return [self._ack(msg, denied)]
             return [self._ack(msg, ok)] + self._current_changed()
         return [self._ack(msg, unsupported)]

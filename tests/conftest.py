@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import socket
@@ -77,3 +78,30 @@ def sim() -> Iterator[SimProcess]:
     s = start_sim()
     yield s
     s.stop()
+
+
+def free_tcp_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def client_config(tmp: Path, name: str, router_port: int) -> Path:
+    """Zenoh's own JSON5: client mode, only through the router, no scouting."""
+    p = tmp / f"{name}.json5"
+    p.write_text(json.dumps({"mode": "client",
+                             "connect": {"endpoints": [f"tcp/127.0.0.1:{router_port}"]},
+                             "scouting": {"multicast": {"enabled": False}}}))  # fmt: skip
+    return p
+
+
+@pytest.fixture
+def router():
+    port = free_tcp_port()
+    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "router", "--listen",
+                             f"tcp/127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    assert "router" in proc.stdout.readline()
+    yield port
+    proc.send_signal(signal.SIGTERM)
+    proc.wait(10)

@@ -54,3 +54,26 @@ def test_garbage_and_bad_crc_are_dropped_and_counted() -> None:
     rx.decode(b"\xfd" + b"\x00" * 40, "r")  # must not raise
     assert rx.stats.bad_frames >= 1
     assert len(rx.decode(good, "s")) == 1
+
+
+def test_a_frame_signed_before_a_restart_is_refused_after_it() -> None:
+    """A signed ARM captured 20 s before the vehicle restarted: pymavlink alone would take it
+    (a new stream may be a minute old); the restarted codec refuses what predates it."""
+    import time
+
+    now = time.time()
+    arm = mavlink.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    captured = MavCodec(255, 190, KEY, now_unix=now - 20.0).encode(arm)
+    restarted = MavCodec(1, 1, KEY, now_unix=now)
+    assert restarted.decode(captured, "attacker") == []
+    assert restarted.stats.bad_signature == 1
+    # a genuine sender, running since long before the restart, signs with the wall clock
+    genuine = MavCodec(255, 190, KEY)
+    genuine._encoder.signing.timestamp -= 100 * 10**5  # its counter lags the clock by 100 s
+    assert len(restarted.decode(genuine.encode(arm), "gcs")) == 1
+
+
+def test_sequence_numbers_advance_frame_by_frame() -> None:
+    tx, rx = MavCodec(255, 190), MavCodec(1, 1)
+    seqs = [rx.decode(tx.encode(hb()), "p")[0].get_seq() for _ in range(300)]
+    assert seqs[:3] == [0, 1, 2] and seqs[256] == 0 and seqs[299] == 43

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import signal
-import socket
 import subprocess
 import sys
 import threading
@@ -16,7 +15,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from tests.conftest import ROOT, start_sim
+from tests.conftest import ROOT, client_config, free_tcp_port, start_sim
 from wpt_service.connection import download, open_link, upload, wait_heartbeat
 from wpt_service.controller import default_config
 from wpt_service.mission_protocol import same_items
@@ -36,33 +35,6 @@ from wpt_service.zenoh_link import (
 
 CASE = ROOT / "missions" / "case_study.plan"
 REMUS = ROOT / "missions" / "remus_survey.plan"
-
-
-def free_tcp_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def client_config(tmp: Path, name: str, router_port: int) -> Path:
-    """Zenoh's own JSON5: client mode, only through the router, no scouting."""
-    p = tmp / f"{name}.json5"
-    p.write_text(json.dumps({"mode": "client",
-                             "connect": {"endpoints": [f"tcp/127.0.0.1:{router_port}"]},
-                             "scouting": {"multicast": {"enabled": False}}}))  # fmt: skip
-    return p
-
-
-@pytest.fixture
-def router():
-    port = free_tcp_port()
-    proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "router", "--listen",
-                             f"tcp/127.0.0.1:{port}"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)  # fmt: skip
-    assert "router" in proc.stdout.readline()
-    yield port
-    proc.send_signal(signal.SIGTERM)
-    proc.wait(10)
 
 
 def home_args(plan: Path) -> list[str]:

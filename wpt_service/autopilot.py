@@ -191,9 +191,15 @@ def autopilot_step(
     w_hat = cs.w_hat
     if cfg.adapt and not sat.any:
         w_hat = _project(np.add(w_hat, dt * law.d_w_hat), cfg.w_hat_bound)
+    int_u = cs.int_u + dt * d_int
+    alpha = [float(x) for x in np.add(cs.alpha234, dt * law.d_alpha234)]
+    if cfg.state_bound is not None:  # bounded: no single bad sample winds them up for good
+        b = cfg.state_bound
+        int_u = _clip(int_u, b[0])
+        alpha = [_clip(a, lim) for a, lim in zip(alpha, b[1:4], strict=True)]
     cs = ControllerState(
-        int_u=cs.int_u + dt * d_int,
-        alpha234=tuple(float(x) for x in np.add(cs.alpha234, dt * law.d_alpha234)),  # type: ignore[arg-type]
+        int_u=int_u,
+        alpha234=tuple(alpha),  # type: ignore[arg-type]
         w_hat=tuple(w_hat),  # type: ignore[arg-type]
     )
     return StepResult(

@@ -394,6 +394,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if lat is not None:
         print(f"loop: {s['cycles']} cycles, {s['overruns']} overruns; state-to-setpoint median "
               f"{lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms", flush=True)  # fmt: skip
+    rej = s["link"]
+    print(f"link: received {rej['received']} frames; rejected {rej['bad_frames']} bad frames, "
+          f"{rej['bad_signatures']} bad signatures, {rej['foreign_datagrams']} foreign datagrams, "
+          f"{rej['oversized_samples'] + rej['bad_encoding_samples']} bad samples, "
+          f"{s['foreign_frames']} frames of other systems, {s['invalid_samples']} invalid states",
+          flush=True)  # fmt: skip
     if ended is not None:
         print(f"wpt: {ended}", file=sys.stderr)
     if stopped_by:

@@ -85,9 +85,10 @@ def wait_heartbeat(
             if on_wait is not None and now - start >= 1.0:
                 on_wait(now - start)
             next_hb += 1.0
-        for msg, _ in link.receive(min(0.1, max(0.0, next_hb - now))):
+        for msg, peer in link.receive(min(0.1, max(0.0, next_hb - now))):
             if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
                 if msg.get_srcSystem() != 0:
+                    link.lock(peer)  # udpin: this address is the vehicle from now on
                     return msg.get_srcSystem(), msg.get_srcComponent()
 
 

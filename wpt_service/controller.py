@@ -117,18 +117,38 @@ class ControllerConfig:
     theta_max: float = DEFAULT_THETA_MAX_RAD
     # box for the projection of w_hat (N, N m); None: no bound
     w_hat_bound: Vec6 | None = None
+    # bounds on |int u~| (m) and |alpha_2|, |alpha_3| (m/s), |alpha_4| (rad/s): no single bad
+    # sample can wind them up for good (see default_config); None: no bound
+    state_bound: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.loop not in LOOP_RESOLUTIONS:
             raise ValueError(f"loop must be one of {LOOP_RESOLUTIONS}, not {self.loop!r}")
 
 
+#: int u~ may hold at most this many seconds of the top speed (m); the case study's peak is
+#: 0.07 m on nps-auv2 and 0.7 m on remus100
+INT_U_BOUND_S = 60.0
+#: alpha_2, alpha_3 (desired sway and heave, m/s) at most this multiple of the top speed
+ALPHA_SPEED_FACTOR = 2.0
+#: alpha_4 (desired roll rate) at most this, rad/s (remus100 peaks at 1.9 rad/s in its survey)
+ALPHA_ROLL_RATE_BOUND = 12.0
+
+
 def default_config(veh: Vehicle, **overrides: object) -> ControllerConfig:
     """Scaled gains; w_hat projected onto |w_i| <= the largest thrust (forces) and that force
-    at half the hull length (moments): the vehicle could not counteract more anyway."""
+    at half the hull length (moments): the vehicle could not counteract more anyway. The
+    integral and the dynamic states (39) are bounded far above their nominal range (tied to
+    the vehicle's top speed), so one absurd sample cannot leave them wound up."""
+    from wpt_service.model import top_speed
+
     t_max = thrust(veh, veh.propeller.max_rpm, 0.0)
     bound = (t_max,) * 3 + (0.5 * t_max * veh.length,) * 3
-    cfg = ControllerConfig(gains=scaled_gains(veh), w_hat_bound=bound)  # type: ignore[arg-type]
+    v = top_speed(veh)
+    states = (INT_U_BOUND_S * v, ALPHA_SPEED_FACTOR * v, ALPHA_SPEED_FACTOR * v,
+              ALPHA_ROLL_RATE_BOUND)  # fmt: skip
+    cfg = ControllerConfig(gains=scaled_gains(veh), w_hat_bound=bound,  # type: ignore[arg-type]
+                           state_bound=states)  # fmt: skip
     return replace(cfg, **overrides)  # type: ignore[arg-type]
 
 

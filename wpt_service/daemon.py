@@ -34,11 +34,11 @@ import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from wpt_service.autopilot import NEUTRAL, AutopilotState, StepResult, autopilot_step
 from wpt_service.connection import run_mission_operation, wait_heartbeat
-from wpt_service.controller import ControllerConfig
+from wpt_service.controller import ControllerConfig, ControllerState
 from wpt_service.guidance import Waypoint
 from wpt_service.mavlink import Link, Message, mavlink
 from wpt_service.mission_protocol import MissionClient, MissionTransferError, same_items
@@ -46,7 +46,7 @@ from wpt_service.missions import Mission, MissionItem, mission_waypoints, to_ned
 from wpt_service.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.simulate import SimResult, Trace, summarize
 from wpt_service.telemetry import InvalidSampleError, VehicleSample, sample_from_odometry
-from wpt_service.validation import range_problem, state_problem
+from wpt_service.validation import latlon_problem, range_problem, state_problem
 
 log = logging.getLogger("wpt")
 
@@ -81,6 +81,7 @@ class LoopTiming:
     overruns: int = 0
     stale_events: int = 0
     invalid_samples: int = 0
+    foreign_frames: int = 0  # from another system/component than the vehicle's
 
 
 def msg_stamp(t: float) -> int:
@@ -163,23 +164,34 @@ class Service:
             while result is None and time.monotonic() < end:
                 for msg, _ in self.link.receive(0.01):  # observe the whole batch
                     self._observe(msg)
-                    if msg.get_type() == "COMMAND_ACK" and msg.command == cmd:
+                    if (
+                        msg.get_type() == "COMMAND_ACK"
+                        and msg.command == cmd
+                        and self._from_vehicle(msg)
+                    ):
                         result = int(msg.result)
             if result is not None:
                 return result
         raise ServiceError(f"no COMMAND_ACK for command {cmd} from system {self.target[0]}")
 
+    def _from_vehicle(self, msg: Message) -> bool:
+        return (msg.get_srcSystem(), msg.get_srcComponent()) == self.target
+
     def _observe(self, msg: Message) -> None:
+        if not self._from_vehicle(msg):
+            self.timing.foreign_frames += 1  # another system or component: not our vehicle
+            return
         kind = msg.get_type()
-        if msg.get_srcSystem() == self.target[0]:
-            self._last_frame_wall = time.monotonic()
-        if kind == "HEARTBEAT" and msg.get_srcSystem() == self.target[0]:
+        self._last_frame_wall = time.monotonic()
+        if kind == "HEARTBEAT":
             self._heartbeat = msg
         elif kind == "GPS_GLOBAL_ORIGIN" and self.origin is None:
-            self.origin = (msg.latitude * 1e-7, msg.longitude * 1e-7)
-        elif kind == "ODOMETRY" and msg.get_srcSystem() == self.target[0]:
+            lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
+            if latlon_problem(lat, lon) is None:
+                self.origin = (lat, lon)
+        elif kind == "ODOMETRY":
             self._latest_stamp = int(msg.time_usec)
-        elif kind == "STATUSTEXT" and msg.get_srcSystem() == self.target[0]:
+        elif kind == "STATUSTEXT":
             log.info("vehicle: %s", msg.text)
 
     def _mission_op(self, start: Callable[[MissionClient, float], list]) -> MissionClient:
@@ -414,7 +426,7 @@ class Service:
             for msg, _ in batch:
                 received = time.monotonic()
                 self._observe(msg)
-                if msg.get_type() == "ODOMETRY" and msg.get_srcSystem() == self.target[0]:
+                if msg.get_type() == "ODOMETRY" and self._from_vehicle(msg):
                     self.handle_odometry(msg, received)
                 if self.complete:
                     break
@@ -463,6 +475,10 @@ class Service:
                 self._mission_op(lambda c, now: c.upload(self.items, now))
             self._hand_over()
             self._next_t = None
+            # the integral and the dynamic states start afresh (the vehicle may have been
+            # anywhere meanwhile); w_hat, bounded by its projection, keeps what it learned
+            cs = self.ap.controller
+            self.ap = replace(self.ap, controller=ControllerState(w_hat=cs.w_hat))
         except (MissionTransferError, ServiceError) as exc:
             log.warning("recovery failed, will retry: %s", exc)
 
@@ -502,5 +518,15 @@ class Service:
             overruns=self.timing.overruns,
             stale_events=self.timing.stale_events,
             invalid_samples=self.timing.invalid_samples,
+            foreign_frames=self.timing.foreign_frames,
         )
+        st = self.link.codec.stats
+        out["link"] = {
+            "received": st.received,
+            "bad_frames": st.bad_frames,
+            "bad_signatures": st.bad_signature,
+            "foreign_datagrams": getattr(self.link.transport, "foreign", 0),
+            "oversized_samples": getattr(self.link.transport, "oversized", 0),
+            "bad_encoding_samples": getattr(self.link.transport, "bad_encoding", 0),
+        }
         return out

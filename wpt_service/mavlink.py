@@ -21,6 +21,7 @@ import select  # noqa: E402
 import socket  # noqa: E402
 import struct  # noqa: E402
 import time  # noqa: E402
+from collections import OrderedDict  # noqa: E402
 from collections.abc import Iterable  # noqa: E402
 from dataclasses import dataclass, field  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -57,10 +58,22 @@ def load_signing_key(path: str | Path) -> bytes:
 
 
 class _SigningMAVLink(mavlink.MAVLink):
-    """pymavlink's MAVLink with the stream timestamp restored when a signature fails."""
+    """pymavlink's MAVLink with the stream timestamp restored when a signature fails, and no
+    frame signed before this process started accepted (`not_before`, in signing time units).
+
+    pymavlink takes a new stream's first frame if it is at most a minute old; after a restart
+    every stream is new, so a frame captured up to a minute before it could be replayed. A
+    genuine peer signs with its current clock, which is after our start (peers whose clock
+    lags ours are refused until it catches up)."""
+
+    not_before = 0
 
     def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
         key = (msgbuf[-13], srcSystem, srcComponent)
+        if key not in self.signing.stream_timestamps:
+            stamp = int.from_bytes(bytes(msgbuf[-12:-6]), "little")
+            if stamp < self.not_before:
+                return False  # a new stream must be younger than this process
         before = self.signing.stream_timestamps.get(key)
         ok = super().check_signature(msgbuf, srcSystem, srcComponent)
         if not ok:
@@ -83,6 +96,8 @@ class LinkStats:
 class MavCodec:
     """Encode for one (system, component); decode per peer (each has its own parse state)."""
 
+    MAX_DECODERS = 256  # peers whose parse state is kept (least recently heard evicted)
+
     def __init__(
         self,
         system: int,
@@ -95,8 +110,11 @@ class MavCodec:
         self.signing_key = signing_key
         self.link_id = link_id
         self.stats = LinkStats()
+        self._clock = now_unix  # a fixed clock (tests); None: the wall clock
+        started = time.time() if now_unix is None else now_unix
+        self._not_before = int((started - SIGNING_EPOCH_OFFSET_S) * 1e5)
         self._encoder = self._new(now_unix)
-        self._decoders: dict[object, mavlink.MAVLink] = {}
+        self._decoders: OrderedDict[object, mavlink.MAVLink] = OrderedDict()
 
     def _new(self, now_unix: float | None = None) -> mavlink.MAVLink:
         mav = _SigningMAVLink(None, srcSystem=self.system, srcComponent=self.component)
@@ -107,6 +125,7 @@ class MavCodec:
             mav.signing.sign_outgoing = True
             now = time.time() if now_unix is None else now_unix
             mav.signing.timestamp = int((now - SIGNING_EPOCH_OFFSET_S) * 1e5)
+            mav.not_before = self._not_before
         return mav
 
     @property
@@ -116,12 +135,25 @@ class MavCodec:
 
     def encode(self, msg: Message) -> bytes:
         self.stats.sent += 1
-        return bytes(msg.pack(self._encoder))
+        if self.signing_key is not None and self._clock is None:
+            # the spec's signing clock is wall time (10 us since 2015): follow it, so that a
+            # long-running sender's frames are never older than a restarted receiver
+            sig = self._encoder.signing
+            sig.timestamp = max(sig.timestamp, int((time.time() - SIGNING_EPOCH_OFFSET_S) * 1e5))
+        data = bytes(msg.pack(self._encoder))
+        # pymavlink advances the sequence number only inside MAVLink.send(): do it here, so
+        # receivers (MAVProxy's `link`, mavloss) can count loss
+        self._encoder.seq = (self._encoder.seq + 1) % 256
+        return data
 
     def decode(self, data: bytes, peer: object = None) -> list[Message]:
         """Messages in a datagram; bad frames are dropped and counted, never raised."""
         dec = self._decoders.get(peer)
-        if dec is None:
+        if dec is not None:
+            self._decoders.move_to_end(peer)
+        else:
+            if len(self._decoders) >= self.MAX_DECODERS:  # a flood of sources: forget the
+                self._decoders.popitem(last=False)  # least recently heard one's parse state
             dec = self._decoders[peer] = self._new()
             if self.signing_key is not None:
                 # share the replay state: a frame replayed to another decoder is still old
@@ -182,6 +214,15 @@ def parse_hostport(text: str, what: str = "address") -> Peer:
     return host, p
 
 
+def _resolve(peer: Peer) -> Peer:
+    """(host, port) with the host as the IPv4 address datagrams will come from."""
+    try:
+        info = socket.getaddrinfo(peer[0], peer[1], socket.AF_INET, socket.SOCK_DGRAM)
+    except OSError as exc:
+        raise LinkError(f"cannot resolve host {peer[0]!r} ({exc.strerror or exc})") from None
+    return (info[0][4][0], info[0][4][1])
+
+
 def _is_loopback(host: str) -> bool:
     try:
         return socket.gethostbyname(host).startswith("127.")
@@ -192,10 +233,15 @@ def _is_loopback(host: str) -> bool:
 class UdpTransport:
     """UDP on one socket. Two modes, named as in pymavlink's URLs:
 
-    - ``udpout:HOST:PORT``: send to HOST:PORT from an ephemeral local port;
+    - ``udpout:HOST:PORT`` (a client): send to HOST:PORT from an ephemeral local port, and
+      accept datagrams from that address only (others are dropped and counted in `foreign`);
     - ``udpin:HOST:PORT`` / server: bind HOST:PORT; `send` goes to every peer heard from in
-      the last `peer_timeout` seconds plus the fixed `outputs` (e.g. a GCS on 14550).
+      the last `peer_timeout` seconds plus the fixed `outputs` (e.g. a GCS on 14550), at most
+      MAX_PEERS of them. A client listening this way calls `lock(peer)` once it has found its
+      vehicle: from then on it talks to that address alone.
     """
+
+    MAX_PEERS = 64  # a flood of source addresses cannot grow the table without bound
 
     supports_polling = True
 
@@ -206,6 +252,8 @@ class UdpTransport:
         outputs: Iterable[Peer] = (),
         peer_timeout: float = 10.0,
     ) -> None:
+        if target is not None:
+            target = _resolve(target)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         if bind is None:
             # a client's ephemeral port: on loopback when the target is, otherwise on the
@@ -214,6 +262,8 @@ class UdpTransport:
             local = "127.0.0.1" if target is None or _is_loopback(target[0]) else ""
             bind = (local, 0)
         self.send_errors = 0
+        self.foreign = 0  # datagrams from an address we do not talk to
+        self.locked: Peer | None = None
         try:
             self.sock.bind(bind)
         except OSError as exc:
@@ -255,14 +305,23 @@ class UdpTransport:
     def fileno(self) -> int:
         return self.sock.fileno()
 
+    def lock(self, peer: Peer) -> None:
+        """Talk to `peer` alone from now on (a client that found its vehicle)."""
+        self.locked = peer
+        self.peers = {}
+
     def send(self, data: bytes, topic: str = "") -> None:
+        only = self.target or self.locked
+        if only is not None:  # a client: its vehicle alone
+            self.send_to(data, only)
+            return
         dests: dict[Peer, None] = {}  # ordered and without repeats: one copy per peer
-        if self.target is not None:
-            dests[self.target] = None
         now = time.monotonic()
-        for p, seen in self.peers.items():
-            if now - seen <= self.peer_timeout:
-                dests[p] = None
+        stale = [p for p, seen in self.peers.items() if now - seen > self.peer_timeout]
+        for p in stale:  # pruned: the table holds the live peers only
+            del self.peers[p]
+        for p in self.peers:
+            dests[p] = None
         for o in self.outputs:
             dests[o] = None
         for d in dests:
@@ -288,9 +347,20 @@ class UdpTransport:
                 break
             except OSError:  # e.g. ECONNREFUSED reported for an earlier send
                 continue
+            only = self.target or self.locked
+            if only is not None:
+                if addr != only:
+                    self.foreign += 1
+                    continue
+            elif addr not in self.peers and len(self.peers) >= self.MAX_PEERS:
+                self._evict_oldest()
             self.peers[addr] = now
             out.append((data, addr))
         return out
+
+    def _evict_oldest(self) -> None:
+        oldest = min(self.peers, key=self.peers.__getitem__)
+        del self.peers[oldest]
 
     def close(self) -> None:
         self.sock.close()
@@ -328,6 +398,12 @@ class Link:
             self.transport.send(data, msg.get_type())
         else:
             self.transport.send_to(data, peer, msg.get_type())
+
+    def lock(self, peer: Peer) -> None:
+        """Talk to this peer alone (where the transport can tell peers apart)."""
+        lock = getattr(self.transport, "lock", None)
+        if lock is not None:
+            lock(peer)
 
     def receive(self, timeout: float) -> list[tuple[Message, Peer]]:
         out = []

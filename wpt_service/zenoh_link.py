@@ -65,6 +65,14 @@ def service_key(vehicle_id: str) -> str:
     return "/".join((PREFIX, "service", vehicle_id, "alive"))
 
 
+#: A MAVLink 2 frame is at most 280 bytes (10 header + 255 payload + 2 CRC + 13 signature);
+#: every sample carries one. Larger samples are dropped and counted.
+MAX_FRAME_BYTES = 280
+#: Zenoh's own reassembly cap on our sessions (its default: 1 GiB)
+MAX_MESSAGE_BYTES = 65536
+ZENOH_DEFAULT_MAX_MESSAGE = 1 << 30
+
+
 def make_config(
     config_file: str | Path | None = None,
     listen: list[str] | None = None,
@@ -74,7 +82,7 @@ def make_config(
     """Zenoh's own JSON5 file if given; otherwise loopback-only peer defaults."""
     if config_file is not None:
         try:
-            return zenoh.Config.from_file(str(config_file))
+            return _bounded(zenoh.Config.from_file(str(config_file)))
         except Exception as exc:
             raise LinkError(
                 f"{config_file}: not a usable Zenoh config: {_zenoh_reason(exc)}"
@@ -88,6 +96,15 @@ def make_config(
         except Exception as exc:  # zenoh.ZError, with Rust source paths in its text
             raise LinkError(f"{key} endpoint {', '.join(endpoints)}: {_zenoh_reason(exc)} "
                             "(expected e.g. tcp/127.0.0.1:7447)") from None  # fmt: skip
+    return _bounded(conf)
+
+
+def _bounded(conf: zenoh.Config) -> zenoh.Config:
+    """Cap the size of a message Zenoh reassembles from the link (its default is 1 GiB, so a
+    peer could make us buffer gigabytes); a file that sets its own cap keeps it."""
+    key = "transport/link/rx/max_message_size"
+    if json.loads(conf.get_json(key)) == ZENOH_DEFAULT_MAX_MESSAGE:
+        conf.insert_json5(key, str(MAX_MESSAGE_BYTES))
     return conf
 
 
@@ -196,6 +213,7 @@ class ZenohTransport:
             raise ValueError(f"role must be 'vehicle' or 'client', not {role!r}")
         self.session, self.vehicle_id, self.role = session, vehicle_id, role
         self.bad_encoding = 0
+        self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
         self._last_traffic = -math.inf  # time.monotonic() of the last sample taken or sent
         self._publishers: dict[str, zenoh.Publisher] = {}
         listen = (
@@ -213,6 +231,9 @@ class ZenohTransport:
         self._token = session.liveliness().declare_token(token_key) if token_key else None
 
     def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
+        if len(sample.payload) > MAX_FRAME_BYTES:  # one MAVLink 2 frame per sample: no more
+            self.oversized += 1
+            return
         encoding = str(sample.encoding)
         if encoding == ENCODING:
             out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))

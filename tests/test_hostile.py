@@ -1,0 +1,171 @@
+"""Hostile and broken input: no frame, sample or file may crash, lock or wreck either side."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sim_vehicle.vehicle import SimVehicle
+from tests.conftest import ROOT
+from wpt_service.autopilot import AutopilotState, autopilot_step
+from wpt_service.controller import default_config
+from wpt_service.mavlink import mavlink
+from wpt_service.missions import DEFAULT_ORIGIN, mission_waypoints, read_mission, to_ned
+from wpt_service.model import load_vehicle, top_speed
+from wpt_service.plant import Environment, PlantState, step
+from wpt_service.validation import state_problem
+
+CASE = ROOT / "missions" / "case_study.plan"
+W = (100.0, 100.0, 100.0, 0.0, 0.0, 0.0)
+
+
+def fly(corrupt_at: float | None, eta_bad=None, nu_bad=None, duration: float = 400.0):
+    """The case study through the service's gate (state_problem) and the autopilot; at
+    `corrupt_at` one sample is replaced by (eta_bad, nu_bad). Returns (complete, t, w_hat,
+    rejected samples, the controller state's peak magnitudes)."""
+    veh = load_vehicle("nps-auv2")
+    cfg = default_config(veh)
+    mission = read_mission(CASE)
+    wps = mission_waypoints(mission, DEFAULT_ORIGIN)
+    home = to_ned(mission.home[0], mission.home[1], 0.0, DEFAULT_ORIGIN)
+    state = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    ap, top, rejected, cmd = AutopilotState(), top_speed(veh), 0, None
+    peak = 0.0
+    for _ in range(round(duration / 0.02)):
+        eta, nu = state.eta, state.nu
+        if corrupt_at is not None and abs(state.t - corrupt_at) < 0.01:
+            eta = eta_bad if eta_bad is not None else eta
+            nu = nu_bad if nu_bad is not None else nu
+        if state_problem(eta, nu, top) is not None:
+            rejected += 1  # the service drops it: the last command is held
+        else:
+            res = autopilot_step(veh, cfg, ap, wps, eta, nu, state.t, 0.02)
+            ap, cmd = res.state, res.command
+            c = ap.controller
+            peak = max(peak, abs(c.int_u), *(abs(a) for a in c.alpha234))
+            if res.complete:
+                return True, state.t, ap.controller.w_hat, rejected, peak
+        state = step(state, cmd, 0.02, veh, Environment(W))
+    return False, state.t, ap.controller.w_hat, rejected, peak
+
+
+@pytest.fixture(scope="module")
+def clean():
+    return fly(None)
+
+
+def test_an_absurd_sample_is_rejected_and_changes_nothing(clean) -> None:
+    done, t, w, rejected, _ = fly(100.0, nu_bad=(3e38, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert done and rejected == 1
+    assert t == pytest.approx(clean[1], abs=0.05)
+    assert w == pytest.approx(clean[2], abs=0.5)
+
+
+def test_a_plausible_but_wrong_sample_leaves_nothing_wound_up(clean) -> None:
+    """Finite and inside the plausibility gate (4.9x the top speed, 11 rad/s): it reaches the
+    controller, whose bounded states recover; the mission ends as the clean one does."""
+    bad_nu = (14.5, 1.0, -1.0, 11.0, -11.0, 11.0)
+    done, t, w, rejected, peak = fly(100.0, nu_bad=bad_nu)
+    assert done and rejected == 0
+    assert abs(t - clean[1]) < 3.0  # s, of a 254 s mission
+    assert max(abs(a - b) for a, b in zip(w[:3], clean[2][:3])) < 10.0  # N, of 100
+    veh = load_vehicle("nps-auv2")
+    assert peak <= max(default_config(veh).state_bound)  # type: ignore[arg-type]
+
+
+def _command(cmd: int, *params: float) -> object:
+    p = list(params) + [0.0] * (7 - len(params))
+    return mavlink.MAVLink_command_long_message(1, 1, cmd, 0, *p)
+
+
+BAD = [math.nan, math.inf, -math.inf, 1e30, -1e30, -1.0, 0.5, 3e38]
+
+
+@pytest.mark.parametrize("cmd", [mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_CMD_REQUEST_MESSAGE,
+                                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                                 mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
+                                 mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 31000])  # fmt: skip
+def test_every_command_with_any_parameters_gets_its_ack(cmd: int) -> None:
+    sim = SimVehicle(load_vehicle("nps-auv2"))
+    for p1 in BAD + [0.0, 1.0, 33.0]:
+        for p2 in BAD + [0.0, 20000.0]:
+            out = sim.handle(_command(cmd, p1, p2), sim.t)
+            acks = [m for m in out if m.get_type() == "COMMAND_ACK"]
+            assert len(acks) == 1 and acks[0].command == cmd, (p1, p2)
+    assert sim.counters.handler_errors == 0
+    # telemetry still encodes whatever was accepted
+    for m in sim.due_telemetry():
+        m.pack(mavlink.MAVLink(None))
+
+
+@pytest.mark.parametrize("interval", [math.nan, math.inf, 1e30, -5.0, 0.5, 1e12])
+def test_a_stream_cannot_be_set_to_a_nonsense_interval(interval: float) -> None:
+    sim = SimVehicle(load_vehicle("nps-auv2"))
+    out = sim.handle(_command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                              mavlink.MAVLINK_MSG_ID_ODOMETRY, interval), sim.t)  # fmt: skip
+    assert out[0].result == mavlink.MAV_RESULT_DENIED
+    assert sim.intervals["ODOMETRY"] == pytest.approx(sim.dt)
+
+
+def _neutral_after_last_setpoint(name: str) -> float:
+    """Vehicle seconds from the last setpoint (full thrust, full fins) to every actuator
+    within 1 % of its range of neutral, with the setpoints stopped."""
+    veh = load_vehicle(name)
+    sim = SimVehicle(veh, rate=50.0, start=PlantState(nu=(1.5, 0, 0, 0, 0, 0)))
+    sim.handle(_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1), sim.t)
+    sim.handle(_command(mavlink.MAV_CMD_DO_SET_MODE, 1, 1), sim.t)
+    for _ in range(250):  # 5 s at full deflection
+        sim.handle(mavlink.MAVLink_set_actuator_control_target_message(
+            sim.stamp, 0, 1, 1, [1.0, 1.0, 1.0, 0, 0, 0, 0, 0]), sim.t)  # fmt: skip
+        sim.advance()
+    last = sim.t
+    while sim.t - last < 20.0:
+        sim.advance()
+        s = sim.state
+        if (abs(s.rpm) <= 0.01 * veh.propeller.max_rpm
+                and abs(s.rudder) <= 0.01 * veh.rudder.max_angle
+                and abs(s.dive) <= 0.01 * veh.dive_planes.max_angle):  # fmt: skip
+            return sim.t - last
+    return math.inf
+
+
+@pytest.mark.parametrize(("name", "bound"), [("nps-auv2", 3.2), ("remus100", 5.7)])
+def test_the_failsafe_reaches_neutral_within_its_documented_time(name: str, bound: float) -> None:
+    t = _neutral_after_last_setpoint(name)
+    assert t <= bound, t
+
+
+def test_a_strangers_abandoned_upload_is_re_requested_then_freed_over_a_real_socket() -> None:
+    """Over UDP: a stranger's MISSION_COUNT makes the vehicle ask for item 0 every 0.25 s and
+    give up after 5 s (OPERATION_CANCELLED); then the owner's upload goes through."""
+    import time
+
+    from tests.conftest import start_sim
+    from wpt_service.connection import upload, wait_heartbeat
+    from wpt_service.mavlink import Link, MavCodec, UdpTransport
+
+    sim = start_sim()
+    stranger = Link(UdpTransport(target=("127.0.0.1", sim.port)), MavCodec(42, 7))
+    owner = Link(UdpTransport(target=("127.0.0.1", sim.port)), MavCodec(245, 190))
+    try:
+        assert wait_heartbeat(stranger, 10) == (1, 1)
+        stranger.send(mavlink.MAVLink_mission_count_message(1, 1, 3, 0))
+        requests, cancelled, t0 = [], None, time.monotonic()
+        while cancelled is None and time.monotonic() - t0 < 8.0:
+            for m, _ in stranger.receive(0.05):
+                if m.get_type() == "MISSION_REQUEST_INT" and m.target_system == 42:
+                    requests.append(time.monotonic() - t0)
+                if m.get_type() == "MISSION_ACK" and m.target_system == 42:
+                    cancelled = (m.type, time.monotonic() - t0)
+        assert cancelled is not None and cancelled[0] == mavlink.MAV_MISSION_OPERATION_CANCELLED
+        assert 4.8 < cancelled[1] < 6.5
+        gaps = [b - a for a, b in zip(requests, requests[1:])]
+        assert len(requests) >= 15 and 0.2 < sorted(gaps)[len(gaps) // 2] < 0.35
+        target = wait_heartbeat(owner, 10)
+        items = read_mission(CASE).items
+        upload(owner, target, items)  # raises MissionTransferError if it is refused
+    finally:
+        stranger.close()
+        owner.close()
+        sim.stop()
