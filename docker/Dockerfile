@@ -7,6 +7,8 @@ ARG BASE=python:3.11-slim
 
 # Stage 1 installs into a venv; only the venv reaches the image (not the wheels or sources).
 FROM ${BASE} AS install
+# a label, so that docker/build.sh can remove this stage's untagged image after the build
+LABEL org.wpt.stage=install
 # wheels built on the host (docker/build.sh); empty for an online build
 COPY docker/wheels/ /tmp/wheels/
 COPY pyproject.toml README.md /src/
@@ -18,14 +20,15 @@ RUN set -eux; \
         /opt/wpt/bin/pip install --no-cache-dir --no-index --find-links /tmp/wheels wpt; \
     else \
         /opt/wpt/bin/pip install --no-cache-dir /src; \
-    fi; \
-    /opt/wpt/bin/pip uninstall --yes pip
+    fi
 # Compile every kernel into the image: a new container must not spend ~15 s compiling before
 # it can serve. NUMBA_CPU_NAME=generic keys the cache on x86-64 in general rather than on the
 # build host's CPU model and features, so it stays valid on any x86-64 host (numba silently
 # recompiles when the key differs); `python -m benchmarks startup` measures its per-step cost.
 ENV NUMBA_CACHE_DIR=/opt/wpt-cache NUMBA_CPU_NAME=generic
-RUN /opt/wpt/bin/wpt compile
+# then pip and setuptools leave: nothing at run time needs them (setuptools 66 has a CVE)
+RUN /opt/wpt/bin/wpt compile && \
+    /opt/wpt/bin/python -m pip uninstall --yes --quiet setuptools pip
 
 FROM ${BASE}
 COPY --from=install /opt/wpt /opt/wpt
@@ -41,5 +44,5 @@ ENV PATH=/opt/wpt/bin:$PATH \
     PYTHONUNBUFFERED=1
 WORKDIR /home/wpt
 # the interpreter and the package import: the image can run any role
-HEALTHCHECK --interval=30s --timeout=10s CMD ["python3", "-c", "import wpt_service.mavlink, sim_vehicle.vehicle"]
+HEALTHCHECK --start-period=10s --interval=5s --timeout=5s --retries=3 CMD ["python3", "-c", "import wpt_service.mavlink, sim_vehicle.vehicle"]
 CMD ["wpt", "--help"]

@@ -1,20 +1,62 @@
 #!/usr/bin/env bash
 # Build the wpt image on a machine whose builds cannot reach a registry or PyPI:
-#  1. the project's wheels and all its dependencies are built on the host (pip wheel);
+#  1. wheels for the image's Python (3.11, x86-64 Linux) are put in docker/wheels/: the
+#     project's own (pure Python, reproducible: SOURCE_DATE_EPOCH is the last commit's time)
+#     and its dependencies, fetched as binary wheels for that Python whatever the host's is;
 #  2. without BASE in the local image store, a Debian bookworm base (python3, venv) is
-#     bootstrapped with debootstrap and imported as wpt-base:bookworm;
-#  3. docker build --network host installs the wheels offline (--no-index).
-# Online users can simply: docker build -f docker/Dockerfile -t wpt .
+#     bootstrapped with debootstrap, its apt caches and lists removed, and imported;
+#  3. docker build --network host installs the wheels offline (--no-index); the install
+#     stage's untagged image is removed afterwards.
+# A wheel whose bytes did not change is not rewritten, so a rebuild with nothing changed
+# reuses every layer. Online users can simply: docker build -f docker/Dockerfile -t wpt .
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
-BASE=${BASE:-wpt-base:bookworm}
-rm -f docker/wheels/*.whl
-"$PY" -m pip wheel --quiet --wheel-dir docker/wheels .
+BASE=${BASE:-wpt-base:bookworm-2}
+IMAGE_PY=3.11  # the base's python3 (Debian bookworm); the wheels must be built for it
+WHEELS=docker/wheels
+
+if ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null; then
+    echo "docker/build.sh: needs Python >= 3.11 on the host to read pyproject.toml" \
+         "(PYTHON=$PY is older or missing)" >&2
+    exit 2
+fi
+host_py=$("$PY" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')
+new=$(mktemp -d)
+trap 'rm -rf "$new"' EXIT
+export SOURCE_DATE_EPOCH=${SOURCE_DATE_EPOCH:-$(git log -1 --format=%ct 2>/dev/null || echo 315532800)}
+if [ "$host_py" = "$IMAGE_PY" ]; then
+    "$PY" -m pip wheel --quiet --wheel-dir "$new" .
+else
+    # another host Python: the project's wheel is pure Python; the dependencies are fetched
+    # as binary wheels for the image's interpreter and platform
+    echo "docker/build.sh: host Python $host_py; fetching wheels for the image's Python $IMAGE_PY"
+    "$PY" -m pip wheel --quiet --no-deps --wheel-dir "$new" .
+    deps=$("$PY" -c 'import tomllib; print("\n".join(tomllib.load(open("pyproject.toml", "rb"))["project"]["dependencies"]))')
+    if ! "$PY" -m pip download --quiet --dest "$new" --only-binary=:all: \
+            --python-version "$IMAGE_PY" --implementation cp --abi "cp${IMAGE_PY/./}" \
+            --platform manylinux_2_28_x86_64 --platform manylinux_2_17_x86_64 \
+            --platform manylinux2014_x86_64 --platform any $deps; then
+        echo "docker/build.sh: could not fetch binary wheels for Python $IMAGE_PY;" \
+             "run it with a Python $IMAGE_PY: make docker PYTHON=python$IMAGE_PY" >&2
+        exit 2
+    fi
+fi
+# refresh docker/wheels/ only where a wheel's bytes changed (the COPY layer is then reused)
+mkdir -p "$WHEELS"
+for f in "$WHEELS"/*.whl; do
+    [ -e "$f" ] && [ ! -e "$new/$(basename "$f")" ] && rm -f "$f"
+done
+for f in "$new"/*.whl; do
+    cmp -s "$f" "$WHEELS/$(basename "$f")" || cp "$f" "$WHEELS/"
+done
+
 if ! docker image inspect "$BASE" >/dev/null 2>&1; then
     root=$(mktemp -d)
     debootstrap --variant=minbase --include=python3,python3-venv bookworm "$root"
+    rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*
     tar -C "$root" -c . | docker import - "$BASE"
     rm -rf "$root"
 fi
 docker build --network host --build-arg BASE="$BASE" -f docker/Dockerfile -t wpt:latest .
+docker image prune --force --filter label=org.wpt.stage=install >/dev/null

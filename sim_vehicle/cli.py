@@ -231,7 +231,8 @@ def _main(args: argparse.Namespace) -> int:
         print(f"wpt-sim: refused {c.setpoints_ignored} setpoints, {c.commands_denied} commands "
               f"(bad parameters or unknown); {getattr(transport, 'oversized', 0)} oversized "
               f"samples, {getattr(transport, 'foreign', 0)} foreign datagrams, "
-              f"{c.handler_errors} handler errors", flush=True)  # fmt: skip
+              f"{c.handler_errors} handler errors, {c.replies_throttled} replies throttled",
+              flush=True)  # fmt: skip
         lat = sorted(sim.counters.answer_latency)
         if lat:
             print(f"wpt-sim: state-to-setpoint round trip over {len(lat)} steps: "

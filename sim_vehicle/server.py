@@ -13,6 +13,32 @@ log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
 SPIN_S = 0.003  # during a mission upload, poll without sleeping this long after a datagram
 SPIN_AHEAD_S = 0.0005  # wake this long before a step's deadline and poll until it
+#: Replies that are events for every peer; every other reply answers its asker alone
+BROADCAST = frozenset({"STATUSTEXT", "MISSION_CURRENT", "MISSION_ITEM_REACHED"})
+
+
+class ReplyBudget:
+    """Per-peer token bucket for direct answers: RATE per second, BURST at once (a 2000-item
+    download fits in one burst). A peer that asks faster gets no answer to the excess."""
+
+    RATE = 1000.0  # answers per second
+    BURST = 2500.0
+    MAX_PEERS = 256
+
+    def __init__(self) -> None:
+        self._buckets: dict[object, tuple[float, float]] = {}
+
+    def take(self, peer: object, now: float | None = None) -> bool:
+        now = time.monotonic() if now is None else now
+        tokens, last = self._buckets.get(peer, (self.BURST, now))
+        tokens = min(self.BURST, tokens + (now - last) * self.RATE)
+        if len(self._buckets) >= self.MAX_PEERS and peer not in self._buckets:
+            self._buckets.pop(next(iter(self._buckets)))  # the oldest entry
+        ok = tokens >= 1.0
+        self._buckets[peer] = (tokens - 1.0 if ok else tokens, now)
+        return ok
+
+
 #: Lockstep: advance without an answer after this long (wall clock), so that clients that do
 #: not control the vehicle (a ground station, MAVSDK) never freeze it.
 LOCKSTEP_TIMEOUT_S = 0.5
@@ -42,6 +68,7 @@ def serve(
     last_step = wall0
     published = None  # wall time the latest state went out, until its answer arrives
     errors: dict[str, int] = {}  # handler failures per message kind
+    budget = ReplyBudget()
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
@@ -79,7 +106,12 @@ def serve(
                     log.warning("dropped %d %s messages whose handling failed", seen, kind)
                 continue
             for reply in replies:
-                link.send(reply)
+                if reply.get_type() in BROADCAST:
+                    link.send(reply)  # events every ground station should see
+                elif budget.take(peer):
+                    link.send(reply, peer)  # answers go to the asker alone
+                else:
+                    vehicle.counters.replies_throttled += 1
         if vehicle.answered:
             if published is not None:  # the state-to-setpoint round trip, as the vehicle sees it
                 vehicle.counters.answer_latency.append(time.monotonic() - published)

@@ -77,6 +77,7 @@ class VehicleCounters:
     setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
     handler_errors: int = 0  # messages whose handling raised (logged and dropped)
     commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
+    replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
     # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)
     unanswered: int = 0  # states not answered before the next step (once answers flow)

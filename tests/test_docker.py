@@ -15,31 +15,43 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCKER = ROOT / "docker"
 
 
-def compose() -> dict:
-    return yaml.safe_load((DOCKER / "compose.yaml").read_text())
+COMPOSE = {"zenoh": DOCKER / "compose.yaml", "udp": DOCKER / "compose.udp.yaml"}
+
+
+def compose(transport: str = "zenoh") -> dict:
+    return yaml.safe_load(COMPOSE[transport].read_text())
 
 
 def scripts() -> set[str]:
     return set(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"])
 
 
-def test_compose_file_has_the_three_services_and_both_transports() -> None:
-    c = compose()
-    assert set(c["services"]) == {"router", "sim", "service"}
-    sim_cmd = " ".join(c["services"]["sim"]["command"])
-    svc_cmd = " ".join(c["services"]["service"]["command"])
-    assert "--zenoh" in sim_cmd and "--mavlink" in sim_cmd  # one setting selects the path
-    assert "zenoh:1" in svc_cmd and "udpout:sim:14560" in svc_cmd  # by service name
-    assert "../missions:/missions:ro" in c["services"]["service"]["volumes"]
-    assert any(v.startswith("logs:") for v in c["services"]["service"]["volumes"])
+def test_each_transport_has_its_stack_and_only_zenoh_runs_a_router() -> None:
+    z, u = compose("zenoh"), compose("udp")
+    assert set(z["services"]) == {"router", "sim", "service"}
+    assert set(u["services"]) == {"sim", "service"}  # MAVLink/UDP needs no router
+    assert "--zenoh" in z["services"]["sim"]["command"]
+    assert "--mavlink" in u["services"]["sim"]["command"]
+    assert "zenoh:1" in z["services"]["service"]["command"]
+    assert "udpout:sim:14560" in u["services"]["service"]["command"]  # by service name
+    for c in (z, u):
+        assert "../missions:/missions:ro" in c["services"]["service"]["volumes"]
+        assert any(v.startswith("logs:") for v in c["services"]["service"]["volumes"])
+
+
+def test_the_build_context_leaves_out_what_the_image_does_not_need() -> None:
+    ignore = (ROOT / ".dockerignore").read_text().split()
+    assert ignore[0] == "*" and "**/__pycache__" in ignore  # an allow-list; no host caches
+    for needed in ("!docker/wheels/", "!wpt_service/", "!sim_vehicle/", "!missions/"):
+        assert needed in ignore
 
 
 def test_every_entrypoint_is_a_console_script_and_subcommand() -> None:
     from wpt_service.cli import build_parser
 
-    c = compose()
     subcommands = set(build_parser()._subparsers._group_actions[0].choices)  # type: ignore[union-attr]
-    for name, svc in c["services"].items():
+    services = [*compose("zenoh")["services"].items(), *compose("udp")["services"].items()]
+    for name, svc in services:
         text = " ".join(svc["command"])
         for tool in ("wpt-sim", "wpt run", "wpt router"):
             if tool in text:
@@ -48,7 +60,7 @@ def test_every_entrypoint_is_a_console_script_and_subcommand() -> None:
                 assert not sub or sub in subcommands, (name, sub)
     dockerfile = (DOCKER / "Dockerfile").read_text()
     assert "ARG BASE=python:3.11-slim" in dockerfile and "USER wpt" in dockerfile
-    assert "HEALTHCHECK" in dockerfile
+    assert "HEALTHCHECK --start-period" in dockerfile
 
 
 def test_zenoh_configs_are_json5_zenoh_accepts() -> None:
@@ -76,9 +88,7 @@ def _compose_cmd() -> list[str] | None:
     return None
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("transport", ["zenoh", "udp"])
-def test_the_stack_flies_the_case_study_to_completion(transport: str) -> None:
+def _image() -> None:
     reason = _have_docker()
     if reason is not None:
         pytest.skip(f"{reason}: run it where a Docker daemon and Compose are (README, Containers)")
@@ -87,8 +97,14 @@ def test_the_stack_flies_the_case_study_to_completion(transport: str) -> None:
         r = subprocess.run(["bash", str(DOCKER / "build.sh")], cwd=ROOT, capture_output=True,
                            text=True, timeout=1800)  # fmt: skip
         assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    cmd = [*_compose_cmd(), "-f", str(DOCKER / "compose.yaml"), "-p", f"wpt-test-{transport}"]
-    env = {"TRANSPORT": transport, "PATH": "/usr/local/bin:/usr/bin:/bin:/usr/sbin:/sbin"}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("transport", ["zenoh", "udp"])
+def test_the_stack_flies_the_case_study_to_completion(transport: str) -> None:
+    _image()
+    cmd = [*_compose_cmd(), "-f", str(COMPOSE[transport]), "-p", f"wpt-test-{transport}"]  # type: ignore[misc]
+    env = {"PATH": "/usr/local/bin:/usr/bin:/bin:/usr/sbin:/sbin"}
     try:
         r = subprocess.run([*cmd, "up", "--exit-code-from", "service"], cwd=ROOT, env=env,
                            capture_output=True, text=True, timeout=900)  # fmt: skip
@@ -96,3 +112,17 @@ def test_the_stack_flies_the_case_study_to_completion(transport: str) -> None:
         subprocess.run([*cmd, "down", "-v"], cwd=ROOT, env=env, capture_output=True, timeout=300)
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "reached 6/6 in" in r.stdout
+    assert "compiling kernels" not in r.stdout + r.stderr  # the image's cache was used
+
+
+@pytest.mark.slow
+def test_the_image_runs_without_pip_or_setuptools_and_without_compiling() -> None:
+    _image()
+    r = subprocess.run(["docker", "run", "--rm", "wpt", "sh", "-c",
+                        "python3 -c 'import pip' 2>/dev/null && echo HAS-PIP; "
+                        "python3 -c 'import setuptools' 2>/dev/null && echo HAS-SETUPTOOLS; "
+                        "wpt simulate /missions/case_study.plan --duration 1; id -u"],
+                       capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert "HAS-PIP" not in r.stdout and "HAS-SETUPTOOLS" not in r.stdout
+    assert "reached 0/6" in r.stdout and "compiling" not in r.stderr, r.stdout + r.stderr
+    assert r.stdout.split()[-1] == "10001"

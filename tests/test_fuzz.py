@@ -173,6 +173,19 @@ def _fuzz_while(proc: subprocess.Popen, send, frames: list[bytes]) -> int:
     return sent
 
 
+def _end(run: subprocess.Popen, sim: subprocess.Popen) -> str:
+    """Stop both processes (by PID); wpt-sim's output."""
+    if run.poll() is None:
+        run.kill()
+    sim.send_signal(signal.SIGTERM)
+    return sim.communicate(timeout=30)[0]
+
+
+def _assert_flown(run: subprocess.Popen, out: str, sent: int) -> None:
+    assert run.returncode == 0, out
+    assert "reached 6/6" in out and sent == SOCKET_FRAMES
+
+
 def test_a_signed_flight_over_udp_completes_under_fuzz(tmp_path: Path) -> None:
     key = tmp_path / "key"
     key.write_bytes(os.urandom(32))
@@ -205,12 +218,8 @@ def test_a_signed_flight_over_udp_completes_under_fuzz(tmp_path: Path) -> None:
         out, _ = run.communicate(timeout=300)
     finally:
         raw.close()
-        if run.poll() is None:
-            run.kill()
-        sim.send_signal(signal.SIGTERM)
-        sim_out, _ = sim.communicate(timeout=30)
-    assert run.returncode == 0, out
-    assert "reached 6/6" in out and sent == SOCKET_FRAMES
+        sim_out = _end(run, sim)
+    _assert_flown(run, out, sent)
     summary = json.loads((tmp_path / "f.json").read_text())
     assert summary["link"]["foreign_datagrams"] >= 0.95 * sent  # none reached the codec
     setpoints = _setpoints_in(tmp_path / "f.tlog")
@@ -263,7 +272,7 @@ def test_a_signed_flight_over_zenoh_completes_under_fuzz_and_flood(tmp_path: Pat
             assert line, "wpt run ended before the flight"
         rss0 = _rss_mb(sim.pid)
         for _ in range(20):  # a flood of large samples: dropped, memory stays flat
-            into_vehicle.put(b"\xfd" * 1_000_000)
+            into_vehicle.put(b"\xfd" * 10_000_000)
 
         def send(data: bytes) -> None:
             into_vehicle.put(data)
@@ -274,12 +283,9 @@ def test_a_signed_flight_over_zenoh_completes_under_fuzz_and_flood(tmp_path: Pat
         out, _ = run.communicate(timeout=300)
     finally:
         session.close()
-        if run.poll() is None:
-            run.kill()
-        sim.send_signal(signal.SIGTERM)
-        sim_out, _ = sim.communicate(timeout=30)
-    assert run.returncode == 0, out
-    assert "reached 6/6" in out and sent == SOCKET_FRAMES
+        sim_out = _end(run, sim)
+    _assert_flown(run, out, sent)
+    print(f"wpt-sim RSS before the flood {rss0:.0f} MB, after {rss1:.0f} MB")
     assert rss1 - rss0 < 40.0, (rss0, rss1)  # MB
     link = json.loads((tmp_path / "z.json").read_text())["link"]
     framed = sum(1 for f in frames if f[0] in (0xFD, 0xFE))

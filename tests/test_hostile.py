@@ -169,3 +169,83 @@ def test_a_strangers_abandoned_upload_is_re_requested_then_freed_over_a_real_soc
         stranger.close()
         owner.close()
         sim.stop()
+
+
+def _short_plan(tmp_path):
+    from wpt_service.missions import Mission, waypoint_items, write_plan
+
+    items = waypoint_items([(40.0, 10.0, 3.0), (70.0, -10.0, 5.0)], origin=DEFAULT_ORIGIN,
+                           speed=2.0)  # fmt: skip
+    path = tmp_path / "short.plan"
+    write_plan(Mission(items=items, home=(*DEFAULT_ORIGIN, 0.0)), path)
+    return path
+
+
+def _stranger(sim):
+    from wpt_service.connection import wait_heartbeat
+    from wpt_service.mavlink import Link, MavCodec, UdpTransport
+
+    link = Link(UdpTransport(target=("127.0.0.1", sim.port)), MavCodec(42, 7))
+    wait_heartbeat(link, 10)
+    return link
+
+
+def _fly_and_meddle(tmp_path, sim_args, meddle, timeout=120.0, mission=None):
+    """wpt run on a short mission; once it flies, `meddle(stranger_link, sim)` once."""
+    import subprocess
+    import sys
+    import time
+
+    from tests.conftest import start_sim
+
+    sim = start_sim("--u0", "1.5", *sim_args)
+    run = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
+                            "--mission", str(mission or _short_plan(tmp_path))], cwd=ROOT,
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    stranger = None
+    try:
+        seen = ""
+        while "armed, OFFBOARD" not in seen:
+            line = run.stdout.readline() if run.stdout else ""
+            assert line, seen
+            seen += line
+        time.sleep(0.3)
+        stranger = _stranger(sim)
+        meddle(stranger, sim)
+        out, _ = run.communicate(timeout=timeout)
+    finally:
+        if stranger is not None:
+            stranger.close()
+        if run.poll() is None:
+            run.kill()
+        sim.stop()
+    return run.returncode, seen + out
+
+
+def _interval(link, msg_id: int, us: float) -> None:
+    link.send(mavlink.MAVLink_command_long_message(
+        1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id, us, 0, 0, 0, 0, 0))  # fmt: skip
+
+
+def test_a_stream_a_stranger_stops_is_asked_for_again(tmp_path) -> None:
+    status, out = _fly_and_meddle(tmp_path, ["--lockstep"], lambda lk, sim: _interval(
+        lk, mavlink.MAVLINK_MSG_ID_ODOMETRY, -1))  # fmt: skip
+    assert status == 0 and "reached 2/2" in out, out
+    assert "telemetry stale" in out
+
+
+def test_a_stream_a_stranger_slows_is_noticed_and_restored(tmp_path) -> None:
+    status, out = _fly_and_meddle(tmp_path, ["--speed", "4"], lambda lk, sim: _interval(
+        lk, mavlink.MAVLINK_MSG_ID_ODOMETRY, 1e6))  # fmt: skip
+    assert status == 0 and "reached 2/2" in out, out
+    assert "ignored slow ODOMETRY" in out
+
+
+def test_a_mid_flight_clear_by_a_stranger_ends_the_flight_safely(tmp_path) -> None:
+    from wpt_service.connection import clear
+
+    status, out = _fly_and_meddle(
+        tmp_path, ["--lockstep"], lambda lk, sim: clear(lk, (1, 1)), mission=CASE
+    )  # the case study: ~5 s of lockstep flight
+    assert status == 1, out
+    assert "the vehicle's mission changed during the flight: it holds 0 items" in out

@@ -300,3 +300,19 @@ def test_client_times_out_with_a_clear_error_when_nobody_answers() -> None:
         sent += len(client.tick(t))
     assert client.done and sent == MissionClient.RETRIES
     assert "timed out" in str(client.error)
+
+
+def test_an_uploader_silent_for_a_second_yields_to_a_new_one() -> None:
+    server = MissionServer(1, 1)
+    stranger, owner = MavCodec(42, 7), MavCodec(254, 190)
+
+    def send(codec: MavCodec, msg, now: float) -> list:
+        return server.handle(codec.mav.parse_buffer(codec.encode(msg))[0], now)
+
+    assert send(stranger, mavlink.MAVLink_mission_count_message(1, 1, 3, 0), 0.0)
+    denied = send(owner, mavlink.MAVLink_mission_count_message(1, 1, 2, 0), 0.5)
+    assert [m.type for m in denied] == [mavlink.MAV_MISSION_DENIED]  # the stranger still talks
+    taken = send(owner, mavlink.MAVLink_mission_count_message(1, 1, 2, 0), 1.2)
+    assert [m.get_type() for m in taken] == ["MISSION_ACK", "MISSION_REQUEST_INT"]
+    assert taken[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+    assert taken[0].target_system == 42 and taken[1].target_system == 254

@@ -220,14 +220,16 @@ def test_the_service_survives_a_vehicle_restart() -> None:
         while time.monotonic() < deadline:
             hb, act = vehicle_heartbeat(sim, 1.2)
             if hb.custom_mode == 1 and (hb.base_mode & 128) and act.controls[0] > 0.1:
+                taken = True
                 break
         else:
-            raise AssertionError("the service did not take the restarted vehicle over")
-        assert run.poll() is None
+            taken = False
+        alive = run.poll() is None
     finally:
         run.send_signal(signal.SIGTERM)
         out, _ = run.communicate(timeout=20)
         sim.stop()
+    assert taken and alive, f"the service did not take the restarted vehicle over:\n{out}"
     assert run.returncode == 143, out
     assert "stale" in out and "setting it up again" in out
 

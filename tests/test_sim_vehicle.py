@@ -15,7 +15,7 @@ import pytest
 from tests.conftest import ROOT, start_sim
 from wpt_service.connection import download, open_link, upload, wait_heartbeat
 from wpt_service.mavlink import Link, MavCodec, UdpTransport, mavlink
-from wpt_service.mission_protocol import MissionTransferError, same_items
+from wpt_service.mission_protocol import same_items
 from wpt_service.missions import Mission, read_mission, waypoint_items, write_plan
 
 MISSIONS = ROOT / "missions"
@@ -230,11 +230,13 @@ def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_not
     s = start_sim("--signing-key", str(key))
     try:
         items = read_mission(MISSIONS / "case_study.plan").items
-        # without the key: the vehicle is heard (pymavlink reads signed frames) but refuses us
+        # without the key we are no peer at all: the vehicle sends us nothing, not even a
+        # HEARTBEAT (unsigned frames buy no telemetry stream)
+        from wpt_service.connection import VehicleNotFoundError
+
         lk = open_link(s.url)
-        target = wait_heartbeat(lk, 5)
-        with pytest.raises(MissionTransferError):
-            upload(lk, target, items[:2])
+        with pytest.raises(VehicleNotFoundError):
+            wait_heartbeat(lk, 3)
         lk.close()
         # a forged frame: signed with the wrong key and a timestamp far in the future
         from wpt_service.mavlink import load_signing_key

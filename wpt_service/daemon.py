@@ -59,6 +59,9 @@ REREQUEST_AFTER_S = 1.0  # s without ODOMETRY: ask for the stream again
 DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has diverged
 LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
 SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
+MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a flowing
+# stream, not after a silence) is not believed
+RATE_WINDOW_S = 2.0  # s of vehicle time over which the ODOMETRY rate is checked
 
 
 class ServiceError(RuntimeError):
@@ -126,6 +129,11 @@ class Service:
         self._last_frame_wall = time.monotonic()  # any frame from the vehicle
         self._stale_logged = 0.0  # the silence last reported, s
         self._invalid_since: float | None = None  # wall time implausible samples began
+        self._last_good_t: float | None = None  # vehicle time of the last accepted sample
+        self._rejections: dict[str, int] = {}  # rejected inputs by kind
+        self._rate_window = (0.0, 0)  # (vehicle time, overruns) at the window's start
+        self._mismatch: tuple[int, float] | None = None  # (items held, wall) awaiting a HEARTBEAT
+        self._continuous = False  # telemetry unbroken (no staleness, no clock jump back)
         self.target = (1, 1)
         self.origin: tuple[float, float] | None = None
         self.waypoints: list[Waypoint] = []
@@ -174,6 +182,26 @@ class Service:
                 return result
         raise ServiceError(f"no COMMAND_ACK for command {cmd} from system {self.target[0]}")
 
+    def _judge_mission(self, hb: Message | None) -> None:
+        """A mission change seen in MISSION_CURRENT, on a vehicle that did not restart, ends the
+        flight. It did not restart if telemetry has flowed without a break since the hand-over
+        (judged at once: hb None), or if its next HEARTBEAT shows it armed and in OFFBOARD."""
+        if self._mismatch is None or self.ended is not None:
+            return
+        held, _ = self._mismatch
+        if hb is None:
+            ours = self._continuous
+        else:
+            armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            ours = armed and hb.custom_mode == MODE_OFFBOARD
+        if not ours and hb is None:
+            return  # wait for the next HEARTBEAT
+        self._mismatch = None
+        if ours:
+            self.ended = (f"the vehicle's mission changed during the flight: it holds {held} "
+                          f"items, we flew {len(self.items or [])}; stopped (another client "
+                          "uploaded or cleared it?)")  # fmt: skip
+
     def _from_vehicle(self, msg: Message) -> bool:
         return (msg.get_srcSystem(), msg.get_srcComponent()) == self.target
 
@@ -185,12 +213,20 @@ class Service:
         self._last_frame_wall = time.monotonic()
         if kind == "HEARTBEAT":
             self._heartbeat = msg
+            self._judge_mission(msg)
         elif kind == "GPS_GLOBAL_ORIGIN" and self.origin is None:
             lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
             if latlon_problem(lat, lon) is None:
                 self.origin = (lat, lon)
         elif kind == "ODOMETRY":
             self._latest_stamp = int(msg.time_usec)
+        elif kind == "MISSION_CURRENT" and self.handed_over and self.items is not None:
+            # spec: total 0 = not reported, UINT16_MAX = no mission. Judged at the next
+            # HEARTBEAT: a vehicle that restarted (disarmed) is set up again instead
+            held = 0 if msg.total == 65535 else msg.total
+            if msg.total != 0 and held != len(self.items) and self._mismatch is None:
+                self._mismatch = (held, time.monotonic())
+                self._judge_mission(None)
         elif kind == "STATUSTEXT":
             log.info("vehicle: %s", msg.text)
 
@@ -287,6 +323,8 @@ class Service:
         if r != mavlink.MAV_RESULT_ACCEPTED:
             raise ServiceError(f"the vehicle refused OFFBOARD mode (MAV_RESULT {r})")
         self.handed_over = True
+        self._continuous = True
+        self._mismatch = None  # what the vehicle said before it took our mission is moot
         self._heartbeat = None  # judge the vehicle by heartbeats from after the hand-over
         self._last_sample_wall = time.monotonic()
         # answer the newest state at once: a lockstep vehicle need not wait for its timeout
@@ -363,17 +401,27 @@ class Service:
                         (b"WPT_WHATF", w[0:3]), (b"WPT_WHATM", w[3:6])):  # fmt: skip
             self.link.send(mavlink.MAVLink_debug_vect_message(name, t_us, *map(float, v)))
 
+    def _reject(self, kind: str, text: str) -> None:
+        """Count a rejected input; log the first of a kind and then at each doubling."""
+        n = self._rejections[kind] = self._rejections.get(kind, 0) + 1
+        if n & (n - 1) == 0:
+            log.warning("ignored %s (%d so far): %s", kind, n, text)
+
     def handle_odometry(self, msg: Message, received_wall: float) -> None:
         try:
             sample = sample_from_odometry(msg, self._psi)
             problem = state_problem(sample.eta, sample.nu, self.top_speed)
             if problem is not None:
                 raise InvalidSampleError(f"implausible ODOMETRY: {problem}")
+            last = self._last_good_t
+            flowing = received_wall - self._last_sample_wall < 1.0  # not after a silence
+            if last is not None and flowing and sample.t > last + MAX_TIME_JUMP_S:
+                raise InvalidSampleError(f"ODOMETRY time jumps {sample.t - last:.3g} s ahead")
         except InvalidSampleError as exc:
             self.timing.invalid_samples += 1
+            self._reject(str(exc).split(":")[0], f"{exc}; neutral setpoint")
             if self._invalid_since is None:
                 self._invalid_since = received_wall
-                log.warning("ignored telemetry: %s; neutral setpoint", exc)
             elif received_wall - self._invalid_since > DIVERGED_AFTER_S and self.ended is None:
                 t = self.trace.t[-1] if self.trace.t else msg.time_usec * 1e-6
                 self.ended = (f"diverged at t = {t:.2f} s: {exc} for "
@@ -381,17 +429,38 @@ class Service:
             self.send_setpoint(NEUTRAL, msg_stamp(msg.time_usec * 1e-6))
             return
         self._invalid_since = None
+        self._last_good_t = sample.t
         self._psi = sample.eta[5]
         self._last_sample_wall = received_wall
         if self._next_t is None or sample.t < self._next_t - 10 * self.period:
             # first sample, or the vehicle's clock went back (it restarted): re-anchor
+            self._continuous = self._continuous and self._next_t is None
             self._next_t = sample.t
+            self._rate_window = (sample.t, self.timing.overruns)
         if sample.t + 1e-7 < self._next_t:
             return  # between control instants
         skipped = int((sample.t - self._next_t) / self.period + 1e-6)
         self.timing.overruns += skipped
         self._next_t += (skipped + 1) * self.period
+        self._watch_rate(sample.t)
         self.control_cycle(sample, received_wall)
+
+    def _watch_rate(self, t: float) -> None:
+        """Every RATE_WINDOW_S of vehicle time: if more than a tenth of the control instants
+        had no sample (the stream slowed: another client may have changed its rate), ask for
+        the rate again and say so."""
+        t0, overruns0 = self._rate_window
+        if t - t0 < RATE_WINDOW_S:
+            return
+        missed = self.timing.overruns - overruns0
+        if missed > 0.1 * (t - t0) / self.period:
+            self._reject("slow ODOMETRY", f"{missed} of {round((t - t0) / self.period)} "
+                         f"control instants had no sample; asking for {1 / self.period:g} Hz "
+                         "again")  # fmt: skip
+            self.link.send(mavlink.MAVLink_command_long_message(
+                self.target[0], self.target[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6, 0, 0, 0, 0, 0))  # fmt: skip
+        self._rate_window = (t, self.timing.overruns)
 
     def _vehicle_lost_control(self) -> bool:
         """Disarmed (it rebooted) or out of OFFBOARD (it failed safe) since our hand-over."""
@@ -456,6 +525,7 @@ class Service:
             return
         if self._stale_logged == 0.0:
             self.timing.stale_events += 1
+            self._continuous = False
         if stale >= max(STALE_S, 2 * self._stale_logged):
             log.warning("telemetry stale for %.2f s: neutral setpoints", stale)
             self._stale_logged = stale

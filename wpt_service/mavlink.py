@@ -339,7 +339,6 @@ class UdpTransport:
             ready, _, _ = select.select([self.sock], [], [], timeout)
             if not ready:
                 return out
-        now = time.monotonic()
         while True:
             try:
                 data, addr = self.sock.recvfrom(65535)
@@ -348,15 +347,21 @@ class UdpTransport:
             except OSError:  # e.g. ECONNREFUSED reported for an earlier send
                 continue
             only = self.target or self.locked
-            if only is not None:
-                if addr != only:
-                    self.foreign += 1
-                    continue
-            elif addr not in self.peers and len(self.peers) >= self.MAX_PEERS:
-                self._evict_oldest()
-            self.peers[addr] = now
+            if only is not None and addr != only:
+                self.foreign += 1
+                continue
             out.append((data, addr))
         return out
+
+    def note_peer(self, addr: Peer) -> None:
+        """`addr` sent a frame that decoded (and passed signing): it is a peer `send` reaches
+        for the next peer_timeout seconds. Undecodable datagrams earn nothing, so a stranger
+        cannot buy a telemetry stream with garbage, nor without the key when signing is on."""
+        if self.target is not None or self.locked is not None:
+            return
+        if addr not in self.peers and len(self.peers) >= self.MAX_PEERS:
+            self._evict_oldest()
+        self.peers[addr] = time.monotonic()
 
     def _evict_oldest(self) -> None:
         oldest = min(self.peers, key=self.peers.__getitem__)
@@ -407,9 +412,13 @@ class Link:
 
     def receive(self, timeout: float) -> list[tuple[Message, Peer]]:
         out = []
+        note = getattr(self.transport, "note_peer", None)
         for data, peer in self.transport.receive(timeout):
             self._log(data)
-            for m in self.codec.decode(data, peer):
+            msgs = self.codec.decode(data, peer)
+            if msgs and note is not None:
+                note(peer)
+            for m in msgs:
                 out.append((m, peer))
         return out
 

@@ -117,6 +117,9 @@ class MissionServer:
     # retry: answering it too would let duplicates multiply round after round
     DUPLICATE_HOLDOFF_S = 0.05
     CAPACITY = 2000  # items
+    #: a transfer whose uploader has sent nothing for this long yields to a new uploader (it
+    #: is given up entirely after GIVE_UP_S); while it talks, a second uploader is DENIED
+    ABANDONED_S = 1.0
 
     def __init__(
         self,
@@ -146,8 +149,9 @@ class MissionServer:
             state = mavlink.MISSION_STATE_COMPLETE
         else:
             state = mavlink.MISSION_STATE_ACTIVE
+        # spec: total is UINT16_MAX when the vehicle holds no mission (0 means "unsupported")
         return mavlink.MAVLink_mission_current_message(min(self.current, max(total - 1, 0)),
-                                                       total, state, 0)  # fmt: skip
+                                                       total or 65535, state, 0)  # fmt: skip
 
     def set_current(self, seq: int) -> bool:
         if not 0 <= seq < max(len(self.mission), 1) or (not self.mission and seq != 0):
@@ -188,7 +192,8 @@ class MissionServer:
             conv = item_to_int_msg if kind == "MISSION_REQUEST_INT" else item_to_float_msg
             return [conv(item, sender, msg.seq == self.current)]
         if kind == "MISSION_CLEAR_ALL":
-            if self.upload is not None and self.upload.partner != sender:
+            up = self.upload
+            if up is not None and up.partner != sender and now - up.last_rx < self.ABANDONED_S:
                 return [_ack(sender, mavlink.MAV_MISSION_DENIED)]
             self.upload = None
             self._swap(())
@@ -200,20 +205,27 @@ class MissionServer:
         return []  # MISSION_ACK from a downloader, MISSION_CURRENT, ...
 
     def _on_count(self, msg: Message, sender: tuple[int, int], now: float) -> list[Message]:
-        if self.upload is not None and self.upload.partner != sender:
-            return [_ack(sender, mavlink.MAV_MISSION_DENIED)]  # a second uploader
+        out: list[Message] = []
+        up = self.upload
+        if up is not None and up.partner != sender:
+            if now - up.last_rx < self.ABANDONED_S:
+                return [_ack(sender, mavlink.MAV_MISSION_DENIED)]  # a second uploader
+            # the first has gone quiet: its transfer is abandoned, the new one goes ahead
+            self.upload = None
+            self.events.append("silent mission upload cancelled for a new uploader")
+            out.append(_ack(up.partner, mavlink.MAV_MISSION_OPERATION_CANCELLED))
         if msg.count == 0:
             self.upload = None
             self._swap(())
             self._accepted = (sender, 0)
-            return [_ack(sender, mavlink.MAV_MISSION_ACCEPTED)]
+            return [*out, _ack(sender, mavlink.MAV_MISSION_ACCEPTED)]
         if msg.count > self.CAPACITY:
             self.upload = None
-            return [_ack(sender, mavlink.MAV_MISSION_NO_SPACE)]
+            return [*out, _ack(sender, mavlink.MAV_MISSION_NO_SPACE)]
         # a new transfer (or the same uploader restarting its own)
         self.upload = _Upload(partner=sender, count=msg.count, last_rx=now, last_request=now)
         self._accepted = None
-        return [self._request(now)]
+        return [*out, self._request(now)]
 
     def _request(self, now: float) -> Message:
         up = self.upload
