@@ -31,6 +31,7 @@ RUN /opt/wpt/bin/wpt compile && \
     /opt/wpt/bin/python -m pip uninstall --yes --quiet setuptools pip
 
 FROM ${BASE}
+LABEL org.wpt.stage=runtime
 COPY --from=install /opt/wpt /opt/wpt
 # numba uses a cache directory only if it can write to it: the runtime user owns it
 COPY --from=install --chown=10001:10001 /opt/wpt-cache /opt/wpt-cache

@@ -5,8 +5,8 @@
 #     and its dependencies, fetched as binary wheels for that Python whatever the host's is;
 #  2. without BASE in the local image store, a Debian bookworm base (python3, venv) is
 #     bootstrapped with debootstrap, its apt caches and lists removed, and imported;
-#  3. docker build --network host installs the wheels offline (--no-index); the install
-#     stage's untagged image is removed afterwards.
+#  3. docker build --network host installs the wheels offline (--no-index); images a build
+#     leaves untagged are removed afterwards.
 # A wheel whose bytes did not change is not rewritten, so a rebuild with nothing changed
 # reuses every layer. Online users can simply: docker build -f docker/Dockerfile -t wpt .
 set -euo pipefail
@@ -58,5 +58,10 @@ if ! docker image inspect "$BASE" >/dev/null 2>&1; then
     tar -C "$root" -c . | docker import - "$BASE"
     rm -rf "$root"
 fi
+# The install stage is tagged (wpt:install): the classic builder's layer cache is that image,
+# so keeping it is what lets a rebuild with nothing changed reuse every layer. What a build
+# leaves untagged (a previous wpt:install or wpt:latest) is removed.
+docker build --network host --build-arg BASE="$BASE" -f docker/Dockerfile --target install \
+    -t wpt:install .
 docker build --network host --build-arg BASE="$BASE" -f docker/Dockerfile -t wpt:latest .
-docker image prune --force --filter label=org.wpt.stage=install >/dev/null
+docker image prune --force --filter label=org.wpt.stage >/dev/null

@@ -40,7 +40,8 @@ def test_each_transport_has_its_stack_and_only_zenoh_runs_a_router() -> None:
 
 
 def test_the_build_context_leaves_out_what_the_image_does_not_need() -> None:
-    ignore = (ROOT / ".dockerignore").read_text().split()
+    lines = (ROOT / ".dockerignore").read_text().splitlines()
+    ignore = [ln.strip() for ln in lines if ln.strip() and not ln.startswith("#")]
     assert ignore[0] == "*" and "**/__pycache__" in ignore  # an allow-list; no host caches
     for needed in ("!docker/wheels/", "!wpt_service/", "!sim_vehicle/", "!missions/"):
         assert needed in ignore
