@@ -226,7 +226,8 @@ def _main(args: argparse.Namespace) -> int:
         bad_enc = getattr(transport, "bad_encoding", 0)
         print(f"wpt-sim: stopped at t = {sim.t:.2f} s; received {st.received}, "
               f"dropped {st.bad_frames} bad frames, {st.bad_signature} bad signatures, "
-              f"{bad_enc} samples of another encoding", flush=True)  # fmt: skip
+              f"{bad_enc} samples of another encoding; {st.lost} frames lost on the way "
+              "(sequence numbers)", flush=True)  # fmt: skip
         c = sim.counters
         print(f"wpt-sim: refused {c.setpoints_ignored} setpoints, {c.commands_denied} commands "
               f"(bad parameters or unknown); {getattr(transport, 'oversized', 0)} oversized "

@@ -77,3 +77,14 @@ def test_sequence_numbers_advance_frame_by_frame() -> None:
     tx, rx = MavCodec(255, 190), MavCodec(1, 1)
     seqs = [rx.decode(tx.encode(hb()), "p")[0].get_seq() for _ in range(300)]
     assert seqs[:3] == [0, 1, 2] and seqs[256] == 0 and seqs[299] == 43
+
+
+def test_frames_missing_from_a_senders_sequence_are_counted_as_lost() -> None:
+    tx, rx = MavCodec(255, 190), MavCodec(1, 1)
+    frames = [tx.encode(hb()) for _ in range(300)]
+    for k, f in enumerate(frames):
+        if k % 10 != 3:  # every tenth frame lost, across the counter's wrap at 256
+            rx.decode(f, "p")
+    assert rx.stats.lost == 30
+    rx.decode(frames[-1], "p")  # a duplicate is not loss
+    assert rx.stats.lost == 30

@@ -316,3 +316,24 @@ def test_an_uploader_silent_for_a_second_yields_to_a_new_one() -> None:
     assert [m.get_type() for m in taken] == ["MISSION_ACK", "MISSION_REQUEST_INT"]
     assert taken[0].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
     assert taken[0].target_system == 42 and taken[1].target_system == 254
+
+
+def test_an_empty_download_is_acknowledged_like_any_other() -> None:
+    server, client = MissionServer(1, 1), MissionClient(254, 190, (1, 1))
+    gcs, veh = MavCodec(254, 190), MavCodec(1, 1)
+    out = client.download(0.0)
+    replies = server.handle(veh.mav.parse_buffer(gcs.encode(out[0]))[0], 0.0)
+    assert [m.get_type() for m in replies] == ["MISSION_COUNT"] and replies[0].count == 0
+    answer = client.handle(gcs.mav.parse_buffer(veh.encode(replies[0]))[0], 0.01)
+    assert client.done and client.error is None and client.items == []
+    assert [m.get_type() for m in answer] == ["MISSION_ACK"]
+    assert answer[0].type == mavlink.MAV_MISSION_ACCEPTED
+
+
+def test_the_client_ignores_frames_for_another_component_of_its_system() -> None:
+    client = MissionClient(255, 190, (1, 1))
+    veh = MavCodec(1, 1)
+    client.upload(mission(2), 0.0)
+    other = mavlink.MAVLink_mission_ack_message(255, 191, mavlink.MAV_MISSION_DENIED, 0)
+    assert client.handle(MavCodec(255, 190).mav.parse_buffer(veh.encode(other))[0], 0.1) == []
+    assert not client.done

@@ -395,7 +395,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"loop: {s['cycles']} cycles, {s['overruns']} overruns; state-to-setpoint median "
               f"{lat:.2f} ms, p99 {s['latency_p99_ms']:.2f} ms", flush=True)  # fmt: skip
     rej = s["link"]
-    print(f"link: received {rej['received']} frames; rejected {rej['bad_frames']} bad frames, "
+    print(f"link: received {rej['received']} frames ({rej['lost']} lost on the way); rejected "
+          f"{rej['bad_frames']} bad frames, "
           f"{rej['bad_signatures']} bad signatures, {rej['foreign_datagrams']} foreign datagrams, "
           f"{rej['oversized_samples'] + rej['bad_encoding_samples']} bad samples, "
           f"{s['foreign_frames']} frames of other systems, {s['invalid_samples']} invalid states",

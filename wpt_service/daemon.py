@@ -593,6 +593,7 @@ class Service:
         st = self.link.codec.stats
         out["link"] = {
             "received": st.received,
+            "lost": st.lost,
             "bad_frames": st.bad_frames,
             "bad_signatures": st.bad_signature,
             "foreign_datagrams": getattr(self.link.transport, "foreign", 0),

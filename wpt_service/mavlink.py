@@ -90,6 +90,7 @@ class LinkStats:
     sent: int = 0
     bad_frames: int = 0  # CRC errors, garbage, truncated frames
     bad_signature: int = 0  # unsigned, wrong key or replayed, while signing is on
+    lost: int = 0  # frames missing from the senders' sequence numbers
     by_reason: dict[str, int] = field(default_factory=dict)
 
 
@@ -115,6 +116,7 @@ class MavCodec:
         self._not_before = int((started - SIGNING_EPOCH_OFFSET_S) * 1e5)
         self._encoder = self._new(now_unix)
         self._decoders: OrderedDict[object, mavlink.MAVLink] = OrderedDict()
+        self._last_seq: dict[tuple[int, int], int] = {}  # per sender (system, component)
 
     def _new(self, now_unix: float | None = None) -> mavlink.MAVLink:
         mav = _SigningMAVLink(None, srcSystem=self.system, srcComponent=self.component)
@@ -168,6 +170,7 @@ class MavCodec:
             if m.get_type() == "BAD_DATA":
                 self._count_bad(str(getattr(m, "reason", "bad data")))
             else:
+                self._count_loss(m)
                 out.append(m)
         if self.signing_key is not None:
             # keep our outgoing timestamp ahead of what we have accepted
@@ -176,6 +179,21 @@ class MavCodec:
             )
         self.stats.received += len(out)
         return out
+
+    def _count_loss(self, m: Message) -> None:
+        """Frames lost on the way, from each sender's sequence numbers (as MAVProxy's `link`
+        and mavloss count them): a gap of under half the counter's range is loss, anything
+        else a duplicate, a reordering or a restarted sender."""
+        key = (m.get_srcSystem(), m.get_srcComponent())
+        seq = m.get_seq()
+        last = self._last_seq.get(key)
+        if last is not None:
+            gap = (seq - last - 1) % 256
+            if gap < 128:
+                self.stats.lost += gap
+        elif len(self._last_seq) >= 1024:  # spoofed identities cannot grow it without bound
+            self._last_seq.clear()
+        self._last_seq[key] = seq
 
     def _count_bad(self, reason: str) -> None:
         if "sign" in reason.lower():

@@ -375,6 +375,8 @@ class MissionClient:
             return []
         if getattr(msg, "target_system", self.system) not in (0, self.system):
             return []
+        if getattr(msg, "target_component", self.component) not in (0, self.component):
+            return []  # for another component of our system (e.g. a second client on 255)
         kind = msg.get_type()
         if getattr(msg, "mission_type", MISSION) != MISSION:
             return []
@@ -419,8 +421,8 @@ class MissionClient:
         if kind == "MISSION_COUNT" and self._count_pending():
             self._count = msg.count
             self._retries = 0
-            if msg.count == 0:
-                return self._download_done(now)
+            if msg.count == 0:  # acknowledged like any download (QGC and MAVSDK do)
+                return [_ack(t, mavlink.MAV_MISSION_ACCEPTED), *self._download_done(now)]
             return self._request_item(0, now)
         if kind in ("MISSION_ITEM_INT", "MISSION_ITEM") and not self._count_pending():
             if msg.seq != len(self.items):
