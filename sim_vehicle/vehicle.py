@@ -56,6 +56,25 @@ MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
+#: The vehicle's tunables (PARAM_* protocol): name -> (default, min, max, meaning). Float32.
+PARAMS = {
+    "FS_SETPOINT_T": (SETPOINT_TIMEOUT_S, 0.2, 10.0, "s without a setpoint in OFFBOARD: FAILSAFE"),
+    "SR_ATTITUDE": (1 / DEFAULT_INTERVALS["ATTITUDE"], 0.0, 100.0, "Hz, ATTITUDE (0: off)"),
+    "SR_LOCAL_POS": (1 / DEFAULT_INTERVALS["LOCAL_POSITION_NED"], 0.0, 100.0, "Hz"),
+    "SR_GLOBAL_POS": (1 / DEFAULT_INTERVALS["GLOBAL_POSITION_INT"], 0.0, 100.0, "Hz"),
+    "SR_ACTUATORS": (1 / DEFAULT_INTERVALS["ACTUATOR_CONTROL_TARGET"], 0.0, 100.0, "Hz"),
+    "SR_SYS_STATUS": (1 / DEFAULT_INTERVALS["SYS_STATUS"], 0.0, 10.0, "Hz"),
+}
+STREAM_PARAMS = {"SR_ATTITUDE": "ATTITUDE", "SR_LOCAL_POS": "LOCAL_POSITION_NED",
+                 "SR_GLOBAL_POS": "GLOBAL_POSITION_INT", "SR_ACTUATORS": "ACTUATOR_CONTROL_TARGET",
+                 "SR_SYS_STATUS": "SYS_STATUS"}  # fmt: skip
+
+
+def _param_name(raw: object) -> str:
+    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\0")[0]
+
+
 MIN_INTERVAL_US = 1e3  # SET_MESSAGE_INTERVAL: at most 1 kHz ...
 MAX_INTERVAL_US = 3.6e9  # ... and at least once an hour; anything else is DENIED
 
@@ -78,6 +97,7 @@ class VehicleCounters:
     handler_errors: int = 0  # messages whose handling raised (logged and dropped)
     commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
     replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
+    params_refused: int = 0  # PARAM_SET out of range
     # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)
     unanswered: int = 0  # states not answered before the next step (once answers flow)
@@ -113,6 +133,7 @@ class SimVehicle:
         self.intervals: dict[str, float] = {"ODOMETRY": self.dt, **DEFAULT_INTERVALS}
         self._next_due: dict[str, float] = {}
         self.counters = VehicleCounters()
+        self.params: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
         self._pending: list[Message] = []  # event messages to send with the next telemetry
         self._last_current = 0
 
@@ -167,12 +188,12 @@ class SimVehicle:
         if (
             self.armed
             and self.mode == MODE_OFFBOARD
-            and (self.t - self.setpoint_time > SETPOINT_TIMEOUT_S)
+            and (self.t - self.setpoint_time > self.params["FS_SETPOINT_T"])
         ):
             self.mode = MODE_FAILSAFE
             self.setpoint = ActuatorCommand()
             out.append(self.statustext(
-                f"FAILSAFE: no setpoint for {SETPOINT_TIMEOUT_S:.1f} s, thrust zero",
+                f"FAILSAFE: no setpoint for {self.params['FS_SETPOINT_T']:.1f} s, thrust zero",
                 mavlink.MAV_SEVERITY_CRITICAL))  # fmt: skip
         self.state = step(self.state, self.command(), self.dt, self.veh, self.env)
         return out
@@ -190,7 +211,54 @@ class SimVehicle:
             return self._on_command(msg)
         if kind == "SET_ACTUATOR_CONTROL_TARGET":
             self._on_setpoint(msg)
+        if kind.startswith("PARAM_"):
+            return self._on_param(msg)
         return []
+
+    # ------------------------------------------------------------------ parameters
+    def _param_value(self, name: str) -> Message:
+        index = list(PARAMS).index(name)
+        return mavlink.MAVLink_param_value_message(name.encode(), float(self.params[name]),
+                                                   mavlink.MAV_PARAM_TYPE_REAL32, len(PARAMS),
+                                                   index)  # fmt: skip
+
+    def _on_param(self, msg: Message) -> list[Message]:
+        """The parameter protocol (PARAM_REQUEST_LIST / _READ / _SET) over the vehicle's
+        tunables (PARAMS); a SET out of range or of an unknown name is answered with the
+        value that stands, as the protocol has no error message."""
+        if getattr(msg, "target_system", 0) not in (0, self.system):
+            return []
+        kind = msg.get_type()
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(name) for name in PARAMS]
+        name = _param_name(msg.param_id)
+        if kind == "PARAM_REQUEST_READ":
+            if msg.param_index >= 0:
+                if msg.param_index >= len(PARAMS):
+                    return []
+                name = list(PARAMS)[msg.param_index]
+            return [self._param_value(name)] if name in PARAMS else []
+        if kind == "PARAM_SET" and name in PARAMS:
+            _, lo, hi, _ = PARAMS[name]
+            v = float(msg.param_value)
+            if math.isfinite(v) and lo <= v <= hi:
+                self.params[name] = v
+                self._apply_param(name)
+            else:
+                self.counters.params_refused += 1
+            return [self._param_value(name)]
+        return []
+
+    def _apply_param(self, name: str) -> None:
+        stream = STREAM_PARAMS.get(name)
+        if stream is None:
+            return
+        hz = self.params[name]
+        if hz == 0:
+            self.intervals.pop(stream, None)
+        else:
+            self.intervals[stream] = 1.0 / hz
+        self._next_due.pop(stream, None)
 
     def tick(self, wall: float) -> list[Message]:
         """Time-driven protocol work on the protocol clock (see `handle`): the mission

@@ -249,3 +249,25 @@ def test_a_mid_flight_clear_by_a_stranger_ends_the_flight_safely(tmp_path) -> No
     )  # the case study: ~5 s of lockstep flight
     assert status == 1, out
     assert "the vehicle's mission changed during the flight: it holds 0 items" in out
+
+
+def test_the_parameter_protocol_lists_reads_and_sets_the_tunables() -> None:
+    from sim_vehicle.vehicle import PARAMS
+
+    sim = SimVehicle(load_vehicle("nps-auv2"))
+    listed = sim.handle(mavlink.MAVLink_param_request_list_message(1, 1), sim.t)
+    assert [m.param_id for m in listed] == list(PARAMS)
+    assert all(m.param_count == len(PARAMS) for m in listed)
+    read = sim.handle(mavlink.MAVLink_param_request_read_message(1, 1, b"FS_SETPOINT_T", -1),
+                      sim.t)  # fmt: skip
+    assert read[0].param_value == pytest.approx(1.0)
+    by_index = sim.handle(mavlink.MAVLink_param_request_read_message(1, 1, b"", 1), sim.t)
+    assert by_index[0].param_id == "SR_ATTITUDE"
+    for bad in (math.nan, 1e9, -1.0):  # refused: the standing value is echoed
+        out = sim.handle(mavlink.MAVLink_param_set_message(1, 1, b"FS_SETPOINT_T", bad, 9),
+                         sim.t)  # fmt: skip
+        assert out[0].param_value == pytest.approx(1.0)
+    out = sim.handle(mavlink.MAVLink_param_set_message(1, 1, b"SR_ATTITUDE", 2.0, 9), sim.t)
+    assert out[0].param_value == 2.0 and sim.intervals["ATTITUDE"] == pytest.approx(0.5)
+    sim.handle(mavlink.MAVLink_param_set_message(1, 1, b"FS_SETPOINT_T", 3.0, 9), sim.t)
+    assert sim.params["FS_SETPOINT_T"] == 3.0 and sim.counters.params_refused == 3
