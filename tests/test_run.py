@@ -319,3 +319,21 @@ def test_warm_up_compiles_everything_a_flight_runs() -> None:
             cfg = default_config(veh, loop=loop)
             run_closed_loop(veh, veh, cfg, wps[:2], start, env, 0.02, 3.0)
     assert compiled_count() == before
+
+
+def test_run_json_dash_puts_the_summary_alone_on_stdout(tmp_path: Path) -> None:
+    import json
+
+    m = Mission(items=waypoint_items([(25.0, 10.0, 3.0)], origin=DEFAULT_ORIGIN, speed=2.0),
+                home=(*DEFAULT_ORIGIN, 0.0))  # fmt: skip
+    write_plan(m, tmp_path / "short.plan")
+    sim = start_sim("--lockstep", "--u0", "1.5")
+    try:
+        r = subprocess.run([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
+                            "--mission", str(tmp_path / "short.plan"), "--json", "-"], cwd=ROOT,
+                           capture_output=True, text=True, timeout=120)  # fmt: skip
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["reached"] == 1
+    assert "reached 1/1" in r.stderr  # the table went to standard error

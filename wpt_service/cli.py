@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import signal
 import sys
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -87,10 +89,31 @@ def plot_suffixes() -> tuple[str, ...]:
     return tuple(f".{k}" for k in sorted(FigureCanvasBase.get_supported_filetypes()))
 
 
+_json_stream = None  # the real standard output while --json - diverts the rest (below)
+
+
+@contextlib.contextmanager
+def json_on_stdout(json_path: Path | None) -> Iterator[None]:
+    """With --json -, standard output carries the JSON alone: every other line goes to
+    standard error meanwhile (write_json writes to the real standard output)."""
+    global _json_stream
+    if json_path is None or str(json_path) != "-":
+        yield
+        return
+    _json_stream = sys.stdout
+    try:
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        _json_stream = None
+
+
 def write_json(path: Path, data: dict) -> None:
     text = json.dumps(data, indent=2) + "\n"
     if str(path) == "-":
-        sys.stdout.write(text)
+        stream = _json_stream or sys.stdout
+        stream.write(text)
+        stream.flush()
         return
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
@@ -226,22 +249,14 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["loop"] = cfg.loop
     summary["disturbance"] = list(args.disturbance)
     to_stdout = str(args.json) == "-"
-    say = (lambda text: print(text, file=sys.stderr)) if to_stdout else print
-    say(f"{args.mission}: {veh.name}, {cfg.loop} loop, gains {cfg.gains.rule}")
+    print(f"{args.mission}: {veh.name}, {cfg.loop} loop, gains {cfg.gains.rule}")
     if res.diverged_at is not None:
         print(f"wpt: diverged at t = {res.diverged_at:.2f} s ({res.diverged_because}); "
               "no summary", file=sys.stderr)  # fmt: skip
         if args.json and not to_stdout:
             write_json(args.json, summary)
         return EXIT_NOT_COMPLETE
-    if to_stdout:
-        sys.stdout, saved = sys.stderr, sys.stdout
-        try:
-            print_summary(summary)
-        finally:
-            sys.stdout = saved
-    else:
-        print_summary(summary)
+    print_summary(summary)
     if args.json:
         write_json(args.json, summary)
     if args.plot:
@@ -250,7 +265,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         tr = res.trace.arrays()
         plot_run(args.plot, tr["t"], tr["eta"], tr["nu"], tr["u_d"], tr["actual"], waypoints,
                  title=f"{args.mission} ({veh.name}, w = {list(args.disturbance)})")  # fmt: skip
-        say(f"wrote {args.plot}")
+        print(f"wrote {args.plot}")
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
 
 
@@ -646,7 +661,8 @@ def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, raise_interrupted)
     try:
-        return int(args.func(args))
+        with json_on_stdout(getattr(args, "json", None)):
+            return int(args.func(args))
     except StoppedBySignal as exc:
         print(f"wpt: stopped by {exc}", file=sys.stderr)
         return 128 + exc.signum
