@@ -2,6 +2,7 @@
 # Both create and fill a local virtual environment (.venv) on first use, then compile the
 # numeric kernels into numba's cache (again whenever the sources change), so that no command
 # compiles on its first run.
+SHELL  := /bin/bash
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -16,8 +17,9 @@ $(STAMP): pyproject.toml
 	@echo "make: setting up $(VENV) (first run only: about a minute of pip, then ~15 s compiling)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --progress-bar off -e '.[dev]' | grep -E '^(Collecting|Successfully)' || true
-	@$(BIN)/python -c 'import wpt_service.cli' || { echo "make: the install failed (see above)"; exit 1; }
+	@# a line per package as a sign of life; the whole log is kept, and shown if pip fails
+	$(BIN)/pip install --progress-bar off -e '.[dev]' 2>&1 | tee $(VENV)/pip.log | grep -E '^(Collecting|Successfully)'; \
+		test $${PIPESTATUS[0]} -eq 0 || { echo "make: pip install failed (log: $(VENV)/pip.log)"; tail -20 $(VENV)/pip.log; exit 1; }
 	touch $(STAMP)
 
 # numba's kernel cache, refilled when a kernel's source changes
