@@ -232,7 +232,8 @@ def _main(args: argparse.Namespace) -> int:
         print(f"wpt-sim: refused {c.setpoints_ignored} setpoints, {c.commands_denied} commands "
               f"(bad parameters or unknown); {getattr(transport, 'oversized', 0)} oversized "
               f"samples, {getattr(transport, 'foreign', 0)} foreign datagrams, "
-              f"{c.handler_errors} handler errors, {c.replies_throttled} replies throttled",
+              f"{c.handler_errors} handler errors, {c.replies_throttled} replies throttled, "
+              f"{c.setpoints_foreign} setpoints from a controller not holding OFFBOARD",
               flush=True)  # fmt: skip
         lat = sorted(sim.counters.answer_latency)
         if lat:

@@ -79,6 +79,10 @@ MIN_INTERVAL_US = 1e3  # SET_MESSAGE_INTERVAL: at most 1 kHz ...
 MAX_INTERVAL_US = 3.6e9  # ... and at least once an hour; anything else is DENIED
 
 
+def _sender(msg: Message) -> tuple[int, int]:
+    return (msg.get_srcSystem(), msg.get_srcComponent())
+
+
 def _finite(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
@@ -98,6 +102,7 @@ class VehicleCounters:
     commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
     replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
     params_refused: int = 0  # PARAM_SET out of range
+    setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
     # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)
     unanswered: int = 0  # states not answered before the next step (once answers flow)
@@ -134,6 +139,7 @@ class SimVehicle:
         self._next_due: dict[str, float] = {}
         self.counters = VehicleCounters()
         self.params: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
+        self.controller: tuple[int, int] | None = None  # who holds OFFBOARD control
         self._pending: list[Message] = []  # event messages to send with the next telemetry
         self._last_current = 0
 
@@ -191,6 +197,7 @@ class SimVehicle:
             and (self.t - self.setpoint_time > self.params["FS_SETPOINT_T"])
         ):
             self.mode = MODE_FAILSAFE
+            self.controller = None  # control is free again: a fresh hand-over takes it
             self.setpoint = ActuatorCommand()
             out.append(self.statustext(
                 f"FAILSAFE: no setpoint for {self.params['FS_SETPOINT_T']:.1f} s, thrust zero",
@@ -286,6 +293,9 @@ class SimVehicle:
         if not (self.armed and self.mode == MODE_OFFBOARD):
             self.counters.setpoints_ignored += 1
             return
+        if self.controller is not None and _sender(msg) != self.controller:
+            self.counters.setpoints_foreign += 1  # OFFBOARD belongs to another controller
+            return
         v = self.veh
         self.setpoint = ActuatorCommand(
             rpm=max(-1.0, min(1.0, c[0])) * v.propeller.max_rpm,
@@ -344,9 +354,12 @@ class SimVehicle:
             if p1 is None:
                 return [self._ack(msg, denied)]
             arm = p1 > 0.5  # arming in FAILSAFE is allowed: control needs a hand-over
+            if arm and self._held_by_other(msg):
+                return [self._ack(msg, denied), self._held_text()]
             self.armed = arm
-            if not arm:
+            if not arm:  # anyone may stop the vehicle
                 self.setpoint = ActuatorCommand()
+                self.controller = None
             out.append(self.statustext("armed" if arm else "disarmed"))
             return [self._ack(msg, ok)] + out
         if cmd == mavlink.MAV_CMD_DO_SET_MODE:
@@ -355,11 +368,15 @@ class SimVehicle:
                     or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
                     or custom not in (MODE_HOLD, MODE_OFFBOARD)):  # fmt: skip
                 return [self._ack(msg, denied)]
+            if custom == MODE_OFFBOARD and self._held_by_other(msg):
+                return [self._ack(msg, denied), self._held_text()]
             self.mode = custom
             if custom == MODE_OFFBOARD:
                 self.setpoint_time = self.t  # the hand-over starts the setpoint watchdog
-            else:
+                self.controller = _sender(msg)  # one controller at a time: this one
+            else:  # HOLD: anyone may stop the vehicle, and control is free again
                 self.setpoint = ActuatorCommand()
+                self.controller = None
             return [self._ack(msg, ok), self.statustext(f"mode {MODE_NAMES[custom]}")]
         if cmd == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
             seq = _whole(p1, 0, 65535)
@@ -367,6 +384,15 @@ class SimVehicle:
                 return [self._ack(msg, denied)]
             return [self._ack(msg, ok)] + self._current_changed()
         return [self._ack(msg, unsupported)]
+
+    def _held_by_other(self, msg: Message) -> bool:
+        """OFFBOARD control is held (armed, in OFFBOARD) by another (system, component)."""
+        return (self.controller is not None and self.armed and self.mode == MODE_OFFBOARD
+                and _sender(msg) != self.controller)  # fmt: skip
+
+    def _held_text(self) -> Message:
+        sysid, comp = self.controller or (0, 0)
+        return self.statustext(f"OFFBOARD held by {sysid}:{comp}", mavlink.MAV_SEVERITY_WARNING)
 
     def _current_changed(self) -> list[Message]:
         out = []

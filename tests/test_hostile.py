@@ -271,3 +271,65 @@ def test_the_parameter_protocol_lists_reads_and_sets_the_tunables() -> None:
     assert out[0].param_value == 2.0 and sim.intervals["ATTITUDE"] == pytest.approx(0.5)
     sim.handle(mavlink.MAVLink_param_set_message(1, 1, b"FS_SETPOINT_T", 3.0, 9), sim.t)
     assert sim.params["FS_SETPOINT_T"] == 3.0 and sim.counters.params_refused == 3
+
+
+def _from(codec_ids: tuple[int, int], msg):
+    """A message as it arrives from (system, component): through both codecs."""
+    from wpt_service.mavlink import MavCodec
+
+    return MavCodec(1, 1).decode(MavCodec(*codec_ids).encode(msg), codec_ids)[0]
+
+
+def test_offboard_belongs_to_one_controller_and_anyone_may_stop_the_vehicle() -> None:
+    sim = SimVehicle(load_vehicle("nps-auv2"))
+    a, b = (240, 191), (255, 190)
+    for m in (_command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+              _command(mavlink.MAV_CMD_DO_SET_MODE, 1, 1)):  # fmt: skip
+        assert sim.handle(_from(a, m), sim.t)[0].result == mavlink.MAV_RESULT_ACCEPTED
+    assert sim.controller == a
+
+    def setpoint(who, thrust: float) -> None:
+        sim.handle(_from(who, mavlink.MAVLink_set_actuator_control_target_message(
+            sim.stamp, 0, 1, 1, [thrust, 0, 0, 0, 0, 0, 0, 0])), sim.t)  # fmt: skip
+
+    setpoint(a, 0.5)
+    setpoint(b, 1.0)  # ignored, counted
+    assert sim.setpoint.rpm == pytest.approx(0.5 * sim.veh.propeller.max_rpm)
+    assert sim.counters.setpoints_foreign == 1
+    out = sim.handle(_from(b, _command(mavlink.MAV_CMD_DO_SET_MODE, 1, 1)), sim.t)
+    assert out[0].result == mavlink.MAV_RESULT_DENIED and "held by 240:191" in out[1].text
+    out = sim.handle(_from(b, _command(mavlink.MAV_CMD_DO_SET_MODE, 1, 0)), sim.t)  # HOLD
+    assert out[0].result == mavlink.MAV_RESULT_ACCEPTED and sim.controller is None
+    out = sim.handle(_from(b, _command(mavlink.MAV_CMD_DO_SET_MODE, 1, 1)), sim.t)
+    assert out[0].result == mavlink.MAV_RESULT_ACCEPTED and sim.controller == b
+
+
+def test_a_second_wpt_run_is_told_who_holds_the_vehicle_and_touches_nothing(tmp_path) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import start_sim
+
+    sim = start_sim("--speed", "2", "--u0", "1.5")
+    plan = _short_plan(tmp_path)
+    cmd = [sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url, "--mission",
+           str(plan)]  # fmt: skip
+    first = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                             text=True)  # fmt: skip
+    try:
+        seen = ""
+        while "armed, OFFBOARD" not in seen:
+            line = first.stdout.readline() if first.stdout else ""
+            assert line, seen
+            seen += line
+        second = subprocess.run([*cmd, "--system-id", "241"], cwd=ROOT, capture_output=True,
+                                text=True, timeout=60)  # fmt: skip
+        assert second.returncode == 4, second.stdout + second.stderr
+        assert "another controller holds it" in second.stderr
+        assert "uploaded" not in second.stdout
+        out, _ = first.communicate(timeout=120)
+    finally:
+        if first.poll() is None:
+            first.kill()
+        sim.stop()
+    assert first.returncode == 0 and "reached 2/2" in out, out

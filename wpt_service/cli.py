@@ -29,7 +29,7 @@ from wpt_service.model_names import (
     VEHICLE_NAMES,
     VehicleFileError,
 )
-from wpt_service.validation import floats, latlon, number
+from wpt_service.validation import floats, latlon, number, whole
 
 __version__ = "0.1.0"
 
@@ -273,7 +273,8 @@ def _connect(args: argparse.Namespace):
     from wpt_service.connection import open_link, wait_heartbeat
 
     key = load_signing_key(args.signing_key) if args.signing_key else None
-    link = open_link(args.connect, key, zenoh_config=args.zenoh_config)
+    link = open_link(args.connect, key, zenoh_config=args.zenoh_config, system=args.system_id,
+                     component=args.component_id)  # fmt: skip
 
     def waiting(elapsed: float) -> None:
         print(f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s)",
@@ -363,7 +364,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         cfg = replace(cfg, gains=PAPER_GAINS)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     warm_up_kernels("wpt", "service")  # before the vehicle hears from us
-    link = open_link(args.connect, key, zenoh_config=args.zenoh_config, service=True)
+    link = open_link(args.connect, key, zenoh_config=args.zenoh_config, service=True,
+                     system=args.system_id, component=args.component_id)  # fmt: skip
     tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - closed below
     link.tlog = tlog
     service = Service(link, veh, cfg, mission.items if mission else None, rate=args.rate,
@@ -473,6 +475,12 @@ def _add_connection_args(p: argparse.ArgumentParser, timeout: float = 10.0) -> N
         metavar="FILE",
         help="MAVLink 2 signing key (32 bytes, or a passphrase hashed with SHA-256)",
     )
+    p.add_argument("--system-id", type=whole("--system-id", 1, 255), default=240, metavar="1-255",
+                   help="our MAVLink system id (default 240: not a ground station's 255 or "
+                   "MAVSDK's 245)")  # fmt: skip
+    p.add_argument("--component-id", type=whole("--component-id", 1, 255), default=191,
+                   metavar="1-255", help="our MAVLink component id (default 191, "
+                   "MAV_COMP_ID_ONBOARD_COMPUTER)")  # fmt: skip
     p.add_argument(
         "--timeout",
         type=number("--timeout", 0.0, 86400.0, lo_open=True),

@@ -13,8 +13,12 @@ from wpt_service.mavlink import Link, LinkError, MavCodec, Message, UdpTransport
 from wpt_service.mission_protocol import MissionClient, MissionTransferError
 from wpt_service.missions import MissionItem
 
-GCS_SYSTEM = 255  # MAVLink's customary ground-station system id
-GCS_COMPONENT = mavlink.MAV_COMP_ID_MISSIONPLANNER  # 190
+#: wpt's own identity on the link: not QGroundControl's or MAVProxy's 255:190, nor MAVSDK's
+#: 245:190, so a vehicle can tell wpt from the ground stations beside it (`--system-id`,
+#: `--component-id` change it). Component 191 is MAVLink's MAV_COMP_ID_ONBOARD_COMPUTER: wpt
+#: plays the vehicle's guidance computer.
+GCS_SYSTEM = 240
+GCS_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 
 
 SPIN_S = 0.003  # poll without sleeping this long after the last datagram
@@ -30,13 +34,14 @@ def open_link(
     system: int = GCS_SYSTEM,
     zenoh_config: str | None = None,
     service: bool = False,
+    component: int = GCS_COMPONENT,
 ) -> Link:
     """A Link for udpout:HOST:PORT, udpin:HOST:PORT (pymavlink's syntax) or zenoh[:ID].
 
     zenoh[:ID] reaches vehicle ID (default 1) over Eclipse Zenoh; `service` declares the
     liveliness token of the service controlling it.
     """
-    codec = MavCodec(system, GCS_COMPONENT, signing_key)
+    codec = MavCodec(system, component, signing_key)
     if url == "zenoh" or url.startswith("zenoh:"):
         from wpt_service.zenoh_link import (
             DEFAULT_ENDPOINT,
@@ -65,7 +70,17 @@ def wait_heartbeat(
     timeout: float = 10.0,
     on_wait: Callable[[float], None] | None = None,
 ) -> tuple[int, int]:
-    """Announce ourselves and wait for a vehicle's HEARTBEAT; returns its (system, component).
+    """The (system, component) of the first vehicle heard (see find_vehicle)."""
+    msg = find_vehicle(link, timeout, on_wait)
+    return msg.get_srcSystem(), msg.get_srcComponent()
+
+
+def find_vehicle(
+    link: Link,
+    timeout: float = 10.0,
+    on_wait: Callable[[float], None] | None = None,
+) -> Message:
+    """Announce ourselves and wait for a vehicle's HEARTBEAT; returns it.
 
     A vehicle over udpout only learns our address from what we send, so we send a HEARTBEAT
     every second while we wait. `on_wait(elapsed)` is called once a second (progress text).
@@ -89,7 +104,7 @@ def wait_heartbeat(
             if msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS:
                 if msg.get_srcSystem() != 0:
                     link.lock(peer)  # udpin: this address is the vehicle from now on
-                    return msg.get_srcSystem(), msg.get_srcComponent()
+                    return msg
 
 
 def request_message(

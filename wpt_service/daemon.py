@@ -37,7 +37,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 
 from wpt_service.autopilot import NEUTRAL, AutopilotState, StepResult, autopilot_step
-from wpt_service.connection import run_mission_operation, wait_heartbeat
+from wpt_service.connection import find_vehicle, run_mission_operation
 from wpt_service.controller import ControllerConfig, ControllerState
 from wpt_service.guidance import Waypoint
 from wpt_service.mavlink import Link, Message, mavlink
@@ -66,6 +66,10 @@ RATE_WINDOW_S = 2.0  # s of vehicle time over which the ODOMETRY rate is checked
 
 class ServiceError(RuntimeError):
     """The vehicle refused a command or a setup step failed."""
+
+
+class VehicleBusyError(ServiceError):
+    """Another controller holds the vehicle (armed, OFFBOARD): nothing was sent to it."""
 
 
 class MissionRangeError(ServiceError):
@@ -285,8 +289,15 @@ class Service:
         def waiting(elapsed: float) -> None:
             self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
 
-        self.target = wait_heartbeat(self.link, self.heartbeat_timeout, waiting)
+        hb = find_vehicle(self.link, self.heartbeat_timeout, waiting)
+        self.target = (hb.get_srcSystem(), hb.get_srcComponent())
         self._last_frame_wall = time.monotonic()
+        if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == MODE_OFFBOARD:
+            # one controller at a time: someone else is flying it; touch nothing
+            raise VehicleBusyError(
+                f"system {self.target[0]} is armed and in OFFBOARD: another controller holds "
+                "it (nothing was sent; stop that controller or put the vehicle in HOLD first)"
+            )
         origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
         if self.items is not None:
             self._check_range(origin)  # type: ignore[arg-type]

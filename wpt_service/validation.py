@@ -44,6 +44,23 @@ def number(what: str, lo: float | None = None, hi: float | None = None, lo_open:
     return parse
 
 
+def whole(what: str, lo: int, hi: int):
+    """argparse type: a whole number in [lo, hi]."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{what}: expected a whole number, got {text!r}"
+            ) from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"{what}: must be in [{lo}, {hi}], got {value}")
+        return value
+
+    return parse
+
+
 def floats(n: int, what: str):
     """argparse type: n comma-separated finite numbers."""
 
