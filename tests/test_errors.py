@@ -259,27 +259,30 @@ def test_wpt_sim_reports_the_signal_that_stopped_it() -> None:
     assert "stopped at t =" in out
 
 
-def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None:
-    """A vehicle that sends HEARTBEAT and nothing else: `wpt run` retries the origin request
-    for --setup-timeout, printing progress, then exits 4 naming the step."""
+def _run_against_a_heartbeat(autopilot: int, *args: str) -> tuple[int, str, str, set[str]]:
+    """`wpt run` against a 'vehicle' that answers every datagram with a HEARTBEAT of the given
+    autopilot and nothing else; returns (status, stdout, stderr, message kinds it was sent)."""
     from wpt_service.mavlink import MavCodec, mavlink
 
     vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     vehicle.bind(("127.0.0.1", 0))
     vehicle.setblocking(False)
     port = vehicle.getsockname()[1]
-    codec = MavCodec(1, 1)
+    codec, reader = MavCodec(1, 1), MavCodec(1, 1)
     hb = codec.encode(mavlink.MAVLink_heartbeat_message(
-        mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, 0, 0, 3, 3))  # fmt: skip
+        mavlink.MAV_TYPE_SUBMARINE, autopilot, 0, 0, 3, 3))  # fmt: skip
+    kinds: set[str] = set()
     proc = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect",
-                             f"udpout:127.0.0.1:{port}", "--mission", str(CASE),
-                             "--setup-timeout", "5"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)  # fmt: skip
+                             f"udpout:127.0.0.1:{port}", "--mission", str(CASE), *args], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     try:
         end = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < end:
             try:
-                _, peer = vehicle.recvfrom(4096)
+                data, peer = vehicle.recvfrom(4096)
+                for m in reader.decode(data, peer):
+                    kinds.add(m.get_type() if m.get_type() != "COMMAND_LONG" else
+                              f"COMMAND_LONG {m.command}")  # fmt: skip
                 vehicle.sendto(hb, peer)
             except BlockingIOError:
                 time.sleep(0.02)
@@ -288,10 +291,31 @@ def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None
         vehicle.close()
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 4, out + err
+    return proc.returncode, out, err, kinds
+
+
+def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None:
+    """A vehicle that sends HEARTBEAT and nothing else: `wpt run` retries the origin request
+    for --setup-timeout, printing progress, then exits 4 naming the step."""
+    from wpt_service.mavlink import mavlink
+
+    status, out, err, _ = _run_against_a_heartbeat(mavlink.MAV_AUTOPILOT_GENERIC,
+                                                   "--setup-timeout", "5")  # fmt: skip
+    assert status == 4, out + err
     assert "setup: origin (GPS_GLOBAL_ORIGIN)" in out and "retrying" in out
     assert "setup step 'origin (GPS_GLOBAL_ORIGIN)' failed after" in err
     assert "Traceback" not in out + err
+
+
+@pytest.mark.parametrize(("autopilot", "name"), [(12, "PX4"), (3, "ArduPilot")])
+def test_a_px4_or_ardupilot_vehicle_is_never_armed(autopilot: int, name: str) -> None:
+    from wpt_service.mavlink import mavlink
+
+    status, out, err, kinds = _run_against_a_heartbeat(autopilot)
+    assert status == 4, out + err
+    assert f"runs {name}" in err and "nothing was sent" in err
+    # only our heartbeat and the request for the vehicle's: no mission, mode or arm command
+    assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
 
 
 class _RecordingLink:

@@ -68,6 +68,12 @@ class ServiceError(RuntimeError):
     """The vehicle refused a command or a setup step failed."""
 
 
+AUTOPILOT_NAMES = {
+    mavlink.MAV_AUTOPILOT_PX4: "PX4",
+    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot",
+}
+
+
 class VehicleBusyError(ServiceError):
     """Another controller holds the vehicle (armed, OFFBOARD): nothing was sent to it."""
 
@@ -292,6 +298,14 @@ class Service:
         hb = find_vehicle(self.link, self.heartbeat_timeout, waiting)
         self.target = (hb.get_srcSystem(), hb.get_srcComponent())
         self._last_frame_wall = time.monotonic()
+        if hb.autopilot != mavlink.MAV_AUTOPILOT_GENERIC:
+            # its custom modes mean other things (PX4: 1 = MANUAL; ArduSub: 1 = ACRO): arming
+            # it and sending "mode 1" would do what nobody asked for
+            name = AUTOPILOT_NAMES.get(hb.autopilot, f"autopilot {hb.autopilot}")
+            raise VehicleBusyError(
+                f"system {self.target[0]} runs {name}: wpt speaks only wpt-sim's interface "
+                "(MAV_AUTOPILOT_GENERIC, custom modes 0 HOLD / 1 OFFBOARD); nothing was sent"
+            )
         if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == MODE_OFFBOARD:
             # one controller at a time: someone else is flying it; touch nothing
             raise VehicleBusyError(
