@@ -101,8 +101,11 @@ def find_vehicle(
                 on_wait(now - start)
             next_hb += 1.0
         for msg, peer in link.receive(min(0.1, max(0.0, next_hb - now))):
-            if (msg.get_type() == "HEARTBEAT" and msg.type != mavlink.MAV_TYPE_GCS
-                    and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID):  # not a camera etc.
+            if (
+                msg.get_type() == "HEARTBEAT"
+                and msg.type != mavlink.MAV_TYPE_GCS
+                and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+            ):  # not a camera etc.
                 if msg.get_srcSystem() != 0:
                     link.lock(peer)  # udpin: this address is the vehicle from now on
                     return msg
