@@ -26,10 +26,9 @@ from wpt_service.model import (
     VEHICLE_NAMES,
     VehicleFileError,
     load_vehicle,
-    top_speed,
 )
 from wpt_service.plant import Environment, PlantState
-from wpt_service.validation import latlon, number, range_problem
+from wpt_service.validation import latlon, number, range_problem, start_speed_problem
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
 
@@ -169,9 +168,9 @@ def _main(args: argparse.Namespace) -> int:
         return 2
     try:
         veh = load_vehicle(args.vehicle)
-        if args.u0 > top_speed(veh):
-            raise LinkError(f"--u0 {args.u0:g} m/s is above {veh.name}'s top speed "
-                            f"{top_speed(veh):.2f} m/s")  # fmt: skip
+        problem = start_speed_problem(args.u0, veh)
+        if problem is not None:
+            raise LinkError(problem)
         bind = parse_hostport(args.mavlink, "--mavlink")
         outs = [parse_hostport(o, "--out") for o in args.out]
         key = load_signing_key(args.signing_key) if args.signing_key else None

@@ -56,18 +56,17 @@ MSG_IDS = {name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}") for name in
 MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
 
 
+#: Stream-rate parameters: name -> (stream, maximum rate in Hz); 0 Hz switches it off
+STREAM_PARAMS = {"SR_ATTITUDE": ("ATTITUDE", 100.0), "SR_LOCAL_POS": ("LOCAL_POSITION_NED", 100.0),
+                 "SR_GLOBAL_POS": ("GLOBAL_POSITION_INT", 100.0),
+                 "SR_ACTUATORS": ("ACTUATOR_CONTROL_TARGET", 100.0),
+                 "SR_SYS_STATUS": ("SYS_STATUS", 10.0)}  # fmt: skip
 #: The vehicle's tunables (PARAM_* protocol): name -> (default, min, max, meaning). Float32.
 PARAMS = {
     "FS_SETPOINT_T": (SETPOINT_TIMEOUT_S, 0.2, 10.0, "s without a setpoint in OFFBOARD: FAILSAFE"),
-    "SR_ATTITUDE": (1 / DEFAULT_INTERVALS["ATTITUDE"], 0.0, 100.0, "Hz, ATTITUDE (0: off)"),
-    "SR_LOCAL_POS": (1 / DEFAULT_INTERVALS["LOCAL_POSITION_NED"], 0.0, 100.0, "Hz"),
-    "SR_GLOBAL_POS": (1 / DEFAULT_INTERVALS["GLOBAL_POSITION_INT"], 0.0, 100.0, "Hz"),
-    "SR_ACTUATORS": (1 / DEFAULT_INTERVALS["ACTUATOR_CONTROL_TARGET"], 0.0, 100.0, "Hz"),
-    "SR_SYS_STATUS": (1 / DEFAULT_INTERVALS["SYS_STATUS"], 0.0, 10.0, "Hz"),
-}
-STREAM_PARAMS = {"SR_ATTITUDE": "ATTITUDE", "SR_LOCAL_POS": "LOCAL_POSITION_NED",
-                 "SR_GLOBAL_POS": "GLOBAL_POSITION_INT", "SR_ACTUATORS": "ACTUATOR_CONTROL_TARGET",
-                 "SR_SYS_STATUS": "SYS_STATUS"}  # fmt: skip
+    **{name: (1 / DEFAULT_INTERVALS[stream], 0.0, hi, f"Hz, {stream} (0: off)")
+       for name, (stream, hi) in STREAM_PARAMS.items()},
+}  # fmt: skip
 
 
 def _param_name(raw: object) -> str:
@@ -257,9 +256,9 @@ class SimVehicle:
         return []
 
     def _apply_param(self, name: str) -> None:
-        stream = STREAM_PARAMS.get(name)
-        if stream is None:
+        if name not in STREAM_PARAMS:
             return
+        stream = STREAM_PARAMS[name][0]
         hz = self.params[name]
         if hz == 0:
             self.intervals.pop(stream, None)

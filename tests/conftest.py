@@ -73,6 +73,26 @@ def wait_banner(proc: subprocess.Popen, timeout: float = 120.0) -> list[str]:
     raise RuntimeError(f"wpt-sim did not start: {''.join(lines)}{rest}")
 
 
+def start_run(sim: SimProcess, *args: str) -> subprocess.Popen:
+    """`wpt run --connect` the simulator, output (stdout and stderr) piped."""
+    return subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
+                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)  # fmt: skip
+
+
+def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> list[str]:
+    """Read proc's output until a line holds `text`; the lines read (AssertionError if not)."""
+    lines, end = [], time.monotonic() + timeout
+    while time.monotonic() < end:
+        line = proc.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+        if text in line:
+            return lines
+    raise AssertionError(f"{text!r} not seen; got {lines}")
+
+
 @pytest.fixture
 def sim() -> Iterator[SimProcess]:
     s = start_sim()

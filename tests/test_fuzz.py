@@ -22,7 +22,7 @@ from pathlib import Path
 import pytest
 
 from sim_vehicle.vehicle import SimVehicle
-from tests.conftest import ROOT, free_udp_port, wait_banner
+from tests.conftest import ROOT, free_udp_port, wait_banner, wait_for_line
 from tests.fuzzing import Fuzzer
 from wpt_service.controller import default_config
 from wpt_service.daemon import Service
@@ -205,10 +205,7 @@ def test_a_signed_flight_over_udp_completes_under_fuzz(tmp_path: Path) -> None:
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
     raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
-        line = ""
-        while "armed, OFFBOARD" not in line:
-            line = run.stdout.readline() if run.stdout else ""
-            assert line, "wpt run ended before the flight"
+        wait_for_line(run, "armed, OFFBOARD", 120)
 
         def send(data: bytes) -> None:
             raw.sendto(data, ("127.0.0.1", sim_port))
@@ -266,10 +263,7 @@ def test_a_signed_flight_over_zenoh_completes_under_fuzz_and_flood(tmp_path: Pat
                                                  encoding=zenoh.Encoding(ENCODING))  # fmt: skip
         into_service = session.declare_publisher(vehicle_key("fz", "tx", "ODOMETRY"),
                                                  encoding=zenoh.Encoding(ENCODING))  # fmt: skip
-        line = ""
-        while "armed, OFFBOARD" not in line:
-            line = run.stdout.readline() if run.stdout else ""
-            assert line, "wpt run ended before the flight"
+        wait_for_line(run, "armed, OFFBOARD", 120)
         rss0 = _rss_mb(sim.pid)
         for _ in range(20):  # a flood of large samples: dropped, memory stays flat
             into_vehicle.put(b"\xfd" * 10_000_000)

@@ -7,7 +7,7 @@ import math
 import pytest
 
 from sim_vehicle.vehicle import SimVehicle
-from tests.conftest import ROOT
+from tests.conftest import ROOT, start_run, start_sim, wait_for_line
 from wpt_service.autopilot import AutopilotState, autopilot_step
 from wpt_service.controller import default_config
 from wpt_service.mavlink import mavlink
@@ -141,7 +141,6 @@ def test_a_strangers_abandoned_upload_is_re_requested_then_freed_over_a_real_soc
     give up after 5 s (OPERATION_CANCELLED); then the owner's upload goes through."""
     import time
 
-    from tests.conftest import start_sim
     from wpt_service.connection import upload, wait_heartbeat
     from wpt_service.mavlink import Link, MavCodec, UdpTransport
 
@@ -192,23 +191,13 @@ def _stranger(sim):
 
 def _fly_and_meddle(tmp_path, sim_args, meddle, timeout=120.0, mission=None):
     """wpt run on a short mission; once it flies, `meddle(stranger_link, sim)` once."""
-    import subprocess
-    import sys
     import time
 
-    from tests.conftest import start_sim
-
     sim = start_sim("--u0", "1.5", *sim_args)
-    run = subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
-                            "--mission", str(mission or _short_plan(tmp_path))], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    run = start_run(sim, "--mission", str(mission or _short_plan(tmp_path)))
     stranger = None
     try:
-        seen = ""
-        while "armed, OFFBOARD" not in seen:
-            line = run.stdout.readline() if run.stdout else ""
-            assert line, seen
-            seen += line
+        seen = "".join(wait_for_line(run, "armed, OFFBOARD", 60))
         time.sleep(0.3)
         stranger = _stranger(sim)
         meddle(stranger, sim)
@@ -308,20 +297,13 @@ def test_a_second_wpt_run_is_told_who_holds_the_vehicle_and_touches_nothing(tmp_
     import subprocess
     import sys
 
-    from tests.conftest import start_sim
-
     sim = start_sim("--speed", "2", "--u0", "1.5")
     plan = _short_plan(tmp_path)
     cmd = [sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url, "--mission",
            str(plan)]  # fmt: skip
-    first = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                             text=True)  # fmt: skip
+    first = start_run(sim, "--mission", str(plan))
     try:
-        seen = ""
-        while "armed, OFFBOARD" not in seen:
-            line = first.stdout.readline() if first.stdout else ""
-            assert line, seen
-            seen += line
+        wait_for_line(first, "armed, OFFBOARD", 60)
         second = subprocess.run([*cmd, "--system-id", "241"], cwd=ROOT, capture_output=True,
                                 text=True, timeout=60)  # fmt: skip
         assert second.returncode == 4, second.stdout + second.stderr

@@ -11,7 +11,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tests.conftest import ROOT, SimProcess, free_udp_port, start_sim, wait_banner
+from tests.conftest import (
+    ROOT,
+    SimProcess,
+    free_udp_port,
+    start_run,
+    start_sim,
+    wait_banner,
+    wait_for_line,
+)
 from wpt_service.connection import open_link, wait_heartbeat
 from wpt_service.controller import default_config
 from wpt_service.missions import (
@@ -36,24 +44,6 @@ HOME = read_mission(CASE).home
 
 def home_args() -> list[str]:
     return ["--start", f"{HOME[0]!r},{HOME[1]!r}", "--u0", "1.5"]
-
-
-def start_run(sim: SimProcess, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "wpt_service.cli", "run", "--connect", sim.url,
-                             *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)  # fmt: skip
-
-
-def wait_for_line(proc: subprocess.Popen, text: str, timeout: float) -> list[str]:
-    lines, end = [], time.monotonic() + timeout
-    while time.monotonic() < end:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        lines.append(line)
-        if text in line:
-            return lines
-    raise AssertionError(f"{text!r} not seen; got {lines}")
 
 
 def vehicle_heartbeat(sim: SimProcess, seconds: float = 1.5):

@@ -220,17 +220,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_output(args.plot, "--plot", plot_suffixes() if args.plot else ())
     mission = read_mission(args.mission)
     from wpt_service.controller import PAPER_GAINS, default_config
-    from wpt_service.model import load_vehicle, top_speed
+    from wpt_service.model import load_vehicle
     from wpt_service.plant import Environment, PlantState
     from wpt_service.simulate import run_closed_loop, summarize
-    from wpt_service.validation import check_mission_for_vehicle, range_problem
+    from wpt_service.validation import (
+        check_mission_for_vehicle,
+        range_problem,
+        start_speed_problem,
+    )
 
     veh = load_vehicle(args.vehicle)
     origin = args.origin
     check_mission_for_vehicle(mission, veh, origin, args.mission)
-    if args.u0 > top_speed(veh):
-        raise BadInputError(f"--u0 {args.u0:g} m/s is above {veh.name}'s top speed "
-                       f"{top_speed(veh):.2f} m/s")  # fmt: skip
+    problem = start_speed_problem(args.u0, veh)
+    if problem is not None:
+        raise BadInputError(problem)
     waypoints = mission_waypoints(mission, origin)
     home = to_ned(mission.home[0], mission.home[1], 0.0, origin)
     problem = range_problem(home[0], home[1], "the plan's home", origin)

@@ -142,7 +142,7 @@ class Service:
         self._last_good_t: float | None = None  # vehicle time of the last accepted sample
         self._rejections: dict[str, int] = {}  # rejected inputs by kind
         self._rate_window = (0.0, 0)  # (vehicle time, overruns) at the window's start
-        self._mismatch: tuple[int, float] | None = None  # (items held, wall) awaiting a HEARTBEAT
+        self._mismatch: int | None = None  # items the vehicle says it holds, to be judged
         self._continuous = False  # telemetry unbroken (no staleness, no clock jump back)
         self.target = (1, 1)
         self.origin: tuple[float, float] | None = None
@@ -198,7 +198,7 @@ class Service:
         (judged at once: hb None), or if its next HEARTBEAT shows it armed and in OFFBOARD."""
         if self._mismatch is None or self.ended is not None:
             return
-        held, _ = self._mismatch
+        held = self._mismatch
         if hb is None:
             ours = self._continuous
         else:
@@ -235,7 +235,7 @@ class Service:
             # HEARTBEAT: a vehicle that restarted (disarmed) is set up again instead
             held = 0 if msg.total == 65535 else msg.total
             if msg.total != 0 and held != len(self.items) and self._mismatch is None:
-                self._mismatch = (held, time.monotonic())
+                self._mismatch = held
                 self._judge_mission(None)
         elif kind == "STATUSTEXT":
             log.info("vehicle: %s", msg.text)
@@ -347,7 +347,6 @@ class Service:
                          MODE_OFFBOARD)  # fmt: skip
         if r != mavlink.MAV_RESULT_ACCEPTED:
             raise ServiceError(f"the vehicle refused OFFBOARD mode (MAV_RESULT {r})")
-        self.handed_over = True
         self._continuous = True
         self._mismatch = None  # what the vehicle said before it took our mission is moot
         self._heartbeat = None  # judge the vehicle by heartbeats from after the hand-over
@@ -371,7 +370,7 @@ class Service:
             return
         self.ap = res.state
         self.last_result = res
-        self.send_setpoint(res.command, int(msg_stamp(sample.t)))
+        self.send_setpoint(res.command, msg_stamp(sample.t))
         sent = time.monotonic()
         self.timing.latency.append(sent - received_wall)
         self.sent_wall.append((sample.t, sent))
@@ -482,10 +481,15 @@ class Service:
             self._reject("slow ODOMETRY", f"{missed} of {round((t - t0) / self.period)} "
                          f"control instants had no sample; asking for {1 / self.period:g} Hz "
                          "again")  # fmt: skip
-            self.link.send(mavlink.MAVLink_command_long_message(
-                self.target[0], self.target[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6, 0, 0, 0, 0, 0))  # fmt: skip
+            self._ask_for_odometry()
         self._rate_window = (t, self.timing.overruns)
+
+    def _ask_for_odometry(self) -> None:
+        """SET_MESSAGE_INTERVAL(ODOMETRY, our period) without waiting for its ACK: the stream
+        itself is the answer (setup asks through `command`, which waits)."""
+        self.link.send(mavlink.MAVLink_command_long_message(
+            self.target[0], self.target[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+            mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6, 0, 0, 0, 0, 0))  # fmt: skip
 
     def _vehicle_lost_control(self) -> bool:
         """Disarmed (it rebooted) or out of OFFBOARD (it failed safe) since our hand-over."""
@@ -556,9 +560,7 @@ class Service:
             self._stale_logged = stale
             self.send_setpoint(NEUTRAL, 0)
             if stale >= REREQUEST_AFTER_S:  # the stream may have been stopped: ask again
-                self.link.send(mavlink.MAVLink_command_long_message(
-                    self.target[0], self.target[1], mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
-                    mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6, 0, 0, 0, 0, 0))  # fmt: skip
+                self._ask_for_odometry()
 
     def _recover(self) -> None:
         """The vehicle came back disarmed (rebooted) or failed safe: set it up again."""

@@ -38,6 +38,15 @@ def stop(proc: subprocess.Popen) -> None:
 
 
 def main() -> int:
+    """The demo; Ctrl-C at any stage ends it with one line and status 130."""
+    try:
+        return _demo()
+    except KeyboardInterrupt:
+        print("make demo: interrupted", file=sys.stderr)
+        return 130
+
+
+def _demo() -> int:
     out = ROOT / "out"
     out.mkdir(exist_ok=True)
     tlog, summary, png = (
@@ -61,9 +70,9 @@ def main() -> int:
         run = subprocess.run([*wpt, "run", "--connect", f"udpout:127.0.0.1:{port}", "--mission",
                               str(MISSION), "--log", str(tlog), "--json", str(summary)],
                              timeout=600)  # fmt: skip
-    except KeyboardInterrupt:
-        print("make demo: interrupted", file=sys.stderr)
-        return 130
+    except subprocess.TimeoutExpired:
+        print("make demo: wpt run did not finish within 600 s; no plot", file=sys.stderr)
+        return 1
     finally:
         stop(sim)
     if run.returncode != 0:

@@ -306,15 +306,11 @@ class UdpTransport:
                 "e.g. wpt-sim on udpout:127.0.0.1:14560), udpin:HOST:PORT (listen for one) or "
                 "zenoh[:ID]; serial and TCP links are not supported"
             )
-        host, port = parse_hostport(rest, kind)
         try:
-            socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
-        except OSError as exc:
-            raise LinkError(f"connection {url!r}: cannot resolve host {host!r} "
-                            f"({exc.strerror or exc})") from None  # fmt: skip
-        if kind == "udpout":
-            return cls(target=(host, port))
-        return cls(bind=(host, port))
+            peer = _resolve(parse_hostport(rest, kind))
+        except LinkError as exc:
+            raise LinkError(f"connection {url!r}: {exc}") from None
+        return cls(target=peer) if kind == "udpout" else cls(bind=peer)
 
     @property
     def local_address(self) -> Peer:

@@ -20,6 +20,7 @@ offsets below; the public functions take a `Vehicle` and arrays or sequences of 
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from collections.abc import Sequence
@@ -549,8 +550,10 @@ def actuator_wrench(
     return _actuator_wrench(veh.p, float(n_rpm), float(delta_r), float(delta_s), float(u))
 
 
+@functools.cache  # derived from a frozen Vehicle (hashed by identity): computed once each
 def top_speed(veh: Vehicle) -> float:
-    """Steady surge speed at maximum rpm, m/s: T(n_max, u) = (D(u e1) u e1)_1, by bisection.
+    """Steady surge speed at maximum rpm, m/s: the surge row of (2) with nu_dot = 0, T(n_max, u) =
+    (D(u e1) u e1)_1, by bisection.
 
     In pure surge C(nu) nu has no surge component, so thrust balances drag alone.
     """

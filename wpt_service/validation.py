@@ -141,6 +141,17 @@ def check_mission_for_vehicle(mission: object, veh: object, origin: Sequence[flo
                 raise MissionFileError(f"{where}: {problem} (give --origin near the mission)")
 
 
+def start_speed_problem(u0: float, veh: object) -> str | None:
+    """Why an initial surge speed (m/s) cannot be flown by `veh`; None if it can."""
+    from wpt_service.model import top_speed
+
+    vmax = top_speed(veh)  # type: ignore[arg-type]
+    if u0 > vmax:
+        name = getattr(veh, "name", "the vehicle")
+        return f"--u0 {u0:g} m/s is above {name}'s top speed {vmax:.2f} m/s"
+    return None
+
+
 def state_problem(eta: Sequence[float], nu: Sequence[float], top: float) -> str | None:
     """Why a vehicle state cannot be real (non-finite, or far beyond what the vehicle can do);
     None if it is plausible. `top` is the vehicle's top speed, m/s."""

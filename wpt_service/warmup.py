@@ -142,10 +142,13 @@ def stderr_notifier(prog: str) -> Callable[[str], None]:
     """A `notify` for warm_up that writes `prog: ...` to stderr as one line."""
     import sys
 
+    at_line_start = True
+
     def notify(text: str) -> None:
-        start = not text.endswith("\n") or text.startswith("compiled")
-        sys.stderr.write(f"{prog}: {text}" if start else text)
+        nonlocal at_line_start
+        sys.stderr.write(f"{prog}: {text}" if at_line_start else text)
         sys.stderr.flush()
+        at_line_start = text.endswith("\n")
 
     return notify
 
