@@ -8,6 +8,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -18,14 +19,16 @@ from wpt_service.cli.args import (
     BadInputError,
     add_environment_args,
     add_vehicle_arg,
+    add_wait_arg,
     check_output,
     latlon,
     number,
     scales,
     start_speed_problem,
+    wait_mode,
 )
 from wpt_service.cli.perturbation_args import add_perturbation_args, perturbations_from_args
-from wpt_service.core.model import load_vehicle, scaled_vehicle
+from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.vehicle_file import SCALE_GROUPS
@@ -57,6 +60,16 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     add_vehicle_arg(p, "the simulated vehicle, the plant")
+    p.add_argument(
+        "--fleet",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="simulate every vehicle of a fleet file (docs/fleet.md) in this one process: "
+        "each at its own udp address (or, with --zenoh, its own id on one Zenoh session), "
+        "with its own system id, starting at its mission's home; --plan, --origin, --start, "
+        "--mavlink, --vehicle-id and --out belong to one vehicle and are refused with it",
+    )
     p.add_argument(
         "--plant-scale",
         type=scales("--plant-scale"),
@@ -134,6 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="Zenoh's own JSON5 config; default: peer, no multicast scouting, "
         "listen on tcp/127.0.0.1:7447",
     )
+    add_wait_arg(p)
     p.add_argument(
         "--lockstep",
         action="store_true",
@@ -170,7 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
         f"Setpoint failsafe: {SETPOINT_TIMEOUT_S:.1f} s without a valid setpoint in "
         "OFFBOARD -> FAILSAFE mode, thrust zero, fins neutral. Geofence action: in OFFBOARD, "
         "outside the uploaded fence or below the vehicle file's [limits] max_depth -> "
-        "FAILSAFE, a STATUSTEXT, the breach in the --json report."
+        "FAILSAFE, a STATUSTEXT, the breach in the --json report. SIGUSR1 restarts the "
+        "round-trip and CPU statistics (a measurement window)."
     )
     return p
 
@@ -208,12 +223,18 @@ def main(argv: list[str] | None = None) -> int:
         return 128 + exc.signum
 
 
-def report(sim: SimVehicle, link: Link) -> dict:
-    """What the vehicle counted while it served: the link, what it refused, the round trip."""
+def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> dict:
+    """What the vehicle counted while it served: the link, what it refused, the round trip;
+    the process's CPU seconds while serving and the plant steps taken meanwhile."""
     st, c, tr = link.codec.stats, sim.counters, link.transport
     lat = sorted(c.answer_latency)
     return {
         "t": sim.t,
+        "cpu": {
+            "s": cpu_s,
+            "steps": steps,
+            "per_step_ms": 1e3 * cpu_s / steps if steps else None,
+        },
         "link": {
             "received": st.received,
             "bad_frames": st.bad_frames,
@@ -309,6 +330,8 @@ def _vehicle_and_link_args(args: argparse.Namespace) -> tuple:
 
 
 def _main(args: argparse.Namespace) -> int:
+    if args.fleet is not None:
+        return _main_fleet(args)
     try:
         origin, north, east = _place(args)
         veh, bind, outs, key = _vehicle_and_link_args(args)
@@ -350,7 +373,7 @@ def _main(args: argparse.Namespace) -> int:
         start=start,
         perturb=perturb,  # the honest simulator: off by default
     )
-    link = Link(transport, MavCodec(1, 1, signing_key=key))
+    link = Link(transport, MavCodec(1, 1, signing_key=key), wait=wait_mode(args))
     stop = threading.Event()
     stopped_by: list[int] = []
 
@@ -362,10 +385,20 @@ def _main(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, on_signal)
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
     print(f"wpt-sim: {veh.name} on {where}, {pace}", flush=True)
+    since = [time.process_time(), sim.t]  # the statistics' start: CPU time, vehicle time
+
+    def restart_statistics(_signum: int, _frame: object) -> None:
+        since[:] = [time.process_time(), sim.t]
+        sim.counters.answer_latency = []
+        sim.counters.unanswered = 0
+
+    if hasattr(signal, "SIGUSR1"):
+        signal.signal(signal.SIGUSR1, restart_statistics)
     try:
         serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
     finally:
-        r = report(sim, link)
+        cpu0, t0 = since
+        r = report(sim, link, time.process_time() - cpu0, round((sim.t - t0) / sim.dt))
         print_report(r)
         if args.json is not None:
             try:
@@ -374,6 +407,133 @@ def _main(args: argparse.Namespace) -> int:
                 print(f"wpt-sim: --json {args.json}: {exc.strerror or exc}", file=sys.stderr)
         link.close()
     return 128 + stopped_by[0] if stopped_by else 0
+
+
+#: flags that belong to one vehicle: with --fleet the file says these per vehicle
+SINGLE_VEHICLE_FLAGS = {
+    "plan": "--plan",
+    "origin": "--origin",
+    "start": "--start",
+    "out": "--out",
+}
+
+
+def _fleet_inputs(args: argparse.Namespace) -> tuple:
+    """The fleet, each vehicle's model, the signing key and perturbations; ValueError (incl.
+    FleetFileError), VehicleFileError, LinkError or OSError naming what is wrong."""
+    from wpt_service.wire.fleet_file import read_fleet
+
+    given = [flag for key, flag in SINGLE_VEHICLE_FLAGS.items() if getattr(args, key)]
+    if args.mavlink != DEFAULT_MAVLINK:
+        given.append("--mavlink")
+    if args.vehicle_id != "1":
+        given.append("--vehicle-id")
+    if given:
+        raise BadInputError(
+            f"{given[0]} belongs to one vehicle: with --fleet the fleet file gives each "
+            "vehicle's start, address and id"
+        )
+    if args.json is not None and str(args.json) == "-":
+        raise BadInputError("--json -: wpt-sim's standard output carries its log; give a file")
+    check_output(args.json, "--json", (".json",))
+    fleet = read_fleet(args.fleet)
+    models = {}
+    loaded: dict[str | None, Vehicle] = {}
+    for v in fleet:
+        if v.vehicle not in loaded:
+            veh = load_vehicle(v.vehicle or args.vehicle)
+            loaded[v.vehicle] = scaled_vehicle(veh, args.plant_scale) if args.plant_scale else veh
+        models[v.id] = loaded[v.vehicle]
+        problem = start_speed_problem(args.u0, models[v.id])
+        if problem is not None:
+            raise LinkError(f"vehicle {v.id!r}: {problem}")
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    return fleet, models, key, perturbations_from_args(args)
+
+
+def _main_fleet(args: argparse.Namespace) -> int:
+    """`wpt-sim --fleet FILE`: every vehicle of the file, one thread each (sim_vehicle.fleet)."""
+    from sim_vehicle.fleet import FleetLinks, build_members, serve_fleet, start_of
+
+    try:
+        fleet, models, key, perturb = _fleet_inputs(args)
+        for v in fleet:
+            start_of(v)  # every start within reach, before anything binds
+    except (ValueError, VehicleFileError, LinkError, OSError) as exc:
+        print(f"wpt-sim: {exc}", file=sys.stderr)
+        return 2
+    from wpt_service.cli.warmup import stderr_notifier, warm_up
+
+    warm_up("vehicle", stderr_notifier("wpt-sim"))
+    links = FleetLinks(args.zenoh_config if args.zenoh else None, args.zenoh)
+    try:
+        members = build_members(
+            fleet,
+            models,
+            links.transport_for,
+            Environment(args.disturbance, args.current),
+            args.rate,
+            args.u0,
+            perturb,
+            key,
+            wait_mode(args),
+        )
+    except (LinkError, OSError) as exc:
+        links.close()
+        print(f"wpt-sim: {exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    stopped_by: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    since = [time.process_time(), members[0].sim.t]
+
+    def restart_statistics(_signum: int, _frame: object) -> None:
+        since[:] = [time.process_time(), members[0].sim.t]
+        for m in members:
+            m.sim.counters.answer_latency = []
+            m.sim.counters.unanswered = 0
+
+    if hasattr(signal, "SIGUSR1"):
+        signal.signal(signal.SIGUSR1, restart_statistics)
+    pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
+    print(f"wpt-sim: a fleet of {len(members)} vehicles on {links.where}, {pace}", flush=True)
+    for m in members:
+        print(f"wpt-sim: [{m.entry.id}] {m.sim.veh.name}, {links.describe(m.entry)}", flush=True)
+    try:
+        serve_fleet(members, args.speed, args.duration, stop, args.lockstep)
+    finally:
+        stop.set()
+        _fleet_report(members, since, args.json)
+        links.close()
+    if stopped_by:
+        return 128 + stopped_by[0]
+    return 1 if any(m.failure for m in members) else 0
+
+
+def _fleet_report(members: list, since: list[float], json_path: Path | None) -> None:
+    """Each vehicle's report, printed and (--json) written keyed by id; the process's CPU is
+    shared out evenly (one process serves them all)."""
+    cpu0, t0 = since
+    steps = round((members[0].sim.t - t0) / members[0].sim.dt)
+    cpu = (time.process_time() - cpu0) / len(members)
+    reports = {}
+    for m in members:
+        r = report(m.sim, m.link, cpu, steps)
+        r["failure"] = m.failure
+        reports[m.entry.id] = r
+        print(f"wpt-sim: [{m.entry.id}]", end=" ")
+        print_report(r)
+    if json_path is not None:
+        try:
+            json_path.write_text(json.dumps({"vehicles": reports}, indent=2) + "\n")
+        except OSError as exc:
+            print(f"wpt-sim: --json {json_path}: {exc.strerror or exc}", file=sys.stderr)
 
 
 if __name__ == "__main__":

@@ -51,6 +51,7 @@ def serve(
     duration: float | None = None,
     stop: threading.Event | None = None,
     lockstep: bool = False,
+    phase: float = 0.0,
 ) -> None:
     """Step the plant every dt/speed seconds (speed 0: as fast as possible), answer peers,
     publish telemetry on schedule and a HEARTBEAT every second, until `duration` seconds of
@@ -58,8 +59,11 @@ def serve(
 
     Lockstep: step as soon as the setpoint answering the latest state (its time_usec equal to
     the latest ODOMETRY's) has arrived, or after LOCKSTEP_TIMEOUT_S; `speed` is ignored.
+    `phase`: wall seconds the step schedule is shifted by (a fleet spreads its vehicles'
+    steps over the period rather than stepping them all at once).
     """
     loop = _ServeLoop(vehicle, link, speed, lockstep)
+    loop.wall0 += phase
     t0 = vehicle.t
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
@@ -117,7 +121,7 @@ class _ServeLoop:
 
     def _receive_timeout(self, now: float, deadline: float) -> float:
         # sleep until just before the deadline, then poll: select alone wakes ~0.1-1 ms late
-        ahead = SPIN_AHEAD_S if self.link.transport.supports_polling else 0.0
+        ahead = SPIN_AHEAD_S if self.link.spin else 0.0
         timeout = max(0.0, min(deadline - ahead, self.next_heartbeat) - now)
         ping_pong = self.vehicle.mission.upload is not None or self.lockstep
         if ping_pong and now - self.last_rx < SPIN_S:

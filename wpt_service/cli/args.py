@@ -171,6 +171,28 @@ class BadInputError(ValueError):
     """An argument or path that cannot be used: exit 2 before any work."""
 
 
+def add_wait_arg(p: argparse.ArgumentParser) -> None:
+    """--wait: how the loop waits for its next datagram (Link.wait); None: `wait_mode`."""
+    from wpt_service.links.link import WAIT_MODES
+
+    p.add_argument(
+        "--wait",
+        choices=WAIT_MODES,
+        default=None,
+        help="spin: poll while an answer is imminent (the lowest latency; for one vehicle "
+        "on a machine with a core to spare); block: sleep in the kernel until each datagram "
+        "(the least CPU, a wake-up per hop; for fleets and busy machines). Default: spin for "
+        "one vehicle, block for a --fleet",
+    )
+
+
+def wait_mode(args: argparse.Namespace) -> str:
+    """--wait as given, else spin for one vehicle and block for a fleet."""
+    if args.wait is not None:
+        return str(args.wait)
+    return "block" if getattr(args, "fleet", None) is not None else "spin"
+
+
 def check_output(path: Path | None, what: str, suffixes: tuple[str, ...] = ()) -> None:
     """Before any work: an output path (or "-", standard output) that can be written.
 

@@ -17,11 +17,13 @@ from wpt_service.cli.args import (
     BadInputError,
     add_environment_args,
     add_vehicle_arg,
+    add_wait_arg,
     check_output,
     latlon,
     number,
     scales,
     vehicle_choice,
+    wait_mode,
     whole,
 )
 from wpt_service.cli.config import (
@@ -39,6 +41,7 @@ from wpt_service.cli.vehicle_check import add_vehicle_commands
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.wire.codec import LinkError, load_signing_key
+from wpt_service.wire.fleet_file import FleetFileError
 from wpt_service.wire.geodesy import to_ned
 from wpt_service.wire.mission_protocol import MissionTransferError
 from wpt_service.wire.missions import (
@@ -426,6 +429,14 @@ def cmd_run(args: argparse.Namespace) -> int:
         ServiceError,
     )
 
+    if args.fleet is not None:
+        from wpt_service.cli.fleet_run import cmd_run_fleet
+
+        logging.basicConfig(
+            level=logging.INFO if args.verbose else logging.WARNING,
+            format="%(asctime)s wpt %(threadName)s %(levelname)s %(message)s",
+        )
+        return cmd_run_fleet(args)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(asctime)s wpt %(levelname)s %(message)s",
@@ -492,6 +503,7 @@ def _start_service(args: argparse.Namespace) -> tuple[Service, BinaryIO | None]:
         service=True,
         system=args.system_id,
         component=args.component_id,
+        wait=wait_mode(args),
     )
     tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - cmd_run closes it
     link.tlog = tlog
@@ -521,6 +533,8 @@ def _stop_on_signals(service: Service) -> list[int]:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
+    if hasattr(signal, "SIGUSR1"):
+        signal.signal(signal.SIGUSR1, lambda _s, _f: service.restart_statistics())
     return stopped_by
 
 
@@ -795,11 +809,21 @@ def build_parser() -> argparse.ArgumentParser:
             "complete; 1 stopped before completion (the vehicle was lost, or its state "
             "diverged); 2 bad input; 3 no vehicle; 4 the vehicle refused a setup step; 5 "
             "aborted for safety (fence or maximum depth breached); 130/143 stopped by "
-            "SIGINT/SIGTERM (thrust left at zero)."
+            "SIGINT/SIGTERM (thrust left at zero). SIGUSR1 restarts the loop's statistics "
+            "(latency, overruns, CPU) from that moment."
         ),
     )
     _add_connection_args(p, timeout=30.0)
     p.add_argument("--mission", type=Path, help="mission file (.plan or QGC WPL 110)")
+    p.add_argument(
+        "--fleet",
+        type=Path,
+        metavar="FILE.toml",
+        help="fly every vehicle of a fleet file (docs/fleet.md) from this one process, each "
+        "with its own mission, link, log and failsafes; --connect udp (each vehicle's udp "
+        "address) or zenoh (each vehicle's id, one session); --log must name {id}; exit "
+        "status: the largest of the vehicles' own",
+    )
     add_rate_arg(p)
     add_vehicle_arg(p, "the model the controller uses (the vehicle itself is the plant)")
     add_controller_args(p)
@@ -810,6 +834,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE.tlog",
         help="log every MAVLink message in and out (MAVExplorer/pymavlink format)",
     )
+    add_wait_arg(p)
     _add_output_args(p)
     p.add_argument("-v", "--verbose", action="store_true")
     p.set_defaults(func=cmd_run)
@@ -858,7 +883,7 @@ def main(argv: list[str] | None = None) -> int:
     except StoppedBySignal as exc:
         print(f"wpt: stopped by {exc}", file=sys.stderr)
         return 128 + exc.signum
-    except (VehicleFileError, MissionFileError, LinkError, BadInputError) as exc:
+    except (VehicleFileError, MissionFileError, FleetFileError, LinkError, BadInputError) as exc:
         print(f"wpt: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except MissionTransferError as exc:

@@ -18,6 +18,11 @@ from wpt_service.wire.codec import MavCodec, Message, Peer, mavlink
 #: or out (an answer is likely imminent; waking from a blocking wait costs ~0.1 ms more).
 SPIN_S = 0.002
 
+#: How a loop waits for its next datagram: "spin" polls while an answer is imminent (the
+#: lowest latency, for one vehicle on a machine with a core to spare); "block" sleeps in the
+#: kernel until a datagram or the deadline (the least CPU: for fleets and busy machines).
+WAIT_MODES = ("spin", "block")
+
 
 class Clock(Protocol):
     """Monotonic seconds, and a way to let them pass."""
@@ -63,10 +68,30 @@ class Link:
     8-byte big-endian microseconds since the Unix epoch, each followed by MAVLink frames.
     """
 
-    def __init__(self, transport: Transport, codec: MavCodec, tlog: BinaryIO | None = None) -> None:
+    def __init__(
+        self,
+        transport: Transport,
+        codec: MavCodec,
+        tlog: BinaryIO | None = None,
+        wait: str = "spin",
+    ) -> None:
         self.transport = transport
         self.codec = codec
         self.tlog = tlog
+        self.wait = wait
+
+    @property
+    def wait(self) -> str:
+        """ "spin" or "block" (WAIT_MODES); a transport that polls by itself follows it."""
+        return "spin" if self.spin else "block"
+
+    @wait.setter
+    def wait(self, mode: str) -> None:
+        if mode not in WAIT_MODES:
+            raise ValueError(f"wait must be one of {', '.join(WAIT_MODES)}, not {mode!r}")
+        self.spin = mode == "spin" and self.transport.supports_polling
+        if hasattr(self.transport, "spin"):
+            self.transport.spin = self.spin
 
     def _log(self, data: bytes) -> None:
         if self.tlog is not None:
@@ -78,8 +103,8 @@ class Link:
 
     def poll_timeout(self, quiet: bool, timeout: float) -> float:
         """The receive timeout for a loop that polls while traffic flows: 0 while it flows,
-        `timeout` when the link is quiet or the transport must not be polled."""
-        return timeout if quiet or not self.transport.supports_polling else 0.0
+        `timeout` when the link is quiet, blocks (wait "block") or must not be polled."""
+        return timeout if quiet or not self.spin else 0.0
 
     def send(self, msg: Message, peer: Peer | None = None) -> None:
         data = self.codec.encode(msg)

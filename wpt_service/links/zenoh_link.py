@@ -211,7 +211,7 @@ class ZenohTransport:
     the last sample in or out (the answer to a state or a setpoint comes well within it),
     then blocks in the channel's recv(), which releases the GIL and wakes on the next sample
     or on the `_Waker` at the timeout. (Sleeping in 0.5 ms slices instead made real-time
-    states 0.3 ms later than over UDP.)
+    states 0.3 ms later than over UDP.) With `spin` off (Link.wait "block") it blocks at once.
     """
 
     supports_polling = True
@@ -222,10 +222,15 @@ class ZenohTransport:
         vehicle_id: str,
         role: str,
         token_key: str | None = None,
+        owns_session: bool = True,
     ) -> None:
         if role not in ("vehicle", "client"):
             raise ValueError(f"role must be 'vehicle' or 'client', not {role!r}")
         self.session, self.vehicle_id, self.role = session, vehicle_id, role
+        #: close() closes the session too (False: the process's one session, shared by a fleet)
+        self.owns_session = owns_session
+        #: poll until SPIN_S after the last sample in or out (Link.wait "spin"); False: block
+        self.spin = True
         self.bad_encoding = 0
         self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
         self._last_traffic = -math.inf  # time.monotonic() of the last sample taken or sent
@@ -294,7 +299,7 @@ class ZenohTransport:
             now = time.monotonic()
             if now >= deadline:
                 return out
-            if now - self._last_traffic < SPIN_S:  # an answer is likely imminent: keep polling
+            if self.spin and now - self._last_traffic < SPIN_S:  # an answer is likely imminent
                 continue
             self._waker.arm(deadline)
             sample = self._sub.recv()  # blocks without the GIL: a sample, or the waker's
@@ -308,7 +313,8 @@ class ZenohTransport:
         self._sub.undeclare()
         if self._token is not None:
             self._token.undeclare()
-        self.session.close()
+        if self.owns_session:
+            self.session.close()
 
 
 def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from typing import Protocol, TypeVar
+from typing import Any, Protocol, TypeVar
 
 from wpt_service.links.link import SPIN_S, SYSTEM_CLOCK, Clock, Link
 from wpt_service.links.udp import UdpTransport
@@ -35,11 +35,15 @@ def open_link(
     zenoh_config: str | None = None,
     service: bool = False,
     component: int = GCS_COMPONENT,
+    wait: str = "spin",
+    session: Any = None,
 ) -> Link:
     """A Link for udpout:HOST:PORT, udpin:HOST:PORT (pymavlink's syntax) or zenoh[:ID].
 
-    zenoh[:ID] reaches vehicle ID (default 1) over Eclipse Zenoh; `service` declares the
-    liveliness token of the service controlling it.
+    zenoh[:ID] reaches vehicle ID (default 1) over Eclipse Zenoh, on `session` if given (a
+    fleet's one session per process; the link does not close it), else on a session of its
+    own; `service` declares the liveliness token of the service controlling it. `wait`: how
+    the link's owner waits for datagrams (Link.wait).
     """
     codec = MavCodec(system, component, signing_key)
     if url == "zenoh" or url.startswith("zenoh:"):
@@ -54,10 +58,15 @@ def open_link(
         vehicle_id = url.partition(":")[2] or "1"
         if not vehicle_id.replace("-", "").replace("_", "").isalnum():
             raise LinkError(f"connection {url!r}: the vehicle id must be letters, digits, - or _")
-        session = open_session(make_config(zenoh_config, connect=[DEFAULT_ENDPOINT]))
+        owns = session is None
+        if owns:
+            session = open_session(make_config(zenoh_config, connect=[DEFAULT_ENDPOINT]))
         token = service_key(vehicle_id) if service else None
-        return Link(ZenohTransport(session, vehicle_id, "client", token_key=token), codec)
-    return Link(UdpTransport.from_url(url), codec)
+        transport = ZenohTransport(
+            session, vehicle_id, "client", token_key=token, owns_session=owns
+        )
+        return Link(transport, codec, wait=wait)
+    return Link(UdpTransport.from_url(url), codec, wait=wait)
 
 
 def gcs_heartbeat() -> Message:

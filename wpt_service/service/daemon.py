@@ -33,6 +33,7 @@ from __future__ import annotations
 import enum
 import logging
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from typing import TypeVar
@@ -82,6 +83,7 @@ T = TypeVar("T")
 STALE_S = 0.25  # s of wall clock without ODOMETRY: no control, neutral setpoint
 DEBUG_PERIOD_S = 0.2  # s of vehicle time between DEBUG_VECT reports
 WAKE_AHEAD_S = 0.001  # and from this long before the next state is due (waking costs more)
+BLOCK_WAKE_S = 0.05  # s: a blocking wait wakes at least this often (the link watch's resolution)
 REREQUEST_AFTER_S = 1.0  # s without ODOMETRY: ask for the stream again
 DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has diverged
 LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
@@ -107,6 +109,10 @@ class VehicleBusyError(ServiceError):
 
 class MissionRangeError(ServiceError):
     """The mission cannot be flown in the vehicle's local frame (bad input: nothing sent)."""
+
+
+class ServiceStoppedError(ServiceError):
+    """stop() was called during setup (a fleet's SIGINT/SIGTERM): nothing more is tried."""
 
 
 class FlightEndedError(RuntimeError):
@@ -136,6 +142,8 @@ class LoopTiming:
     stale_events: int = 0
     invalid_samples: int = 0
     foreign_frames: int = 0  # from another system/component than the vehicle's
+    #: CPU seconds the process spent while flying (all its threads: the transport's too)
+    cpu_s: float = 0.0
 
 
 def msg_stamp(t: float) -> int:
@@ -220,10 +228,22 @@ class Service:
         self.trace = Trace()  # the flown samples, as wpt simulate records them
         self.sent_wall = Series()  # (vehicle time, wall time) per setpoint
         self.last_result: StepResult | None = None
+        self._cpu0 = 0.0  # process CPU time when the statistics began
 
     # ------------------------------------------------------------------ plumbing
     def stop(self) -> None:
         self._stop = True
+
+    def _stopped_in_setup(self) -> None:
+        if self._stop and not self.handed_over:
+            raise ServiceStoppedError("stopped during setup")
+
+    def restart_statistics(self) -> None:
+        """The loop's figures (latency, overruns, CPU) count from now on (`wpt run` on
+        SIGUSR1: a measurement window that leaves out the start of a fleet)."""
+        self.timing.latency = Series()
+        self.timing.overruns = 0
+        self._cpu0 = time.process_time()
 
     def _send_gcs_heartbeat(self) -> None:
         self.link.send(
@@ -333,6 +353,7 @@ class Service:
         a timeout) fails at once: retrying cannot change it."""
         start = self.clock.now()
         while True:
+            self._stopped_in_setup()
             try:
                 return action()
             except (ServiceError, MissionTransferError) as exc:
@@ -352,6 +373,7 @@ class Service:
         """Observe the link until `what()` holds or `seconds` have passed."""
         end = self.clock.now() + seconds
         while not what() and self.clock.now() < end:
+            self._stopped_in_setup()
             for msg, _ in self.link.receive(0.01):
                 self._observe(msg)
 
@@ -397,6 +419,7 @@ class Service:
         """Find the vehicle, learn the origin, give it the mission, arm, hand over."""
 
         def waiting(elapsed: float) -> None:
+            self._stopped_in_setup()
             self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
 
         hb = find_vehicle(self.link, self.settings.heartbeat_timeout, waiting, self.clock)
@@ -731,9 +754,11 @@ class Service:
         self._enter(Phase.SETUP)
         self.setup()
         self._enter(Phase.FLYING)
+        self._cpu0 = time.process_time()  # a measurement, not a clock the loop waits on
         try:
             self._fly()
         finally:
+            self.timing.cpu_s = time.process_time() - self._cpu0
             self._enter(Phase.FINISHING)
             self.finish()
             self._enter(Phase.DONE)
@@ -751,14 +776,7 @@ class Service:
             if now >= next_gcs_hb:
                 self._send_gcs_heartbeat()
                 next_gcs_hb = now + 1.0
-            # poll without sleeping while telemetry flows (waking from select costs ~0.1 ms,
-            # which in lockstep is most of a cycle) and just before the next state is due;
-            # sleep when the link is quiet
-            wake = self._last_sample_wall + self.period - WAKE_AHEAD_S  # the next state, early
-            expecting = wake <= now <= wake + WAKE_AHEAD_S + SPIN_S  # not when it is overdue
-            quiet = now - last_rx >= SPIN_S and not expecting
-            timeout = min(0.005, wake - now) if now < wake else 0.005
-            batch = self.link.receive(self.link.poll_timeout(quiet, timeout))
+            batch = self.link.receive(self._receive_timeout(now, last_rx, next_gcs_hb))
             if batch:
                 last_rx = now
             for msg, _ in batch:
@@ -777,6 +795,19 @@ class Service:
                 self._enter(Phase.RECOVERING)
                 self._recover()
                 self._enter(Phase.FLYING)
+
+    def _receive_timeout(self, now: float, last_rx: float, next_gcs_hb: float) -> float:
+        """Wait "spin": poll without sleeping while telemetry flows (waking from select costs
+        ~0.1 ms, which in lockstep is most of a cycle) and just before the next state is due;
+        sleep when the link is quiet. Wait "block": sleep until a datagram arrives, waking at
+        least every BLOCK_WAKE_S to watch the link."""
+        if not self.link.spin:
+            return max(0.0, min(BLOCK_WAKE_S, next_gcs_hb - now))
+        wake = self._last_sample_wall + self.period - WAKE_AHEAD_S  # the next state, early
+        expecting = wake <= now <= wake + WAKE_AHEAD_S + SPIN_S  # not when it is overdue
+        quiet = now - last_rx >= SPIN_S and not expecting
+        timeout = min(0.005, wake - now) if now < wake else 0.005
+        return self.link.poll_timeout(quiet, timeout)
 
     def _watch_link(self, now: float) -> None:
         """Stale telemetry: neutral setpoints, a line at 0.25 s and at each doubling of the
@@ -862,6 +893,8 @@ class Service:
             latency_median_ms=None if not lat else 1e3 * lat[len(lat) // 2],
             latency_p99_ms=None if not lat else 1e3 * percentile(lat, 99),
             overruns=self.timing.overruns,
+            # the process's CPU per control cycle while flying, ms (one vehicle per process)
+            cpu_per_cycle_ms=1e3 * self.timing.cpu_s / len(lat) if lat else None,
             stale_events=self.timing.stale_events,
             invalid_samples=self.timing.invalid_samples,
             foreign_frames=self.timing.foreign_frames,

@@ -1,0 +1,199 @@
+"""`wpt run --fleet FILE`: every vehicle of a fleet file flown from this one process.
+
+Each vehicle has its own Service, link (over UDP its own address, over Zenoh its own id on
+the process's one session), mission, log and failsafes (wpt_service.service.fleet); each
+line of output names its vehicle. The exit status is the largest of the statuses the
+vehicles' flights would have given as single `wpt run`s (0 when every mission completed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from pathlib import Path
+from typing import Any, BinaryIO
+
+from wpt_service.cli.args import BadInputError, check_output, wait_mode
+from wpt_service.cli.config import controller_config, resolve, service_settings
+from wpt_service.cli.main import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_NO_VEHICLE,
+    EXIT_NOT_COMPLETE,
+    EXIT_OK,
+    EXIT_SAFETY,
+    EXIT_TRANSFER_FAILED,
+    warm_up_kernels,
+    write_json,
+)
+from wpt_service.wire.codec import load_signing_key
+from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
+
+EXIT_OF = {
+    "complete": EXIT_OK,
+    "incomplete": EXIT_NOT_COMPLETE,
+    "stopped": EXIT_NOT_COMPLETE,
+    "bad mission": EXIT_BAD_INPUT,
+    "no vehicle": EXIT_NO_VEHICLE,
+    "refused": EXIT_TRANSFER_FAILED,
+    "safety": EXIT_SAFETY,
+    "failed": EXIT_INTERNAL,
+}
+LOG_FIELD = "{id}"
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    if args.mission is not None:
+        raise BadInputError(
+            "--mission belongs to one vehicle: with --fleet each vehicle's mission is in the "
+            "fleet file"
+        )
+    if args.connect not in ("udp", "zenoh"):
+        raise BadInputError(
+            f"--connect {args.connect} with --fleet: give udp or zenoh (each vehicle's "
+            "address or id is in the fleet file)"
+        )
+    if args.log is not None and LOG_FIELD not in str(args.log):
+        raise BadInputError(
+            f"--log {args.log}: with --fleet the name must hold {LOG_FIELD}, replaced by each "
+            "vehicle's id (e.g. out/{id}.tlog)"
+        )
+    check_output(args.json, "--json", (".json",))
+
+
+def _log_path(args: argparse.Namespace, entry: FleetVehicle) -> Path | None:
+    if args.log is None:
+        return None
+    path = Path(str(args.log).replace(LOG_FIELD, entry.id))
+    check_output(path, "--log", (".tlog",))
+    return path
+
+
+def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
+    """Each vehicle's checked inputs, then the kernels, then a link and a Service each:
+    (services by id, tlog files, the shared Zenoh session or None)."""
+    from wpt_service.core.model import load_vehicle
+    from wpt_service.service.connection import open_link
+    from wpt_service.service.daemon import Service
+    from wpt_service.wire.fence import check_mission_in_fence, mission_fence
+    from wpt_service.wire.missions import check_mission_for_vehicle
+
+    conf = resolve(args)
+    prepared = []
+    models: dict[str | None, Any] = {}
+    for entry in fleet:
+        if entry.vehicle not in models:
+            models[entry.vehicle] = load_vehicle(entry.vehicle or args.vehicle)
+        veh = models[entry.vehicle]
+        m = entry.mission
+        try:
+            check_mission_for_vehicle(m, veh, None, entry.mission_path)
+            check_mission_in_fence(m, mission_fence(m), None, entry.mission_path)
+        except ValueError as exc:
+            raise BadInputError(f"vehicle {entry.id!r}: {exc}") from None
+        prepared.append((entry, veh, controller_config(conf, veh), _log_path(args, entry)))
+    key = load_signing_key(args.signing_key) if args.signing_key else None
+    warm_up_kernels("wpt", "service")
+    session = None
+    if args.connect == "zenoh":
+        from wpt_service.links.zenoh_link import DEFAULT_ENDPOINT, make_config, open_session
+
+        session = open_session(make_config(args.zenoh_config, connect=[DEFAULT_ENDPOINT]))
+    services, tlogs = {}, []
+    for entry, veh, cfg, log_path in prepared:
+        url = (
+            f"zenoh:{entry.id}" if session is not None else f"udpout:{entry.udp[0]}:{entry.udp[1]}"
+        )
+        link = open_link(
+            url,
+            key,
+            service=True,
+            system=args.system_id,
+            component=args.component_id,
+            wait=wait_mode(args),
+            session=session,
+        )
+        tlog: BinaryIO | None = open(log_path, "wb") if log_path else None  # noqa: SIM115
+        if tlog is not None:
+            link.tlog = tlog
+            tlogs.append(tlog)
+        m = entry.mission
+
+        def out(text: str, vid: str = entry.id) -> None:
+            print(f"[{vid}] {text}", flush=True)
+
+        services[entry.id] = Service(
+            link,
+            veh,
+            cfg,
+            m.items,
+            service_settings(conf, args.timeout, m.cruise_speed),
+            fence=m.fence,
+            rally=m.rally,
+            out=out,
+        )
+    return services, tlogs, session
+
+
+def cmd_run_fleet(args: argparse.Namespace) -> int:
+    from wpt_service.service.fleet import Fleet, Outcome
+
+    _check_args(args)
+    fleet_file = read_fleet(args.fleet)
+    services, tlogs, session = _services(args, fleet_file)
+    fleet = Fleet(services)
+    stopped_by: list[int] = []
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
+        fleet.stop()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    if hasattr(signal, "SIGUSR1"):
+        signal.signal(signal.SIGUSR1, lambda _s, _f: fleet.restart_statistics())
+    print(f"wpt: flying a fleet of {len(services)} vehicles over {args.connect}", flush=True)
+
+    def done(vid: str, o: Outcome) -> None:
+        text = f"[{vid}] {o.status}" + (f": {o.detail}" if o.detail else "")
+        print(text, file=sys.stderr if o.status != "complete" else sys.stdout, flush=True)
+
+    try:
+        outcomes = fleet.run(done)
+    finally:
+        for s in services.values():
+            s.link.close()
+        for f in tlogs:
+            f.close()
+        if session is not None:
+            session.close()
+    _report(args, outcomes)
+    if stopped_by:
+        return 128 + stopped_by[0]
+    return max(EXIT_OF[o.status] for o in outcomes.values())
+
+
+def _report(args: argparse.Namespace, outcomes: dict) -> None:
+    """One line per vehicle (status, way-points reached, loop figures), and --json."""
+    print(
+        f"{'vehicle':<12} {'status':<12} {'reached':>8} {'cycles':>7} {'overruns':>8} {'p99 ms':>7}"
+    )
+    for vid, o in outcomes.items():
+        s = o.summary
+        reached = f"{s.get('reached', 0)}/{s.get('total', 0)}"
+        p99 = s.get("latency_p99_ms")
+        print(
+            f"{vid:<12} {o.status:<12} {reached:>8} {s.get('cycles', 0):>7} "
+            f"{s.get('overruns', 0):>8} {'-' if p99 is None else f'{p99:.2f}':>7}"
+        )
+    if args.json:
+        write_json(
+            args.json,
+            {
+                "vehicles": {
+                    vid: {"status": o.status, "detail": o.detail, **o.summary}
+                    for vid, o in outcomes.items()
+                }
+            },
+        )
