@@ -128,8 +128,10 @@ class Fleet:
         self.stop(self.procs)
 
 
-def _vehicle_args(home: tuple[float, float], wait: str = "block") -> list[str]:
+def _vehicle_args(home: tuple[float, float] | None, wait: str = "block") -> list[str]:
+    start = [] if home is None else ["--start", f"{home[0]!r},{home[1]!r}"]
     return [
+        *start,
         "--speed=1",
         "--u0",
         "1.5",
@@ -137,8 +139,6 @@ def _vehicle_args(home: tuple[float, float], wait: str = "block") -> list[str]:
         "100,100,100,0,0,0",
         "--wait",
         wait,
-        "--start",
-        f"{home[0]!r},{home[1]!r}",
     ]
 
 
@@ -229,7 +229,73 @@ def measure_processes(n: int, tmp: Path, wait: str = "block") -> Row:
     return row
 
 
+def fleet_file(n: int, tmp: Path) -> Path:
+    path = tmp / "fleet.toml"
+    path.write_text(
+        "".join(
+            f'[[vehicle]]\nid = "v{k}"\nsystem_id = {k + 1}\nmission = "{CASE}"\n\n'
+            for k in range(n)
+        )
+    )
+    return path
+
+
+def measure_fleet(n: int, tmp: Path) -> Row:
+    fleet = Fleet(tmp)
+    spec = fleet_file(n, tmp)
+    zenoh = ["--zenoh-config", str(fleet.client)]
+    try:
+        router = fleet.start("router", "wpt_service.cli", "router", "--listen", fleet.endpoint)
+        if not fleet.wait_text(router, "up", 30):
+            raise RuntimeError("the router did not start")
+        sim = fleet.start(
+            "sim",
+            "sim_vehicle.cli",
+            "--fleet",
+            str(spec),
+            "--zenoh",
+            *zenoh,
+            "--json",
+            str(tmp / "sim.json"),
+            *_vehicle_args(None),
+        )
+        fleet.wait_text(sim, "a fleet of", 120)
+        run = fleet.start(
+            "run",
+            "wpt_service.cli",
+            "run",
+            "--fleet",
+            str(spec),
+            "--connect",
+            "zenoh",
+            *zenoh,
+            "--json",
+            str(tmp / "run.json"),
+        )
+        end = time.monotonic() + 60 + 2 * n
+        flying = 0
+        while time.monotonic() < end and flying < n and run.poll() is None:
+            flying = run.out_path.read_text().count("OFFBOARD: flying")  # type: ignore[attr-defined]
+            time.sleep(0.2)
+        time.sleep(2.0)
+        for p in (sim, run):
+            p.send_signal(signal.SIGUSR1)
+        cpu0 = cpu_seconds(router.pid)
+        time.sleep(WINDOW_S)
+        router_pct = 100 * (cpu_seconds(router.pid) - cpu0) / WINDOW_S
+        fleet.stop([run], timeout=60)
+        fleet.stop([sim])
+        sims = list(json.loads((tmp / "sim.json").read_text())["vehicles"].values())
+        runs = list(json.loads((tmp / "run.json").read_text())["vehicles"].values())
+    finally:
+        fleet.close()
+    row = _gather("fleet", n, flying, sims, runs)
+    row.router_cpu_pct = router_pct
+    return row
+
+
 LAYOUT_FUNCS = {
+    "fleet": measure_fleet,
     "processes": measure_processes,
     "spinning": lambda n, tmp: measure_processes(n, tmp, "spin"),
 }
@@ -258,14 +324,14 @@ def main(argv: list[str] | None = None) -> None:
         f"{'router %':>9}"
     )
     for layout in layouts:
-        largest = 0
+        largest, unbroken = 0, True
         for n in sizes:
             with tempfile.TemporaryDirectory() as tmp:
                 row = LAYOUT_FUNCS[layout](n, Path(tmp))
             print_row(row)
-            if not row.holds:
-                break
-            largest = n
+            unbroken = unbroken and row.holds
+            if unbroken:
+                largest = n  # this size and every smaller one held
         print(f"{layout}: the largest N that holds: {largest}", flush=True)
 
 

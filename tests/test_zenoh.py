@@ -22,6 +22,7 @@ from wpt_service.core.controller import default_config
 from wpt_service.core.model import load_vehicle
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.links.zenoh_link import (
+    CHANNEL_CAPACITY,
     ENCODING,
     WAKE_ENCODING,
     ZenohTransport,
@@ -520,3 +521,34 @@ def test_a_foreign_wake_up_sample_is_counted_not_obeyed(vehicle_and_client) -> N
     assert veh.receive(0.05) == []
     assert veh.bad_encoding == 1
     pub.undeclare()
+
+
+def test_a_blocking_transport_wakes_on_a_sample_and_at_its_timeout(tmp_path: Path, router) -> None:
+    """Link.wait "block": receive() sleeps on the callback's queue (no polling, no waker
+    thread), returns a sample as it arrives and nothing at the timeout; a flood beyond the
+    queue's capacity is dropped and counted."""
+    cfg = make_config(client_config(tmp_path, "b", router))
+    with zenoh.open(cfg) as vs, zenoh.open(cfg) as cs:
+        vehicle = ZenohTransport(vs, "b1", "vehicle", owns_session=False)
+        client = ZenohTransport(cs, "b1", "client", owns_session=False)
+        vehicle.spin = client.spin = False
+        threads = threading.active_count()
+        time.sleep(0.3)  # declarations propagate through the router
+        t0 = time.monotonic()
+        assert client.receive(0.2) == []
+        assert 0.19 <= time.monotonic() - t0 < 0.5  # slept to its timeout
+        threading.Timer(0.1, lambda: vehicle.send(b"\xfd frame", "ODOMETRY")).start()
+        t0 = time.monotonic()
+        got = client.receive(5.0)
+        assert [d for d, _ in got] == [b"\xfd frame"]
+        assert time.monotonic() - t0 < 1.0  # woken by the sample, not the timeout
+        assert vehicle._waker is None and client._waker is None
+        assert threading.active_count() <= threads + 1  # the Timer's only
+        for _ in range(CHANNEL_CAPACITY + 500):
+            client.send(b"\xfd x", "SET_ACTUATOR_CONTROL_TARGET")
+        time.sleep(1.0)
+        taken = len(vehicle.receive(0.0))
+        assert taken == CHANNEL_CAPACITY and vehicle.overflow > 0
+        assert taken + vehicle.overflow <= CHANNEL_CAPACITY + 500
+        vehicle.close()
+        client.close()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from wpt_service.core.guidance import Waypoint
-from wpt_service.wire.codec import mavlink  # noqa: F401  (sets MAVLINK20 before mavutil)
+from wpt_service.wire.codec import mavlink  # (also sets MAVLINK20 before mavutil)
 from wpt_service.wire.contract import InvalidSampleError, sample_from_odometry
 from wpt_service.wire.mission_protocol import item_from_msg
 from wpt_service.wire.missions import Mission, MissionItem, mission_waypoints
@@ -30,12 +30,15 @@ def read_tlog(path: str | Path) -> dict:
     items: dict[int, MissionItem] = {}
     origin = None
     psi = None
+    vehicle: int | None = None  # its system id, from its first HEARTBEAT
     while True:
         m = mlog.recv_match(blocking=False)
         if m is None:
             break
         kind = m.get_type()
-        if kind == "ODOMETRY" and m.get_srcSystem() == 1:
+        if kind == "HEARTBEAT" and vehicle is None and m.type != mavlink.MAV_TYPE_GCS:
+            vehicle = m.get_srcSystem()  # the vehicle's system id (a fleet's are not all 1)
+        elif kind == "ODOMETRY" and m.get_srcSystem() == vehicle:
             try:
                 s = sample_from_odometry(m, psi)
             except InvalidSampleError:
@@ -47,7 +50,7 @@ def read_tlog(path: str | Path) -> dict:
         elif kind == "ACTUATOR_CONTROL_TARGET":
             act_t.append(m.time_usec * 1e-6)
             act.append(tuple(m.controls[0:3]))
-        elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != 1:
+        elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != vehicle:
             items[m.seq] = item_from_msg(m)
         elif kind == "DEBUG_VECT" and m.name == "WPT_LOS":
             wp_t.append(m.time_usec * 1e-6)

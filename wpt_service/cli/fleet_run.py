@@ -12,7 +12,7 @@ import argparse
 import signal
 import sys
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any, BinaryIO, TextIO
 
 from wpt_service.cli.args import BadInputError, check_output, wait_mode
 from wpt_service.cli.config import controller_config, resolve, service_settings
@@ -41,6 +41,12 @@ EXIT_OF = {
     "failed": EXIT_INTERNAL,
 }
 LOG_FIELD = "{id}"
+
+
+def _line(stream: TextIO, text: str) -> None:
+    """One whole line per write: lines from the vehicles' threads never interleave."""
+    stream.write(text + "\n")
+    stream.flush()
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -121,7 +127,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
         m = entry.mission
 
         def out(text: str, vid: str = entry.id) -> None:
-            print(f"[{vid}] {text}", flush=True)
+            _line(sys.stdout, f"[{vid}] {text}")
 
         services[entry.id] = Service(
             link,
@@ -157,7 +163,7 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
 
     def done(vid: str, o: Outcome) -> None:
         text = f"[{vid}] {o.status}" + (f": {o.detail}" if o.detail else "")
-        print(text, file=sys.stderr if o.status != "complete" else sys.stdout, flush=True)
+        _line(sys.stdout if o.status == "complete" else sys.stderr, text)
 
     try:
         outcomes = fleet.run(done)
@@ -168,6 +174,9 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
             f.close()
         if session is not None:
             session.close()
+    for o in outcomes.values():  # the process's CPU is every vehicle's: shared out evenly
+        if o.summary.get("cpu_per_cycle_ms") is not None:
+            o.summary["cpu_per_cycle_ms"] /= len(services)
     _report(args, outcomes)
     if stopped_by:
         return 128 + stopped_by[0]

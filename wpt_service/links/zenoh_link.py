@@ -33,6 +33,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import queue
 import threading
 import time
 from pathlib import Path
@@ -229,29 +230,64 @@ class ZenohTransport:
         self.session, self.vehicle_id, self.role = session, vehicle_id, role
         #: close() closes the session too (False: the process's one session, shared by a fleet)
         self.owns_session = owns_session
-        #: poll until SPIN_S after the last sample in or out (Link.wait "spin"); False: block
-        self.spin = True
         self.bad_encoding = 0
         self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
+        self.overflow = 0  # samples dropped because CHANNEL_CAPACITY were waiting (block mode)
         self._last_traffic = -math.inf  # time.monotonic() of the last sample taken or sent
         self._publishers: dict[str, zenoh.Publisher] = {}
-        listen = (
+        self._listen = (
             vehicle_key(vehicle_id, "rx")
             if role == "vehicle"
             else vehicle_key(vehicle_id, "tx", "**")
         )
-        self._sub = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
-        wake_key = vehicle_key(vehicle_id, "rx" if role == "vehicle" else "tx/_wake")
-        self._waker = _Waker(
-            session.declare_publisher(
+        self._spin = True
+        self._queue: queue.SimpleQueue[zenoh.Sample] | None = None
+        self._sub = self._subscribe()
+        self._waker: _Waker | None = None  # made when a spinning receive first blocks
+        if token_key is None and role == "vehicle":
+            token_key = vehicle_key(vehicle_id, "alive")
+        self._token = session.liveliness().declare_token(token_key) if token_key else None
+
+    @property
+    def spin(self) -> bool:
+        """True (Link.wait "spin"): samples wait in a FIFO channel that receive() polls until
+        SPIN_S after the last sample in or out. False ("block"): a callback puts them in a
+        queue that receive() blocks on (the GIL released, no waker thread, no polling)."""
+        return self._spin
+
+    @spin.setter
+    def spin(self, on: bool) -> None:
+        if on != self._spin:
+            self._spin = on
+            self._sub.undeclare()
+            self._sub = self._subscribe()
+
+    def _subscribe(self) -> zenoh.Subscriber:
+        if self._spin:
+            self._queue = None
+            return self.session.declare_subscriber(
+                self._listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+            )
+        q: queue.SimpleQueue[zenoh.Sample] = queue.SimpleQueue()
+        self._queue = q
+
+        def on_sample(sample: zenoh.Sample) -> None:  # on a Zenoh thread: short
+            if q.qsize() < CHANNEL_CAPACITY:
+                q.put(sample)
+            else:
+                self.overflow += 1
+
+        return self.session.declare_subscriber(self._listen, on_sample)
+
+    def _make_waker(self) -> _Waker:
+        wake_key = vehicle_key(self.vehicle_id, "rx" if self.role == "vehicle" else "tx/_wake")
+        return _Waker(
+            self.session.declare_publisher(
                 wake_key,
                 encoding=zenoh.Encoding(WAKE_ENCODING),
                 allowed_destination=zenoh.Locality.SESSION_LOCAL,
             )
         )
-        if token_key is None and role == "vehicle":
-            token_key = vehicle_key(vehicle_id, "alive")
-        self._token = session.liveliness().declare_token(token_key) if token_key else None
 
     def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
         if len(sample.payload) > MAX_FRAME_BYTES:  # one MAVLink 2 frame per sample: no more
@@ -260,7 +296,11 @@ class ZenohTransport:
         encoding = str(sample.encoding)
         if encoding == ENCODING:
             out.append((sample.payload.to_bytes(), ("zenoh", str(sample.key_expr))))
-        elif encoding != WAKE_ENCODING or sample.payload.to_bytes() != self._waker.nonce:
+        elif (
+            encoding != WAKE_ENCODING
+            or self._waker is None
+            or sample.payload.to_bytes() != self._waker.nonce
+        ):
             self.bad_encoding += 1  # not a MAVLink 2 frame (nor our wake-up): dropped, counted
 
     def _publisher(self, topic: str) -> zenoh.Publisher:
@@ -285,6 +325,8 @@ class ZenohTransport:
         self.send(data, topic)  # Zenoh routes by key, not by address
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
+        if self._queue is not None:
+            return self._receive_blocking(self._queue, timeout)
         out: list[tuple[bytes, Peer]] = []
         deadline = time.monotonic() + timeout
         while True:
@@ -295,19 +337,42 @@ class ZenohTransport:
             if out:
                 self._last_traffic = time.monotonic()
                 return out
-            _yield_cpu()  # also when polled with timeout 0: the caller's loop is a spin too
+            if self.spin:  # also when polled with timeout 0: the caller's loop is a spin too
+                _yield_cpu()
             now = time.monotonic()
             if now >= deadline:
                 return out
             if self.spin and now - self._last_traffic < SPIN_S:  # an answer is likely imminent
                 continue
+            if self._waker is None:
+                self._waker = self._make_waker()
             self._waker.arm(deadline)
             sample = self._sub.recv()  # blocks without the GIL: a sample, or the waker's
             self._waker.disarm()
             self._take(sample, out)
 
+    def _receive_blocking(
+        self, q: queue.SimpleQueue[zenoh.Sample], timeout: float
+    ) -> list[tuple[bytes, Peer]]:
+        """Block on the queue until a sample or the timeout, then take what waits."""
+        out: list[tuple[bytes, Peer]] = []
+        try:
+            sample = q.get(timeout=timeout) if timeout > 0 else q.get_nowait()
+        except queue.Empty:
+            return out
+        while True:
+            self._take(sample, out)
+            try:
+                sample = q.get_nowait()
+            except queue.Empty:
+                break
+        if out:
+            self._last_traffic = time.monotonic()
+        return out
+
     def close(self) -> None:
-        self._waker.close()
+        if self._waker is not None:
+            self._waker.close()
         for pub in self._publishers.values():
             pub.undeclare()
         self._sub.undeclare()

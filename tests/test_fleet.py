@@ -1,0 +1,394 @@
+"""Fleets: fleet files read strictly, one vehicle's fault ending its flight alone, the flags that
+belong to one vehicle refused, and whole fleets flown by `wpt run --fleet` against `wpt-sim
+--fleet` over UDP and Zenoh, each vehicle at its own address or id with its own system id."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, free_udp_port
+from wpt_service.analysis.tlog import read_tlog
+from wpt_service.cli.main import main as wpt_main
+from wpt_service.service.daemon import FlightEndedError, SafetyBreachError
+from wpt_service.service.fleet import Fleet
+from wpt_service.wire.fleet_file import FIRST_UDP_PORT, FleetFileError, read_fleet
+from wpt_service.wire.missions import Mission, waypoint_items, write_plan
+
+#: a short mission, m NED about home: 30 m north, then 20 m east, 3 m deep
+SHAPE = [(30.0, 0.0, 3.0), (30.0, 20.0, 3.0)]
+HOMES = [(63.4400, 10.4000), (-33.8600, 151.2100), (47.3769, 8.5417)]
+
+
+def short_plan(tmp_path: Path, home: tuple[float, float]) -> Path:
+    path = tmp_path / f"short_{home[0]}_{home[1]}.plan"
+    items = waypoint_items(SHAPE, home, speed=1.2)
+    write_plan(Mission(items=items, home=(*home, 0.0), cruise_speed=1.2), path)
+    return path
+
+
+def write_fleet(tmp_path: Path, body: str, name: str = "fleet.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(body)
+    return path
+
+
+# ------------------------------------------------------------------ the file
+
+
+def test_the_bundled_fleet_file_reads_with_its_defaults_and_models() -> None:
+    fleet = read_fleet(ROOT / "fleets" / "four.toml")
+    assert [v.id for v in fleet] == ["auv1", "auv2", "auv3", "auv4"]
+    assert [v.system_id for v in fleet] == [1, 2, 3, 4]
+    assert [v.udp for v in fleet] == [("127.0.0.1", 14561 + k) for k in range(4)]
+    assert [v.vehicle for v in fleet] == [None, None, "remus100", "remus100"]
+    assert fleet[0].start == fleet[0].home  # the default start: the mission's home
+    assert fleet[1].start == (63.4405, 10.4000)
+    assert fleet[2].mission.items  # each mission read
+
+
+def test_defaults_follow_the_table_index(tmp_path: Path) -> None:
+    plan = short_plan(tmp_path, HOMES[0])
+    path = write_fleet(
+        tmp_path, "".join(f'[[vehicle]]\nid = "v{k}"\nmission = "{plan.name}"\n' for k in range(3))
+    )
+    fleet = read_fleet(path)
+    assert [v.system_id for v in fleet] == [1, 2, 3]
+    assert [v.udp[1] for v in fleet] == [FIRST_UDP_PORT + k for k in range(3)]
+
+
+BAD = {
+    "unknown key": ('id = "a"\nmission = "M"\nspeed = 2\n', "vehicle 'a': unknown key 'speed'"),
+    "no mission": ('id = "a"\n', "vehicle 'a': mission (a file name) is required"),
+    "missing mission file": ('id = "a"\nmission = "nope.plan"\n', "vehicle 'a': "),
+    "bad id": ('id = "a b"\nmission = "M"\n', "vehicle 1: id 'a b' must be letters"),
+    "no id": ('mission = "M"\n', "vehicle 1: id must be a non-empty string"),
+    "system id out of range": ('id = "a"\nmission = "M"\nsystem_id = 255\n', "outside 1..254"),
+    "system id not an integer": ('id = "a"\nmission = "M"\nsystem_id = 1.5\n', "system_id must"),
+    "bad udp": ('id = "a"\nmission = "M"\nudp = "localhost"\n', "is not HOST:PORT"),
+    "bad start": ('id = "a"\nmission = "M"\nstart = [95.0, 0.0]\n', "start: latitude 95"),
+    "start not a pair": ('id = "a"\nmission = "M"\nstart = [1.0]\n', "start must be [lat, lon]"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_a_bad_vehicle_table_names_the_file_the_vehicle_and_the_problem(
+    case: str, tmp_path: Path
+) -> None:
+    plan = short_plan(tmp_path, HOMES[0])
+    body, expected = BAD[case]
+    path = write_fleet(tmp_path, "[[vehicle]]\n" + body.replace('"M"', f'"{plan.name}"'))
+    with pytest.raises(FleetFileError) as err:
+        read_fleet(path)
+    assert str(err.value).startswith(str(path)) and expected in str(err.value)
+
+
+@pytest.mark.parametrize(
+    ("what", "second"),
+    [
+        ("id", 'id = "a"\nsystem_id = 2\nudp = "127.0.0.1:2"'),
+        ("system_id", 'id = "b"\nsystem_id = 1\nudp = "127.0.0.1:2"'),
+        ("udp", 'id = "b"\nsystem_id = 2\nudp = "127.0.0.1:1"'),
+    ],
+)
+def test_a_duplicate_identity_or_address_is_refused(what: str, second: str, tmp_path: Path) -> None:
+    plan = short_plan(tmp_path, HOMES[0]).name
+    body = (
+        f'[[vehicle]]\nid = "a"\nsystem_id = 1\nudp = "127.0.0.1:1"\nmission = "{plan}"\n'
+        f'[[vehicle]]\n{second}\nmission = "{plan}"\n'
+    )
+    with pytest.raises(FleetFileError, match=f"{what} .* is also vehicle 'a'"):
+        read_fleet(write_fleet(tmp_path, body))
+
+
+@pytest.mark.parametrize(
+    ("body", "expected"),
+    [
+        ("", "no [[vehicle]] tables"),
+        ("[fleet]\nx = 1\n", "unknown section 'fleet'"),
+        ("[[", "not TOML"),
+    ],
+)
+def test_a_file_without_vehicles_is_refused(body: str, expected: str, tmp_path: Path) -> None:
+    with pytest.raises(FleetFileError) as err:
+        read_fleet(write_fleet(tmp_path, body))
+    assert expected in str(err.value)
+
+
+# ------------------------------------------------------------------ one fault, one vehicle
+
+
+class FakeService:
+    """What Fleet needs of a Service; `run` does what it is told."""
+
+    def __init__(self, run) -> None:  # type: ignore[no-untyped-def]
+        self._run, self.finished, self.stopped = run, False, threading.Event()
+
+    def run(self) -> bool:
+        return self._run(self)
+
+    def finish(self) -> None:
+        self.finished = True
+
+    def stop(self) -> None:
+        self.stopped.set()
+
+    def summary(self) -> dict:
+        return {"reached": 1, "total": 1}
+
+    def restart_statistics(self) -> None:
+        pass
+
+
+def test_one_vehicles_bug_or_end_leaves_the_others_flying() -> None:
+    def bug(_s: FakeService) -> bool:
+        raise ZeroDivisionError("a bug in one flight")
+
+    def lost(_s: FakeService) -> bool:
+        raise FlightEndedError("lost the vehicle")
+
+    def breach(_s: FakeService) -> bool:
+        raise SafetyBreachError("outside the fence")
+
+    def flies_on(s: FakeService) -> bool:
+        time.sleep(0.3)  # still flying when the others have ended
+        return True
+
+    services = {
+        k: FakeService(f) for k, f in [("a", bug), ("b", lost), ("c", breach), ("d", flies_on)]
+    }
+    ended: list[str] = []
+    outcomes = Fleet(services).run(lambda vid, _o: ended.append(vid))  # type: ignore[arg-type]
+    assert {k: o.status for k, o in outcomes.items()} == {
+        "a": "failed",
+        "b": "incomplete",
+        "c": "safety",
+        "d": "complete",
+    }
+    assert "ZeroDivisionError: a bug in one flight" in outcomes["a"].detail
+    assert services["a"].finished  # the failed one was still brought to thrust zero, HOLD
+    assert ended[-1] == "d"  # the survivor finished after the others had ended
+
+
+def test_stopping_a_fleet_stops_every_flight() -> None:
+    def waits(s: FakeService) -> bool:
+        return not s.stopped.wait(10.0)  # stopped: not complete
+
+    services = {k: FakeService(waits) for k in "abc"}
+    fleet = Fleet(services)  # type: ignore[arg-type]
+    threading.Timer(0.2, fleet.stop).start()
+    t0 = time.monotonic()
+    outcomes = fleet.run()
+    assert time.monotonic() - t0 < 5.0
+    assert {o.status for o in outcomes.values()} == {"incomplete"}
+
+
+# ------------------------------------------------------------------ one vehicle's flags
+
+
+@pytest.mark.parametrize(
+    ("extra", "expected"),
+    [
+        (["--connect", "udp", "--mission", "x.plan"], "--mission belongs to one vehicle"),
+        (["--connect", "udpout:127.0.0.1:1"], "give udp or zenoh"),
+        (["--connect", "udp", "--log", "a.tlog"], "must hold {id}"),
+    ],
+)
+def test_wpt_run_refuses_single_vehicle_flags_with_a_fleet(
+    extra: list[str], expected: str, capsys
+) -> None:
+    status = wpt_main(["run", "--fleet", str(ROOT / "fleets" / "four.toml"), *extra])
+    err = capsys.readouterr().err
+    assert status == 2 and expected in err, err
+
+
+def test_wpt_run_names_the_vehicle_of_a_bad_fleet_file(tmp_path: Path, capsys) -> None:
+    path = write_fleet(tmp_path, '[[vehicle]]\nid = "a"\nmission = "missing.plan"\n')
+    status = wpt_main(["run", "--fleet", str(path), "--connect", "udp"])
+    err = capsys.readouterr().err
+    assert status == 2 and f"{path}: vehicle 'a':" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize(
+    "flag", [["--start", "63.44,10.40"], ["--mavlink", "127.0.0.1:1"], ["--vehicle-id", "x"]]
+)
+def test_wpt_sim_refuses_single_vehicle_flags_with_a_fleet(flag: list[str]) -> None:
+    from sim_vehicle.cli import main as sim_main
+
+    assert sim_main(["--fleet", str(ROOT / "fleets" / "four.toml"), *flag]) == 2
+
+
+# ------------------------------------------------------------------ whole fleets, as processes
+
+
+def _fleet_for(tmp_path: Path, n: int, zenoh: bool) -> Path:
+    lines = []
+    for k in range(n):
+        plan = short_plan(tmp_path, HOMES[k % len(HOMES)])
+        lines.append(
+            f'[[vehicle]]\nid = "auv{k}"\nsystem_id = {10 + k}\n'
+            f'udp = "127.0.0.1:{free_udp_port()}"\nmission = "{plan.name}"\n'
+            + f'vehicle = "{"lauv" if k % 2 else "remus100"}"\n'
+        )
+    return write_fleet(tmp_path, "\n".join(lines), f"fleet_{n}.toml")
+
+
+def _zenoh_configs(tmp_path: Path) -> tuple[Path, Path]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    endpoint = f"tcp/127.0.0.1:{port}"
+    base = {"mode": "peer", "scouting": {"multicast": {"enabled": False}}}
+    vcfg, scfg = tmp_path / "v.json5", tmp_path / "s.json5"
+    vcfg.write_text(json.dumps({**base, "listen": {"endpoints": [endpoint]}}))
+    scfg.write_text(json.dumps({**base, "connect": {"endpoints": [endpoint]}}))
+    return vcfg, scfg
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("transport", ["udp", "zenoh"])
+def test_a_fleet_flies_every_mission_each_vehicle_on_its_own_link(
+    transport: str, tmp_path: Path
+) -> None:
+    """Three vehicles (two models, three continents) in one wpt-sim, flown by one wpt run in
+    lockstep; each reaches both way-points, each with its own system id and frame."""
+    spec = _fleet_for(tmp_path, 3, transport == "zenoh")
+    sim_extra, run_extra = [], []
+    if transport == "zenoh":
+        vcfg, scfg = _zenoh_configs(tmp_path)
+        sim_extra, run_extra = (
+            ["--zenoh", "--zenoh-config", str(vcfg)],
+            ["--zenoh-config", str(scfg)],
+        )
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_vehicle.cli",
+            "--fleet",
+            str(spec),
+            "--lockstep",
+            "--u0",
+            "1.0",
+            "--duration",
+            "400",
+            "--json",
+            str(tmp_path / "sim.json"),
+            *sim_extra,
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        banner = [sim.stdout.readline() for _ in range(4)]
+        assert "a fleet of 3 vehicles" in banner[0], banner
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "wpt_service.cli",
+                "run",
+                "--fleet",
+                str(spec),
+                "--connect",
+                transport,
+                "--json",
+                str(tmp_path / "run.json"),
+                "--log",
+                str(tmp_path / "{id}.tlog"),
+                *run_extra,
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=240,
+        )
+    finally:
+        sim.terminate()
+        sim_out = sim.communicate(timeout=30)[0]
+    assert run.returncode == 0, run.stdout + run.stderr + sim_out
+    report = json.loads((tmp_path / "run.json").read_text())["vehicles"]
+    assert sorted(report) == ["auv0", "auv1", "auv2"]
+    for vid, s in report.items():
+        assert s["status"] == "complete" and s["reached"] == 2, (vid, s)
+        for wp, (n, e, d) in zip(s["waypoints"], SHAPE, strict=True):
+            assert wp["ned_m"] == pytest.approx([n, e, d], abs=0.05)  # metres about its own home
+        assert f"[{vid}] armed, OFFBOARD: flying 2 way-points" in run.stdout
+        assert (tmp_path / f"{vid}.tlog").stat().st_size > 0  # its own log
+    for k in range(3):  # each uploaded to its own system
+        assert f"[auv{k}] uploaded 3 mission items to system {10 + k}" in run.stdout
+    # a fleet vehicle's log reads back as its own flight (its system id is not 1)
+    flown = read_tlog(tmp_path / "auv1.tlog")
+    assert len(flown["t"]) > 100 and len(flown["items"]) == 3 and flown["origin"] is not None
+    sims = json.loads((tmp_path / "sim.json").read_text())["vehicles"]
+    assert all(r["refused"]["setpoints_foreign"] == 0 for r in sims.values())
+
+
+@pytest.mark.integration
+def test_a_vehicle_missing_from_the_fleet_ends_alone(tmp_path: Path) -> None:
+    """The service side knows three vehicles, the simulator serves two: the third ends with
+    'no vehicle' (exit 3, the largest status) while the other two complete."""
+    spec = _fleet_for(tmp_path, 3, False)
+    served = write_fleet(
+        tmp_path, "\n[[vehicle]]".join(spec.read_text().split("\n[[vehicle]]")[:2]), "two.toml"
+    )
+    sim = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "sim_vehicle.cli",
+            "--fleet",
+            str(served),
+            "--lockstep",
+            "--u0",
+            "1.0",
+            "--duration",
+            "400",
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        assert "a fleet of 2 vehicles" in sim.stdout.readline()
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "wpt_service.cli",
+                "run",
+                "--fleet",
+                str(spec),
+                "--connect",
+                "udp",
+                "--timeout",
+                "3",
+                "--json",
+                str(tmp_path / "run.json"),
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=240,
+        )
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=30)
+    assert run.returncode == 3, run.stdout + run.stderr
+    report = json.loads((tmp_path / "run.json").read_text())["vehicles"]
+    assert {k: s["status"] for k, s in report.items()} == {
+        "auv0": "complete",
+        "auv1": "complete",
+        "auv2": "no vehicle",
+    }
+    assert "[auv2] no vehicle: no HEARTBEAT" in run.stderr
