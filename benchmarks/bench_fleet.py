@@ -39,7 +39,7 @@ CASE = ROOT / "missions" / "case_study.plan"
 WINDOW_S = 30.0  # s of real time measured, after every vehicle is flying
 P99_LIMIT_MS = 2.0
 SIZES = (1, 4, 8, 16, 24, 32, 40, 48)
-LAYOUTS = ("processes", "spinning", "fleet")
+LAYOUTS = ("processes", "spinning", "fleet", "fleet-ll")
 PY = sys.executable
 
 
@@ -81,20 +81,33 @@ class Row:
 class Fleet:
     """The processes of one measurement, their files, and their end."""
 
-    def __init__(self, tmp: Path) -> None:
+    def __init__(self, tmp: Path, lowlatency: bool = False) -> None:
         self.tmp = tmp
         self.procs: list[subprocess.Popen] = []
         self.endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+        # Zenoh's low-latency transport (config/zenoh/lowlatency-*.json5): no tx pipeline
+        transport = (
+            {"transport": {"unicast": {"lowlatency": True, "qos": {"enabled": False}}}}
+            if lowlatency
+            else {}
+        )
+        base = {"scouting": {"multicast": {"enabled": False}}, **transport}
         self.client = tmp / "client.json5"
         self.client.write_text(
-            json.dumps(
-                {
-                    "mode": "client",
-                    "connect": {"endpoints": [self.endpoint]},
-                    "scouting": {"multicast": {"enabled": False}},
-                }
-            )
+            json.dumps({"mode": "client", "connect": {"endpoints": [self.endpoint]}, **base})
         )
+        self.router_config = tmp / "router.json5"
+        self.router_config.write_text(
+            json.dumps({"mode": "router", "listen": {"endpoints": [self.endpoint]}, **base})
+        )
+
+    def start_router(self) -> subprocess.Popen:
+        router = self.start(
+            "router", "wpt_service.cli", "router", "--zenoh-config", str(self.router_config)
+        )
+        if not self.wait_text(router, "up", 30):
+            raise RuntimeError("the router did not start")
+        return router
 
     def start(self, name: str, *cmd: str) -> subprocess.Popen:
         out = open(self.tmp / f"{name}.out", "w")  # noqa: SIM115 - closed with the process
@@ -165,9 +178,7 @@ def measure_processes(n: int, tmp: Path, wait: str = "block") -> Row:
     home = read_mission(CASE).home
     fleet = Fleet(tmp)
     try:
-        router = fleet.start("router", "wpt_service.cli", "router", "--listen", fleet.endpoint)
-        if not fleet.wait_text(router, "up", 30):
-            raise RuntimeError("the router did not start")
+        router = fleet.start_router()
         sims = []
         for k in range(n):
             sims.append(
@@ -240,14 +251,12 @@ def fleet_file(n: int, tmp: Path) -> Path:
     return path
 
 
-def measure_fleet(n: int, tmp: Path) -> Row:
-    fleet = Fleet(tmp)
+def measure_fleet(n: int, tmp: Path, lowlatency: bool = False) -> Row:
+    fleet = Fleet(tmp, lowlatency)
     spec = fleet_file(n, tmp)
     zenoh = ["--zenoh-config", str(fleet.client)]
     try:
-        router = fleet.start("router", "wpt_service.cli", "router", "--listen", fleet.endpoint)
-        if not fleet.wait_text(router, "up", 30):
-            raise RuntimeError("the router did not start")
+        router = fleet.start_router()
         sim = fleet.start(
             "sim",
             "sim_vehicle.cli",
@@ -289,13 +298,14 @@ def measure_fleet(n: int, tmp: Path) -> Row:
         runs = list(json.loads((tmp / "run.json").read_text())["vehicles"].values())
     finally:
         fleet.close()
-    row = _gather("fleet", n, flying, sims, runs)
+    row = _gather("fleet-ll" if lowlatency else "fleet", n, flying, sims, runs)
     row.router_cpu_pct = router_pct
     return row
 
 
 LAYOUT_FUNCS = {
     "fleet": measure_fleet,
+    "fleet-ll": lambda n, tmp: measure_fleet(n, tmp, lowlatency=True),
     "processes": measure_processes,
     "spinning": lambda n, tmp: measure_processes(n, tmp, "spin"),
 }

@@ -428,6 +428,11 @@ def _fleet_inputs(args: argparse.Namespace) -> tuple:
         given.append("--mavlink")
     if args.vehicle_id != "1":
         given.append("--vehicle-id")
+    if args.wait == "spin":
+        raise BadInputError(
+            "--wait spin: a fleet is served by one loop that blocks until any vehicle has "
+            "input (--wait block)"
+        )
     if given:
         raise BadInputError(
             f"{given[0]} belongs to one vehicle: with --fleet the fleet file gives each "
@@ -505,9 +510,11 @@ def _main_fleet(args: argparse.Namespace) -> int:
     print(f"wpt-sim: a fleet of {len(members)} vehicles on {links.where}, {pace}", flush=True)
     for m in members:
         print(f"wpt-sim: [{m.entry.id}] {m.sim.veh.name}, {links.describe(m.entry)}", flush=True)
+    waiter = links.waiter()
     try:
-        serve_fleet(members, args.speed, args.duration, stop, args.lockstep)
+        serve_fleet(members, waiter, args.speed, args.duration, stop, args.lockstep)
     finally:
+        waiter.close()
         stop.set()
         _fleet_report(members, since, args.json)
         links.close()

@@ -3,26 +3,31 @@
 Each vehicle of the fleet file (wpt_service.wire.fleet_file) is a `SimVehicle` of its own
 (its model, its mission's home as origin and start, its MAVLink system id) on a link of its
 own: over UDP its own address, over Zenoh its own id in the keys, all on the process's one
-Zenoh session. Each is served by `serve` in a thread of its own, so that one vehicle's fault
-(a handler that raises is already counted and survived by `serve`; anything else ends that
-vehicle's thread alone) never stops another. The steps are spread over the period (vehicle k
-of N shifted by k/N of it), as independent vehicles would be, rather than all at once.
+Zenoh session. All are served by one loop in one thread (`serve_fleet`): one blocking wait
+for input on any of them, the answers, then the steps that are due, spread over the period
+(vehicle k of N shifted by k/N of it) as independent vehicles would be. One thread rather
+than one per vehicle: no GIL hand-offs between vehicles, and under load a wake-up serves
+every vehicle with input at once. One vehicle's fault (a handler that raises is already
+counted and survived by `serve`'s phases; anything else leaves that vehicle out) never stops
+another.
 """
 
 from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
+from typing import Protocol
 
-from sim_vehicle.server import serve
+from sim_vehicle.server import _ServeLoop
 from sim_vehicle.vehicle import SimVehicle
 from wpt_service.core.model import Vehicle
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.links.link import Link, Transport
-from wpt_service.links.udp import UdpTransport
+from wpt_service.links.udp import UdpTransport, UdpWaiter
 from wpt_service.wire.codec import LinkError, MavCodec
 from wpt_service.wire.fleet_file import FleetVehicle
 from wpt_service.wire.geodesy import range_problem, to_ned
@@ -37,8 +42,7 @@ class Member:
     entry: FleetVehicle
     sim: SimVehicle
     link: Link
-    failure: str | None = None  # why its thread ended early
-    thread: threading.Thread | None = field(default=None, repr=False)
+    failure: str | None = None  # why it stopped early
 
 
 class FleetLinks:
@@ -69,6 +73,14 @@ class FleetLinks:
                 raise LinkError(f"vehicle {entry.id!r}: udp {host}:{port}: {exc}") from None
         self.transports.append(t)
         return t
+
+    def waiter(self) -> Waiter:
+        """One blocking wait over every transport made so far, in their order."""
+        if self.session is not None:
+            from wpt_service.links.zenoh_link import ZenohTransport, ZenohWaiter
+
+            return ZenohWaiter([t for t in self.transports if isinstance(t, ZenohTransport)])
+        return UdpWaiter([t for t in self.transports if isinstance(t, UdpTransport)])
 
     def describe(self, entry: FleetVehicle) -> str:
         where = f"id {entry.id}" if self.session is not None else f"{entry.udp[0]}:{entry.udp[1]}"
@@ -123,30 +135,97 @@ def build_members(
     return members
 
 
+class Waiter(Protocol):
+    """A blocking wait over every member's transport: the indices with input waiting."""
+
+    def wait(self, timeout: float) -> list[int]: ...
+
+    def close(self) -> None: ...
+
+
+#: the longest one wait may sleep: a stop (a signal) is seen within this
+MAX_WAIT_S = 0.25
+
+
 def serve_fleet(
     members: list[Member],
+    waiter: Waiter,
     speed: float,
     duration: float | None,
     stop: threading.Event,
     lockstep: bool,
 ) -> None:
-    """Serve every member in a thread of its own until `stop` is set or `duration` seconds
-    of vehicle time have passed; a member whose thread fails is logged and recorded."""
-    period = members[0].sim.dt / speed if speed > 0 else 0.0
+    """Serve every member from this one thread until `stop` is set or `duration` seconds of
+    vehicle time have passed: one wait for input on any member (`waiter`), then each member
+    with input answers it, then every member whose step is due steps (vehicle k of N on a
+    schedule shifted by k/N of the period). A member whose handling raises is recorded,
+    logged and left out from then on; the others are served on."""
+    _FleetLoop(members, waiter, speed, duration, lockstep).run(stop)
 
-    def run(m: Member, phase: float) -> None:
+
+class _FleetLoop:
+    """`serve_fleet`'s state: a `_ServeLoop` per member (its phases, as one vehicle's loop
+    runs them), when each is next due, and which members are still served."""
+
+    def __init__(
+        self,
+        members: list[Member],
+        waiter: Waiter,
+        speed: float,
+        duration: float | None,
+        lockstep: bool,
+    ) -> None:
+        self.members, self.waiter, self.duration = members, waiter, duration
+        n = len(members)
+        self.loops = [_ServeLoop(m.sim, m.link, speed, lockstep) for m in members]
+        if speed > 0:
+            for k, loop in enumerate(self.loops):
+                loop.wall0 += k * loop.dt / speed / n
+        self.t0 = [m.sim.t for m in members]
+        self.live = set(range(n))
+        self.due = [loop.next_step() for loop in self.loops]
+
+    def _guard(self, k: int, action: Callable[..., object], *args: object) -> None:
         try:
-            serve(m.sim, m.link, speed, duration, stop, lockstep=lockstep, phase=phase)
+            action(*args)
         except Exception as exc:  # this vehicle alone stops; the others fly on
-            m.failure = f"{type(exc).__name__}: {exc}"
-            log.exception("vehicle %s stopped", m.entry.id)
+            self.members[k].failure = f"{type(exc).__name__}: {exc}"
+            self.live.discard(k)
+            log.exception("vehicle %s stopped", self.members[k].entry.id)
 
-    n = len(members)
-    for k, m in enumerate(members):
-        m.thread = threading.Thread(
-            target=run, args=(m, period * k / n), name=f"vehicle-{m.entry.id}", daemon=True
-        )
-        m.thread.start()
-    for m in members:
-        while m.thread is not None and m.thread.is_alive():
-            m.thread.join(0.2)  # in slices: the main thread must take signals
+    def _finished(self) -> bool:
+        if self.duration is not None:
+            done = [
+                k for k in self.live if self.members[k].sim.t - self.t0[k] >= self.duration - 1e-9
+            ]
+            self.live.difference_update(done)
+        return not self.live
+
+    def _answer(self, k: int, now: float) -> None:
+        loop = self.loops[k]
+        loop.take(loop.link.receive(0.0), now)
+        self.due[k] = loop.next_step()
+
+    def _step(self, k: int) -> None:
+        loop = self.loops[k]
+        loop.tick()
+        loop._step()
+        self.due[k] = loop.next_step()
+
+    def run(self, stop: threading.Event) -> None:
+        loops, live = self.loops, self.live
+        while not stop.is_set() and not self._finished():
+            now = time.monotonic()
+            for k in [k for k in live if now >= loops[k].next_heartbeat]:
+                self._guard(k, loops[k]._heartbeat, now)
+            if not live:
+                break
+            wake = min(min(self.due[k], loops[k].next_heartbeat) for k in live)
+            ready = self.waiter.wait(min(MAX_WAIT_S, wake - now))
+            now = time.monotonic()
+            for k in ready:
+                if k in live:
+                    self._guard(k, self._answer, k, now)
+            now = time.monotonic()
+            for k in [k for k in live if now >= self.due[k]]:
+                self._guard(k, self._step, k)

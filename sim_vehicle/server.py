@@ -93,18 +93,30 @@ class _ServeLoop:
         self._heartbeat(now)
         deadline = self._deadline(now)
         batch = self.link.receive(self._receive_timeout(now, deadline))
+        self.tick()
+        if self.take(batch, now):
+            deadline = time.monotonic()
+        if time.monotonic() >= deadline:
+            self._step()
+
+    def take(self, batch: list[tuple[Message, Peer]], now: float) -> bool:
+        """Answer a batch of input; True when, in lockstep, the step is due at once."""
         if batch:
             self.last_rx = now
-        for m in self.vehicle.tick(time.monotonic()):  # re-requests; frees an abandoned upload
-            self.link.send(m)
         for msg, peer in batch:
             self._answer(msg, peer)
         if self.vehicle.answered:
             self._record_answer()
-            if self.lockstep:
-                deadline = time.monotonic()
-        if time.monotonic() >= deadline:
-            self._step()
+            return self.lockstep
+        return False
+
+    def tick(self) -> None:
+        for m in self.vehicle.tick(time.monotonic()):  # re-requests; frees an abandoned upload
+            self.link.send(m)
+
+    def next_step(self) -> float:
+        """When the next step is due (wall clock), as things stand."""
+        return self._deadline(time.monotonic())
 
     def _heartbeat(self, now: float) -> None:
         if now >= self.next_heartbeat:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import select
+import selectors
 import socket
 import time
 from collections.abc import Iterable
@@ -175,3 +176,19 @@ class UdpTransport:
 
     def close(self) -> None:
         self.sock.close()
+
+
+class UdpWaiter:
+    """One blocking wait over many UDP transports (a fleet served by one loop): which of
+    them have datagrams waiting; each is then read with receive(0)."""
+
+    def __init__(self, transports: Iterable[UdpTransport]) -> None:
+        self._sel = selectors.DefaultSelector()
+        for i, t in enumerate(transports):
+            self._sel.register(t.sock, selectors.EVENT_READ, i)
+
+    def wait(self, timeout: float) -> list[int]:
+        return [key.data for key, _ in self._sel.select(max(0.0, timeout))]
+
+    def close(self) -> None:
+        self._sel.close()

@@ -30,12 +30,14 @@ profile in config/zenoh/ trades the priority lanes for one thread hand-off less 
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
 import queue
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
@@ -241,6 +243,9 @@ class ZenohTransport:
             else vehicle_key(vehicle_id, "tx", "**")
         )
         self._spin = True
+        #: called (on a Zenoh thread) after each sample is queued in block mode: a fleet's
+        #: one loop waits on every transport at once (ZenohWaiter)
+        self.doorbell: Callable[[], None] | None = None
         self._queue: queue.SimpleQueue[zenoh.Sample] | None = None
         self._sub = self._subscribe()
         self._waker: _Waker | None = None  # made when a spinning receive first blocks
@@ -274,6 +279,8 @@ class ZenohTransport:
         def on_sample(sample: zenoh.Sample) -> None:  # on a Zenoh thread: short
             if q.qsize() < CHANNEL_CAPACITY:
                 q.put(sample)
+                if self.doorbell is not None:
+                    self.doorbell()
             else:
                 self.overflow += 1
 
@@ -380,6 +387,33 @@ class ZenohTransport:
             self._token.undeclare()
         if self.owns_session:
             self.session.close()
+
+
+class ZenohWaiter:
+    """One blocking wait over many Zenoh transports in block mode (a fleet served by one
+    loop): each rings a shared doorbell as a sample arrives; `wait` returns which of them
+    have samples waiting (each is then read with receive(0))."""
+
+    def __init__(self, transports: list[ZenohTransport]) -> None:
+        self._bell: queue.SimpleQueue[int] = queue.SimpleQueue()
+        for i, t in enumerate(transports):
+            t.spin = False
+            t.doorbell = functools.partial(self._bell.put, i)
+
+    def wait(self, timeout: float) -> list[int]:
+        try:
+            first = self._bell.get(timeout=timeout) if timeout > 0 else self._bell.get_nowait()
+        except queue.Empty:
+            return []
+        ready = {first}
+        while True:
+            try:
+                ready.add(self._bell.get_nowait())
+            except queue.Empty:
+                return sorted(ready)
+
+    def close(self) -> None:
+        pass
 
 
 def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:
