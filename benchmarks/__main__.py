@@ -6,6 +6,7 @@ import sys
 
 from benchmarks import (
     bench_controller,
+    bench_fleet,
     bench_plant,
     bench_run,
     bench_startup,
@@ -24,6 +25,7 @@ SUITES = {
     "zenoh": bench_zenoh.main,
     "mismatch": study_mismatch.main,
     "sweep": bench_sweep.main,
+    "fleet": bench_fleet.main,
 }
 
 

@@ -14,9 +14,11 @@ A size holds when no control instant was skipped (the services' overruns), no st
 unanswered before the next plant step, and every vehicle's state-to-setpoint p99 (as the
 vehicle sees it: state published -> its setpoint back) is at most P99_LIMIT_MS.
 
-`python -m benchmarks fleet` (every layout and size), or `python -m benchmarks.bench_fleet
-[processes|fleet] [N ...]`; a size that fails ends that layout's
-search (a larger one would not hold either).
+`python -m benchmarks fleet` (every layout, sizes from 1 up), or `python -m benchmarks.bench_fleet
+[processes|spinning|fleet|fleet-ll] [N ...]`; a size that fails ends that layout's search (a
+larger one would not hold either). Layouts: processes (--wait block), spinning (the same with
+--wait spin, the single vehicle's default), fleet, and fleet-ll (fleet with Zenoh's low-latency
+transport on the router and both clients).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ from wpt_service.wire.missions import read_mission
 CASE = ROOT / "missions" / "case_study.plan"
 WINDOW_S = 30.0  # s of real time measured, after every vehicle is flying
 P99_LIMIT_MS = 2.0
-SIZES = (1, 4, 8, 16, 24, 32, 40, 48)
+SIZES = (1, 2, 4, 8, 12, 16, 24, 32, 40, 48)
 LAYOUTS = ("processes", "spinning", "fleet", "fleet-ll")
 PY = sys.executable
 
@@ -334,14 +336,14 @@ def main(argv: list[str] | None = None) -> None:
         f"{'router %':>9}"
     )
     for layout in layouts:
-        largest, unbroken = 0, True
+        largest = 0
         for n in sizes:
             with tempfile.TemporaryDirectory() as tmp:
                 row = LAYOUT_FUNCS[layout](n, Path(tmp))
             print_row(row)
-            unbroken = unbroken and row.holds
-            if unbroken:
-                largest = n  # this size and every smaller one held
+            if not row.holds:
+                break  # a larger fleet would not hold either
+            largest = n
         print(f"{layout}: the largest N that holds: {largest}", flush=True)
 
 
