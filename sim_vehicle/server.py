@@ -136,7 +136,14 @@ class _ServeLoop:
         ahead = SPIN_AHEAD_S if self.link.spin else 0.0
         timeout = max(0.0, min(deadline - ahead, self.next_heartbeat) - now)
         ping_pong = self.vehicle.mission.upload is not None or self.lockstep
-        if ping_pong and now - self.last_rx < SPIN_S:
+        # the latest state's answer is due: poll for it (for at most SPIN_S) where a blocked
+        # receiver's wake-up costs a thread hand-off (Zenoh), then sleep
+        awaiting = (
+            self.published is not None
+            and now - self.published < SPIN_S
+            and getattr(self.link.transport, "poll_for_answers", False)
+        )
+        if awaiting or (ping_pong and now - self.last_rx < SPIN_S):
             # a ping-pong of small datagrams: poll rather than sleep (where polling is cheap)
             timeout = self.link.poll_timeout(False, timeout)
         return timeout

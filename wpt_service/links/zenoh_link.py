@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 import queue
 import threading
@@ -42,7 +41,6 @@ from pathlib import Path
 
 import zenoh
 
-from wpt_service.links.link import SPIN_S
 from wpt_service.wire.codec import LinkError, Peer
 
 PREFIX = "wpt/v1"
@@ -210,14 +208,17 @@ class ZenohTransport:
     Samples are taken from a Zenoh FIFO channel by the caller's thread, not handed to a
     Python callback: callbacks run on Zenoh's threads and need the GIL, which a busy caller
     holds (measured: 5.5 ms round trips with a callback and a polling caller, against
-    0.15 ms). receive() polls the channel, yielding the CPU between polls, until SPIN_S after
-    the last sample in or out (the answer to a state or a setpoint comes well within it),
-    then blocks in the channel's recv(), which releases the GIL and wakes on the next sample
-    or on the `_Waker` at the timeout. (Sleeping in 0.5 ms slices instead made real-time
-    states 0.3 ms later than over UDP.) With `spin` off (Link.wait "block") it blocks at once.
+    0.15 ms). receive(0) takes what waits and yields the CPU (a caller expecting an answer
+    polls with it); receive(timeout) blocks in the channel's recv(), which releases the GIL
+    and wakes on the next sample or on the `_Waker` at the timeout. (Sleeping in 0.5 ms
+    slices instead made real-time states 0.3 ms later than over UDP.) With `spin` off
+    (Link.wait "block") samples come by callback into a queue that receive() blocks on.
     """
 
     supports_polling = True
+    #: waking a receiver blocked in recv() takes one more thread hand-off than over UDP:
+    #: a loop expecting an answer (the simulator after a state) polls for it instead
+    poll_for_answers = True
 
     def __init__(
         self,
@@ -235,7 +236,6 @@ class ZenohTransport:
         self.bad_encoding = 0
         self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
         self.overflow = 0  # samples dropped because CHANNEL_CAPACITY were waiting (block mode)
-        self._last_traffic = -math.inf  # time.monotonic() of the last sample taken or sent
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._listen = (
             vehicle_key(vehicle_id, "rx")
@@ -255,9 +255,9 @@ class ZenohTransport:
 
     @property
     def spin(self) -> bool:
-        """True (Link.wait "spin"): samples wait in a FIFO channel that receive() polls until
-        SPIN_S after the last sample in or out. False ("block"): a callback puts them in a
-        queue that receive() blocks on (the GIL released, no waker thread, no polling)."""
+        """True (Link.wait "spin"): samples wait in a FIFO channel that a polling caller
+        takes from without the GIL being needed on Zenoh's side. False ("block"): a callback
+        puts them in a queue that receive() blocks on (no waker thread, no polling)."""
         return self._spin
 
     @spin.setter
@@ -326,7 +326,6 @@ class ZenohTransport:
 
     def send(self, data: bytes, topic: str = "") -> None:
         self._publisher(topic).put(data)
-        self._last_traffic = time.monotonic()
 
     def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:
         self.send(data, topic)  # Zenoh routes by key, not by address
@@ -342,15 +341,12 @@ class ZenohTransport:
                 self._take(sample, out)
                 sample = self._sub.try_recv()
             if out:
-                self._last_traffic = time.monotonic()
                 return out
             if self.spin:  # also when polled with timeout 0: the caller's loop is a spin too
                 _yield_cpu()
             now = time.monotonic()
             if now >= deadline:
                 return out
-            if self.spin and now - self._last_traffic < SPIN_S:  # an answer is likely imminent
-                continue
             if self._waker is None:
                 self._waker = self._make_waker()
             self._waker.arm(deadline)
@@ -373,8 +369,6 @@ class ZenohTransport:
                 sample = q.get_nowait()
             except queue.Empty:
                 break
-        if out:
-            self._last_traffic = time.monotonic()
         return out
 
     def close(self) -> None:

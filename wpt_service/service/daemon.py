@@ -220,6 +220,7 @@ class Service:
         self._next_t: float | None = None
         self._psi: float | None = None
         self._last_sample_wall = self.clock.now()
+        self._sample_gap = math.inf  # wall time between the last two accepted states
         self._next_debug = 0.0
         self._heartbeat: Message | None = None
         self._version: Message | None = None  # the vehicle's AUTOPILOT_VERSION
@@ -685,6 +686,7 @@ class Service:
         self._invalid_since = None
         self._last_good_t = sample.t
         self._psi = sample.eta[5]
+        self._sample_gap = received_wall - self._last_sample_wall
         self._last_sample_wall = received_wall
         if not self._within_envelope(sample):
             return
@@ -797,15 +799,18 @@ class Service:
                 self._enter(Phase.FLYING)
 
     def _receive_timeout(self, now: float, last_rx: float, next_gcs_hb: float) -> float:
-        """Wait "spin": poll without sleeping while telemetry flows (waking from select costs
-        ~0.1 ms, which in lockstep is most of a cycle) and just before the next state is due;
-        sleep when the link is quiet. Wait "block": sleep until a datagram arrives, waking at
+        """Wait "spin": poll without sleeping just before the next state is due, and while
+        states come faster than the period (lockstep: waking from select costs ~0.1 ms, most
+        of a cycle); sleep otherwise (the setpoint sent, the next state 20 ms away).
+        Wait "block": sleep until a datagram arrives, waking at
         least every BLOCK_WAKE_S to watch the link."""
         if not self.link.spin:
             return max(0.0, min(BLOCK_WAKE_S, next_gcs_hb - now))
         wake = self._last_sample_wall + self.period - WAKE_AHEAD_S  # the next state, early
         expecting = wake <= now <= wake + WAKE_AHEAD_S + SPIN_S  # not when it is overdue
-        quiet = now - last_rx >= SPIN_S and not expecting
+        # states faster than the period (a lockstep vehicle): the next follows our setpoint
+        paced = self._sample_gap < 0.5 * self.period and now - last_rx < SPIN_S
+        quiet = not (expecting or paced)
         timeout = min(0.005, wake - now) if now < wake else 0.005
         return self.link.poll_timeout(quiet, timeout)
 
