@@ -19,7 +19,7 @@ MAVPROXY_VERSION := 1.8.75
 $(STAMP): pyproject.toml
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
 		{ echo "make: wpt needs Python >= 3.11 ($(PYTHON) is older or missing); run e.g. make PYTHON=python3.11"; exit 1; }
-	@echo "make: setting up $(VENV) (first run only: about a minute of pip, then ~15 s compiling)"
+	@echo "make: setting up $(VENV) (first run only: about a minute of pip, then ~10 s compiling)"
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	@# a line per package as a sign of life; the whole log is kept, and shown if pip fails

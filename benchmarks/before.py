@@ -24,8 +24,9 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: the code before issue #16's second round (lazy results, the closed loop in one kernel)
-BEFORE_COMMIT = "da5fb7f"
+#: the code before issue #16's second round (lazy results, the closed loop in one kernel);
+#: WPT_BENCH_BEFORE=<commit> compares against another commit instead (e.g. a branch's base)
+BEFORE_COMMIT = os.environ.get("WPT_BENCH_BEFORE", "da5fb7f")
 LABEL = f"before = commit {BEFORE_COMMIT}, measured in the same run"
 
 #: issue #16's figures before its first item (commit 68c38e9), and the targets

@@ -129,7 +129,7 @@ def cmd_compile(args: argparse.Namespace) -> int:
     from wpt_service.cli.warmup import cache_is_cold, warm_up
 
     if cache_is_cold():
-        print("wpt compile: compiling kernels, first run only (about 14 s) ...", flush=True)
+        print("wpt compile: compiling kernels, first run only (about 10 s) ...", flush=True)
     w = warm_up("all")
     if w.compiled:
         what = f"compiled {w.compiled} kernel specialisations in {w.seconds:.1f} s"
@@ -653,7 +653,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "compile",
         help="compile the numeric kernels into numba's cache",
-        description="Compile every numba kernel now (about 14 s), so that no "
+        description="Compile every numba kernel now (about 10 s), so that no "
         "command compiles on its first run. make runs it after installing; the "
         "cache is NUMBA_CACHE_DIR if set, else __pycache__ beside the modules.",
     )

@@ -1,12 +1,19 @@
 """Compile (or load from numba's disk cache) every kernel a process will run, before it talks.
 
 The model, plant, guidance, control-law and allocation kernels are compiled by numba on their
-first call (~14 s here for all of them) and cached on disk (`NUMBA_CACHE_DIR`, else
-`__pycache__` beside the modules). A process that compiled lazily would do so inside its first
+first call (~11 s here for all of them in one process) and cached on disk
+(`NUMBA_CACHE_DIR`, else `__pycache__` beside the modules). A process that compiled lazily would do so inside its first
 control cycle or plant step, with its socket unread for seconds: a simulator that misses a
 service's commands, a service that misses its first deadlines. So each process calls
 `warm_up` before it binds or connects, and `make` (and the container build) fills the cache
 once after installing (`wpt compile`).
+
+On a cold cache the work is split over two processes (the machine's two cores): a helper
+compiles the control law and the LOS angles into the cache while this process compiles the
+autopilot kernel's other callees, the plant and the rest; then `_fly`, the autopilot's kernel,
+compiles last and finds its largest callees in the cache (numba loads a callee from the cache
+when it is compiled there, IR for linking included). `_fly` alone took ~10 of ~11 s when
+every callee compiled inside it, one after the other.
 
 Numba keys its cache on the CPU (name and features, `codegen.magic_tuple()`): a cache filled
 on one CPU model is silently recompiled on another. `NUMBA_CPU_NAME=generic` makes the cache
@@ -18,6 +25,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -30,7 +39,7 @@ ROLES = ("service", "vehicle", "all")
 @dataclass(frozen=True)
 class WarmUp:
     seconds: float  # wall time of the warm-up
-    compiled: int  # kernels compiled (cache misses); 0 when everything came from the cache
+    compiled: int  # kernels compiled (cache misses, the helper's too); 0: all from the cache
     kernels: int  # compiled kernels known to the process
     cache_dir: str  # where numba keeps them ("" when JIT is disabled)
 
@@ -156,6 +165,88 @@ def _exercise_service() -> None:
     to_ned(63.44, 10.40, -1.0, DEFAULT_ORIGIN)
 
 
+def _exercise_law() -> None:
+    """The control law's kernel (_control_law, with the model's N(eta, nu) it calls) and the
+    LOS angles', at the argument types the autopilot's kernel passes: the part of `_fly` a
+    second process compiles on a cold cache (_law_helper)."""
+    from wpt_service.core.controller import ControllerState, control_law, default_config
+    from wpt_service.core.guidance import LosAngles, los_angles
+    from wpt_service.core.model import load_vehicle
+
+    veh = load_vehicle("nps-auv2")
+    eta, nu = (0.0,) * 6, (1.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    los = LosAngles(10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    control_law(veh, default_config(veh), ControllerState(), eta, nu, los, 1.0, 0.0)
+    los_angles((10.0, 0.0, 2.0), eta, nu, 0.0)
+
+
+def _exercise_fly_callees() -> None:
+    """The autopilot kernel's other callees (switching, allocation, anti-windup, the record),
+    at the argument types `_fly` passes, compiled while the second process compiles the
+    control law and the LOS angles; `_fly` then finds them all compiled (here or in the
+    cache)."""
+    import numpy as np
+
+    from wpt_service.core import autopilot as ap
+    from wpt_service.core.controller import LAW_SIZE, default_config, roll_per_thrust, unpack_law
+    from wpt_service.core.guidance import LosAngles
+    from wpt_service.core.model import _implausible, actuator_wrench, load_vehicle
+
+    veh = load_vehicle("nps-auv2")
+    cp = default_config(veh)._params
+    los = LosAngles(10.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    roll_per_thrust(veh, 100.0, 1.0)
+    actuator_wrench(veh, 100.0, 0.0, 0.0, 1.0)
+    row, state, x = np.zeros(ap.REC_SIZE), np.zeros(ap.STATE_SIZE), np.zeros(ap.X_SIZE)
+    x[6] = 1.0
+    wps = np.array(((10.0, 0.0, 2.0, 2.0, 1.0),))
+    ap._switch_period(row, state, x, wps, 0, 0.0)
+    law = unpack_law(np.zeros(LAW_SIZE), 0.0, 0.0, 0.0)
+    command = ap._allocate(veh.p, law.tau, 1.0, (0.0, 0.0, 0.0), 0.02, 0.5)
+    controller = ap._anti_windup(cp, law, command[3], 0.0, state[4:7], state[7:13], 0.02)
+    ap._record_period(row, 0, los, law, controller, command)
+    _implausible(x, 2.0)
+
+
+def _law_helper() -> subprocess.Popen[str] | None:
+    """A second process compiling the control law and the LOS angles (_exercise_law) into the
+    cache, the longest parts of the autopilot's kernel, while this one compiles the rest (on
+    the machine's second core); it prints how many kernels it compiled. None if it cannot be
+    started (this process then compiles everything)."""
+    code = (
+        "from wpt_service.cli.warmup import _exercise_law, compiled_count\n"
+        "_exercise_law()\n"
+        "print(compiled_count())\n"
+    )
+    # this process's package first on the child's path, whatever its working directory
+    root = str(Path(__file__).resolve().parents[2])
+    path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH", "")) if p)
+    try:
+        return subprocess.Popen(
+            [sys.executable, "-c", code],
+            env=dict(os.environ, PYTHONPATH=path),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.DEVNULL,
+            text=True,
+        )
+    except OSError:
+        return None
+
+
+def _helper_compiled(helper: subprocess.Popen[str]) -> int:
+    """Wait for _law_helper's process; the kernels it compiled (0 if it failed: this process
+    compiles what is missing, and the cache stays consistent either way)."""
+    try:
+        out, _ = helper.communicate(timeout=300)
+    except subprocess.TimeoutExpired:
+        helper.kill()
+        helper.communicate()
+        return 0
+    words = out.split()
+    return int(words[-1]) if helper.returncode == 0 and words and words[-1].isdigit() else 0
+
+
 def _exercise_vehicle() -> None:
     from wpt_service.core.kinematics import quaternion_from_euler, rotation
     from wpt_service.core.model import ActuatorCommand, load_vehicle
@@ -188,15 +279,21 @@ def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> W
     forget_stale_kernels(cache_dir(), sources_digest())
     cold = cache_is_cold()
     if cold and notify is not None:
-        notify("compiling kernels, first run only (about 14 s) ... ")
+        notify("compiling kernels, first run only (about 10 s) ... ")
     before = compiled_count()
-    if role in ("service", "all"):
-        _exercise_service()
+    # a cold cache: the control law compiles in a second process meanwhile (its kernels go to
+    # the cache, where `_fly` then finds them); this process compiles the rest, `_fly` last
+    helper = _law_helper() if cold and role in ("service", "all") else None
+    if helper is not None:
+        _exercise_fly_callees()
     if role in ("vehicle", "all"):
         _exercise_vehicle()
     if role == "all":  # wpt simulate and wpt sweep
         _exercise_offline()
-    compiled = compiled_count() - before
+    compiled_elsewhere = 0 if helper is None else _helper_compiled(helper)
+    if role in ("service", "all"):
+        _exercise_service()
+    compiled = compiled_count() - before + compiled_elsewhere
     seconds = time.perf_counter() - t0
     if cold and notify is not None:
         notify(f"done in {seconds:.1f} s\n")
