@@ -1,10 +1,10 @@
 """Compile (or load from numba's disk cache) every kernel a process will run, before it talks.
 
 The model, plant, guidance, control-law and allocation kernels are compiled by numba on their
-first call (~11 s here for all of them in one process) and cached on disk
-(`NUMBA_CACHE_DIR`, else `__pycache__` beside the modules). A process that compiled lazily would do so inside its first
-control cycle or plant step, with its socket unread for seconds: a simulator that misses a
-service's commands, a service that misses its first deadlines. So each process calls
+first call (~11 s here for all of them in one process) and cached on disk (`NUMBA_CACHE_DIR`,
+else `__pycache__` beside the modules). A process that compiled lazily would do so inside its
+first control cycle or plant step, with its socket unread for seconds: a simulator that misses
+a service's commands, a service that misses its first deadlines. So each process calls
 `warm_up` before it binds or connects, and `make` (and the container build) fills the cache
 once after installing (`wpt compile`).
 

@@ -51,7 +51,7 @@ from wpt_service.core.guidance import (
     _switch,
     update_guidance,
 )
-from wpt_service.core.kinematics import JIT_DISABLED, clip, jit
+from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, jit
 from wpt_service.core.model import (
     STATE_OK,
     ActuatorCommand,
@@ -507,6 +507,15 @@ def autopilot_state(row: np.ndarray, previous: AutopilotState) -> AutopilotState
     return make_frozen(AutopilotState, {"command": cmd, "_kernel": (row, int(index))})
 
 
+def _flight(veh: Vehicle, cfg: ControllerConfig) -> tuple[FlightParams, Any]:
+    """(FlightParams, _fly's compiled code for autopilot_step's argument types), kept per
+    vehicle on the configuration (cfg._flights): autopilot_step calls the compiled code
+    directly (kinematics.compiled_entry), without typing its arguments on every call."""
+    fp = flight_params(veh, cfg)
+    example = (fp, np.zeros(STATE_SIZE), np.zeros(15), np.zeros((2, 5)), 0, 0.02, 1, False)
+    return fp, compiled_entry(_fly, *example)
+
+
 def autopilot_step(
     veh: Vehicle,
     cfg: ControllerConfig,
@@ -533,18 +542,21 @@ def autopilot_step(
                 event,
                 True,
             )
-        s, i = state_vector(state), g.index
+        s, i = state_vector(state), int(g.index)
     elif not waypoints:  # the mission was taken away: as update_guidance, complete
         return autopilot_step(veh, cfg, replace(state), waypoints, eta, nu, t, dt, actual)
     else:
         s, i = kernel
-    fp = cfg._flights.get(veh)
-    if fp is None:
-        fp = cfg._flights[veh] = flight_params(veh, cfg)
+    flight = cfg._flights.get(veh)
+    if flight is None:
+        flight = cfg._flights[veh] = _flight(veh, cfg)
+    fp, fly = flight
     a = state.command if actual is None else actual
     x = np.array((*eta, *nu, a.rpm, a.rudder, a.dive), dtype=np.float64)
+    if x.shape != (15,):  # the compiled code's argument type (and length) checked here
+        raise ValueError("eta and nu have 6 values each")
     nxt = waypoints[i + 1] if i + 1 < len(waypoints) else None
-    row = _fly(fp, s, x, waypoints[i]._kernel_rows(nxt), i, float(dt), 1, False)[0]
+    row = fly(fp, s, x, waypoints[i]._kernel_rows(nxt), i, float(dt), 1, False)[0]
     new = autopilot_state(row, state)
     reached = int(row[REC_REACHED])
     event = None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=float(row[REC_E]))

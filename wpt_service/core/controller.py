@@ -141,8 +141,8 @@ class ControllerConfig:
 
     @cached_property
     def _flights(self) -> dict[Vehicle, Any]:
-        """The autopilot kernel's parameters per vehicle flown with this configuration
-        (autopilot.FlightParams, built on first use by autopilot_step)."""
+        """The autopilot kernel's parameters per vehicle flown with this configuration, with
+        the kernel's compiled code (autopilot._flight, built on first use by autopilot_step)."""
         return {}
 
 

@@ -31,6 +31,20 @@ def jit(fn: F) -> F:
     return cast(F, numba.njit(**options)(fn))
 
 
+def compiled_entry(kernel: F, *example: Any) -> F:
+    """The compiled code of `kernel` for the argument types of `example` (compiled, or loaded
+    from the cache, if need be), to be called without numba's dispatch: the dispatcher types
+    every argument of every call to pick the compiled code (~0.6 us a call for the autopilot's
+    and the plant's kernels, measured; most of it for the parameter structref). For callers
+    that pass arguments of exactly these types on every call (arrays they build themselves):
+    the entry converts each argument to its type without checking it. Under
+    NUMBA_DISABLE_JIT=1 the function itself."""
+    if JIT_DISABLED:
+        return kernel
+    dispatcher = cast(Any, kernel)
+    return cast(F, dispatcher.compile(tuple(numba.typeof(a) for a in example)))
+
+
 @jit
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """R(Theta): body -> NED, (5)-(7) as the standard zyx rotation (README, "Reading the paper")."""

@@ -15,6 +15,7 @@ vehicle's own limits whatever is asked. Actuator dynamics:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,7 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from wpt_service.core.kinematics import clip, eta_dot, j_inverse_apply, jit, mat3_vec, rotation
+from wpt_service.core.kinematics import (
+    clip,
+    compiled_entry,
+    eta_dot,
+    j_inverse_apply,
+    jit,
+    mat3_vec,
+    rotation,
+)
 from wpt_service.core.model import (
     ActuatorCommand,
     Vehicle,
@@ -50,6 +59,8 @@ class Environment:
         """(w, current) as float64 arrays for the kernels (zeros: no current), built once."""
         w = np.array(self.disturbance, dtype=np.float64)
         cur = np.zeros(3) if self.current_ned is None else np.array(self.current_ned, np.float64)
+        if w.shape != (6,) or cur.shape != (3,):  # step passes them to compiled code as such
+            raise ValueError("an Environment's disturbance has 6 values, its current 3")
         return w, cur
 
 
@@ -155,6 +166,14 @@ def plant_derivative(
     return _derivative(veh.p, np.asarray(x, dtype=np.float64), cmd, w, cur)
 
 
+@functools.cache  # per frozen Vehicle (hashed by identity), as model.top_speed
+def _advance_entry(veh: Vehicle) -> Any:
+    """_advance's compiled code for step's argument types on veh.p (kinematics.compiled_entry:
+    called without typing its arguments on every call)."""
+    x, w = np.zeros(15), np.zeros(6)
+    return compiled_entry(_advance, veh.p, x, (0.0, 0.0, 0.0), w, np.zeros(3), 0.02, 1)
+
+
 def step(
     state: PlantState,
     command: ActuatorCommand,
@@ -167,7 +186,10 @@ def step(
     w, cur = env._arrays
     x = np.array((*state.eta, *state.nu, state.rpm, state.rudder, state.dive), dtype=np.float64)
     cmd = (float(command.rpm), float(command.rudder), float(command.dive))
-    eta, nu, rpm, rudder, dive = _advance(veh.p, x, cmd, w, cur, float(dt), int(substeps))
+    if x.shape != (15,):  # the compiled code's argument type (and length) checked here
+        raise ValueError("a PlantState has 6 values in eta and in nu")
+    advance = _advance_entry(veh)
+    eta, nu, rpm, rudder, dive = advance(veh.p, x, cmd, w, cur, float(dt), int(substeps))
     return make_frozen(
         PlantState,
         {"t": state.t + dt, "eta": eta, "nu": nu, "rpm": rpm, "rudder": rudder, "dive": dive},
