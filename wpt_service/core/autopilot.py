@@ -361,12 +361,15 @@ def _anti_windup(
         d_int = 0.0
     w = w_hat.copy()
     if cp.adapt and not (sat.thrust or sat.rudder or sat.dive):
-        w = w_hat + dt * law.d_w_hat  # (41), explicit Euler over the control period
+        for i in range(6):  # (41), explicit Euler over the control period
+            w[i] = w_hat[i] + dt * law.d_w_hat[i]
         if cp.project_w_hat:
             for i in range(6):
                 w[i] = clip(w[i], cp.w_hat_bound[i])
     int_u = int_u + dt * d_int
-    alpha = alpha234 + dt * law.d_alpha234
+    alpha = np.empty(3)
+    for i in range(3):
+        alpha[i] = alpha234[i] + dt * law.d_alpha234[i]
     if cp.bound_states:  # bounded: no single bad sample winds them up for good
         int_u = clip(int_u, cp.state_bound[0])
         for i in range(3):

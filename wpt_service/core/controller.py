@@ -353,6 +353,98 @@ _ROWS_156 = (0, 4, 5)
 
 
 @jit
+def _exact_resolution(
+    prm: VehicleParams,
+    n: np.ndarray,
+    w_b: np.ndarray,
+    Minv_s: np.ndarray,
+    a0: np.ndarray,
+    B: np.ndarray,
+    kappa: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The "exact" loop resolution of _control_law (module docstring; docs/equations.md,
+    4.2): (tau, nu_dot, alpha_dot) of (36)-(39) from one 3x3 solve for tau_1,5,6, with
+    alpha_dot_1,5,6 = a0 + B nu1_dot (32) and M alpha_dot = tau - N + w_hat^b + s."""
+    Minv, rows = prm.Minv, _ROWS_156
+    # tau = E^T tau_156 with tau_2 = tau_6/x_r, tau_3 = -tau_5/x_s, tau_4 = kappa tau_1;
+    # nu_dot = q0 + P^T tau_156 with P[j] = M^-1 E[j], q0 = M^-1 (w_hat^b - N)
+    E = np.zeros((3, 6))
+    E[0, 0], E[0, 3] = 1.0, kappa
+    E[1, 2], E[1, 4] = -1.0 / prm.x_s, 1.0
+    E[2, 1], E[2, 5] = 1.0 / prm.x_r, 1.0
+    P = np.empty((3, 6))
+    for j in range(3):
+        P_j = mat6_vec(Minv, E[j])
+        for i in range(6):
+            P[j, i] = P_j[i]
+    w_b_n = np.empty(6)  # vectors element by element (numba compiles each array expression)
+    for i in range(6):
+        w_b_n[i] = w_b[i] - n[i]
+    q0 = mat6_vec(Minv, w_b_n)
+    # rows 1, 5, 6 of alpha_dot = nu_dot + M^-1 s must equal a0 + B nu1_dot
+    lhs = np.empty((3, 3))
+    rhs = np.empty(3)
+    for i in range(3):
+        ri = rows[i]
+        for j in range(3):
+            lhs[i, j] = P[j, ri] - (B[i, 0] * P[j, 0] + B[i, 1] * P[j, 1] + B[i, 2] * P[j, 2])
+        rhs[i] = a0[i] - Minv_s[ri] - q0[ri] + B[i, 0] * q0[0] + B[i, 1] * q0[1] + B[i, 2] * q0[2]
+    t156 = _solve3(lhs, rhs)
+    t1, t5, t6 = t156[0], t156[1], t156[2]
+    tau, nu_dot, alpha_dot = np.empty(6), np.empty(6), np.empty(6)
+    for i in range(6):
+        tau[i] = t1 * E[0, i] + t5 * E[1, i] + t6 * E[2, i]
+        nu_dot[i] = q0[i] + t1 * P[0, i] + t5 * P[1, i] + t6 * P[2, i]
+        alpha_dot[i] = nu_dot[i] + Minv_s[i]
+    return tau, nu_dot, alpha_dot
+
+
+@jit
+def _actuator_resolution(
+    prm: VehicleParams,
+    c: np.ndarray,
+    z2: np.ndarray,
+    s: np.ndarray,
+    n: np.ndarray,
+    w_b: np.ndarray,
+    a0: np.ndarray,
+    B: np.ndarray,
+    tau_actual: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The "actuator" loop resolution of _control_law (module docstring): tau_2..4 and nu_dot
+    (2) from the actuators' actual wrench, then (32), (39) and (36)-(38) explicitly; returns
+    (tau, nu_dot, alpha_dot)."""
+    M, rows = prm.M, _ROWS_156
+    f = np.empty(6)  # vectors element by element (numba compiles each array expression)
+    for i in range(6):
+        f[i] = tau_actual[i] + w_b[i] - n[i]
+    nu_dot = mat6_vec(prm.Minv, f)  # (2)
+    alpha_dot = np.empty(6)
+    for i in range(3):
+        alpha_dot[rows[i]] = a0[i] + (
+            B[i, 0] * nu_dot[0] + B[i, 1] * nu_dot[1] + B[i, 2] * nu_dot[2]
+        )
+    # (39), rows 2-4: M[1:4, 1:4] alpha_dot[1:4] = (-n + tau + w_hat^b + c z2)[1:4]
+    #                 - M[1:4, (0, 4, 5)] alpha_dot[(0, 4, 5)]
+    rhs39 = np.empty(3)
+    for j in range(3):
+        i = j + 1
+        rhs39[j] = (
+            (-n[i] + tau_actual[i] + w_b[i] + c[i] * z2[i])
+            - M[i, 0] * alpha_dot[0]
+            - M[i, 4] * alpha_dot[4]
+            - M[i, 5] * alpha_dot[5]
+        )
+    alpha_dot[1], alpha_dot[2], alpha_dot[3] = _solve3(M[1:4, 1:4].copy(), rhs39)
+    M_alpha_dot = mat6_vec(M, alpha_dot)
+    # (36)-(38): tau_i = n_i + e_i^T M alpha_dot - s_i - w_hat^b_i, i in 1, 5, 6
+    tau = tau_actual.copy()
+    for i in rows:
+        tau[i] = n[i] + M_alpha_dot[i] - s[i] - w_b[i]
+    return tau, nu_dot, alpha_dot
+
+
+@jit
 def _control_law(
     prm: VehicleParams,
     cp: ControllerParams,
@@ -392,7 +484,10 @@ def _control_law(
     alpha[1], alpha[2], alpha[3] = alpha234[0], alpha234[1], alpha234[2]  # states of (39)
     alpha[4] = a22 * b1 + a23 * b2
     alpha[5] = a32 * b1 + a33 * b2
-    z2 = nu - alpha  # (31)
+    # vectors element by element below (numba compiles each array expression, ~0.1 s apiece)
+    z2 = np.empty(6)
+    for i in range(6):
+        z2[i] = nu[i] - alpha[i]  # (31)
 
     # d/dt alpha_1,5,6 = A_dot b + A b_dot = a0 + B nu1_dot (theta_d_ddot, psi_d_ddot: guidance)
     da22, da23 = -sf * phi_dot, -st * theta_dot * sf + ct * cf * phi_dot
@@ -409,68 +504,26 @@ def _control_law(
         B[2, j] = a32 * los.g_theta[j] + a33 * los.g_psi[j]
 
     # s = C z2 + F^T z1: with it, (36)-(39) all read M alpha_dot = tau - N + w_hat^b + s
-    s = c * z2
+    s = np.empty(6)
+    for i in range(6):
+        s[i] = c[i] * z2[i]
     s[0] += z1[0]
     s[4] += cf * z1[1] + sf / ct * z1[2]
     s[5] += -sf * z1[1] + cf / ct * z1[2]
     n = _n_vector(prm, eta, nu)  # N(eta, nu) of (34)
     w_b = j_inverse_apply(eta, w_hat)  # w_hat^b = J^-1(eta) w_hat, (41)
     Minv_s = mat6_vec(Minv, s)
-    rows = _ROWS_156
 
     if cp.exact:  # docs/equations.md, 4.2
-        # tau = E^T tau_156 with tau_2 = tau_6/x_r, tau_3 = -tau_5/x_s, tau_4 = kappa tau_1;
-        # nu_dot = q0 + P^T tau_156 with P[j] = M^-1 E[j], q0 = M^-1 (w_hat^b - N)
-        E = np.zeros((3, 6))
-        E[0, 0], E[0, 3] = 1.0, kappa
-        E[1, 2], E[1, 4] = -1.0 / prm.x_s, 1.0
-        E[2, 1], E[2, 5] = 1.0 / prm.x_r, 1.0
-        P = np.empty((3, 6))
-        for j in range(3):
-            P_j = mat6_vec(Minv, E[j])
-            for i in range(6):
-                P[j, i] = P_j[i]
-        q0 = mat6_vec(Minv, w_b - n)
-        # rows 1, 5, 6 of alpha_dot = nu_dot + M^-1 s must equal a0 + B nu1_dot
-        lhs = np.empty((3, 3))
-        rhs = np.empty(3)
-        for i in range(3):
-            ri = rows[i]
-            for j in range(3):
-                lhs[i, j] = P[j, ri] - (B[i, 0] * P[j, 0] + B[i, 1] * P[j, 1] + B[i, 2] * P[j, 2])
-            rhs[i] = (
-                a0[i] - Minv_s[ri] - q0[ri] + B[i, 0] * q0[0] + B[i, 1] * q0[1] + B[i, 2] * q0[2]
-            )
-        t156 = _solve3(lhs, rhs)
-        tau = t156[0] * E[0] + t156[1] * E[1] + t156[2] * E[2]
-        nu_dot = q0 + t156[0] * P[0] + t156[1] * P[1] + t156[2] * P[2]
-        alpha_dot = nu_dot + Minv_s
+        tau, nu_dot, alpha_dot = _exact_resolution(prm, n, w_b, Minv_s, a0, B, kappa)
     else:
-        # "actuator": tau_2..4 (and nu_dot) from the actuators' actual wrench
-        nu_dot = mat6_vec(Minv, tau_actual + w_b - n)  # (2)
-        alpha_dot = np.empty(6)
-        for i in range(3):
-            alpha_dot[rows[i]] = a0[i] + (
-                B[i, 0] * nu_dot[0] + B[i, 1] * nu_dot[1] + B[i, 2] * nu_dot[2]
-            )
-        # (39), rows 2-4: M[1:4, 1:4] alpha_dot[1:4] = (-n + tau + w_hat^b + c z2)[1:4]
-        #                 - M[1:4, (0, 4, 5)] alpha_dot[(0, 4, 5)]
-        rhs39 = (
-            (-n + tau_actual + w_b + c * z2)[1:4]
-            - M[1:4, 0] * alpha_dot[0]
-            - M[1:4, 4] * alpha_dot[4]
-            - M[1:4, 5] * alpha_dot[5]
-        )
-        alpha_dot[1], alpha_dot[2], alpha_dot[3] = _solve3(M[1:4, 1:4].copy(), rhs39)
-        M_alpha_dot = mat6_vec(M, alpha_dot)
-        # (36)-(38): tau_i = n_i + e_i^T M alpha_dot - s_i - w_hat^b_i, i in 1, 5, 6
-        tau = tau_actual.copy()
-        for i in rows:
-            tau[i] = n[i] + M_alpha_dot[i] - s[i] - w_b[i]
+        tau, nu_dot, alpha_dot = _actuator_resolution(prm, c, z2, s, n, w_b, a0, B, tau_actual)
 
     d_w_hat = np.zeros(6)
     if cp.adapt:  # (41): d/dt w_hat = Gamma J^-T(eta) z2
-        d_w_hat = cp.gamma * j_inverse_transpose_apply(eta, z2)
+        j_z2 = j_inverse_transpose_apply(eta, z2)
+        for i in range(6):
+            d_w_hat[i] = cp.gamma[i] * j_z2[i]
     return ControlLaw(
         tau,
         z1,

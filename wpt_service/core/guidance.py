@@ -107,15 +107,18 @@ def _los(
 ) -> LosAngles:
     """Kernel of los_angles: (11), (15)-(16) with the direction of (12)-(14), their rates and
     second derivatives (README, "The controller"; docs/equations.md, 4.1 and 4.4)."""
+    # vectors element by element here (numba compiles each array expression, ~0.1 s apiece)
     R = rotation(eta[3], eta[4], eta[5])
-    d = wp - eta[0:3]  # p_d - p, m
-    d_dot = -mat3_vec(R, nu[0:3], False)  # d_dot = -p_dot = -R nu_1, (5)-(7)
+    dx, dy, dz = wp[0] - eta[0], wp[1] - eta[1], wp[2] - eta[2]  # d = p_d - p, m
+    p_dot = mat3_vec(R, nu[0:3], False)  # d_dot = -p_dot = -R nu_1, (5)-(7)
+    ddx, ddy, ddz = -p_dot[0], -p_dot[1], -p_dot[2]
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
     omega_x_nu1 = np.empty(3)
     omega_x_nu1[0], omega_x_nu1[1], omega_x_nu1[2] = q * w - r * v, r * u - p * w, p * v - q * u
-    d_ddot0 = -mat3_vec(R, omega_x_nu1, False)  # d_ddot = d_ddot0 - R nu1_dot
-    dx, dy, dz = d[0], d[1], d[2]
-    ddx, ddy, ddz = d_dot[0], d_dot[1], d_dot[2]
+    r_omega_x_nu1 = mat3_vec(R, omega_x_nu1, False)  # d_ddot = d_ddot0 - R nu1_dot
+    d_ddot0 = np.empty(3)
+    for i in range(3):
+        d_ddot0[i] = -r_omega_x_nu1[i]
 
     # psi_d = atan2(dy, dx), eq. (16) with the direction of (12)-(14)
     hh = dx * dx + dy * dy
@@ -147,14 +150,16 @@ def _los(
     th_dot = (a * b_dot - b * a_dot) / rr
     rr_dot = 2.0 * (a * a_dot + b * b_dot)
     th_dd0 = (a * b_dd0 - b * a_dd0) / rr - th_dot * rr_dot / rr
-    g_th = (a * g_b - b * g_a) / rr
 
     # smooth bound theta_d = theta_max tanh(theta_los / theta_max) (docs/equations.md, 4.4)
     tnh = math.tanh(th / theta_max)
     sech2 = 1.0 - tnh * tnh
+    g_th = np.empty(3)  # sech2 (a g_b - b g_a) / rr
+    for i in range(3):
+        g_th[i] = sech2 * ((a * g_b[i] - b * g_a[i]) / rr)
     # d/d(d_ddot) -> d/d(nu1_dot): d_ddot = d_ddot0 - R nu1_dot
-    g_theta = -mat3_vec(R, sech2 * g_th, True)
-    g_psi_nu = -mat3_vec(R, g_psi, True)
+    g_theta = mat3_vec(R, g_th, True)  # negated below
+    g_psi_nu = mat3_vec(R, g_psi, True)  # likewise
     return LosAngles(
         math.sqrt(rr),  # e, (11)
         theta_max * tnh,  # theta_d
@@ -163,8 +168,8 @@ def _los(
         psi_dot,
         sech2 * th_dd0 - 2.0 * sech2 * tnh / theta_max * th_dot * th_dot,  # theta_dd0
         psi_dd0,
-        (g_theta[0], g_theta[1], g_theta[2]),
-        (g_psi_nu[0], g_psi_nu[1], g_psi_nu[2]),
+        (-g_theta[0], -g_theta[1], -g_theta[2]),
+        (-g_psi_nu[0], -g_psi_nu[1], -g_psi_nu[2]),
     )
 
 

@@ -546,9 +546,9 @@ def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
 @jit
 def _n_vector(prm: VehicleParams, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39) (N, N m)."""
-    n = _coriolis(prm, nu, nu)
-    n += _damping(prm, nu)
-    n += _restoring(prm, eta)
+    n, d, g = _coriolis(prm, nu, nu), _damping(prm, nu), _restoring(prm, eta)
+    for i in range(6):  # element by element: numba compiles an array expression in ~0.1 s
+        n[i] = n[i] + d[i] + g[i]
     return n
 
 
@@ -567,8 +567,12 @@ def _nu_dot(
     see the relative velocity nu_r = nu - nu_c (Fossen 2021, eq. 10.2). The current is not
     part of the paper's model: it is the simulator's unmodelled disturbance.
     """
+    f = np.empty(6)  # tau + w_b - N (+ M_A nu_c_dot), element by element (as _n_vector)
     if current_ned[0] == 0.0 and current_ned[1] == 0.0 and current_ned[2] == 0.0:
-        return mat6_vec(prm.Minv, tau + w_b - _n_vector(prm, eta, nu))
+        n = _n_vector(prm, eta, nu)
+        for i in range(6):
+            f[i] = tau[i] + w_b[i] - n[i]
+        return mat6_vec(prm.Minv, f)
     v_c = mat3_vec(rotation(eta[3], eta[4], eta[5]), current_ned, True)  # R^T v_c, body frame
     nu_r = nu.copy()  # nu - nu_c, nu_c = (R^T v_c, 0)
     for i in range(3):
@@ -578,8 +582,11 @@ def _nu_dot(
     nu_c_dot[0] = v_c[1] * r - v_c[2] * q
     nu_c_dot[1] = v_c[2] * p - v_c[0] * r
     nu_c_dot[2] = v_c[0] * q - v_c[1] * p
-    n_r = _coriolis(prm, nu, nu_r) + _damping(prm, nu_r) + _restoring(prm, eta)
-    return mat6_vec(prm.Minv, tau + w_b - n_r + mat6_vec(prm.M_A, nu_c_dot))
+    c, d, g = _coriolis(prm, nu, nu_r), _damping(prm, nu_r), _restoring(prm, eta)
+    m_a = mat6_vec(prm.M_A, nu_c_dot)
+    for i in range(6):
+        f[i] = tau[i] + w_b[i] - (c[i] + d[i] + g[i]) + m_a[i]
+    return mat6_vec(prm.Minv, f)
 
 
 @jit

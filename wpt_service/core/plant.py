@@ -138,12 +138,22 @@ def _advance(
     values (they cross back to Python cheaper than an array)."""
     u = _saturate(prm, cmd)
     h = dt / substeps
+    half, sixth = 0.5 * h, h / 6.0
+    x = x.copy()  # the caller's x stays as it was
+    xt = np.empty(15)  # the stages' states, element by element (as model._n_vector)
     for _ in range(substeps):
         k1 = _derivative(prm, x, u, w, current)
-        k2 = _derivative(prm, x + 0.5 * h * k1, u, w, current)
-        k3 = _derivative(prm, x + 0.5 * h * k2, u, w, current)
-        k4 = _derivative(prm, x + h * k3, u, w, current)
-        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        for i in range(15):
+            xt[i] = x[i] + half * k1[i]
+        k2 = _derivative(prm, xt, u, w, current)
+        for i in range(15):
+            xt[i] = x[i] + half * k2[i]
+        k3 = _derivative(prm, xt, u, w, current)
+        for i in range(15):
+            xt[i] = x[i] + h * k3[i]
+        k4 = _derivative(prm, xt, u, w, current)
+        for i in range(15):  # x + h/6 (k1 + 2 (k2 + k3) + k4)
+            x[i] = x[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return (
         (x[0], x[1], x[2], x[3], x[4], x[5]),
         (x[6], x[7], x[8], x[9], x[10], x[11]),
