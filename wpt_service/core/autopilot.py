@@ -496,20 +496,6 @@ def state_vector(state: AutopilotState) -> np.ndarray:
     )
 
 
-def autopilot_state(row: np.ndarray, previous: AutopilotState) -> AutopilotState:
-    """The state a record row ends in (previous: the state the period started from). It
-    keeps the row: the next period reads it as its state, with nothing to convert; guidance
-    and controller are built when read (AutopilotState.__getattr__)."""
-    index, psi, _, _, _, _, _, _, _, _, _, _, _, rpm, rudder, dive, complete = row[
-        0 : REC_COMPLETE + 1
-    ].tolist()
-    if complete:  # neutral command, the controller's states kept
-        guidance = GuidanceState(int(index), psi, True, True)
-        return replace(previous, guidance=guidance, command=NEUTRAL)
-    cmd = make_frozen(ActuatorCommand, {"rpm": rpm, "rudder": rudder, "dive": dive})
-    return make_frozen(AutopilotState, {"command": cmd, "_kernel": (row, int(index))})
-
-
 def _flight(veh: Vehicle, cfg: ControllerConfig) -> tuple[FlightParams, Any]:
     """(FlightParams, _fly's compiled code for autopilot_step's argument types), kept per
     vehicle on the configuration (cfg._flights): autopilot_step calls the compiled code
@@ -560,9 +546,16 @@ def autopilot_step(
         raise ValueError("eta and nu have 6 values each")
     nxt = waypoints[i + 1] if i + 1 < len(waypoints) else None
     row = fly(fp, s, x, waypoints[i]._kernel_rows(nxt), i, float(dt), 1, False)[0]
-    new = autopilot_state(row, state)
-    reached = int(row[REC_REACHED])
-    event = None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=float(row[REC_E]))
-    if row[REC_COMPLETE]:
+    f = row[0 : REC_E + 1].tolist()  # the new state (ST_*), complete, reached, e: one read
+    reached = int(f[REC_REACHED])
+    event = None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=f[REC_E])
+    if f[REC_COMPLETE]:  # neutral command, the controller's states kept
+        guidance = GuidanceState(int(f[ST_INDEX]), f[ST_PSI_REFERENCE], True, True)
+        new = replace(state, guidance=guidance, command=NEUTRAL)
         return StepResult(new, NEUTRAL, None, None, Saturation(), event, True)
-    return StepResult._of_record(new, new.command, event, row)
+    # the new state keeps the row: the next period reads it as its state, with nothing to
+    # convert; guidance and controller are built when read (AutopilotState.__getattr__)
+    rpm, rudder, dive = f[ST_COMMAND], f[ST_COMMAND + 1], f[ST_COMMAND + 2]
+    cmd = make_frozen(ActuatorCommand, {"rpm": rpm, "rudder": rudder, "dive": dive})
+    new = make_frozen(AutopilotState, {"command": cmd, "_kernel": (row, int(f[ST_INDEX]))})
+    return StepResult._of_record(new, cmd, event, row)

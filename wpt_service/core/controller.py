@@ -524,6 +524,11 @@ def _control_law(
         j_z2 = j_inverse_transpose_apply(eta, z2)
         for i in range(6):
             d_w_hat[i] = cp.gamma[i] * j_z2[i]
+    z1_sq, z2_sq = np.empty(3), np.empty(6)  # z1 * z1, z2 * z2
+    for i in range(3):
+        z1_sq[i] = z1[i] * z1[i]
+    for i in range(6):
+        z2_sq[i] = z2[i] * z2[i]
     return ControlLaw(
         tau,
         z1,
@@ -532,7 +537,7 @@ def _control_law(
         alpha_dot,
         nu_dot,
         0.5 * (z1 @ z1) + 0.5 * (z2 @ mat6_vec(M, z2)),  # V2 of (34)
-        float(-(k @ (z1 * z1)) - (c @ (z2 * z2))),  # V2_dot nominal, (40): -z1^T K z1 - z2^T C z2
+        float(-(k @ z1_sq) - (c @ z2_sq)),  # V2_dot nominal, (40): -z1^T K z1 - z2^T C z2
         z1_dot[0],  # d/dt int u~ = u - u_d
         alpha_dot[1:4].copy(),  # (39)
         d_w_hat,

@@ -517,11 +517,12 @@ def _damping(prm: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of (2) (N, N m): (D_lin + D_ls exp(-k_U U)) nu + |u| D_lift nu + D_quad |nu| nu."""
     u, v, w = nu[0], nu[1], nu[2]
     fade = math.exp(-prm.k_U * math.sqrt(u * u + v * v + w * w))
-    return (
-        (prm.D_lin + prm.D_ls * fade) * nu
-        + abs(u) * mat6_vec(prm.D_lift, nu)
-        + prm.D_quad * np.abs(nu) * nu
-    )
+    lift, au = mat6_vec(prm.D_lift, nu), abs(u)
+    out = np.empty(6)  # element by element (numba compiles an array expression in ~0.1 s)
+    for i in range(6):
+        d_lin = (prm.D_lin[i] + prm.D_ls[i] * fade) * nu[i]
+        out[i] = d_lin + au * lift[i] + prm.D_quad[i] * abs(nu[i]) * nu[i]
+    return out
 
 
 @jit
