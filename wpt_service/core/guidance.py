@@ -27,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from wpt_service.core.kinematics import jit, mat3_vec, rotation, unwrap_near
+from wpt_service.core.kinematics import jit, mat3_apply, rotation, unwrap_near
 
 DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
 
@@ -107,23 +107,20 @@ def _los(
 ) -> LosAngles:
     """Kernel of los_angles: (11), (15)-(16) with the direction of (12)-(14), their rates and
     second derivatives (README, "The controller"; docs/equations.md, 4.1 and 4.4)."""
-    # vectors element by element here (numba compiles each array expression, ~0.1 s apiece)
+    # scalars, not small arrays (each a heap allocation; mat3_apply as mat3_vec)
     R = rotation(eta[3], eta[4], eta[5])
     dx, dy, dz = wp[0] - eta[0], wp[1] - eta[1], wp[2] - eta[2]  # d = p_d - p, m
-    p_dot = mat3_vec(R, nu[0:3], False)  # d_dot = -p_dot = -R nu_1, (5)-(7)
-    ddx, ddy, ddz = -p_dot[0], -p_dot[1], -p_dot[2]
     u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
-    omega_x_nu1 = np.empty(3)
-    omega_x_nu1[0], omega_x_nu1[1], omega_x_nu1[2] = q * w - r * v, r * u - p * w, p * v - q * u
-    r_omega_x_nu1 = mat3_vec(R, omega_x_nu1, False)  # d_ddot = d_ddot0 - R nu1_dot
-    d_ddot0 = np.empty(3)
-    for i in range(3):
-        d_ddot0[i] = -r_omega_x_nu1[i]
+    p_dot = mat3_apply(R, u, v, w, False)  # d_dot = -p_dot = -R nu_1, (5)-(7)
+    ddx, ddy, ddz = -p_dot[0], -p_dot[1], -p_dot[2]
+    # d_ddot = d_ddot0 - R nu1_dot, d_ddot0 = -R (omega x nu_1)
+    r_omega = mat3_apply(R, q * w - r * v, r * u - p * w, p * v - q * u, False)
+    d_ddot0 = (-r_omega[0], -r_omega[1], -r_omega[2])
 
     # psi_d = atan2(dy, dx), eq. (16) with the direction of (12)-(14)
     hh = dx * dx + dy * dy
     h = math.sqrt(hh)  # horizontal distance, m
-    g_psi = np.zeros(3)  # d psi_ddot / d d_ddot
+    g_psi0, g_psi1 = 0.0, 0.0  # d psi_ddot / d d_ddot (its third element is 0)
     if h < 1e-9:  # way-point straight above or below: psi_d undefined, hold the reference
         psi_d, psi_dot, psi_dd0 = psi_reference, 0.0, 0.0
     else:
@@ -131,21 +128,19 @@ def _los(
         psi_dot = (dx * ddy - dy * ddx) / hh
         hh_dot = 2.0 * (dx * ddx + dy * ddy)
         psi_dd0 = (dx * d_ddot0[1] - dy * d_ddot0[0]) / hh - psi_dot * hh_dot / hh
-        g_psi[0], g_psi[1] = -dy / hh, dx / hh
+        g_psi0, g_psi1 = -dy / hh, dx / hh
 
     # theta_los = atan2(b, a) with a = h, b = -dz: eq. (15)
     a, b = h, -dz
     rr = a * a + b * b
-    g_a = np.zeros(3)
+    g_a0, g_a1 = 0.0, 0.0  # d a_ddot / d d_ddot (third element 0); g_b = (0, 0, -1)
     if h < 1e-9:
         a_dot, a_dd0 = 0.0, 0.0
     else:
         a_dot = (dx * ddx + dy * ddy) / h
         a_dd0 = (ddx * ddx + ddy * ddy + dx * d_ddot0[0] + dy * d_ddot0[1]) / h - a_dot * a_dot / h
-        g_a[0], g_a[1] = dx / h, dy / h
+        g_a0, g_a1 = dx / h, dy / h
     b_dot, b_dd0 = -ddz, -d_ddot0[2]
-    g_b = np.zeros(3)
-    g_b[2] = -1.0
     th = math.atan2(b, a)
     th_dot = (a * b_dot - b * a_dot) / rr
     rr_dot = 2.0 * (a * a_dot + b * b_dot)
@@ -154,12 +149,13 @@ def _los(
     # smooth bound theta_d = theta_max tanh(theta_los / theta_max) (docs/equations.md, 4.4)
     tnh = math.tanh(th / theta_max)
     sech2 = 1.0 - tnh * tnh
-    g_th = np.empty(3)  # sech2 (a g_b - b g_a) / rr
-    for i in range(3):
-        g_th[i] = sech2 * ((a * g_b[i] - b * g_a[i]) / rr)
+    # g_th = sech2 (a g_b - b g_a) / rr, element by element as written (0.0: g's zeros)
+    g_th0 = sech2 * ((a * 0.0 - b * g_a0) / rr)
+    g_th1 = sech2 * ((a * 0.0 - b * g_a1) / rr)
+    g_th2 = sech2 * ((a * -1.0 - b * 0.0) / rr)
     # d/d(d_ddot) -> d/d(nu1_dot): d_ddot = d_ddot0 - R nu1_dot
-    g_theta = mat3_vec(R, g_th, True)  # negated below
-    g_psi_nu = mat3_vec(R, g_psi, True)  # likewise
+    g_theta = mat3_apply(R, g_th0, g_th1, g_th2, True)  # negated below
+    g_psi_nu = mat3_apply(R, g_psi0, g_psi1, 0.0, True)  # likewise
     return LosAngles(
         math.sqrt(rr),  # e, (11)
         theta_max * tnh,  # theta_d

@@ -97,6 +97,25 @@ def mat3_vec(a: np.ndarray, x: np.ndarray, transpose: bool = False) -> np.ndarra
     return out
 
 
+@jit
+def mat3_apply(
+    a: np.ndarray, x0: float, x1: float, x2: float, transpose: bool
+) -> tuple[float, float, float]:
+    """mat3_vec(a, (x0, x1, x2), transpose) as three floats: the same products in the same
+    order, without the arrays (each small array is a heap allocation, ~30 ns, measured)."""
+    if transpose:
+        return (
+            a[0, 0] * x0 + a[1, 0] * x1 + a[2, 0] * x2,
+            a[0, 1] * x0 + a[1, 1] * x1 + a[2, 1] * x2,
+            a[0, 2] * x0 + a[1, 2] * x1 + a[2, 2] * x2,
+        )
+    return (
+        a[0, 0] * x0 + a[0, 1] * x1 + a[0, 2] * x2,
+        a[1, 0] * x0 + a[1, 1] * x1 + a[1, 2] * x2,
+        a[2, 0] * x0 + a[2, 1] * x1 + a[2, 2] * x2,
+    )
+
+
 if JIT_DISABLED:  # plain Python: numpy's product, not a Python double loop
 
     def mat6_vec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
