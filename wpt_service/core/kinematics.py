@@ -122,6 +122,10 @@ if JIT_DISABLED:  # plain Python: numpy's product, not a Python double loop
         """a @ x for a 6x6 matrix and a 6-vector."""
         return a @ x
 
+    def mat6_row_vec(a: np.ndarray, i: int, x: np.ndarray) -> float:
+        """(a @ x)[i] for a 6x6 matrix and a 6-vector."""
+        return float(a[i] @ x)
+
 else:
 
     @jit
@@ -135,6 +139,15 @@ else:
                 s += a[i, j] * x[j]
             out[i] = s
         return out
+
+    @jit
+    def mat6_row_vec(a: np.ndarray, i: int, x: np.ndarray) -> float:
+        """mat6_vec(a, x)[i], the same sum in the same order, without the array (each small
+        array is a heap allocation, ~30 ns, measured)."""
+        s = 0.0
+        for j in range(6):
+            s += a[i, j] * x[j]
+        return s
 
 
 @jit

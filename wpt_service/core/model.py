@@ -39,6 +39,7 @@ from wpt_service.core.kinematics import (
     j_inverse_apply,
     jit,
     mat3_vec,
+    mat6_row_vec,
     mat6_vec,
     rotation,
 )
@@ -490,17 +491,18 @@ def _add_m2c(out: np.ndarray, m: np.ndarray, x: np.ndarray, translational: bool)
     translational=False the off-diagonal blocks are dropped (C = blockdiag(0, -S(a2))), which
     is still skew."""
     u, v, w, p, q, r = x[0], x[1], x[2], x[3], x[4], x[5]
-    a = mat6_vec(m, x)
-    out[3] += q * a[5] - r * a[4]
-    out[4] += r * a[3] - p * a[5]
-    out[5] += p * a[4] - q * a[3]
+    a0, a1, a2 = mat6_row_vec(m, 0, x), mat6_row_vec(m, 1, x), mat6_row_vec(m, 2, x)
+    a3, a4, a5 = mat6_row_vec(m, 3, x), mat6_row_vec(m, 4, x), mat6_row_vec(m, 5, x)
+    out[3] += q * a5 - r * a4
+    out[4] += r * a3 - p * a5
+    out[5] += p * a4 - q * a3
     if translational:
-        out[0] += q * a[2] - r * a[1]
-        out[1] += r * a[0] - p * a[2]
-        out[2] += p * a[1] - q * a[0]
-        out[3] += v * a[2] - w * a[1]
-        out[4] += w * a[0] - u * a[2]
-        out[5] += u * a[1] - v * a[0]
+        out[0] += q * a2 - r * a1
+        out[1] += r * a0 - p * a2
+        out[2] += p * a1 - q * a0
+        out[3] += v * a2 - w * a1
+        out[4] += w * a0 - u * a2
+        out[5] += u * a1 - v * a0
 
 
 @jit
@@ -517,11 +519,12 @@ def _damping(prm: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of (2) (N, N m): (D_lin + D_ls exp(-k_U U)) nu + |u| D_lift nu + D_quad |nu| nu."""
     u, v, w = nu[0], nu[1], nu[2]
     fade = math.exp(-prm.k_U * math.sqrt(u * u + v * v + w * w))
-    lift, au = mat6_vec(prm.D_lift, nu), abs(u)
+    au = abs(u)
     out = np.empty(6)  # element by element (numba compiles an array expression in ~0.1 s)
     for i in range(6):
         d_lin = (prm.D_lin[i] + prm.D_ls[i] * fade) * nu[i]
-        out[i] = d_lin + au * lift[i] + prm.D_quad[i] * abs(nu[i]) * nu[i]
+        lift = mat6_row_vec(prm.D_lift, i, nu)  # (D_lift nu)_i
+        out[i] = d_lin + au * lift + prm.D_quad[i] * abs(nu[i]) * nu[i]
     return out
 
 
