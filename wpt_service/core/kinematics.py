@@ -48,14 +48,28 @@ def compiled_entry(kernel: F, *example: Any) -> F:
 @jit
 def rotation(phi: float, theta: float, psi: float) -> np.ndarray:
     """R(Theta): body -> NED, (5)-(7) as the standard zyx rotation (README, "Reading the paper")."""
+    rows = rotation_rows(phi, theta, psi)
+    r = np.empty((3, 3))
+    for i in range(3):
+        r[i, 0], r[i, 1], r[i, 2] = rows[i][0], rows[i][1], rows[i][2]
+    return r
+
+
+Rows3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
+
+
+@jit
+def rotation_rows(phi: float, theta: float, psi: float) -> Rows3:
+    """R(Theta) of (5)-(7) as three rows of floats (no array: the kernels' eq. (1) and J^-1
+    use it; each small array is a heap allocation, ~30 ns, measured)."""
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
     cp, sp = math.cos(psi), math.sin(psi)
-    r = np.empty((3, 3))
-    r[0, 0], r[0, 1], r[0, 2] = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r[1, 0], r[1, 1], r[1, 2] = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-    r[2, 0], r[2, 1], r[2, 2] = -st, ct * sf, ct * cf
-    return r
+    return (
+        (cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st),
+        (sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf),
+        (-st, ct * sf, ct * cf),
+    )
 
 
 def euler_rate_matrix(phi: float, theta: float) -> np.ndarray:
@@ -154,13 +168,13 @@ else:
 def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """Eq. (1): eta_dot = J(eta) nu with J = blockdiag(R(Theta), T(Theta)): p_dot = R nu_1,
     (5)-(7), and the Euler-angle rates (8)-(10) as the paper writes them (one by one)."""
-    R = rotation(eta[3], eta[4], eta[5])
+    R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, tt = math.cos(eta[4]), math.tan(eta[4])
     p, q, r = nu[3], nu[4], nu[5]
     out = np.empty(6)
     for i in range(3):
-        out[i] = R[i, 0] * nu[0] + R[i, 1] * nu[1] + R[i, 2] * nu[2]
+        out[i] = R[i][0] * nu[0] + R[i][1] * nu[1] + R[i][2] * nu[2]
     out[3] = p + sf * tt * q + cf * tt * r  # (8)
     out[4] = cf * q - sf * r  # (9)
     out[5] = sf / ct * q + cf / ct * r  # (10)
@@ -171,12 +185,12 @@ def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
 def j_inverse_apply(eta: np.ndarray, w: np.ndarray) -> np.ndarray:
     """J^-1(eta) w: the body-frame image of an inertial generalized force, eq. (2):
     (R^T w_1, T^-1 w_2) with T^-1 = euler_rate_matrix_inverse."""
-    R = rotation(eta[3], eta[4], eta[5])
+    R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
     out = np.empty(6)
     for i in range(3):
-        out[i] = R[0, i] * w[0] + R[1, i] * w[1] + R[2, i] * w[2]
+        out[i] = R[0][i] * w[0] + R[1][i] * w[1] + R[2][i] * w[2]
     out[3] = w[3] - st * w[5]
     out[4] = cf * w[4] + ct * sf * w[5]
     out[5] = -sf * w[4] + ct * cf * w[5]
@@ -186,12 +200,12 @@ def j_inverse_apply(eta: np.ndarray, w: np.ndarray) -> np.ndarray:
 @jit
 def j_inverse_transpose_apply(eta: np.ndarray, z: np.ndarray) -> np.ndarray:
     """J^-T(eta) z = (R z_1, T^-T z_2), used by the update law (41): d/dt w_hat = Gamma J^-T z2."""
-    R = rotation(eta[3], eta[4], eta[5])
+    R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
     out = np.empty(6)
     for i in range(3):
-        out[i] = R[i, 0] * z[0] + R[i, 1] * z[1] + R[i, 2] * z[2]  # (R^T)^T = R
+        out[i] = R[i][0] * z[0] + R[i][1] * z[1] + R[i][2] * z[2]  # (R^T)^T = R
     out[3] = z[3]
     out[4] = cf * z[4] - sf * z[5]
     out[5] = -st * z[3] + ct * sf * z[4] + ct * cf * z[5]
