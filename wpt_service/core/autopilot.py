@@ -51,7 +51,7 @@ from wpt_service.core.guidance import (
     _switch,
     update_guidance,
 )
-from wpt_service.core.kinematics import JIT_DISABLED, clip, jit
+from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, jit
 from wpt_service.core.model import (
     STATE_OK,
     ActuatorCommand,
@@ -361,12 +361,15 @@ def _anti_windup(
         d_int = 0.0
     w = w_hat.copy()
     if cp.adapt and not (sat.thrust or sat.rudder or sat.dive):
-        w = w_hat + dt * law.d_w_hat  # (41), explicit Euler over the control period
+        for i in range(6):  # (41), explicit Euler over the control period
+            w[i] = w_hat[i] + dt * law.d_w_hat[i]
         if cp.project_w_hat:
             for i in range(6):
                 w[i] = clip(w[i], cp.w_hat_bound[i])
     int_u = int_u + dt * d_int
-    alpha = alpha234 + dt * law.d_alpha234
+    alpha = np.empty(3)
+    for i in range(3):
+        alpha[i] = alpha234[i] + dt * law.d_alpha234[i]
     if cp.bound_states:  # bounded: no single bad sample winds them up for good
         int_u = clip(int_u, cp.state_bound[0])
         for i in range(3):
@@ -493,18 +496,13 @@ def state_vector(state: AutopilotState) -> np.ndarray:
     )
 
 
-def autopilot_state(row: np.ndarray, previous: AutopilotState) -> AutopilotState:
-    """The state a record row ends in (previous: the state the period started from). It
-    keeps the row: the next period reads it as its state, with nothing to convert; guidance
-    and controller are built when read (AutopilotState.__getattr__)."""
-    index, psi, _, _, _, _, _, _, _, _, _, _, _, rpm, rudder, dive, complete = row[
-        0 : REC_COMPLETE + 1
-    ].tolist()
-    if complete:  # neutral command, the controller's states kept
-        guidance = GuidanceState(int(index), psi, True, True)
-        return replace(previous, guidance=guidance, command=NEUTRAL)
-    cmd = make_frozen(ActuatorCommand, {"rpm": rpm, "rudder": rudder, "dive": dive})
-    return make_frozen(AutopilotState, {"command": cmd, "_kernel": (row, int(index))})
+def _flight(veh: Vehicle, cfg: ControllerConfig) -> tuple[FlightParams, Any]:
+    """(FlightParams, _fly's compiled code for autopilot_step's argument types), kept per
+    vehicle on the configuration (cfg._flights): autopilot_step calls the compiled code
+    directly (kinematics.compiled_entry), without typing its arguments on every call."""
+    fp = flight_params(veh, cfg)
+    example = (fp, np.zeros(STATE_SIZE), np.zeros(15), np.zeros((2, 5)), 0, 0.02, 1, False)
+    return fp, compiled_entry(_fly, *example)
 
 
 def autopilot_step(
@@ -533,21 +531,31 @@ def autopilot_step(
                 event,
                 True,
             )
-        s, i = state_vector(state), g.index
+        s, i = state_vector(state), int(g.index)
     elif not waypoints:  # the mission was taken away: as update_guidance, complete
         return autopilot_step(veh, cfg, replace(state), waypoints, eta, nu, t, dt, actual)
     else:
         s, i = kernel
-    fp = cfg._flights.get(veh)
-    if fp is None:
-        fp = cfg._flights[veh] = flight_params(veh, cfg)
+    flight = cfg._flights.get(veh)
+    if flight is None:
+        flight = cfg._flights[veh] = _flight(veh, cfg)
+    fp, fly = flight
     a = state.command if actual is None else actual
     x = np.array((*eta, *nu, a.rpm, a.rudder, a.dive), dtype=np.float64)
+    if x.shape != (15,):  # the compiled code's argument type (and length) checked here
+        raise ValueError("eta and nu have 6 values each")
     nxt = waypoints[i + 1] if i + 1 < len(waypoints) else None
-    row = _fly(fp, s, x, waypoints[i]._kernel_rows(nxt), i, float(dt), 1, False)[0]
-    new = autopilot_state(row, state)
-    reached = int(row[REC_REACHED])
-    event = None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=float(row[REC_E]))
-    if row[REC_COMPLETE]:
+    row = fly(fp, s, x, waypoints[i]._kernel_rows(nxt), i, float(dt), 1, False)[0]
+    f = row[0 : REC_E + 1].tolist()  # the new state (ST_*), complete, reached, e: one read
+    reached = int(f[REC_REACHED])
+    event = None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=f[REC_E])
+    if f[REC_COMPLETE]:  # neutral command, the controller's states kept
+        guidance = GuidanceState(int(f[ST_INDEX]), f[ST_PSI_REFERENCE], True, True)
+        new = replace(state, guidance=guidance, command=NEUTRAL)
         return StepResult(new, NEUTRAL, None, None, Saturation(), event, True)
-    return StepResult._of_record(new, new.command, event, row)
+    # the new state keeps the row: the next period reads it as its state, with nothing to
+    # convert; guidance and controller are built when read (AutopilotState.__getattr__)
+    rpm, rudder, dive = f[ST_COMMAND], f[ST_COMMAND + 1], f[ST_COMMAND + 2]
+    cmd = make_frozen(ActuatorCommand, {"rpm": rpm, "rudder": rudder, "dive": dive})
+    new = make_frozen(AutopilotState, {"command": cmd, "_kernel": (row, int(f[ST_INDEX]))})
+    return StepResult._of_record(new, cmd, event, row)

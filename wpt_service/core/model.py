@@ -39,6 +39,7 @@ from wpt_service.core.kinematics import (
     j_inverse_apply,
     jit,
     mat3_vec,
+    mat6_row_vec,
     mat6_vec,
     rotation,
 )
@@ -490,17 +491,18 @@ def _add_m2c(out: np.ndarray, m: np.ndarray, x: np.ndarray, translational: bool)
     translational=False the off-diagonal blocks are dropped (C = blockdiag(0, -S(a2))), which
     is still skew."""
     u, v, w, p, q, r = x[0], x[1], x[2], x[3], x[4], x[5]
-    a = mat6_vec(m, x)
-    out[3] += q * a[5] - r * a[4]
-    out[4] += r * a[3] - p * a[5]
-    out[5] += p * a[4] - q * a[3]
+    a0, a1, a2 = mat6_row_vec(m, 0, x), mat6_row_vec(m, 1, x), mat6_row_vec(m, 2, x)
+    a3, a4, a5 = mat6_row_vec(m, 3, x), mat6_row_vec(m, 4, x), mat6_row_vec(m, 5, x)
+    out[3] += q * a5 - r * a4
+    out[4] += r * a3 - p * a5
+    out[5] += p * a4 - q * a3
     if translational:
-        out[0] += q * a[2] - r * a[1]
-        out[1] += r * a[0] - p * a[2]
-        out[2] += p * a[1] - q * a[0]
-        out[3] += v * a[2] - w * a[1]
-        out[4] += w * a[0] - u * a[2]
-        out[5] += u * a[1] - v * a[0]
+        out[0] += q * a2 - r * a1
+        out[1] += r * a0 - p * a2
+        out[2] += p * a1 - q * a0
+        out[3] += v * a2 - w * a1
+        out[4] += w * a0 - u * a2
+        out[5] += u * a1 - v * a0
 
 
 @jit
@@ -517,11 +519,13 @@ def _damping(prm: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of (2) (N, N m): (D_lin + D_ls exp(-k_U U)) nu + |u| D_lift nu + D_quad |nu| nu."""
     u, v, w = nu[0], nu[1], nu[2]
     fade = math.exp(-prm.k_U * math.sqrt(u * u + v * v + w * w))
-    return (
-        (prm.D_lin + prm.D_ls * fade) * nu
-        + abs(u) * mat6_vec(prm.D_lift, nu)
-        + prm.D_quad * np.abs(nu) * nu
-    )
+    au = abs(u)
+    out = np.empty(6)  # element by element (numba compiles an array expression in ~0.1 s)
+    for i in range(6):
+        d_lin = (prm.D_lin[i] + prm.D_ls[i] * fade) * nu[i]
+        lift = mat6_row_vec(prm.D_lift, i, nu)  # (D_lift nu)_i
+        out[i] = d_lin + au * lift + prm.D_quad[i] * abs(nu[i]) * nu[i]
+    return out
 
 
 @jit
@@ -546,9 +550,9 @@ def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
 @jit
 def _n_vector(prm: VehicleParams, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39) (N, N m)."""
-    n = _coriolis(prm, nu, nu)
-    n += _damping(prm, nu)
-    n += _restoring(prm, eta)
+    n, d, g = _coriolis(prm, nu, nu), _damping(prm, nu), _restoring(prm, eta)
+    for i in range(6):  # element by element: numba compiles an array expression in ~0.1 s
+        n[i] = n[i] + d[i] + g[i]
     return n
 
 
@@ -567,8 +571,12 @@ def _nu_dot(
     see the relative velocity nu_r = nu - nu_c (Fossen 2021, eq. 10.2). The current is not
     part of the paper's model: it is the simulator's unmodelled disturbance.
     """
+    f = np.empty(6)  # tau + w_b - N (+ M_A nu_c_dot), element by element (as _n_vector)
     if current_ned[0] == 0.0 and current_ned[1] == 0.0 and current_ned[2] == 0.0:
-        return mat6_vec(prm.Minv, tau + w_b - _n_vector(prm, eta, nu))
+        n = _n_vector(prm, eta, nu)
+        for i in range(6):
+            f[i] = tau[i] + w_b[i] - n[i]
+        return mat6_vec(prm.Minv, f)
     v_c = mat3_vec(rotation(eta[3], eta[4], eta[5]), current_ned, True)  # R^T v_c, body frame
     nu_r = nu.copy()  # nu - nu_c, nu_c = (R^T v_c, 0)
     for i in range(3):
@@ -578,8 +586,11 @@ def _nu_dot(
     nu_c_dot[0] = v_c[1] * r - v_c[2] * q
     nu_c_dot[1] = v_c[2] * p - v_c[0] * r
     nu_c_dot[2] = v_c[0] * q - v_c[1] * p
-    n_r = _coriolis(prm, nu, nu_r) + _damping(prm, nu_r) + _restoring(prm, eta)
-    return mat6_vec(prm.Minv, tau + w_b - n_r + mat6_vec(prm.M_A, nu_c_dot))
+    c, d, g = _coriolis(prm, nu, nu_r), _damping(prm, nu_r), _restoring(prm, eta)
+    m_a = mat6_vec(prm.M_A, nu_c_dot)
+    for i in range(6):
+        f[i] = tau[i] + w_b[i] - (c[i] + d[i] + g[i]) + m_a[i]
+    return mat6_vec(prm.Minv, f)
 
 
 @jit

@@ -15,6 +15,7 @@ vehicle's own limits whatever is asked. Actuator dynamics:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,7 +24,15 @@ from typing import Any
 
 import numpy as np
 
-from wpt_service.core.kinematics import clip, eta_dot, j_inverse_apply, jit, mat3_vec, rotation
+from wpt_service.core.kinematics import (
+    clip,
+    compiled_entry,
+    eta_dot,
+    j_inverse_apply,
+    jit,
+    mat3_vec,
+    rotation,
+)
 from wpt_service.core.model import (
     ActuatorCommand,
     Vehicle,
@@ -50,6 +59,8 @@ class Environment:
         """(w, current) as float64 arrays for the kernels (zeros: no current), built once."""
         w = np.array(self.disturbance, dtype=np.float64)
         cur = np.zeros(3) if self.current_ned is None else np.array(self.current_ned, np.float64)
+        if w.shape != (6,) or cur.shape != (3,):  # step passes them to compiled code as such
+            raise ValueError("an Environment's disturbance has 6 values, its current 3")
         return w, cur
 
 
@@ -127,12 +138,22 @@ def _advance(
     values (they cross back to Python cheaper than an array)."""
     u = _saturate(prm, cmd)
     h = dt / substeps
+    half, sixth = 0.5 * h, h / 6.0
+    x = x.copy()  # the caller's x stays as it was
+    xt = np.empty(15)  # the stages' states, element by element (as model._n_vector)
     for _ in range(substeps):
         k1 = _derivative(prm, x, u, w, current)
-        k2 = _derivative(prm, x + 0.5 * h * k1, u, w, current)
-        k3 = _derivative(prm, x + 0.5 * h * k2, u, w, current)
-        k4 = _derivative(prm, x + h * k3, u, w, current)
-        x = x + (h / 6.0) * (k1 + 2.0 * (k2 + k3) + k4)
+        for i in range(15):
+            xt[i] = x[i] + half * k1[i]
+        k2 = _derivative(prm, xt, u, w, current)
+        for i in range(15):
+            xt[i] = x[i] + half * k2[i]
+        k3 = _derivative(prm, xt, u, w, current)
+        for i in range(15):
+            xt[i] = x[i] + h * k3[i]
+        k4 = _derivative(prm, xt, u, w, current)
+        for i in range(15):  # x + h/6 (k1 + 2 (k2 + k3) + k4)
+            x[i] = x[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return (
         (x[0], x[1], x[2], x[3], x[4], x[5]),
         (x[6], x[7], x[8], x[9], x[10], x[11]),
@@ -155,6 +176,14 @@ def plant_derivative(
     return _derivative(veh.p, np.asarray(x, dtype=np.float64), cmd, w, cur)
 
 
+@functools.cache  # per frozen Vehicle (hashed by identity), as model.top_speed
+def _advance_entry(veh: Vehicle) -> Any:
+    """_advance's compiled code for step's argument types on veh.p (kinematics.compiled_entry:
+    called without typing its arguments on every call)."""
+    x, w = np.zeros(15), np.zeros(6)
+    return compiled_entry(_advance, veh.p, x, (0.0, 0.0, 0.0), w, np.zeros(3), 0.02, 1)
+
+
 def step(
     state: PlantState,
     command: ActuatorCommand,
@@ -167,7 +196,10 @@ def step(
     w, cur = env._arrays
     x = np.array((*state.eta, *state.nu, state.rpm, state.rudder, state.dive), dtype=np.float64)
     cmd = (float(command.rpm), float(command.rudder), float(command.dive))
-    eta, nu, rpm, rudder, dive = _advance(veh.p, x, cmd, w, cur, float(dt), int(substeps))
+    if x.shape != (15,):  # the compiled code's argument type (and length) checked here
+        raise ValueError("a PlantState has 6 values in eta and in nu")
+    advance = _advance_entry(veh)
+    eta, nu, rpm, rudder, dive = advance(veh.p, x, cmd, w, cur, float(dt), int(substeps))
     return make_frozen(
         PlantState,
         {"t": state.t + dt, "eta": eta, "nu": nu, "rpm": rpm, "rudder": rudder, "dive": dive},
