@@ -10,9 +10,11 @@ loopback, each process a Zenoh client of it. Two layouts:
 
 Once every vehicle is flying, each process restarts its statistics (SIGUSR1) and the fleet
 flies WINDOW_S more seconds; then the services are stopped (SIGTERM) and the vehicles report.
-A size holds when no control instant was skipped (the services' overruns), no state went
-unanswered before the next plant step, and every vehicle's state-to-setpoint p99 (as the
-vehicle sees it: state published -> its setpoint back) is at most P99_LIMIT_MS.
+A size holds (the issue's measure) when every vehicle flew, no control instant was skipped
+(the services' overruns) and every service's state-to-setpoint p99 (ODOMETRY received ->
+setpoint sent, as `wpt run` reports it) is at most P99_LIMIT_MS. Printed too: the states
+the vehicles saw answered only after their next step (unanswered), and the vehicle's round
+trip (state published -> its setpoint back, through the router twice).
 
 `python -m benchmarks fleet` (every layout, sizes from 1 up), or `python -m benchmarks.bench_fleet
 [processes|spinning|fleet|fleet-ll] [N ...]`; a size that fails ends that layout's search (a
@@ -64,20 +66,16 @@ class Row:
     flying: int  # vehicles flying when the window began
     overruns: int  # control instants skipped, all services
     unanswered: int  # states unanswered before the next step, all vehicles
-    p99_ms: float  # worst vehicle's state-to-setpoint p99
-    median_ms: float  # median vehicle's state-to-setpoint median
+    p99_ms: float  # worst service's state-to-setpoint p99 (ODOMETRY in -> setpoint out)
+    rt_p99_ms: float  # worst vehicle's round trip p99 (state published -> setpoint back)
+    median_ms: float  # median vehicle's round-trip median
     sim_cpu_ms: float  # CPU per vehicle per 50 Hz step (the vehicle processes)
     run_cpu_ms: float  # CPU per vehicle per control cycle (the service processes)
     router_cpu_pct: float  # the router's share of one core
 
     @property
     def holds(self) -> bool:
-        return (
-            self.flying == self.n
-            and self.overruns == 0
-            and self.unanswered == 0
-            and self.p99_ms <= P99_LIMIT_MS
-        )
+        return self.flying == self.n and self.overruns == 0 and self.p99_ms <= P99_LIMIT_MS
 
 
 class Fleet:
@@ -158,7 +156,8 @@ def _vehicle_args(home: tuple[float, float] | None, wait: str = "block") -> list
 
 
 def _gather(layout: str, n: int, flying: int, sims: list[dict], runs: list[dict]) -> Row:
-    p99 = [s["round_trip"]["p99_ms"] for s in sims if s["round_trip"]["p99_ms"] is not None]
+    rt_p99 = [s["round_trip"]["p99_ms"] for s in sims if s["round_trip"]["p99_ms"] is not None]
+    p99 = [r["latency_p99_ms"] for r in runs if r.get("latency_p99_ms") is not None]
     med = sorted(s["round_trip"]["median_ms"] for s in sims if s["round_trip"]["median_ms"])
     sim_cpu = sorted(s["cpu"]["per_step_ms"] for s in sims if s["cpu"]["per_step_ms"])
     run_cpu = sorted(r["cpu_per_cycle_ms"] for r in runs if r.get("cpu_per_cycle_ms"))
@@ -169,6 +168,7 @@ def _gather(layout: str, n: int, flying: int, sims: list[dict], runs: list[dict]
         overruns=sum(r["overruns"] for r in runs) + n - len(runs),
         unanswered=sum(s["round_trip"]["unanswered"] for s in sims),
         p99_ms=max(p99) if len(p99) == n else float("inf"),
+        rt_p99_ms=max(rt_p99) if len(rt_p99) == n else float("inf"),
         median_ms=med[len(med) // 2] if med else float("nan"),
         sim_cpu_ms=sim_cpu[len(sim_cpu) // 2] if sim_cpu else float("nan"),
         run_cpu_ms=run_cpu[len(run_cpu) // 2] if run_cpu else float("nan"),
@@ -225,8 +225,8 @@ def measure_processes(n: int, tmp: Path, wait: str = "block") -> Row:
         cpu0 = cpu_seconds(router.pid)
         time.sleep(WINDOW_S)
         router_pct = 100 * (cpu_seconds(router.pid) - cpu0) / WINDOW_S
+        fleet.stop(sims)  # the vehicles first: their counts end with the window
         fleet.stop(runs)
-        fleet.stop(sims)
         sim_reports = [json.loads((tmp / f"sim{k}.json").read_text()) for k in range(n)]
         run_reports = [
             json.loads((tmp / f"run{k}.json").read_text())
@@ -294,8 +294,8 @@ def measure_fleet(n: int, tmp: Path, lowlatency: bool = False) -> Row:
         cpu0 = cpu_seconds(router.pid)
         time.sleep(WINDOW_S)
         router_pct = 100 * (cpu_seconds(router.pid) - cpu0) / WINDOW_S
+        fleet.stop([sim])  # the vehicles first: their counts end with the window
         fleet.stop([run], timeout=60)
-        fleet.stop([sim])
         sims = list(json.loads((tmp / "sim.json").read_text())["vehicles"].values())
         runs = list(json.loads((tmp / "run.json").read_text())["vehicles"].values())
     finally:
@@ -316,7 +316,8 @@ LAYOUT_FUNCS = {
 def print_row(r: Row) -> None:
     print(
         f"{r.layout:<10} {r.n:>3} {r.flying:>6} {r.overruns:>8} {r.unanswered:>10} "
-        f"{r.median_ms:>10.3f} {r.p99_ms:>9.3f} {r.sim_cpu_ms:>12.3f} {r.run_cpu_ms:>12.3f} "
+        f"{r.p99_ms:>8.3f} {r.median_ms:>9.3f} {r.rt_p99_ms:>8.3f} "
+        f"{r.sim_cpu_ms:>12.3f} {r.run_cpu_ms:>12.3f} "
         f"{r.router_cpu_pct:>9.1f}  {'holds' if r.holds else 'fails'}",
         flush=True,
     )
@@ -328,11 +329,12 @@ def main(argv: list[str] | None = None) -> None:
     sizes = [int(a) for a in args if a.isdigit()] or list(SIZES)
     print(
         f"fleets in real time at 50 Hz via one router, {WINDOW_S:.0f} s window; holds: 0 "
-        f"overruns, 0 unanswered, worst p99 <= {P99_LIMIT_MS} ms"
+        f"overruns, worst service state-to-setpoint p99 <= {P99_LIMIT_MS} ms "
+        "(rt: the vehicle's round trip, state out -> setpoint back; CPU per vehicle per cycle)"
     )
     print(
         f"{'layout':<10} {'N':>3} {'flying':>6} {'overruns':>8} {'unanswered':>10} "
-        f"{'median ms':>10} {'p99 ms':>9} {'sim CPU ms':>12} {'run CPU ms':>12} "
+        f"{'p99 ms':>8} {'rt med':>9} {'rt p99':>8} {'sim CPU ms':>12} {'run CPU ms':>12} "
         f"{'router %':>9}"
     )
     for layout in layouts:

@@ -341,9 +341,10 @@ def _main(args: argparse.Namespace) -> int:
         return 2
     # every kernel before binding and the first HEARTBEAT: a vehicle that compiles while it
     # serves leaves its socket unread for seconds (a client's setup then times out)
-    from wpt_service.cli.warmup import stderr_notifier, warm_up
+    from wpt_service.cli.warmup import settle_heap, stderr_notifier, warm_up
 
     warm_up("vehicle", stderr_notifier("wpt-sim"))
+    settle_heap()
     try:
         if args.zenoh:
             from wpt_service.links.zenoh_link import (
@@ -467,9 +468,10 @@ def _main_fleet(args: argparse.Namespace) -> int:
     except (ValueError, VehicleFileError, LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    from wpt_service.cli.warmup import stderr_notifier, warm_up
+    from wpt_service.cli.warmup import settle_heap, stderr_notifier, warm_up
 
     warm_up("vehicle", stderr_notifier("wpt-sim"))
+    settle_heap()
     links = FleetLinks(args.zenoh_config if args.zenoh else None, args.zenoh)
     try:
         members = build_members(

@@ -27,6 +27,7 @@ from wpt_service.cli.main import (
     warm_up_kernels,
     write_json,
 )
+from wpt_service.cli.warmup import settle_heap
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
 
@@ -101,6 +102,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
         prepared.append((entry, veh, controller_config(conf, veh), _log_path(args, entry)))
     key = load_signing_key(args.signing_key) if args.signing_key else None
     warm_up_kernels("wpt", "service")
+    settle_heap()
     session = None
     if args.connect == "zenoh":
         from wpt_service.links.zenoh_link import DEFAULT_ENDPOINT, make_config, open_session

@@ -496,6 +496,9 @@ def _start_service(args: argparse.Namespace) -> tuple[Service, BinaryIO | None]:
     cfg = controller_config(conf, veh)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     warm_up_kernels("wpt", "service")  # before the vehicle hears from us
+    from wpt_service.cli.warmup import settle_heap
+
+    settle_heap()
     link = open_link(
         args.connect,
         key,

@@ -23,6 +23,7 @@ measured by `python -m benchmarks startup`).
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import os
 import subprocess
@@ -300,6 +301,16 @@ def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> W
     elif compiled and notify is not None:  # an index was there but did not fit (another CPU)
         notify(f"compiled {compiled} kernels in {seconds:.1f} s (not in the cache yet)\n")
     return WarmUp(seconds=seconds, compiled=compiled, kernels=len(kernels()), cache_dir=cache_dir())
+
+
+def settle_heap() -> None:
+    """Move everything loaded so far (modules, compiled kernels, pymavlink's message classes)
+    into the collector's permanent generation (gc.freeze), so that a full collection scans
+    only what the loop allocates since. For the long-running loops (wpt run, wpt-sim), after
+    the warm-up: measured in a 12-vehicle fleet, full collections took ~55 ms in both
+    processes (each a few missed control instants) before this."""
+    gc.collect()
+    gc.freeze()
 
 
 def stderr_notifier(prog: str) -> Callable[[str], None]:

@@ -90,6 +90,9 @@ LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
 SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
 MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a flowing
 # stream, not after a silence) is not believed
+#: a sample this close before the next control instant is that instant's: ODOMETRY carries
+#: whole microseconds, and a real vehicle's stamps jitter by a few of them
+INSTANT_TOLERANCE_S = 1e-5
 RATE_WINDOW_S = 2.0  # s of vehicle time over which the ODOMETRY rate is checked
 
 
@@ -695,7 +698,7 @@ class Service:
             self._continuous = self._continuous and self._next_t is None
             self._next_t = sample.t
             self._rate_window = (sample.t, self.timing.overruns)
-        if sample.t + 1e-7 < self._next_t:
+        if sample.t + INSTANT_TOLERANCE_S < self._next_t:
             return  # between control instants
         skipped = int((sample.t - self._next_t) / self.period + 1e-6)
         self.timing.overruns += skipped
