@@ -544,11 +544,14 @@ def test_a_blocking_transport_wakes_on_a_sample_and_at_its_timeout(tmp_path: Pat
         assert time.monotonic() - t0 < 1.0  # woken by the sample, not the timeout
         assert vehicle._waker is None and client._waker is None
         assert threading.active_count() <= threads + 1  # the Timer's only
+        # a reliable topic (congestion control BLOCK: none lost on the way; a setpoint's DROP
+        # would lose some under this flood), nobody taking them meanwhile
         for _ in range(CHANNEL_CAPACITY + 500):
-            client.send(b"\xfd x", "SET_ACTUATOR_CONTROL_TARGET")
-        time.sleep(1.0)
+            client.send(b"\xfd x", "COMMAND_LONG")
+        end = time.monotonic() + 10.0
+        while vehicle.overflow < 500 and time.monotonic() < end:
+            time.sleep(0.05)
         taken = len(vehicle.receive(0.0))
-        assert taken == CHANNEL_CAPACITY and vehicle.overflow > 0
-        assert taken + vehicle.overflow <= CHANNEL_CAPACITY + 500
+        assert (taken, vehicle.overflow) == (CHANNEL_CAPACITY, 500)
         vehicle.close()
         client.close()
