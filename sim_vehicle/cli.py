@@ -35,6 +35,7 @@ from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
 from wpt_service.wire.codec import LinkError, MavCodec, load_signing_key
+from wpt_service.wire.contract import vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
 from wpt_service.wire.missions import read_mission
 
@@ -324,9 +325,34 @@ def _vehicle_and_link_args(args: argparse.Namespace) -> tuple:
     bind = parse_hostport(args.mavlink, "--mavlink")
     outs = [parse_hostport(o, "--out") for o in args.out]
     key = load_signing_key(args.signing_key) if args.signing_key else None
-    if args.zenoh and not args.vehicle_id.replace("-", "").replace("_", "").isalnum():
+    if args.zenoh and not vehicle_id_ok(args.vehicle_id):
         raise LinkError("--vehicle-id must be letters, digits, - or _")
     return veh, bind, outs, key
+
+
+def _on_signals(sims: list[SimVehicle]) -> tuple[threading.Event, list[int], list[float]]:
+    """SIGINT/SIGTERM set the returned event (the signal recorded in the list); SIGUSR1
+    restarts the round-trip and CPU statistics of `sims`. The last list holds the
+    statistics' start: CPU time, and the first vehicle's time."""
+    stop = threading.Event()
+    stopped_by: list[int] = []
+    since = [time.process_time(), sims[0].t]
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stopped_by.append(signum)
+        stop.set()
+
+    def restart_statistics(_signum: int, _frame: object) -> None:
+        since[:] = [time.process_time(), sims[0].t]
+        for sim in sims:
+            sim.counters.answer_latency = []
+            sim.counters.unanswered = 0
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    if hasattr(signal, "SIGUSR1"):
+        signal.signal(signal.SIGUSR1, restart_statistics)
+    return stop, stopped_by, since
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -375,26 +401,9 @@ def _main(args: argparse.Namespace) -> int:
         perturb=perturb,  # the honest simulator: off by default
     )
     link = Link(transport, MavCodec(1, 1, signing_key=key), wait=wait_mode(args))
-    stop = threading.Event()
-    stopped_by: list[int] = []
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stopped_by.append(signum)
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
+    stop, stopped_by, since = _on_signals([sim])
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
     print(f"wpt-sim: {veh.name} on {where}, {pace}", flush=True)
-    since = [time.process_time(), sim.t]  # the statistics' start: CPU time, vehicle time
-
-    def restart_statistics(_signum: int, _frame: object) -> None:
-        since[:] = [time.process_time(), sim.t]
-        sim.counters.answer_latency = []
-        sim.counters.unanswered = 0
-
-    if hasattr(signal, "SIGUSR1"):
-        signal.signal(signal.SIGUSR1, restart_statistics)
     try:
         serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
     finally:
@@ -489,25 +498,7 @@ def _main_fleet(args: argparse.Namespace) -> int:
         links.close()
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    stop = threading.Event()
-    stopped_by: list[int] = []
-
-    def on_signal(signum: int, _frame: object) -> None:
-        stopped_by.append(signum)
-        stop.set()
-
-    signal.signal(signal.SIGTERM, on_signal)
-    signal.signal(signal.SIGINT, on_signal)
-    since = [time.process_time(), members[0].sim.t]
-
-    def restart_statistics(_signum: int, _frame: object) -> None:
-        since[:] = [time.process_time(), members[0].sim.t]
-        for m in members:
-            m.sim.counters.answer_latency = []
-            m.sim.counters.unanswered = 0
-
-    if hasattr(signal, "SIGUSR1"):
-        signal.signal(signal.SIGUSR1, restart_statistics)
+    stop, stopped_by, since = _on_signals([m.sim for m in members])
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
     print(f"wpt-sim: a fleet of {len(members)} vehicles on {links.where}, {pace}", flush=True)
     for m in members:

@@ -184,6 +184,14 @@ class SimResult:
 CHUNK = 4096
 
 
+def recorded_events(rec: np.ndarray) -> list[GuidanceEvent]:
+    """The way-points reached in a block of the compiled loop's period records."""
+    return [
+        GuidanceEvent(reached=int(row[REC_REACHED]), t=row[REC_T], distance=row[REC_E])
+        for row in rec[rec[:, REC_REACHED] >= 0.0].tolist()
+    ]
+
+
 def run_closed_loop(
     truth: Vehicle,
     model: Vehicle,
@@ -219,10 +227,7 @@ def run_closed_loop(
         rec = _fly(fp, s, x, wps, 0, float(dt), min(CHUNK, left), True)
         left -= len(rec)
         trace.record_flight(rec, waypoints)
-        for row in rec[rec[:, REC_REACHED] >= 0.0].tolist():
-            events.append(
-                GuidanceEvent(reached=int(row[REC_REACHED]), t=row[REC_T], distance=row[REC_E])
-            )
+        events.extend(recorded_events(rec))
         s = rec[-1]  # the state the chunk ends in
         if s[REC_COMPLETE]:
             complete = True

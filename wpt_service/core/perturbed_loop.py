@@ -21,9 +21,7 @@ import numpy as np
 from wpt_service.core.autopilot import (
     REC_COMPLETE,
     REC_DIVERGED,
-    REC_E,
     REC_ETA,
-    REC_REACHED,
     REC_SIZE,
     REC_T,
     ST_COMMAND,
@@ -33,10 +31,16 @@ from wpt_service.core.autopilot import (
     flight_params,
     state_vector,
 )
-from wpt_service.core.closed_loop import CHUNK, SimResult, Trace, run_closed_loop
+from wpt_service.core.closed_loop import (
+    CHUNK,
+    SimResult,
+    Trace,
+    recorded_events,
+    run_closed_loop,
+)
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
-from wpt_service.core.guidance import GuidanceEvent, Waypoint
+from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import STATE_OK, Vehicle, _implausible, state_problem, top_speed
 from wpt_service.core.plant import Environment, PlantState, _advance
 from wpt_service.core.sensors import (
@@ -177,10 +181,7 @@ def run_perturbed(
                 break
         rec = rec[:done]
         trace.record_flight(rec, waypoints)
-        for row in rec[rec[:, REC_REACHED] >= 0.0].tolist():
-            events.append(
-                GuidanceEvent(reached=int(row[REC_REACHED]), t=row[REC_T], distance=row[REC_E])
-            )
+        events.extend(recorded_events(rec))
     return SimResult(
         vehicle=truth.name,
         waypoints=list(waypoints),

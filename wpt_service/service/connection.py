@@ -14,7 +14,7 @@ from typing import Any, Protocol, TypeVar
 from wpt_service.links.link import SPIN_S, SYSTEM_CLOCK, Clock, Link
 from wpt_service.links.udp import UdpTransport
 from wpt_service.wire.codec import LinkError, MavCodec, Message, mavlink
-from wpt_service.wire.contract import GCS_COMPONENT, GCS_SYSTEM
+from wpt_service.wire.contract import GCS_COMPONENT, GCS_SYSTEM, vehicle_id_ok
 from wpt_service.wire.mission_protocol import MissionClient, MissionTransferError
 from wpt_service.wire.missions import MissionItem
 
@@ -56,7 +56,7 @@ def open_link(
         )
 
         vehicle_id = url.partition(":")[2] or "1"
-        if not vehicle_id.replace("-", "").replace("_", "").isalnum():
+        if not vehicle_id_ok(vehicle_id):
             raise LinkError(f"connection {url!r}: the vehicle id must be letters, digits, - or _")
         owns = session is None
         if owns:

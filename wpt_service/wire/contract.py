@@ -30,6 +30,13 @@ from wpt_service.core.kinematics import euler_from_quaternion, quaternion_from_e
 from wpt_service.core.model import ActuatorCommand, Vehicle
 from wpt_service.wire.codec import Message, mavlink
 
+
+def vehicle_id_ok(vehicle_id: str) -> bool:
+    """A vehicle id (the `<id>` of the Zenoh keys wpt/v1/vehicle/<id>/...): ASCII letters,
+    digits, - or _, at least one."""
+    return vehicle_id.isascii() and vehicle_id.replace("-", "").replace("_", "").isalnum()
+
+
 VEHICLE_SYSTEM = 1
 VEHICLE_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1
 GCS_SYSTEM = 240  # wpt's own system id: not QGroundControl's 255, not a vehicle's 1

@@ -24,6 +24,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
+from wpt_service.wire.contract import vehicle_id_ok
 from wpt_service.wire.geodesy import latlon_problem
 from wpt_service.wire.missions import Mission, MissionFileError, read_mission
 
@@ -54,7 +55,7 @@ class FleetVehicle:
 def id_problem(vehicle_id: object) -> str | None:
     if not isinstance(vehicle_id, str) or not vehicle_id:
         return "id must be a non-empty string"
-    if not vehicle_id.replace("-", "").replace("_", "").isalnum() or not vehicle_id.isascii():
+    if not vehicle_id_ok(vehicle_id):
         return f"id {vehicle_id!r} must be letters, digits, - or _"
     return None
 
