@@ -19,14 +19,13 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Protocol
 
 from sim_vehicle.server import _ServeLoop
 from sim_vehicle.vehicle import SimVehicle
 from wpt_service.core.model import Vehicle
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState
-from wpt_service.links.link import Link, Transport
+from wpt_service.links.link import Link, Transport, Waiter
 from wpt_service.links.udp import UdpTransport, UdpWaiter
 from wpt_service.wire.codec import LinkError, MavCodec
 from wpt_service.wire.fleet_file import FleetVehicle
@@ -75,7 +74,7 @@ class FleetLinks:
         return t
 
     def waiter(self) -> Waiter:
-        """One blocking wait over every transport made so far, in their order."""
+        """One blocking wait over every transport made so far, keyed by their order."""
         if self.session is not None:
             from wpt_service.links.zenoh_link import ZenohTransport, ZenohWaiter
 
@@ -133,14 +132,6 @@ def build_members(
         codec = MavCodec(entry.system_id, 1, signing_key=signing_key)
         members.append(Member(entry, sim, Link(transport_for(entry), codec, wait=wait)))
     return members
-
-
-class Waiter(Protocol):
-    """A blocking wait over every member's transport: the indices with input waiting."""
-
-    def wait(self, timeout: float) -> list[int]: ...
-
-    def close(self) -> None: ...
 
 
 #: the longest one wait may sleep: a stop (a signal) is seen within this

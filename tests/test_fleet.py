@@ -17,7 +17,8 @@ import pytest
 from tests.conftest import ROOT, free_udp_port
 from wpt_service.analysis.tlog import read_tlog
 from wpt_service.cli.main import main as wpt_main
-from wpt_service.service.daemon import FlightEndedError, SafetyBreachError
+from wpt_service.links.udp import UdpTransport, UdpWaiter
+from wpt_service.service.daemon import Flight, FlightEndedError, SafetyBreachError
 from wpt_service.service.fleet import Fleet
 from wpt_service.wire.fleet_file import FIRST_UDP_PORT, FleetFileError, read_fleet
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan
@@ -188,6 +189,146 @@ def test_stopping_a_fleet_stops_every_flight() -> None:
     outcomes = fleet.run()
     assert time.monotonic() - t0 < 5.0
     assert {o.status for o in outcomes.values()} == {"incomplete"}
+
+
+# ------------------------------------------------------------------ one loop flies them all
+
+
+class FakeWaiter:
+    """A Waiter over fake links: `ring(key)` marks input waiting, as a transport would."""
+
+    def __init__(self) -> None:
+        self.cond = threading.Condition()
+        self.keys: dict[object, object] = {}
+        self.ringing: list[object] = []
+
+    def add(self, key: object, transport: object) -> None:
+        self.keys[key] = transport
+
+    def remove(self, key: object) -> None:
+        self.keys.pop(key, None)
+
+    def wake(self) -> None:
+        with self.cond:
+            self.cond.notify()
+
+    def wait(self, timeout: float) -> list:
+        with self.cond:
+            self.cond.wait(timeout)
+            ready, self.ringing = self.ringing, []
+        return [k for k in ready if k in self.keys]
+
+
+class FlyingService(FakeService):
+    """A Service as the FlightLoop sees it: `fly_once` plays a script of Flight values (or
+    exceptions), one per pass; what thread each pass and each recovery ran on is kept."""
+
+    def __init__(self, script: list) -> None:  # type: ignore[type-arg]
+        super().__init__(lambda _s: True)  # run() below does the flying
+        self.script, self.complete = list(script), False
+        self.link = type("FakeLink", (), {"transport": object()})()
+        self.pass_threads: set[int] = set()
+        self.recover_threads: list[int] = []
+        self.own_thread = 0
+        self.woke: list[float | None] = []
+
+    def run(self, flight=None) -> bool:  # type: ignore[no-untyped-def, override]
+        self.own_thread = threading.get_ident()
+        flight(self)
+        return self.complete
+
+    def fly_once(self, timeout: float, woke: float | None = None) -> Flight:
+        self.pass_threads.add(threading.get_ident())
+        self.woke.append(woke)
+        step = self.script.pop(0) if self.script else Flight.OVER
+        if isinstance(step, Exception):
+            raise step
+        if step is Flight.OVER:
+            self.complete = True
+        return step
+
+    def recover(self) -> None:
+        self.recover_threads.append(threading.get_ident())
+
+
+def test_flying_vehicles_are_passed_by_one_thread_not_their_own() -> None:
+    services = {k: FlyingService([Flight.ON] * 5) for k in "abc"}
+    outcomes = Fleet(services, FakeWaiter()).run()  # type: ignore[arg-type]
+    assert {o.status for o in outcomes.values()} == {"complete"}
+    loops = set().union(*(s.pass_threads for s in services.values()))
+    assert len(loops) == 1  # one loop passed every vehicle ...
+    assert not loops & {s.own_thread for s in services.values()}  # ... none in its own thread
+    assert all(w is not None for s in services.values() for w in s.woke)  # with its wake time
+
+
+def test_a_vehicle_that_left_control_is_recovered_in_its_own_thread_then_flies_on() -> None:
+    s = FlyingService([Flight.ON, Flight.LOST_CONTROL, Flight.ON, Flight.ON])
+    outcomes = Fleet({"a": s}, FakeWaiter()).run()  # type: ignore[arg-type, dict-item]
+    assert outcomes["a"].status == "complete"
+    assert s.recover_threads == [s.own_thread]  # recovery blocks: never in the shared loop
+    assert not s.script  # and the loop flew the rest of the script after it
+
+
+def test_a_bug_in_one_vehicles_pass_ends_that_vehicle_alone() -> None:
+    services = {
+        "bug": FlyingService([Flight.ON, ZeroDivisionError("a bug in one pass")]),
+        "ok": FlyingService([Flight.ON] * 8),
+    }
+    outcomes = Fleet(services, FakeWaiter()).run()  # type: ignore[arg-type]
+    assert outcomes["bug"].status == "failed"
+    assert "ZeroDivisionError: a bug in one pass" in outcomes["bug"].detail
+    assert services["bug"].finished  # brought to thrust zero, HOLD
+    assert outcomes["ok"].status == "complete" and not services["ok"].script
+
+
+def test_a_vehicle_with_input_is_passed_when_its_link_rings() -> None:
+    waiter = FakeWaiter()
+    s = FlyingService([Flight.ON] * 1000)
+    fleet = Fleet({"a": s}, waiter)  # type: ignore[arg-type, dict-item]
+    t = threading.Thread(target=fleet.run)
+    t.start()
+    time.sleep(0.3)  # joined; passed every BLOCK_WAKE_S (0.05 s) for its link watch
+    idle = len(s.woke)
+    for _ in range(20):
+        with waiter.cond:
+            waiter.ringing.extend(waiter.keys)
+            waiter.cond.notify()
+        time.sleep(0.002)
+    rung = len(s.woke) - idle
+    s.script.clear()  # over at the next pass
+    t.join(5.0)
+    assert 3 <= idle <= 12  # ~6 watch passes in 0.3 s
+    assert rung >= 15  # each ring passed at once, not at the next watch (0.04 s: ~1)
+
+
+def test_the_udp_waiter_names_the_links_with_input_and_wakes_early() -> None:
+    a, b = (
+        UdpTransport(bind=("127.0.0.1", 0), outputs=[]),
+        UdpTransport(bind=("127.0.0.1", 0), outputs=[]),
+    )
+    waiter = UdpWaiter()
+    try:
+        waiter.add("a", a)
+        waiter.add("b", b)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(b"x", a.local_address)
+            time.sleep(0.05)
+            assert waiter.wait(1.0) == ["a"]
+            assert a.receive(0.0)
+            waiter.remove("a")
+            tx.sendto(b"y", a.local_address)
+            time.sleep(0.05)
+            t0 = time.monotonic()
+            assert waiter.wait(0.1) == []  # removed: not waited on
+            assert time.monotonic() - t0 >= 0.09
+        threading.Timer(0.05, waiter.wake).start()
+        t0 = time.monotonic()
+        assert waiter.wait(5.0) == []
+        assert time.monotonic() - t0 < 1.0  # woken, not timed out
+    finally:
+        waiter.close()
+        a.close()
+        b.close()
 
 
 # ------------------------------------------------------------------ one vehicle's flags

@@ -24,6 +24,7 @@ from wpt_service.core.plant import Environment, PlantState
 from wpt_service.links.zenoh_link import (
     CHANNEL_CAPACITY,
     ENCODING,
+    LATEST_VALUE_QUEUE,
     WAKE_ENCODING,
     ZenohTransport,
     make_config,
@@ -555,3 +556,18 @@ def test_a_blocking_transport_wakes_on_a_sample_and_at_its_timeout(tmp_path: Pat
         assert (taken, vehicle.overflow) == (CHANNEL_CAPACITY, 500)
         vehicle.close()
         client.close()
+
+
+def test_latest_value_lanes_queue_more_batches_unless_the_file_sets_its_own(
+    tmp_path: Path,
+) -> None:
+    def queue_sizes(conf: zenoh.Config) -> dict:
+        return json.loads(conf.get_json("transport/link/tx/queue/size"))
+
+    ours = queue_sizes(make_config())
+    assert ours["real_time"] == ours["data"] == LATEST_VALUE_QUEUE  # ODOMETRY, telemetry
+    assert ours["interactive_high"] == 2  # commands and missions block: Zenoh's default
+    own = tmp_path / "own.json5"
+    own.write_text("{transport: {link: {tx: {queue: {size: {real_time: 5}}}}}}")
+    theirs = queue_sizes(make_config(own))
+    assert theirs["real_time"] == 5 and theirs["data"] == LATEST_VALUE_QUEUE

@@ -28,6 +28,7 @@ from wpt_service.cli.main import (
     write_json,
 )
 from wpt_service.cli.warmup import settle_heap
+from wpt_service.links.link import Waiter
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
 
@@ -60,6 +61,11 @@ def _check_args(args: argparse.Namespace) -> None:
         raise BadInputError(
             f"--connect {args.connect} with --fleet: give udp or zenoh (each vehicle's "
             "address or id is in the fleet file)"
+        )
+    if args.wait == "spin":
+        raise BadInputError(
+            "--wait spin: a fleet's flying vehicles are served by one loop that blocks until "
+            "any of them has input (--wait block)"
         )
     if args.log is not None and LOG_FIELD not in str(args.log):
         raise BadInputError(
@@ -144,13 +150,25 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     return services, tlogs, session
 
 
+def _waiter(session: object) -> Waiter:
+    """One wait over every flying vehicle's link: Zenoh's doorbell, or UDP's selector."""
+    if session is not None:
+        from wpt_service.links.zenoh_link import ZenohWaiter
+
+        return ZenohWaiter()
+    from wpt_service.links.udp import UdpWaiter
+
+    return UdpWaiter()
+
+
 def cmd_run_fleet(args: argparse.Namespace) -> int:
     from wpt_service.service.fleet import Fleet, Outcome
 
     _check_args(args)
     fleet_file = read_fleet(args.fleet)
     services, tlogs, session = _services(args, fleet_file)
-    fleet = Fleet(services)
+    waiter = _waiter(session)
+    fleet = Fleet(services, waiter)
     stopped_by: list[int] = []
 
     def on_signal(signum: int, _frame: object) -> None:
@@ -170,6 +188,7 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
     try:
         outcomes = fleet.run(done)
     finally:
+        waiter.close()
         for s in services.values():
             s.link.close()
         for f in tlogs:

@@ -61,6 +61,23 @@ class Transport(Protocol):
     def close(self) -> None: ...
 
 
+class Waiter(Protocol):
+    """One blocking wait over many transports (a fleet served by one loop): `wait` returns
+    the keys (given to `add`) of those with input waiting, each then read with receive(0).
+    `add` and `remove` belong to the waiting thread; `wake`, from any thread, ends a wait
+    early. UDP: `udp.UdpWaiter`; Zenoh: `zenoh_link.ZenohWaiter`."""
+
+    def add(self, key: object, transport: Transport) -> None: ...
+
+    def remove(self, key: object) -> None: ...
+
+    def wake(self) -> None: ...
+
+    def wait(self, timeout: float) -> list: ...
+
+    def close(self) -> None: ...
+
+
 class Link:
     """MAVLink messages over a transport; optionally every byte in and out logged to a .tlog.
 

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
 import select
 import selectors
 import socket
 import time
 from collections.abc import Iterable
+from typing import TYPE_CHECKING
 
 from wpt_service.wire.codec import LinkError, Peer
+
+if TYPE_CHECKING:
+    from wpt_service.links.link import Transport
 
 
 def parse_hostport(text: str, what: str = "address") -> Peer:
@@ -180,15 +185,47 @@ class UdpTransport:
 
 class UdpWaiter:
     """One blocking wait over many UDP transports (a fleet served by one loop): which of
-    them have datagrams waiting; each is then read with receive(0)."""
+    them have datagrams waiting, by the key each was added with; each is then read with
+    receive(0). `add` and `remove` belong to the waiting thread; `wake` (any thread) ends a
+    wait early, through a socket pair."""
 
-    def __init__(self, transports: Iterable[UdpTransport]) -> None:
+    def __init__(self, transports: Iterable[UdpTransport] = ()) -> None:
         self._sel = selectors.DefaultSelector()
+        self._bell_rx, self._bell_tx = socket.socketpair()
+        self._bell_rx.setblocking(False)
+        self._bell_tx.setblocking(False)
+        self._sel.register(self._bell_rx, selectors.EVENT_READ, None)
+        self._socks: dict[object, socket.socket] = {}
         for i, t in enumerate(transports):
-            self._sel.register(t.sock, selectors.EVENT_READ, i)
+            self.add(i, t)
 
-    def wait(self, timeout: float) -> list[int]:
-        return [key.data for key, _ in self._sel.select(max(0.0, timeout))]
+    def add(self, key: object, transport: Transport) -> None:
+        if not isinstance(transport, UdpTransport):
+            raise TypeError(f"a UdpWaiter waits on UDP transports, not {type(transport).__name__}")
+        self._socks[key] = transport.sock
+        self._sel.register(transport.sock, selectors.EVENT_READ, key)
+
+    def remove(self, key: object) -> None:
+        sock = self._socks.pop(key, None)
+        if sock is not None:
+            self._sel.unregister(sock)
+
+    def wake(self) -> None:
+        with contextlib.suppress(BlockingIOError):  # a full pair: already ringing
+            self._bell_tx.send(b"\0")
+
+    def wait(self, timeout: float) -> list:
+        ready = []
+        for key, _ in self._sel.select(max(0.0, timeout)):
+            if key.data is None:
+                with contextlib.suppress(BlockingIOError):
+                    while self._bell_rx.recv(4096):
+                        pass
+            else:
+                ready.append(key.data)
+        return ready
 
     def close(self) -> None:
         self._sel.close()
+        self._bell_rx.close()
+        self._bell_tx.close()

@@ -38,10 +38,14 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import zenoh
 
 from wpt_service.wire.codec import LinkError, Peer
+
+if TYPE_CHECKING:
+    from wpt_service.links.link import Transport
 
 PREFIX = "wpt/v1"
 ENCODING = "application/mavlink2"
@@ -112,12 +116,29 @@ def make_config(
     return _bounded(conf)
 
 
+#: Batches queued per priority lane of a link for the latest-value streams (Zenoh's default
+#: is 2). Their samples are sent with CongestionControl.DROP, which drops a sample that finds
+#: the lane's batches busy for `wait_before_drop` (1 ms): under a fleet's load on two cores,
+#: a pipeline thread that is not scheduled for 1 ms lost states (measured, 16 vehicles
+#: through one router: 8 to 32 control instants without a state per 30 s with 2 batches,
+#: 0 with 16; benchmarks/bench_fleet.py). Lazily allocated: memory only when queued.
+LATEST_VALUE_QUEUE = 16
+ZENOH_DEFAULT_QUEUE = 2
+_LATEST_VALUE_LANES = ("real_time", "data")
+
+
 def _bounded(conf: zenoh.Config) -> zenoh.Config:
-    """Cap the size of a message Zenoh reassembles from the link (its default is 1 GiB, so a
-    peer could make us buffer gigabytes); a file that sets its own cap keeps it."""
+    """Our defaults where the config keeps Zenoh's (a file that sets its own value keeps it):
+    cap the size of a message Zenoh reassembles from the link (its default is 1 GiB, so a
+    peer could make us buffer gigabytes), and LATEST_VALUE_QUEUE batches for the lanes our
+    latest-value streams use."""
     key = "transport/link/rx/max_message_size"
     if json.loads(conf.get_json(key)) == ZENOH_DEFAULT_MAX_MESSAGE:
         conf.insert_json5(key, str(MAX_MESSAGE_BYTES))
+    for lane in _LATEST_VALUE_LANES:
+        key = f"transport/link/tx/queue/size/{lane}"
+        if json.loads(conf.get_json(key)) == ZENOH_DEFAULT_QUEUE:
+            conf.insert_json5(key, str(LATEST_VALUE_QUEUE))
     return conf
 
 
@@ -385,29 +406,53 @@ class ZenohTransport:
 
 class ZenohWaiter:
     """One blocking wait over many Zenoh transports in block mode (a fleet served by one
-    loop): each rings a shared doorbell as a sample arrives; `wait` returns which of them
-    have samples waiting (each is then read with receive(0))."""
+    loop): each added transport rings a shared doorbell with its key as a sample arrives;
+    `wait` returns the keys with samples waiting (each is then read with receive(0)).
+    `add` and `remove` belong to the waiting thread; `wake` (any thread) ends a wait early."""
 
-    def __init__(self, transports: list[ZenohTransport]) -> None:
-        self._bell: queue.SimpleQueue[int] = queue.SimpleQueue()
+    _WAKE = object()
+
+    def __init__(self, transports: list[ZenohTransport] | tuple = ()) -> None:
+        self._bell: queue.SimpleQueue[object] = queue.SimpleQueue()
+        self._transports: dict[object, ZenohTransport] = {}
         for i, t in enumerate(transports):
-            t.spin = False
-            t.doorbell = functools.partial(self._bell.put, i)
+            self.add(i, t)
 
-    def wait(self, timeout: float) -> list[int]:
+    def add(self, key: object, transport: Transport) -> None:
+        if not isinstance(transport, ZenohTransport):
+            raise TypeError(
+                f"a ZenohWaiter waits on Zenoh transports, not {type(transport).__name__}"
+            )
+        transport.spin = False
+        transport.doorbell = functools.partial(self._bell.put, key)
+        self._transports[key] = transport
+
+    def remove(self, key: object) -> None:
+        t = self._transports.pop(key, None)
+        if t is not None:
+            t.doorbell = None
+
+    def wake(self) -> None:
+        self._bell.put(self._WAKE)
+
+    def wait(self, timeout: float) -> list:
         try:
             first = self._bell.get(timeout=timeout) if timeout > 0 else self._bell.get_nowait()
         except queue.Empty:
             return []
-        ready = {first}
+        ready = [first]
         while True:
             try:
-                ready.add(self._bell.get_nowait())
+                key = self._bell.get_nowait()
             except queue.Empty:
-                return sorted(ready)
+                break
+            if key not in ready:
+                ready.append(key)
+        return [k for k in ready if k is not self._WAKE and k in self._transports]
 
     def close(self) -> None:
-        pass
+        for key in list(self._transports):
+            self.remove(key)
 
 
 def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:

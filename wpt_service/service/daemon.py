@@ -136,6 +136,14 @@ class Phase(enum.Enum):
     DONE = "done"
 
 
+class Flight(enum.Enum):
+    """What one pass of the flight loop (`Service.fly_once`) leaves its caller to do."""
+
+    ON = "on"  # flying: pass again
+    LOST_CONTROL = "lost control"  # the vehicle left our control: `recover()`, then on
+    OVER = "over"  # complete, ended early, or stopped: finish
+
+
 @dataclass
 class LoopTiming:
     """State-to-setpoint latency per cycle (wall clock, s) and overruns (skipped instants)."""
@@ -233,6 +241,8 @@ class Service:
         self.sent_wall = Series()  # (vehicle time, wall time) per setpoint
         self.last_result: StepResult | None = None
         self._cpu0 = 0.0  # process CPU time when the statistics began
+        self._next_gcs_hb = 0.0  # when our next HEARTBEAT is due (wall clock)
+        self._last_rx = 0.0  # when input last came (wall clock)
 
     # ------------------------------------------------------------------ plumbing
     def stop(self) -> None:
@@ -753,15 +763,18 @@ class Service:
             or hb.custom_mode != MODE_OFFBOARD
         )
 
-    def run(self) -> bool:
+    def run(self, fly: Callable[[Service], None] | None = None) -> bool:
         """Setup -> Flying (<-> Recovering) -> Finishing -> Done; True when the mission
-        completed. Raises FlightEndedError when the flight ended early (lost, diverged)."""
+        completed. Raises FlightEndedError when the flight ended early (lost, diverged).
+        `fly` flies the vehicle once it is handed over: by default `Service.fly`, this
+        thread's own loop; a fleet passes its shared loop's (service.fleet.FlightLoop)."""
         self._enter(Phase.SETUP)
         self.setup()
         self._enter(Phase.FLYING)
         self._cpu0 = time.process_time()  # a measurement, not a clock the loop waits on
+        self._next_gcs_hb = self.clock.now()
         try:
-            self._fly()
+            (fly or Service.fly)(self)
         finally:
             self.timing.cpu_s = time.process_time() - self._cpu0
             self._enter(Phase.FINISHING)
@@ -771,48 +784,62 @@ class Service:
             raise (SafetyBreachError if self.breach else FlightEndedError)(self.ended)
         return self.complete
 
-    def _fly(self) -> None:
+    def fly(self) -> None:
         """Control instants until the mission completes, the flight ends or stop() is called;
         a vehicle that leaves our control is set up again (Recovering)."""
-        next_gcs_hb = self.clock.now()
-        last_rx = 0.0
-        while not self._stop and not self.complete:
-            now = self.clock.now()
-            if now >= next_gcs_hb:
-                self._send_gcs_heartbeat()
-                next_gcs_hb = now + 1.0
-            batch = self.link.receive(self._receive_timeout(now, last_rx, next_gcs_hb))
-            if batch:
-                last_rx = now
-            for msg, _ in batch:
-                received = self.clock.now()
-                self._observe(msg)
-                if msg.get_type() == "ODOMETRY" and self._from_vehicle(msg) and not self.breach:
-                    self.handle_odometry(msg, received)
-                if self.complete:
-                    break
-            if self.complete:
-                break
-            self._watch_link(self.clock.now())
-            if self.ended is not None:
-                break
-            if self._vehicle_lost_control():
-                self._enter(Phase.RECOVERING)
-                self._recover()
-                self._enter(Phase.FLYING)
+        while True:
+            flight = self.fly_once(self._receive_timeout(self.clock.now()))
+            if flight is Flight.OVER:
+                return
+            if flight is Flight.LOST_CONTROL:
+                self.recover()
 
-    def _receive_timeout(self, now: float, last_rx: float, next_gcs_hb: float) -> float:
+    def fly_once(self, timeout: float, woke: float | None = None) -> Flight:
+        """One pass of the flight loop: the ground station's HEARTBEAT when due, what the
+        link holds (waiting up to `timeout`), a control cycle for each ODOMETRY at a control
+        instant, then the link watch. `woke`: when the caller woke for this input (a loop
+        serving many vehicles), the latency's start; by default when the input is read."""
+        if self._stop or self.complete:
+            return Flight.OVER
+        now = self.clock.now()
+        if now >= self._next_gcs_hb:
+            self._send_gcs_heartbeat()
+            self._next_gcs_hb = now + 1.0
+        batch = self.link.receive(timeout)
+        received = self.clock.now() if woke is None else woke
+        if batch:
+            self._last_rx = now
+        for msg, _ in batch:
+            self._observe(msg)
+            if msg.get_type() == "ODOMETRY" and self._from_vehicle(msg) and not self.breach:
+                self.handle_odometry(msg, received)
+            if self.complete:
+                return Flight.OVER
+        self._watch_link(self.clock.now())
+        if self.ended is not None:
+            return Flight.OVER
+        if self._vehicle_lost_control():
+            return Flight.LOST_CONTROL
+        return Flight.ON
+
+    def recover(self) -> None:
+        """The vehicle left our control: set it up again, then fly on."""
+        self._enter(Phase.RECOVERING)
+        self._recover()
+        self._enter(Phase.FLYING)
+
+    def _receive_timeout(self, now: float) -> float:
         """Wait "spin": poll without sleeping just before the next state is due, and while
         states come faster than the period (lockstep: waking from select costs ~0.1 ms, most
         of a cycle); sleep otherwise (the setpoint sent, the next state 20 ms away).
         Wait "block": sleep until a datagram arrives, waking at
         least every BLOCK_WAKE_S to watch the link."""
         if not self.link.spin:
-            return max(0.0, min(BLOCK_WAKE_S, next_gcs_hb - now))
+            return max(0.0, min(BLOCK_WAKE_S, self._next_gcs_hb - now))
         wake = self._last_sample_wall + self.period - WAKE_AHEAD_S  # the next state, early
         expecting = wake <= now <= wake + WAKE_AHEAD_S + SPIN_S  # not when it is overdue
         # states faster than the period (a lockstep vehicle): the next follows our setpoint
-        paced = self._sample_gap < 0.5 * self.period and now - last_rx < SPIN_S
+        paced = self._sample_gap < 0.5 * self.period and now - self._last_rx < SPIN_S
         quiet = not (expecting or paced)
         timeout = min(0.005, wake - now) if now < wake else 0.005
         return self.link.poll_timeout(quiet, timeout)

@@ -1,7 +1,12 @@
 """Many vehicles under control from one process: `wpt run --fleet FILE`.
 
 Each vehicle gets a `Service` of its own (its mission, state machine, log, failsafes and
-link) flown in a thread of its own, so that one vehicle's fault (lost, diverged, refused,
+link) and a thread of its own for what blocks on a protocol exchange: setup, recovery and
+the finish. Once handed over, a vehicle is flown by the fleet's one `FlightLoop`: one
+thread that waits on every flying vehicle's link at once and passes each vehicle's flight
+loop (`Service.fly_once`) what came, so that a burst of states is answered from one wake-up
+by code that stays warm, rather than by as many threads taking turns at the GIL (measured
+below, in benchmarks/bench_fleet.py). One vehicle's fault (lost, diverged, refused,
 breached, or a bug) ends its flight alone: the others fly on. The outcome of each is kept as
 data; the command line turns them into a table and an exit status.
 """
@@ -9,12 +14,17 @@ data; the command line turns them into a table and an exit status.
 from __future__ import annotations
 
 import logging
+import queue
 import threading
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from wpt_service.links.link import Waiter
 from wpt_service.service.connection import VehicleNotFoundError
 from wpt_service.service.daemon import (
+    BLOCK_WAKE_S,
+    Flight,
     FlightEndedError,
     MissionRangeError,
     SafetyBreachError,
@@ -44,11 +54,12 @@ class Outcome:
     summary: dict = field(default_factory=dict)
 
 
-def fly(service: Service) -> Outcome:
-    """Set up and fly one vehicle's mission; how it ended. Thrust zero, HOLD and disarm
-    after every end the service itself does not already finish."""
+def fly(service: Service, flight: Callable[[Service], None] | None = None) -> Outcome:
+    """Set up and fly one vehicle's mission (`flight`: what flies it once handed over, as
+    `Service.run` takes it); how it ended. Thrust zero, HOLD and disarm after every end the
+    service itself does not already finish."""
     try:
-        complete = service.run()
+        complete = service.run(flight) if flight is not None else service.run()
         return Outcome(COMPLETE if complete else INCOMPLETE)
     except FlightEndedError as exc:
         return Outcome(SAFETY if isinstance(exc, SafetyBreachError) else INCOMPLETE, str(exc))
@@ -71,17 +82,121 @@ def fly(service: Service) -> Outcome:
         return Outcome(FAILED, f"{type(exc).__name__}: {exc}")
 
 
-class Fleet:
-    """Services by vehicle id, each flown in its own thread by `fly`."""
+class _Turn:
+    """A vehicle's time in the `FlightLoop`: how its flight loop ended, for its thread."""
 
-    def __init__(self, services: dict[str, Service]) -> None:
+    def __init__(self, service: Service) -> None:
+        self.service = service
+        self.ended = threading.Event()
+        self.flight = Flight.OVER
+        self.error: BaseException | None = None
+
+
+class FlightLoop:
+    """The flying vehicles of a fleet, flown from one thread.
+
+    `fly` takes the place of `Service.fly` in a vehicle's own thread: it hands the vehicle
+    to the loop and waits until the loop hands it back, then recovers it and hands it over
+    again, or returns (the flight is over: the thread finishes it). The loop waits on every
+    flying vehicle's link at once (a `Waiter`), and passes each vehicle with input waiting
+    through `Service.fly_once` with the time it woke for it (the latency's start); every
+    vehicle also passes at least each BLOCK_WAKE_S, which watches its link and sends its
+    ground-station HEARTBEAT. An exception from one vehicle's pass ends that vehicle's turn
+    and is raised in its own thread; the loop flies on.
+    """
+
+    def __init__(self, waiter: Waiter) -> None:
+        self._waiter = waiter
+        self._joining: queue.SimpleQueue[_Turn] = queue.SimpleQueue()
+        self._flying: dict[int, _Turn] = {}
+        self._next_key = 0
+        self._closed = False
+        self._thread = threading.Thread(target=self._run, name="fleet-flight", daemon=True)
+        self._started = False
+        self._lock = threading.Lock()
+
+    def fly(self, service: Service) -> None:
+        """Fly `service` (handed over, in its own thread) until its flight is over."""
+        with self._lock:
+            if not self._started:
+                self._started = True
+                self._thread.start()
+        while True:
+            turn = _Turn(service)
+            self._joining.put(turn)
+            self._waiter.wake()
+            turn.ended.wait()
+            if turn.error is not None:
+                raise turn.error
+            if turn.flight is not Flight.LOST_CONTROL:
+                return
+            service.recover()  # blocks on protocol exchanges: here, not in the loop
+
+    def close(self) -> None:
+        """End the loop's thread (every flight is over by then)."""
+        self._closed = True
+        self._waiter.wake()
+        if self._started:
+            self._thread.join(timeout=5.0)
+
+    def _join(self) -> list[int]:
+        keys: list[int] = []
+        while True:
+            try:
+                turn = self._joining.get_nowait()
+            except queue.Empty:
+                return keys
+            key = self._next_key
+            self._next_key += 1
+            try:
+                self._waiter.add(key, turn.service.link.transport)
+            except Exception as exc:  # a link the waiter cannot wait on: that vehicle's end
+                turn.error = exc
+                turn.ended.set()
+                continue
+            self._flying[key] = turn
+            keys.append(key)  # input may already wait: pass it at once
+
+    def _pass(self, key: int, woke: float) -> None:
+        turn = self._flying[key]
+        try:
+            flight = turn.service.fly_once(0.0, woke)
+        except Exception as exc:  # this vehicle's turn ends; its thread raises it
+            turn.error = exc
+            flight = Flight.OVER
+        if flight is not Flight.ON:
+            turn.flight = flight
+            self._waiter.remove(key)
+            del self._flying[key]
+            turn.ended.set()
+
+    def _run(self) -> None:
+        next_watch = time.monotonic()
+        while not self._closed:
+            ready = self._waiter.wait(max(0.0, next_watch - time.monotonic()))
+            woke = time.monotonic()
+            ready.extend(self._join())
+            if woke >= next_watch:
+                ready = list(self._flying)  # every vehicle: its link watch, its HEARTBEAT
+                next_watch = woke + BLOCK_WAKE_S
+            for key in ready:
+                if key in self._flying:
+                    self._pass(key, woke)
+
+
+class Fleet:
+    """Services by vehicle id, each set up in its own thread by `fly`; once handed over,
+    flown by one `FlightLoop` on `waiter` (or, without one, each in its own thread)."""
+
+    def __init__(self, services: dict[str, Service], waiter: Waiter | None = None) -> None:
         self.services = services
         self.outcomes: dict[str, Outcome] = {}
         self._lock = threading.Lock()
+        self._loop = FlightLoop(waiter) if waiter is not None else None
 
     def _fly(self, vid: str, done: Callable[[str, Outcome], None] | None) -> None:
         service = self.services[vid]
-        outcome = fly(service)
+        outcome = fly(service, self._loop.fly if self._loop is not None else None)
         try:
             outcome.summary = service.summary()
         except Exception as exc:  # the flight's outcome stands without its summary
@@ -104,6 +219,8 @@ class Fleet:
         for t in threads:
             while t.is_alive():
                 t.join(0.2)
+        if self._loop is not None:
+            self._loop.close()
         return self.outcomes
 
     def stop(self) -> None:
