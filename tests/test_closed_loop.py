@@ -188,3 +188,34 @@ def test_a_trace_extended_in_bulk_keeps_what_appends_keep() -> None:
             bulk.extend(chunk)
             assert list(bulk) == list(one) and bulk.stride == one.stride
             assert bulk._seen == one._seen
+
+
+@pytest.mark.parametrize("capacity", [16, 1 << 17])
+def test_rows_keep_what_the_trace_keeps(capacity: int) -> None:
+    """The service's recorder (one row per period) builds the Trace that `Trace.record`
+    makes, decimated alike (capacity 16: several halvings in a ~40 s flight)."""
+    from dataclasses import fields
+
+    from wpt_service.core.autopilot import AutopilotState, autopilot_step
+    from wpt_service.core.closed_loop import Series, Trace, TraceRows
+    from wpt_service.core.plant import step
+
+    veh = load_vehicle("remus100")
+    cfg = default_config(veh)
+    wps = [Waypoint(20, 0, 2), Waypoint(30, 10, 3)]
+    state = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+    ap, rows = AutopilotState(), TraceRows(capacity)
+    trace = Trace(**{f.name: Series(capacity) for f in fields(Trace)})
+    for _ in range(2000):
+        res = autopilot_step(veh, cfg, ap, wps, state.eta, state.nu, state.t, 0.02)
+        ap = res.state
+        for recorder in (trace, rows):
+            recorder.record(state.t, state.eta, state.nu, res, (1.0, 0.0, 0.0), wps)
+        if res.complete:
+            break
+        state = step(state, res.command, 0.02, veh, Environment())
+    built, want = rows.trace().arrays(), trace.arrays()
+    assert len(want["t"]) > 8 and rows.last_t == trace.t[-1]
+    for key in want:
+        assert np.array_equal(built[key], want[key], equal_nan=True), key
+    assert rows.trace().t.stride == trace.t.stride

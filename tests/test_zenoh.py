@@ -3,6 +3,7 @@ presence, malformed payloads and signing. Real processes, loopback endpoints onl
 
 from __future__ import annotations
 
+import io
 import json
 import signal
 import subprocess
@@ -21,6 +22,8 @@ from wpt_service.core.closed_loop import run_closed_loop
 from wpt_service.core.controller import default_config
 from wpt_service.core.model import load_vehicle
 from wpt_service.core.plant import Environment, PlantState
+from wpt_service.links.link import Link
+from wpt_service.links.memory import pair
 from wpt_service.links.zenoh_link import (
     CHANNEL_CAPACITY,
     ENCODING,
@@ -32,6 +35,7 @@ from wpt_service.links.zenoh_link import (
     vehicle_key,
 )
 from wpt_service.service.connection import download, open_link, upload, wait_heartbeat
+from wpt_service.wire.codec import MavCodec
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN
 from wpt_service.wire.mission_protocol import same_items
 from wpt_service.wire.missions import mission_waypoints, read_mission
@@ -556,6 +560,32 @@ def test_a_blocking_transport_wakes_on_a_sample_and_at_its_timeout(tmp_path: Pat
         assert (taken, vehicle.overflow) == (CHANNEL_CAPACITY, 500)
         vehicle.close()
         client.close()
+
+
+@pytest.mark.parametrize("spin", [True, False])
+def test_a_skipped_message_is_dropped_on_arrival_and_counted(vehicle_and_client, spin) -> None:
+    """Link.skip: what the owner never reads is dropped by its key, undecoded, in both wait
+    modes; frames lost on the way are no longer counted (their sequence is not seen)."""
+    veh, cli = vehicle_and_client
+    cli.spin = spin
+    link = Link(cli, MavCodec(255, 190))
+    assert link.skip(frozenset({"ATTITUDE"})) is True
+    assert link.codec.stats.counts_loss is False
+    time.sleep(0.3)  # a re-subscription (the wait mode) propagates
+    veh.send(b"\xfd attitude", "ATTITUDE")
+    veh.send(b"\xfd odometry", "ODOMETRY")
+    got, end = [], time.monotonic() + 5.0
+    while not got and time.monotonic() < end:
+        got = cli.receive(0.1)
+    assert [d for d, _ in got] == [b"\xfd odometry"]
+    assert cli.skipped == 1
+
+
+def test_a_logged_or_unkeyed_link_skips_nothing() -> None:
+    a, _ = pair()
+    assert Link(a, MavCodec(255, 190)).skip(frozenset({"ATTITUDE"})) is False  # no keys
+    logged = Link(a, MavCodec(255, 190), tlog=io.BytesIO())
+    assert logged.skip(frozenset({"ATTITUDE"})) is False and logged.codec.stats.counts_loss
 
 
 def test_latest_value_lanes_queue_more_batches_unless_the_file_sets_its_own(

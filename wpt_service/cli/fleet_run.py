@@ -88,7 +88,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     (services by id, tlog files, the shared Zenoh session or None)."""
     from wpt_service.core.model import load_vehicle
     from wpt_service.service.connection import open_link
-    from wpt_service.service.daemon import Service
+    from wpt_service.service.daemon import UNREAD_TELEMETRY, Service
     from wpt_service.wire.fence import check_mission_in_fence, mission_fence
     from wpt_service.wire.missions import check_mission_for_vehicle
 
@@ -132,6 +132,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
         if tlog is not None:
             link.tlog = tlog
             tlogs.append(tlog)
+        link.skip(UNREAD_TELEMETRY)  # a fleet's CPU is per frame: none on what is not read
         m = entry.mission
 
         def out(text: str, vid: str = entry.id) -> None:

@@ -164,6 +164,61 @@ class Trace:
         return {f.name: np.asarray(getattr(self, f.name), dtype=float) for f in fields(self)}
 
 
+class TraceRows:
+    """`Trace.record`'s samples as one row per control period (one bounded append where
+    `Trace.record` makes eleven: the service records at every control instant of every
+    vehicle of a fleet); `trace()` builds the `Trace`, the same samples kept."""
+
+    def __init__(self, capacity: int = RECORD_CAPACITY) -> None:
+        self.rows = Series(capacity)
+
+    def __len__(self) -> int:
+        return len(self.rows)
+
+    @property
+    def last_t(self) -> float | None:
+        return self.rows[-1][0] if self.rows else None
+
+    def record(
+        self,
+        t: float,
+        eta: tuple[float, ...],
+        nu: tuple[float, ...],
+        res: StepResult,
+        actual: tuple[float, float, float],
+        waypoints: Sequence[Waypoint],
+    ) -> None:
+        """As `Trace.record`."""
+        c, state, law, sat = res.command, res.state, res.law, res.saturation
+        idx = state.guidance.index
+        self.rows.append(
+            (
+                t,
+                eta,
+                nu,
+                (c.rpm, c.rudder, c.dive),
+                actual,
+                waypoints[idx].speed if waypoints else 0.0,
+                len(waypoints) if res.complete else idx,
+                law.v2 if law is not None else math.nan,
+                state.controller.w_hat,
+                sat.any,
+                sat.thrust,
+            )
+        )
+
+    def trace(self) -> Trace:
+        out = Trace()
+        if not self.rows:
+            return out
+        names = [f.name for f in fields(Trace)]
+        for name, column in zip(names, zip(*self.rows, strict=True), strict=True):
+            series = getattr(out, name)
+            list.extend(series, column)  # the kept samples as they are: no decimation anew
+            series.stride, series._seen = self.rows.stride, self.rows._seen
+        return out
+
+
 @dataclass
 class SimResult:
     vehicle: str

@@ -131,6 +131,18 @@ class Link:
         else:
             self.transport.send_to(data, peer, msg.get_type())
 
+    def skip(self, names: frozenset[str]) -> bool:
+        """Messages (by name) the owner never reads: a keyed transport (Zenoh: the name is
+        the key's last chunk) drops them on arrival, before any decoding or wake-up; True if
+        it does. Not while every byte is logged (a .tlog keeps them all), nor where a
+        datagram does not say what it holds (UDP). Frames lost on the way are no longer
+        counted then (the skipped frames' sequence numbers are never seen)."""
+        if self.tlog is not None or not hasattr(self.transport, "ignore"):
+            return False
+        self.transport.ignore = frozenset(names)
+        self.codec.stats.counts_loss = False
+        return True
+
     def lock(self, peer: Peer) -> None:
         """Talk to this peer alone (where the transport can tell peers apart)."""
         lock = getattr(self.transport, "lock", None)

@@ -257,6 +257,10 @@ class ZenohTransport:
         self.bad_encoding = 0
         self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
         self.overflow = 0  # samples dropped because CHANNEL_CAPACITY were waiting (block mode)
+        #: message names (a key's last chunk) dropped on arrival, undecoded: what the owner
+        #: never reads (Link.skip); counted in `skipped`
+        self.ignore: frozenset[str] = frozenset()
+        self.skipped = 0
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._listen = (
             vehicle_key(vehicle_id, "rx")
@@ -298,6 +302,8 @@ class ZenohTransport:
         self._queue = q
 
         def on_sample(sample: zenoh.Sample) -> None:  # on a Zenoh thread: short
+            if self.ignore and self._ignored(sample):
+                return
             if q.qsize() < CHANNEL_CAPACITY:
                 q.put(sample)
                 if self.doorbell is not None:
@@ -317,7 +323,15 @@ class ZenohTransport:
             )
         )
 
+    def _ignored(self, sample: zenoh.Sample) -> bool:
+        if str(sample.key_expr).rpartition("/")[2] in self.ignore:
+            self.skipped += 1
+            return True
+        return False
+
     def _take(self, sample: zenoh.Sample, out: list[tuple[bytes, Peer]]) -> None:
+        if self.ignore and self._queue is None and self._ignored(sample):
+            return
         if len(sample.payload) > MAX_FRAME_BYTES:  # one MAVLink 2 frame per sample: no more
             self.oversized += 1
             return

@@ -40,7 +40,7 @@ from typing import TypeVar
 
 from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, AutopilotState, StepResult, autopilot_step
-from wpt_service.core.closed_loop import Series, SimResult, Trace
+from wpt_service.core.closed_loop import Series, SimResult, Trace, TraceRows
 from wpt_service.core.controller import ControllerConfig, ControllerState
 from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
 from wpt_service.core.model import ActuatorCommand, Vehicle, state_problem, top_speed
@@ -94,6 +94,13 @@ MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a 
 #: whole microseconds, and a real vehicle's stamps jitter by a few of them
 INSTANT_TOLERANCE_S = 1e-5
 RATE_WINDOW_S = 2.0  # s of vehicle time over which the ODOMETRY rate is checked
+#: The vehicle's telemetry streams for ground stations that the service never reads (its
+#: state is ODOMETRY): a fleet's links skip them on arrival where they can (Link.skip: over
+#: Zenoh by key), undecoded: ~40 % of the frames each service was handed. One vehicle's
+#: `wpt run` reads them all, so that its frames lost on the way are counted.
+UNREAD_TELEMETRY = frozenset(
+    {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ACTUATOR_CONTROL_TARGET"}
+)
 
 
 class ServiceError(RuntimeError):
@@ -237,7 +244,7 @@ class Service:
         self._version: Message | None = None  # the vehicle's AUTOPILOT_VERSION
         self._latest_stamp = 0  # time_usec of the newest ODOMETRY seen
         self.events: list = []  # GuidanceEvents, as wpt simulate records them
-        self.trace = Trace()  # the flown samples, as wpt simulate records them
+        self.rows = TraceRows()  # the flown samples, as wpt simulate records them (`trace`)
         self.sent_wall = Series()  # (vehicle time, wall time) per setpoint
         self.last_result: StepResult | None = None
         self._cpu0 = 0.0  # process CPU time when the statistics began
@@ -622,9 +629,14 @@ class Service:
             self._next_debug = sample.t + DEBUG_PERIOD_S
             self._debug(sample, res)
 
+    @property
+    def trace(self) -> Trace:
+        """The flown samples so far (built from `rows`: not for every control cycle)."""
+        return self.rows.trace()
+
     def _record(self, sample: VehicleSample, res: StepResult) -> None:
         c = res.command  # the service sees its commands, not the actuators
-        self.trace.record(
+        self.rows.record(
             sample.t, sample.eta, sample.nu, res, (c.rpm, c.rudder, c.dive), self.waypoints
         )
 
@@ -689,7 +701,8 @@ class Service:
             if self._invalid_since is None:
                 self._invalid_since = received_wall
             elif received_wall - self._invalid_since > DIVERGED_AFTER_S and self.ended is None:
-                t = self.trace.t[-1] if self.trace.t else msg.time_usec * 1e-6
+                last = self.rows.last_t
+                t = last if last is not None else msg.time_usec * 1e-6
                 self.ended = (
                     f"diverged at t = {t:.2f} s: {exc} for "
                     f"{received_wall - self._invalid_since:.1f} s"
@@ -849,7 +862,7 @@ class Service:
         silence, the stream re-requested after 1 s; a silent vehicle ends the run."""
         silent = now - self._last_frame_wall
         if silent > self.settings.link_timeout:
-            t = self.trace.t[-1] if self.trace.t else 0.0
+            t = self.rows.last_t or 0.0
             self.ended = f"lost the vehicle at t = {t:.2f} s (silent for {silent:.1f} s)"
             return
         stale = now - self._last_sample_wall
@@ -909,15 +922,16 @@ class Service:
         """wpt simulate's summary of the flown samples, plus the loop's timing."""
         lat = sorted(self.timing.latency)
         out: dict = {"reached": len(self.events), "total": len(self.waypoints)}
-        if self.trace.t:
+        trace = self.trace
+        if trace.t:
             res = SimResult(
                 vehicle=self.veh.name,
                 waypoints=self.waypoints,
-                start=self.trace.eta[0],
-                trace=self.trace,
+                start=trace.eta[0],
+                trace=trace,
                 events=self.events,
                 complete=self.complete,
-                sim_time_s=self.trace.t[-1] - self.trace.t[0],
+                sim_time_s=trace.t[-1] - trace.t[0],
                 # the same span in wall time: first to last control cycle (not setup, not end)
                 wall_time_s=self.sent_wall[-1][1] - self.sent_wall[0][1],
                 final_w_hat=self.ap.controller.w_hat,
@@ -937,11 +951,12 @@ class Service:
         st = self.link.codec.stats
         out["link"] = {
             "received": st.received,
-            "lost": st.lost,
+            "lost": st.lost if st.counts_loss else None,  # None: not counted (Link.skip)
             "bad_frames": st.bad_frames,
             "bad_signatures": st.bad_signature,
             "foreign_datagrams": getattr(self.link.transport, "foreign", 0),
             "oversized_samples": getattr(self.link.transport, "oversized", 0),
             "bad_encoding_samples": getattr(self.link.transport, "bad_encoding", 0),
+            "skipped_samples": getattr(self.link.transport, "skipped", 0),  # UNREAD_TELEMETRY
         }
         return out

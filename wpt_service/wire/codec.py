@@ -88,6 +88,9 @@ class LinkStats:
     bad_frames: int = 0  # CRC errors, garbage, truncated frames
     bad_signature: int = 0  # unsigned, wrong key or replayed, while signing is on
     lost: int = 0  # frames missing from the senders' sequence numbers
+    #: False once the link skips some frames undecoded (Link.skip): their sequence numbers
+    #: are never seen, so gaps are no longer losses and `lost` is not counted
+    counts_loss: bool = True
     by_reason: dict[str, int] = field(default_factory=dict)
 
 
@@ -167,7 +170,8 @@ class MavCodec:
             if m.get_type() == "BAD_DATA":
                 self._count_bad(str(getattr(m, "reason", "bad data")))
             else:
-                self._count_loss(m)
+                if self.stats.counts_loss:
+                    self._count_loss(m)
                 out.append(m)
         if self.signing_key is not None:
             # keep our outgoing timestamp ahead of what we have accepted
