@@ -29,6 +29,7 @@ from wpt_service.links.zenoh_link import (
     ENCODING,
     LATEST_VALUE_QUEUE,
     WAKE_ENCODING,
+    ZenohFleetWaiter,
     ZenohTransport,
     make_config,
     open_session,
@@ -601,3 +602,42 @@ def test_latest_value_lanes_queue_more_batches_unless_the_file_sets_its_own(
     own.write_text("{transport: {link: {tx: {queue: {size: {real_time: 5}}}}}}")
     theirs = queue_sizes(make_config(own))
     assert theirs["real_time"] == 5 and theirs["data"] == LATEST_VALUE_QUEUE
+
+
+def test_one_subscription_feeds_a_fleets_transports_and_names_those_with_input() -> None:
+    """ZenohFleetWaiter: every vehicle's frames through one subscription, handed to each
+    vehicle's transport; the added ones are named when they have input, the others (a
+    vehicle in setup) receive theirs on their own; a wake ends a wait at once."""
+    port = free_tcp_port()
+    with (
+        zenoh.open(make_config(listen=[f"tcp/127.0.0.1:{port}"])) as vs,
+        zenoh.open(make_config(connect=[f"tcp/127.0.0.1:{port}"])) as cs,
+    ):
+        vehicles = [ZenohTransport(vs, v, "vehicle", owns_session=False) for v in ("f1", "f2")]
+        clients = [ZenohTransport(cs, v, "client", owns_session=False) for v in ("f1", "f2")]
+        waiter = ZenohFleetWaiter(clients, tick_s=0.05)
+        try:
+            waiter.add("one", clients[0])  # f1 flies; f2 is still in setup
+            time.sleep(0.5)  # the sessions meet and declare
+            vehicles[0].send(b"\xfd state 1", "ODOMETRY")
+            vehicles[1].send(b"\xfd ack 2", "COMMAND_ACK")
+            got, end = [], time.monotonic() + 5.0
+            while "one" not in got and time.monotonic() < end:
+                got += waiter.wait(0.1)
+            assert got == ["one"]
+            assert [d for d, _ in clients[0].receive(0.0)] == [b"\xfd state 1"]
+            setup, end = [], time.monotonic() + 5.0  # the loop waits on: f2's comes too
+            while not setup and time.monotonic() < end:
+                assert waiter.wait(0.1) == []  # f2's input is its own thread's, not named
+                setup = clients[1].receive(0.0)
+            assert [d for d, _ in setup] == [b"\xfd ack 2"]
+            waker = threading.Timer(0.05, waiter.wake)
+            waker.start()
+            t0 = time.monotonic()
+            assert waiter.wait(10.0) == []
+            assert time.monotonic() - t0 < 1.0  # the wake (or a tick), not the timeout
+            waker.join()
+        finally:
+            waiter.close()
+            for t in [*clients, *vehicles]:
+                t.close()

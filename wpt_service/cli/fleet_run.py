@@ -151,12 +151,15 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     return services, tlogs, session
 
 
-def _waiter(session: object) -> Waiter:
-    """One wait over every flying vehicle's link: Zenoh's doorbell, or UDP's selector."""
+def _waiter(services: dict, session: object) -> Waiter:
+    """One wait over every vehicle's link: over Zenoh one subscription for them all (made
+    before any vehicle's setup: their transports hear only what it hands them), over UDP a
+    selector over their sockets."""
     if session is not None:
-        from wpt_service.links.zenoh_link import ZenohWaiter
+        from wpt_service.links.zenoh_link import ZenohFleetWaiter
+        from wpt_service.service.daemon import BLOCK_WAKE_S
 
-        return ZenohWaiter()
+        return ZenohFleetWaiter([s.link.transport for s in services.values()], BLOCK_WAKE_S)
     from wpt_service.links.udp import UdpWaiter
 
     return UdpWaiter()
@@ -168,7 +171,7 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
     _check_args(args)
     fleet_file = read_fleet(args.fleet)
     services, tlogs, session = _services(args, fleet_file)
-    waiter = _waiter(session)
+    waiter = _waiter(services, session)
     fleet = Fleet(services, waiter)
     stopped_by: list[int] = []
 

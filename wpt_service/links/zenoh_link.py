@@ -272,7 +272,7 @@ class ZenohTransport:
         #: one loop waits on every transport at once (ZenohWaiter)
         self.doorbell: Callable[[], None] | None = None
         self._queue: queue.SimpleQueue[zenoh.Sample] | None = None
-        self._sub = self._subscribe()
+        self._sub: zenoh.Subscriber | None = self._subscribe()  # None: fed (`feed`)
         self._waker: _Waker | None = None  # made when a spinning receive first blocks
         if token_key is None and role == "vehicle":
             token_key = vehicle_key(vehicle_id, "alive")
@@ -287,10 +287,31 @@ class ZenohTransport:
 
     @spin.setter
     def spin(self, on: bool) -> None:
-        if on != self._spin:
+        if on != self._spin and self._sub is not None:  # a fed transport stays fed
             self._spin = on
             self._sub.undeclare()
             self._sub = self._subscribe()
+
+    def feed(self) -> None:
+        """From now on samples come from a `ZenohFleetWaiter`'s one subscription (`deliver`)
+        rather than from a subscription of this transport's own; receive() blocks on them."""
+        if self._sub is not None:
+            self._sub.undeclare()
+            self._sub = None
+        self._spin = False
+        self._queue = queue.SimpleQueue()
+
+    def deliver(self, sample: zenoh.Sample) -> bool:
+        """A sample for this transport (fed by a ZenohFleetWaiter); False when skipped or
+        dropped for want of room (counted)."""
+        q = self._queue
+        if q is None or (self.ignore and self._ignored(sample)):
+            return False
+        if q.qsize() >= CHANNEL_CAPACITY:
+            self.overflow += 1
+            return False
+        q.put(sample)
+        return True
 
     def _subscribe(self) -> zenoh.Subscriber:
         if self._spin:
@@ -370,11 +391,13 @@ class ZenohTransport:
             return self._receive_blocking(self._queue, timeout)
         out: list[tuple[bytes, Peer]] = []
         deadline = time.monotonic() + timeout
+        sub = self._sub
+        assert sub is not None  # only a fed transport has none, and it has a queue
         while True:
-            sample = self._sub.try_recv()
+            sample = sub.try_recv()
             while sample is not None:
                 self._take(sample, out)
-                sample = self._sub.try_recv()
+                sample = sub.try_recv()
             if out:
                 return out
             if self.spin:  # also when polled with timeout 0: the caller's loop is a spin too
@@ -385,7 +408,7 @@ class ZenohTransport:
             if self._waker is None:
                 self._waker = self._make_waker()
             self._waker.arm(deadline)
-            sample = self._sub.recv()  # blocks without the GIL: a sample, or the waker's
+            sample = sub.recv()  # blocks without the GIL: a sample, or the waker's
             self._waker.disarm()
             self._take(sample, out)
 
@@ -411,7 +434,8 @@ class ZenohTransport:
             self._waker.close()
         for pub in self._publishers.values():
             pub.undeclare()
-        self._sub.undeclare()
+        if self._sub is not None:
+            self._sub.undeclare()
         if self._token is not None:
             self._token.undeclare()
         if self.owns_session:
@@ -467,6 +491,90 @@ class ZenohWaiter:
     def close(self) -> None:
         for key in list(self._transports):
             self.remove(key)
+
+
+class ZenohFleetWaiter:
+    """One wait over a fleet's client transports on one session, through one subscription.
+
+    Every vehicle's frames (`wpt/v1/vehicle/*/tx/**`) wait in one FIFO channel, which the
+    waiting thread blocks on without the GIL; it hands each sample to its vehicle's transport
+    (`ZenohTransport.feed`/`deliver`), whose own thread may be blocked on it (a vehicle in
+    setup), and returns the keys of the added ones with samples waiting. No Python runs on
+    Zenoh's threads, so a burst of states is taken by the loop while it works, rather than
+    by a callback per sample taking the GIL from it (measured, 16 vehicles: the service's
+    CPU 39 % of a core against 45 % with callbacks, p99 0.82 against 0.97 ms). recv() has no
+    timeout: a thread publishes a session-local tick every `tick_s` (the wait's resolution),
+    and `wake` publishes one at once. Wait from one thread, from the transports' creation
+    on: a fed transport hears only what this waiter hands it."""
+
+    def __init__(self, transports: list[ZenohTransport], tick_s: float) -> None:
+        if not transports:
+            raise ValueError("a ZenohFleetWaiter needs the fleet's transports")
+        session = transports[0].session
+        self._by_id = {t.vehicle_id: t for t in transports}
+        for t in transports:
+            t.feed()
+        self._keys: dict[str, object] = {}
+        self._sub = session.declare_subscriber(
+            vehicle_key("*", "tx", "**"), zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+        )
+        self._tick = session.declare_publisher(
+            vehicle_key("_tick", "tx", "_tick"),
+            encoding=zenoh.Encoding(WAKE_ENCODING),
+            allowed_destination=zenoh.Locality.SESSION_LOCAL,
+        )
+        self._tick_lock = threading.Lock()  # a Publisher is not for two threads at once
+        self._closed = threading.Event()
+        self._ticker = threading.Thread(
+            target=self._run_ticker, args=(tick_s,), name="zenoh-tick", daemon=True
+        )
+        self._ticker.start()
+
+    def _run_ticker(self, tick_s: float) -> None:
+        while not self._closed.wait(tick_s):
+            self.wake()
+
+    def add(self, key: object, transport: Transport) -> None:
+        if not isinstance(transport, ZenohTransport) or transport.vehicle_id not in self._by_id:
+            raise TypeError("a ZenohFleetWaiter waits on the transports it was made with")
+        self._keys[transport.vehicle_id] = key
+
+    def remove(self, key: object) -> None:
+        for vid, k in list(self._keys.items()):
+            if k == key:
+                del self._keys[vid]
+
+    def wake(self) -> None:
+        with self._tick_lock:
+            if not self._closed.is_set():  # after close: nothing to wake
+                self._tick.put(b"")
+
+    def _hand_out(self, sample: zenoh.Sample, ready: list) -> None:
+        parts = str(sample.key_expr).split("/")
+        t = self._by_id.get(parts[3]) if len(parts) > 3 else None
+        if t is not None and t.deliver(sample):
+            key = self._keys.get(t.vehicle_id)
+            if key is not None and key not in ready:
+                ready.append(key)
+
+    def wait(self, timeout: float) -> list:
+        """The added transports' keys with samples waiting: what waits now, else what the
+        next sample or tick brings (`timeout` > 0: at most ~tick_s late; 0: no wait)."""
+        ready: list = []
+        sample = self._sub.try_recv()
+        if sample is None and timeout > 0:
+            sample = self._sub.recv()  # without the GIL: a sample, a tick or a wake
+        while sample is not None:
+            self._hand_out(sample, ready)
+            sample = self._sub.try_recv()
+        return ready
+
+    def close(self) -> None:
+        with self._tick_lock:
+            self._closed.set()
+        self._ticker.join(timeout=1.0)
+        self._tick.undeclare()
+        self._sub.undeclare()
 
 
 def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:

@@ -113,14 +113,16 @@ class FlightLoop:
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="fleet-flight", daemon=True)
         self._started = False
-        self._lock = threading.Lock()
+
+    def start(self) -> None:
+        """Start the loop's thread: before the vehicles' setup, since a waiter may hand out
+        their input (zenoh_link.ZenohFleetWaiter)."""
+        if not self._started:
+            self._started = True
+            self._thread.start()
 
     def fly(self, service: Service) -> None:
         """Fly `service` (handed over, in its own thread) until its flight is over."""
-        with self._lock:
-            if not self._started:
-                self._started = True
-                self._thread.start()
         while True:
             turn = _Turn(service)
             self._joining.put(turn)
@@ -210,6 +212,8 @@ class Fleet:
     def run(self, done: Callable[[str, Outcome], None] | None = None) -> dict[str, Outcome]:
         """Fly every vehicle; returns when every flight has ended (`done` is called as each
         ends, from its thread). The calling thread only waits, so it can take signals."""
+        if self._loop is not None:
+            self._loop.start()
         threads = [
             threading.Thread(target=self._fly, args=(vid, done), name=f"fly-{vid}", daemon=True)
             for vid in self.services
