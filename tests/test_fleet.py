@@ -340,6 +340,7 @@ def test_the_udp_waiter_names_the_links_with_input_and_wakes_early() -> None:
         (["--connect", "udp", "--mission", "x.plan"], "--mission belongs to one vehicle"),
         (["--connect", "udpout:127.0.0.1:1"], "give udp or zenoh"),
         (["--connect", "udp", "--log", "a.tlog"], "must hold {id}"),
+        (["--connect", "zenoh", "--wait", "spin"], "--wait spin"),
     ],
 )
 def test_wpt_run_refuses_single_vehicle_flags_with_a_fleet(
