@@ -281,6 +281,21 @@ def test_a_bug_in_one_vehicles_pass_ends_that_vehicle_alone() -> None:
     assert outcomes["ok"].status == "complete" and not services["ok"].script
 
 
+def test_a_failed_loop_ends_every_flight_rather_than_leaving_one_waiting() -> None:
+    class BrokenWaiter(FakeWaiter):
+        def wait(self, timeout: float) -> list:
+            if self.keys:
+                raise OSError("the wait itself failed")
+            return super().wait(timeout)
+
+    services = {k: FlyingService([Flight.ON] * 1000) for k in "ab"}
+    t0 = time.monotonic()
+    outcomes = Fleet(services, BrokenWaiter()).run()  # type: ignore[arg-type]
+    assert time.monotonic() - t0 < 5.0
+    assert {o.status for o in outcomes.values()} == {"failed"}
+    assert all("the wait itself failed" in o.detail for o in outcomes.values())
+
+
 def test_a_vehicle_with_input_is_passed_when_its_link_rings() -> None:
     waiter = FakeWaiter()
     s = FlyingService([Flight.ON] * 1000)

@@ -102,7 +102,9 @@ class FlightLoop:
     through `Service.fly_once` with the time it woke for it (the latency's start); every
     vehicle also passes at least each BLOCK_WAKE_S, which watches its link and sends its
     ground-station HEARTBEAT. An exception from one vehicle's pass ends that vehicle's turn
-    and is raised in its own thread; the loop flies on.
+    and is raised in its own thread; the loop flies on. Should the loop itself fail (its
+    wait), every turn ends with that error, and so does every later one: no vehicle's thread
+    is left waiting for a loop that is gone.
     """
 
     def __init__(self, waiter: Waiter) -> None:
@@ -113,6 +115,7 @@ class FlightLoop:
         self._closed = False
         self._thread = threading.Thread(target=self._run, name="fleet-flight", daemon=True)
         self._started = False
+        self._failed: BaseException | None = None  # why the loop itself ended
 
     def start(self) -> None:
         """Start the loop's thread: before the vehicles' setup, since a waiter may hand out
@@ -127,7 +130,10 @@ class FlightLoop:
             turn = _Turn(service)
             self._joining.put(turn)
             self._waiter.wake()
-            turn.ended.wait()
+            while not turn.ended.wait(0.5):
+                if self._failed is not None:
+                    turn.error = self._failed
+                    break
             if turn.error is not None:
                 raise turn.error
             if turn.flight is not Flight.LOST_CONTROL:
@@ -173,6 +179,16 @@ class FlightLoop:
             turn.ended.set()
 
     def _run(self) -> None:
+        try:
+            self._serve()
+        except Exception as exc:  # the loop itself (not one vehicle's pass) failed
+            log.exception("the fleet's flight loop failed")
+            self._failed = exc
+            for turn in self._flying.values():
+                turn.error = exc
+                turn.ended.set()
+
+    def _serve(self) -> None:
         next_watch = time.monotonic()
         while not self._closed:
             ready = self._waiter.wait(max(0.0, next_watch - time.monotonic()))
