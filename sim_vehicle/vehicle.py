@@ -680,16 +680,22 @@ class SimVehicle:
         x, y, z, phi, theta, psi = eta
         u, v, w, p, q, r = nu
         t_us = self.stamp
-        t_ms = round(s.t * 1e3) & 0xFFFFFFFF
-        vel = rotation(phi, theta, psi) @ (u, v, w)
-        if name == "ODOMETRY":
+        if name == "ODOMETRY":  # every step: nothing built that it does not carry
             return odometry_message(t_us, eta, nu)
+        t_ms = round(s.t * 1e3) & 0xFFFFFFFF
+        vel = (
+            rotation(phi, theta, psi) @ (u, v, w)
+            if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+            else None
+        )
         if name == "ATTITUDE":
             psi_w = math.atan2(math.sin(psi), math.cos(psi))
             return mavlink.MAVLink_attitude_message(t_ms, phi, theta, psi_w, p, q, r)
         if name == "LOCAL_POSITION_NED":
+            assert vel is not None
             return mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, *vel)
         if name == "GLOBAL_POSITION_INT":
+            assert vel is not None
             lat, lon, alt = self.geodetic()
             hdg = round(math.degrees(psi) * 100) % 36000
             return mavlink.MAVLink_global_position_int_message(
