@@ -14,7 +14,9 @@ another.
 
 from __future__ import annotations
 
+import heapq
 import logging
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -156,7 +158,11 @@ def serve_fleet(
 
 class _FleetLoop:
     """`serve_fleet`'s state: a `_ServeLoop` per member (its phases, as one vehicle's loop
-    runs them), when each is next due, and which members are still served."""
+    runs them), when each is next due, and which members are still served.
+
+    The steps due are kept in a heap of (when, member) with stale entries skipped, and the
+    heartbeats by their earliest: a wake-up costs what it serves, not a scan of the fleet
+    (three scans of 32 members took ~15 us per wake-up, ~3000 wake-ups a second)."""
 
     def __init__(
         self,
@@ -175,6 +181,9 @@ class _FleetLoop:
         self.t0 = [m.sim.t for m in members]
         self.live = set(range(n))
         self.due = [loop.next_step() for loop in self.loops]
+        self._heap = [(d, k) for k, d in enumerate(self.due)]
+        heapq.heapify(self._heap)
+        self._next_heartbeat = min((loop.next_heartbeat for loop in self.loops), default=0.0)
 
     def _guard(self, k: int, action: Callable[..., object], *args: object) -> None:
         try:
@@ -184,39 +193,56 @@ class _FleetLoop:
             self.live.discard(k)
             log.exception("vehicle %s stopped", self.members[k].entry.id)
 
-    def _finished(self) -> bool:
-        if self.duration is not None:
-            done = [
-                k for k in self.live if self.members[k].sim.t - self.t0[k] >= self.duration - 1e-9
-            ]
-            self.live.difference_update(done)
-        return not self.live
+    def _reschedule(self, k: int) -> None:
+        due = self.loops[k].next_step()
+        if due != self.due[k]:
+            self.due[k] = due
+            heapq.heappush(self._heap, (due, k))
 
     def _answer(self, k: int, now: float) -> None:
         loop = self.loops[k]
         loop.take(loop.link.receive(0.0), now)
-        self.due[k] = loop.next_step()
+        self._reschedule(k)
 
     def _step(self, k: int) -> None:
         loop = self.loops[k]
         loop.tick()
         loop._step()
-        self.due[k] = loop.next_step()
+        self._reschedule(k)
+        if self.duration is not None and loop.vehicle.t - self.t0[k] >= self.duration - 1e-9:
+            self.live.discard(k)  # its flight is over
+
+    def _heartbeats(self, now: float) -> None:
+        for k in list(self.live):
+            if now >= self.loops[k].next_heartbeat:
+                self._guard(k, self.loops[k]._heartbeat, now)
+        self._next_heartbeat = min(
+            (self.loops[k].next_heartbeat for k in self.live), default=now + MAX_WAIT_S
+        )
+
+    def _next_due(self) -> float:
+        """The earliest step due among the live members (stale heap entries dropped)."""
+        heap = self._heap
+        while heap and (heap[0][1] not in self.live or heap[0][0] != self.due[heap[0][1]]):
+            heapq.heappop(heap)
+        return heap[0][0] if heap else math.inf
 
     def run(self, stop: threading.Event) -> None:
-        loops, live = self.loops, self.live
-        while not stop.is_set() and not self._finished():
+        live, heap = self.live, self._heap
+        while not stop.is_set() and live:
             now = time.monotonic()
-            for k in [k for k in live if now >= loops[k].next_heartbeat]:
-                self._guard(k, loops[k]._heartbeat, now)
-            if not live:
-                break
-            wake = min(min(self.due[k], loops[k].next_heartbeat) for k in live)
+            if now >= self._next_heartbeat:
+                self._heartbeats(now)
+                if not live:
+                    break
+            wake = min(self._next_due(), self._next_heartbeat)
             ready = self.waiter.wait(min(MAX_WAIT_S, wake - now))
             now = time.monotonic()
             for k in ready:
                 if k in live:
                     self._guard(k, self._answer, k, now)
             now = time.monotonic()
-            for k in [k for k in live if now >= self.due[k]]:
+            while self._next_due() <= now:
+                _, k = heapq.heappop(heap)
+                self.due[k] = math.inf  # taken: the step sets the next
                 self._guard(k, self._step, k)

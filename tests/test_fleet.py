@@ -346,6 +346,72 @@ def test_the_udp_waiter_names_the_links_with_input_and_wakes_early() -> None:
         b.close()
 
 
+# ------------------------------------------------------------------ the simulator's one loop
+
+
+class MemoryWaiter:
+    """A Waiter over in-memory transports: those with frames queued."""
+
+    def __init__(self, transports: list) -> None:  # type: ignore[type-arg]
+        self.transports = transports
+
+    def wait(self, timeout: float) -> list:
+        end = time.monotonic() + timeout
+        while True:
+            ready = [k for k, t in enumerate(self.transports) if t.inbox]
+            if ready or time.monotonic() >= end:
+                return ready
+            time.sleep(min(0.0005, max(0.0, end - time.monotonic())))
+
+    def close(self) -> None:
+        pass
+
+
+def test_the_simulators_loop_steps_each_vehicle_on_its_phase_and_survives_a_broken_one() -> None:
+    from sim_vehicle.fleet import Member, serve_fleet
+    from sim_vehicle.vehicle import SimVehicle
+    from wpt_service.core.model import load_vehicle
+    from wpt_service.links.link import Link
+    from wpt_service.links.memory import pair
+    from wpt_service.wire.codec import MavCodec
+
+    veh = load_vehicle("remus100")
+    members, ground = [], []
+    for k in range(4):
+        sim_end, gcs_end = pair()
+        sim = SimVehicle(veh, system=k + 1)
+        entry = read_fleet(ROOT / "fleets" / "four.toml")[k]
+        members.append(Member(entry, sim, Link(sim_end, MavCodec(k + 1, 1), wait="block")))
+        ground.append(gcs_end)
+    steps: list[tuple[int, float]] = []
+    for k, m in enumerate(members):
+        advance = m.sim.advance
+
+        def logged(k: int = k, advance=advance) -> list:  # type: ignore[no-untyped-def]
+            if k == 2 and len([s for s in steps if s[0] == 2]) == 10:
+                raise RuntimeError("a broken vehicle")
+            steps.append((k, time.monotonic()))
+            return advance()
+
+        m.sim.advance = logged  # type: ignore[method-assign]
+    waiter = MemoryWaiter([m.link.transport for m in members])
+    serve_fleet(members, waiter, speed=5.0, duration=1.0, stop=threading.Event(), lockstep=False)
+    count = {k: sum(1 for s in steps if s[0] == k) for k in range(4)}
+    assert count == {0: 50, 1: 50, 2: 10, 3: 50}  # 1 s at 50 Hz each; the broken one left out
+    assert "RuntimeError: a broken vehicle" in (members[2].failure or "")
+    assert all(m.sim.t == pytest.approx(1.0) for k, m in enumerate(members) if k != 2)
+    order = [k for k, _ in steps if k != 2][:12]
+    assert order == [0, 1, 3] * 4  # the steps spread over the period in the fleet's order
+    codec = MavCodec(255, 190)
+    beats = [
+        m
+        for data, peer in ground[0].receive(0.0)
+        for m in codec.decode(data, peer)
+        if m.get_type() == "HEARTBEAT"
+    ]
+    assert beats  # its heartbeat too (wall clock: at the start)
+
+
 # ------------------------------------------------------------------ one vehicle's flags
 
 
