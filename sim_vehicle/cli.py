@@ -468,7 +468,7 @@ def _fleet_inputs(args: argparse.Namespace) -> tuple:
 
 def _main_fleet(args: argparse.Namespace) -> int:
     """`wpt-sim --fleet FILE`: every vehicle of the file, one thread each (sim_vehicle.fleet)."""
-    from sim_vehicle.fleet import FleetLinks, build_members, serve_fleet, start_of
+    from sim_vehicle.fleet import POLL_S, FleetLinks, build_members, serve_fleet, start_of
 
     try:
         fleet, models, key, perturb = _fleet_inputs(args)
@@ -503,9 +503,19 @@ def _main_fleet(args: argparse.Namespace) -> int:
     print(f"wpt-sim: a fleet of {len(members)} vehicles on {links.where}, {pace}", flush=True)
     for m in members:
         print(f"wpt-sim: [{m.entry.id}] {m.sim.veh.name}, {links.describe(m.entry)}", flush=True)
-    waiter = links.waiter()
+    # real time over Zenoh: input taken at the step times (no wake-up, no GIL per sample)
+    polled = args.zenoh and not args.lockstep and args.speed > 0
+    waiter = links.waiter(polled)
     try:
-        serve_fleet(members, waiter, args.speed, args.duration, stop, args.lockstep)
+        serve_fleet(
+            members,
+            waiter,
+            args.speed,
+            args.duration,
+            stop,
+            args.lockstep,
+            POLL_S if polled else None,
+        )
     finally:
         waiter.close()
         stop.set()

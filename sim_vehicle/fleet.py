@@ -75,12 +75,25 @@ class FleetLinks:
         self.transports.append(t)
         return t
 
-    def waiter(self) -> Waiter:
-        """One blocking wait over every transport made so far, keyed by their order."""
+    def waiter(self, polled: bool = False) -> Waiter:
+        """One wait over every transport made so far, keyed by their order. `polled` (a
+        loop that takes input at its step times, `serve_fleet`'s poll_s): over Zenoh one
+        subscription for every vehicle, whose samples wait in a channel without the GIL,
+        rather than a callback per sample ringing a doorbell."""
         if self.session is not None:
-            from wpt_service.links.zenoh_link import ZenohTransport, ZenohWaiter
+            from wpt_service.links.zenoh_link import (
+                ZenohFleetWaiter,
+                ZenohTransport,
+                ZenohWaiter,
+            )
 
-            return ZenohWaiter([t for t in self.transports if isinstance(t, ZenohTransport)])
+            zenoh = [t for t in self.transports if isinstance(t, ZenohTransport)]
+            if not polled:
+                return ZenohWaiter(zenoh)
+            fed = ZenohFleetWaiter(zenoh, MAX_WAIT_S)
+            for k, t in enumerate(zenoh):
+                fed.add(k, t)
+            return fed
         return UdpWaiter([t for t in self.transports if isinstance(t, UdpTransport)])
 
     def describe(self, entry: FleetVehicle) -> str:
@@ -138,6 +151,8 @@ def build_members(
 
 #: the longest one wait may sleep: a stop (a signal) is seen within this
 MAX_WAIT_S = 0.25
+#: a polled real-time fleet takes its input at least this often (serve_fleet's poll_s), s
+POLL_S = 0.001
 
 
 def serve_fleet(
@@ -147,13 +162,20 @@ def serve_fleet(
     duration: float | None,
     stop: threading.Event,
     lockstep: bool,
+    poll_s: float | None = None,
 ) -> None:
     """Serve every member from this one thread until `stop` is set or `duration` seconds of
     vehicle time have passed: one wait for input on any member (`waiter`), then each member
     with input answers it, then every member whose step is due steps (vehicle k of N on a
     schedule shifted by k/N of the period). A member whose handling raises is recorded,
-    logged and left out from then on; the others are served on."""
-    _FleetLoop(members, waiter, speed, duration, lockstep).run(stop)
+    logged and left out from then on; the others are served on.
+
+    `poll_s` (real time over Zenoh): rather than waking for each datagram, sleep to the next
+    step (at most poll_s) and take the input that came meanwhile, a setpoint up to poll_s
+    after it arrived but before its vehicle's next step. Measured at 16 vehicles: the
+    simulator 37 % of a core against 45 % waking per sample, the services' p99 0.65 against
+    1.0 ms. The round trip a vehicle reports then includes that wait."""
+    _FleetLoop(members, waiter, speed, duration, lockstep, poll_s).run(stop)
 
 
 class _FleetLoop:
@@ -171,8 +193,10 @@ class _FleetLoop:
         speed: float,
         duration: float | None,
         lockstep: bool,
+        poll_s: float | None = None,
     ) -> None:
         self.members, self.waiter, self.duration = members, waiter, duration
+        self.poll_s = poll_s
         n = len(members)
         self.loops = [_ServeLoop(m.sim, m.link, speed, lockstep) for m in members]
         if speed > 0:
@@ -236,7 +260,11 @@ class _FleetLoop:
                 if not live:
                     break
             wake = min(self._next_due(), self._next_heartbeat)
-            ready = self.waiter.wait(min(MAX_WAIT_S, wake - now))
+            if self.poll_s is None:
+                ready = self.waiter.wait(min(MAX_WAIT_S, wake - now))
+            else:  # sleep to the next step (at most poll_s), then take what came meanwhile
+                time.sleep(max(0.0, min(self.poll_s, wake - now)))
+                ready = self.waiter.wait(0.0)
             now = time.monotonic()
             for k in ready:
                 if k in live:

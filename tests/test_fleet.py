@@ -367,7 +367,10 @@ class MemoryWaiter:
         pass
 
 
-def test_the_simulators_loop_steps_each_vehicle_on_its_phase_and_survives_a_broken_one() -> None:
+@pytest.mark.parametrize("poll_s", [None, 0.001])
+def test_the_simulators_loop_steps_each_vehicle_on_its_phase_and_survives_a_broken_one(
+    poll_s: float | None,
+) -> None:
     from sim_vehicle.fleet import Member, serve_fleet
     from sim_vehicle.vehicle import SimVehicle
     from wpt_service.core.model import load_vehicle
@@ -395,7 +398,7 @@ def test_the_simulators_loop_steps_each_vehicle_on_its_phase_and_survives_a_brok
 
         m.sim.advance = logged  # type: ignore[method-assign]
     waiter = MemoryWaiter([m.link.transport for m in members])
-    serve_fleet(members, waiter, speed=5.0, duration=1.0, stop=threading.Event(), lockstep=False)
+    serve_fleet(members, waiter, 5.0, 1.0, threading.Event(), lockstep=False, poll_s=poll_s)
     count = {k: sum(1 for s in steps if s[0] == k) for k in range(4)}
     assert count == {0: 50, 1: 50, 2: 10, 3: 50}  # 1 s at 50 Hz each; the broken one left out
     assert "RuntimeError: a broken vehicle" in (members[2].failure or "")
@@ -476,12 +479,16 @@ def _zenoh_configs(tmp_path: Path) -> tuple[Path, Path]:
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("transport", ["udp", "zenoh"])
+@pytest.mark.parametrize(
+    ("transport", "pace"),
+    [("udp", "--lockstep"), ("zenoh", "--lockstep"), ("zenoh", "--speed=8")],
+)
 def test_a_fleet_flies_every_mission_each_vehicle_on_its_own_link(
-    transport: str, tmp_path: Path
+    transport: str, pace: str, tmp_path: Path
 ) -> None:
     """Three vehicles (two models, three continents) in one wpt-sim, flown by one wpt run in
-    lockstep; each reaches both way-points, each with its own system id and frame."""
+    lockstep (and over Zenoh faster than real time, where the simulator takes its input at
+    its step times); each reaches both way-points, each with its own system id and frame."""
     spec = _fleet_for(tmp_path, 3, transport == "zenoh")
     sim_extra, run_extra = [], []
     if transport == "zenoh":
@@ -497,7 +504,7 @@ def test_a_fleet_flies_every_mission_each_vehicle_on_its_own_link(
             "sim_vehicle.cli",
             "--fleet",
             str(spec),
-            "--lockstep",
+            pace,
             "--u0",
             "1.0",
             "--duration",

@@ -494,9 +494,11 @@ class ZenohWaiter:
 
 
 class ZenohFleetWaiter:
-    """One wait over a fleet's client transports on one session, through one subscription.
+    """One wait over a fleet's transports on one session (all clients or all vehicles),
+    through one subscription.
 
-    Every vehicle's frames (`wpt/v1/vehicle/*/tx/**`) wait in one FIFO channel, which the
+    Every vehicle's frames (`wpt/v1/vehicle/*/tx/**`; the vehicles' side: every vehicle's
+    input, `wpt/v1/vehicle/*/rx`) wait in one FIFO channel, which the
     waiting thread blocks on without the GIL; it hands each sample to its vehicle's transport
     (`ZenohTransport.feed`/`deliver`), whose own thread may be blocked on it (a vehicle in
     setup), and returns the keys of the added ones with samples waiting. No Python runs on
@@ -515,11 +517,17 @@ class ZenohFleetWaiter:
         for t in transports:
             t.feed()
         self._keys: dict[str, object] = {}
-        self._sub = session.declare_subscriber(
-            vehicle_key("*", "tx", "**"), zenoh.handlers.FifoChannel(CHANNEL_CAPACITY)
+        # the fleet's side: clients hear every vehicle's tx, vehicles every vehicle's rx
+        listen = (
+            vehicle_key("*", "tx", "**")
+            if transports[0].role == "client"
+            else vehicle_key("*", "rx")
         )
+        self._sub = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
         self._tick = session.declare_publisher(
-            vehicle_key("_tick", "tx", "_tick"),
+            vehicle_key("_tick", "tx", "_tick")
+            if transports[0].role == "client"
+            else vehicle_key("_tick", "rx"),
             encoding=zenoh.Encoding(WAKE_ENCODING),
             allowed_destination=zenoh.Locality.SESSION_LOCAL,
         )
