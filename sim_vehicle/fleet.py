@@ -231,7 +231,7 @@ class _FleetLoop:
     def _step(self, k: int) -> None:
         loop = self.loops[k]
         loop.tick()
-        loop._step()
+        loop.step()
         self._reschedule(k)
         if self.duration is not None and loop.vehicle.t - self.t0[k] >= self.duration - 1e-9:
             self.live.discard(k)  # its flight is over
@@ -239,7 +239,7 @@ class _FleetLoop:
     def _heartbeats(self, now: float) -> None:
         for k in list(self.live):
             if now >= self.loops[k].next_heartbeat:
-                self._guard(k, self.loops[k]._heartbeat, now)
+                self._guard(k, self.loops[k].heartbeat, now)
         self._next_heartbeat = min(
             (self.loops[k].next_heartbeat for k in self.live), default=now + MAX_WAIT_S
         )

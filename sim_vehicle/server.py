@@ -90,14 +90,14 @@ class _ServeLoop:
 
     def cycle(self) -> None:
         now = time.monotonic()
-        self._heartbeat(now)
+        self.heartbeat(now)
         deadline = self._deadline(now)
         batch = self.link.receive(self._receive_timeout(now, deadline))
         self.tick()
         if self.take(batch, now):
             deadline = time.monotonic()
         if time.monotonic() >= deadline:
-            self._step()
+            self.step()
 
     def take(self, batch: list[tuple[Message, Peer]], now: float) -> bool:
         """Answer a batch of input; True when, in lockstep, the step is due at once."""
@@ -118,7 +118,8 @@ class _ServeLoop:
         """When the next step is due (wall clock), as things stand."""
         return self._deadline(time.monotonic())
 
-    def _heartbeat(self, now: float) -> None:
+    def heartbeat(self, now: float) -> None:
+        """A HEARTBEAT when one is due (wall clock)."""
         if now >= self.next_heartbeat:
             self.link.send(self.vehicle.heartbeat())
             self.next_heartbeat += HEARTBEAT_PERIOD_S
@@ -178,7 +179,8 @@ class _ServeLoop:
             self.vehicle.counters.answer_latency.append(time.monotonic() - self.published)
             self.published = None
 
-    def _step(self) -> None:
+    def step(self) -> None:
+        """One plant step and the telemetry it makes due."""
         vehicle = self.vehicle
         if self.published is not None and vehicle.counters.answer_latency:
             vehicle.counters.unanswered += 1
