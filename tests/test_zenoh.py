@@ -576,8 +576,8 @@ def test_a_skipped_message_is_dropped_on_arrival_and_counted(vehicle_and_client,
     veh.send(b"\xfd attitude", "ATTITUDE")
     veh.send(b"\xfd odometry", "ODOMETRY")
     got, end = [], time.monotonic() + 5.0
-    while not got and time.monotonic() < end:
-        got = cli.receive(0.1)
+    while (not got or cli.skipped == 0) and time.monotonic() < end:  # lanes may reorder them
+        got += cli.receive(0.1)
     assert [d for d, _ in got] == [b"\xfd odometry"]
     assert cli.skipped == 1
 
