@@ -12,7 +12,7 @@ import argparse
 import signal
 import sys
 from pathlib import Path
-from typing import Any, BinaryIO, TextIO
+from typing import TYPE_CHECKING, Any, BinaryIO, TextIO
 
 from wpt_service.cli.args import BadInputError, check_output, wait_mode
 from wpt_service.cli.config import controller_config, resolve, service_settings
@@ -31,6 +31,9 @@ from wpt_service.cli.warmup import settle_heap
 from wpt_service.links.link import Waiter
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
+
+if TYPE_CHECKING:
+    from wpt_service.service.daemon import Service
 
 EXIT_OF = {
     "complete": EXIT_OK,
@@ -151,15 +154,18 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     return services, tlogs, session
 
 
-def _waiter(services: dict, session: object) -> Waiter:
+def _waiter(services: dict[str, Service], session: object) -> Waiter:
     """One wait over every vehicle's link: over Zenoh one subscription for them all (made
     before any vehicle's setup: their transports hear only what it hands them), over UDP a
     selector over their sockets."""
     if session is not None:
-        from wpt_service.links.zenoh_link import ZenohFleetWaiter
+        from wpt_service.links.zenoh_link import ZenohFleetWaiter, ZenohTransport
         from wpt_service.service.daemon import BLOCK_WAKE_S
 
-        return ZenohFleetWaiter([s.link.transport for s in services.values()], BLOCK_WAKE_S)
+        transports = [s.link.transport for s in services.values()]
+        zenoh = [t for t in transports if isinstance(t, ZenohTransport)]
+        assert len(zenoh) == len(transports)  # with a session every link is over Zenoh
+        return ZenohFleetWaiter(zenoh, BLOCK_WAKE_S)
     from wpt_service.links.udp import UdpWaiter
 
     return UdpWaiter()

@@ -99,6 +99,32 @@ def _rows_as_tuples(block: np.ndarray) -> list[tuple[float, ...]]:
     return cast(list[tuple[float, ...]], np.ascontiguousarray(block).view(row).ravel().tolist())
 
 
+def _row(
+    t: float,
+    eta: tuple[float, ...],
+    nu: tuple[float, ...],
+    res: StepResult,
+    actual: tuple[float, float, float],
+    waypoints: Sequence[Waypoint],
+) -> tuple[Any, ...]:
+    """One control period's values, in the order of `Trace`'s fields."""
+    c, state, law, sat = res.command, res.state, res.law, res.saturation
+    idx = state.guidance.index
+    return (
+        t,
+        eta,
+        nu,
+        (c.rpm, c.rudder, c.dive),
+        actual,
+        waypoints[idx].speed if waypoints else 0.0,
+        len(waypoints) if res.complete else idx,
+        law.v2 if law is not None else math.nan,
+        state.controller.w_hat,
+        sat.any,
+        sat.thrust,
+    )
+
+
 @dataclass
 class Trace:
     """Per-control-period samples (bounded `Series`), turned into arrays by `arrays`; the one
@@ -126,19 +152,8 @@ class Trace:
         waypoints: Sequence[Waypoint],
     ) -> None:
         """One control period: the state the step saw and what it decided."""
-        self.t.append(t)
-        self.eta.append(eta)
-        self.nu.append(nu)
-        c = res.command
-        self.command.append((c.rpm, c.rudder, c.dive))
-        self.actual.append(actual)
-        idx = res.state.guidance.index
-        self.u_d.append(waypoints[idx].speed if waypoints else 0.0)
-        self.index.append(len(waypoints) if res.complete else idx)
-        self.v2.append(res.law.v2 if res.law is not None else math.nan)
-        self.w_hat.append(res.state.controller.w_hat)
-        self.saturated.append(res.saturation.any)
-        self.thrust_saturated.append(res.saturation.thrust)
+        for f, value in zip(fields(self), _row(t, eta, nu, res, actual, waypoints), strict=True):
+            getattr(self, f.name).append(value)
 
     def record_flight(self, rec: np.ndarray, waypoints: Sequence[Waypoint]) -> None:
         """Control periods as _fly records them (autopilot.REC_*), as `record` would have."""
@@ -189,23 +204,7 @@ class TraceRows:
         waypoints: Sequence[Waypoint],
     ) -> None:
         """As `Trace.record`."""
-        c, state, law, sat = res.command, res.state, res.law, res.saturation
-        idx = state.guidance.index
-        self.rows.append(
-            (
-                t,
-                eta,
-                nu,
-                (c.rpm, c.rudder, c.dive),
-                actual,
-                waypoints[idx].speed if waypoints else 0.0,
-                len(waypoints) if res.complete else idx,
-                law.v2 if law is not None else math.nan,
-                state.controller.w_hat,
-                sat.any,
-                sat.thrust,
-            )
-        )
+        self.rows.append(_row(t, eta, nu, res, actual, waypoints))
 
     def trace(self) -> Trace:
         out = Trace()

@@ -65,7 +65,8 @@ class Waiter(Protocol):
     """One blocking wait over many transports (a fleet served by one loop): `wait` returns
     the keys (given to `add`) of those with input waiting, each then read with receive(0).
     `add` and `remove` belong to the waiting thread; `wake`, from any thread, ends a wait
-    early. UDP: `udp.UdpWaiter`; Zenoh: `zenoh_link.ZenohWaiter`."""
+    early. UDP: `udp.UdpWaiter`; Zenoh: `zenoh_link.ZenohWaiter` (a doorbell per transport)
+    and `zenoh_link.ZenohFleetWaiter` (one subscription for a fleet)."""
 
     def add(self, key: object, transport: Transport) -> None: ...
 

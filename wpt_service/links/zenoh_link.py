@@ -512,22 +512,22 @@ class ZenohFleetWaiter:
     def __init__(self, transports: list[ZenohTransport], tick_s: float) -> None:
         if not transports:
             raise ValueError("a ZenohFleetWaiter needs the fleet's transports")
-        session = transports[0].session
+        session, role = transports[0].session, transports[0].role
+        if any(t.session is not session or t.role != role for t in transports):
+            raise ValueError("a ZenohFleetWaiter's transports share one session and one role")
         self._by_id = {t.vehicle_id: t for t in transports}
         for t in transports:
             t.feed()
         self._keys: dict[str, object] = {}
         # the fleet's side: clients hear every vehicle's tx, vehicles every vehicle's rx
-        listen = (
-            vehicle_key("*", "tx", "**")
-            if transports[0].role == "client"
-            else vehicle_key("*", "rx")
+        listen, tick = (
+            (vehicle_key("*", "tx", "**"), vehicle_key("_tick", "tx", "_tick"))
+            if role == "client"
+            else (vehicle_key("*", "rx"), vehicle_key("_tick", "rx"))
         )
         self._sub = session.declare_subscriber(listen, zenoh.handlers.FifoChannel(CHANNEL_CAPACITY))
         self._tick = session.declare_publisher(
-            vehicle_key("_tick", "tx", "_tick")
-            if transports[0].role == "client"
-            else vehicle_key("_tick", "rx"),
+            tick,
             encoding=zenoh.Encoding(WAKE_ENCODING),
             allowed_destination=zenoh.Locality.SESSION_LOCAL,
         )
