@@ -316,6 +316,31 @@ def test_a_vehicle_with_input_is_passed_when_its_link_rings() -> None:
     assert rung >= 15  # each ring passed at once, not at the next watch (0.04 s: ~1)
 
 
+def test_a_vehicle_whose_input_flows_gets_no_extra_watch_passes() -> None:
+    waiter = FakeWaiter()
+    s = FlyingService([Flight.ON] * 1000)
+    fleet = Fleet({"a": s}, waiter)  # type: ignore[arg-type, dict-item]
+    t = threading.Thread(target=fleet.run)
+    t.start()
+    deadline = time.monotonic() + 5.0
+    while not waiter.keys and time.monotonic() < deadline:
+        time.sleep(0.005)  # joined
+    before, rings = len(s.woke), 0
+    for _ in range(30):  # input every ~10 ms for 0.3 s: six watch intervals
+        n = len(s.woke)
+        with waiter.cond:
+            waiter.ringing.extend(waiter.keys)
+            waiter.cond.notify()
+        rings += 1
+        while len(s.woke) == n and time.monotonic() < deadline:
+            time.sleep(0.001)  # its pass for this input
+        time.sleep(0.01)
+    passes = len(s.woke) - before
+    s.script.clear()
+    t.join(5.0)
+    assert passes == rings  # one pass per input: the watch passes only idle vehicles
+
+
 def test_the_udp_waiter_names_the_links_with_input_and_wakes_early() -> None:
     a, b = (
         UdpTransport(bind=("127.0.0.1", 0), outputs=[]),

@@ -14,6 +14,7 @@ data; the command line turns them into a table and an exit status.
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -90,6 +91,7 @@ class _Turn:
         self.ended = threading.Event()
         self.flight = Flight.OVER
         self.error: BaseException | None = None
+        self.passed = -math.inf  # when the loop last passed it (time.monotonic)
 
 
 class FlightLoop:
@@ -100,11 +102,11 @@ class FlightLoop:
     again, or returns (the flight is over: the thread finishes it). The loop waits on every
     flying vehicle's link at once (a `Waiter`), and passes each vehicle with input waiting
     through `Service.fly_once` with the time it woke for it (the latency's start); every
-    vehicle also passes at least each BLOCK_WAKE_S, which watches its link and sends its
-    ground-station HEARTBEAT. An exception from one vehicle's pass ends that vehicle's turn
-    and is raised in its own thread; the loop flies on. Should the loop itself fail (its
-    wait), every turn ends with that error, and so does every later one: no vehicle's thread
-    is left waiting for a loop that is gone.
+    vehicle also passes at least each BLOCK_WAKE_S (after those with input), which watches
+    its link and sends its ground-station HEARTBEAT. An exception from one vehicle's pass
+    ends that vehicle's turn and is raised in its own thread; the loop flies on. Should the
+    loop itself fail (its wait), every turn ends with that error, and so does every later
+    one: no vehicle's thread is left waiting for a loop that is gone.
     """
 
     def __init__(self, waiter: Waiter) -> None:
@@ -167,6 +169,7 @@ class FlightLoop:
 
     def _pass(self, key: int, woke: float) -> None:
         turn = self._flying[key]
+        turn.passed = woke
         try:
             flight = turn.service.fly_once(0.0, woke)
         except Exception as exc:  # this vehicle's turn ends; its thread raises it
@@ -194,12 +197,21 @@ class FlightLoop:
             ready = self._waiter.wait(max(0.0, next_watch - time.monotonic()))
             woke = time.monotonic()
             ready.extend(self._join())
-            if woke >= next_watch:
-                ready = list(self._flying)  # every vehicle: its link watch, its HEARTBEAT
-                next_watch = woke + BLOCK_WAKE_S
             for key in ready:
                 if key in self._flying:
                     self._pass(key, woke)
+            if woke >= next_watch:
+                self._watch(woke)
+                next_watch = woke + BLOCK_WAKE_S
+
+    def _watch(self, now: float) -> None:
+        """Pass each vehicle not passed for BLOCK_WAKE_S (its link watch, its HEARTBEAT),
+        after those with input. One whose states flow is passed for them anyway: at 32
+        vehicles, passing all of them at each watch made a batch of 32 every 50 ms, and a
+        state waiting behind it was answered ~1 ms late."""
+        for key in [k for k, t in self._flying.items() if now - t.passed >= BLOCK_WAKE_S]:
+            if key in self._flying:
+                self._pass(key, now)
 
 
 class Fleet:
