@@ -78,6 +78,14 @@ DEFAULT_INTERVALS = {
     "HOME_POSITION": 5.0,
     "GPS_GLOBAL_ORIGIN": 5.0,
 }
+#: Each stream's phase, in steps: stream k is first due k steps after it starts (modulo its
+#: interval), so that the 10 Hz streams of a 50 Hz vehicle fall on different steps rather
+#: than all on one. Sent together (ATTITUDE, LOCAL_POSITION_NED, ACTUATOR_CONTROL_TARGET and
+#: GLOBAL_POSITION_INT, whose geodesy costs ~0.2 ms), they made every fifth step of a fleet's
+#: vehicle ~0.4 ms longer and the vehicles after it late: at 32 vehicles in one `wpt-sim
+#: --fleet`, the services' state-to-setpoint p99 was 4.3-4.9 ms with one phase, 2.0-2.5 ms
+#: with these (benchmarks/bench_fleet.py).
+STREAM_PHASES = {"ODOMETRY": 0, **{name: k for k, name in enumerate(DEFAULT_INTERVALS, 1)}}
 MSG_IDS = {
     name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
     for name in [*DEFAULT_INTERVALS, "ODOMETRY", "HEARTBEAT", "AUTOPILOT_VERSION"]
@@ -738,15 +746,18 @@ class SimVehicle:
         return None
 
     def due_telemetry(self) -> Iterator[Message]:
-        """Telemetry whose interval has elapsed (vehicle time), then pending events; built one
-        at a time, so that the caller sends ODOMETRY (first in `intervals`) before the rest is
-        built (GLOBAL_POSITION_INT's geodesy alone costs ~0.2 ms: built first, it made the
-        state 0.9 ms late at the p99 in real time)."""
+        """Telemetry whose interval has elapsed (vehicle time; each stream at its phase,
+        STREAM_PHASES), then pending events; built one at a time, so that the caller sends
+        ODOMETRY (first in `intervals`) before the rest is built (GLOBAL_POSITION_INT's
+        geodesy alone costs ~0.2 ms: built first, it made the state 0.9 ms late at the p99
+        in real time)."""
         t = self.t
         if t > self._next_lapse:
             self._reschedule()  # a requester fell silent: its wishes lapse
         for name, interval in list(self._effective.items()):
-            due = self._next_due.get(name, t)
+            due = self._next_due.get(name)
+            if due is None:  # the stream (re)starts: at its phase (STREAM_PHASES)
+                due = self._next_due[name] = t + (STREAM_PHASES.get(name, 0) * self.dt) % interval
             if t + 1e-9 >= due:
                 # keep the phase: no drift, no burst after a pause
                 nxt = due + interval

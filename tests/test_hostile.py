@@ -407,6 +407,24 @@ def test_a_lone_requester_gets_its_rate_even_below_the_default_and_0_restores_it
     assert sim.stream_intervals()["ATTITUDE"] == pytest.approx(0.1)  # the default again
 
 
+def test_the_default_streams_fall_on_different_steps_at_their_rates() -> None:
+    sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
+    streams = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ACTUATOR_CONTROL_TARGET")
+    steps = []  # the names each step sent, over 2 s
+    for _ in range(100):
+        sim.advance()
+        steps.append([m.get_type() for m in sim.due_telemetry()])
+    assert all(names[0] == "ODOMETRY" for names in steps)  # every step, first
+    assert max(sum(n in streams for n in names) for names in steps) == 1  # never two at once
+    counts = {s: sum(names.count(s) for names in steps) for s in streams}
+    assert counts == {  # each at its default rate (10, 10, 5 and 10 Hz)
+        "ATTITUDE": 20,
+        "LOCAL_POSITION_NED": 20,
+        "GLOBAL_POSITION_INT": 10,
+        "ACTUATOR_CONTROL_TARGET": 20,
+    }
+
+
 def test_a_silent_requesters_rate_lapses() -> None:
     from sim_vehicle.vehicle import REQUEST_TIMEOUT_S
 
