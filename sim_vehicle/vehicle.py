@@ -505,22 +505,28 @@ class SimVehicle:
     def _note_sender(self, sender: tuple[int, int], now: float) -> None:
         if sender not in self._heard and len(self._heard) >= MAX_REQUESTERS:
             self._heard.pop(min(self._heard, key=self._heard.__getitem__))  # the stalest
+        back = not self._live(sender)
         self._heard[sender] = now
+        if back and self.requests:  # a client (again): the default schedule is its wish
+            self._reschedule()
 
     def stream_intervals(self) -> dict[str, float]:
         """The interval each stream is sent at, s. One link serves every client (one socket,
-        or Zenoh's shared keys), so a stream carries the fastest rate any live requester
-        asked for: a client asking for less cannot slow another's stream (wpt run's ODOMETRY
-        stays at its rate whatever a ground station asks). A requester's wish lapses when it
-        has been silent for REQUEST_TIMEOUT_S; with no live wish the default schedule holds;
-        when every live wish is "off", the stream stops."""
+        or Zenoh's shared keys), so a stream carries the fastest rate any live client wants:
+        a client asking for less cannot slow another's stream (wpt run's ODOMETRY stays at
+        its rate whatever a ground station asks), and a live client that asked nothing about
+        a stream wants its default schedule. A client is live while heard within
+        REQUEST_TIMEOUT_S (its wishes lapse after); with no live wish the default holds; when
+        every live client wished a stream "off", it stops (a fleet's `wpt run` declines the
+        telemetry it never reads: a ground station watching the same vehicle still gets it)."""
         out: dict[str, float] = {}
+        clients = [s for s in self._heard if self._live(s)]
         for name in {**self.intervals, **self.requests}:
-            live = [v for s, v in self.requests.get(name, {}).items() if self._live(s)]
-            if not live:
-                if name in self.intervals:
-                    out[name] = self.intervals[name]
-                continue
+            wishes = self.requests.get(name, {})
+            live = [v for s, v in wishes.items() if self._live(s)]
+            default = self.intervals.get(name)
+            if default is not None and (not live or any(c not in wishes for c in clients)):
+                live.append(default)  # nobody asked, or someone live did not: the default
             on = [v for v in live if v is not None]
             if on:
                 out[name] = min(on)
@@ -536,7 +542,8 @@ class SimVehicle:
         remaining wish can lapse (a sender heard later only moves that later)."""
         for name, wishes in self.requests.items():
             self.requests[name] = {s: v for s, v in wishes.items() if self._live(s)}
-        senders = {s for wishes in self.requests.values() for s in wishes}
+        # every client's lapse counts: a silent one's default wish goes with it
+        senders = [s for s in self._heard if self._live(s)] if self.requests else []
         self._next_lapse = min(
             (self._heard.get(s, -math.inf) + REQUEST_TIMEOUT_S for s in senders), default=math.inf
         )

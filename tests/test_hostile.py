@@ -407,6 +407,25 @@ def test_a_lone_requester_gets_its_rate_even_below_the_default_and_0_restores_it
     assert sim.stream_intervals()["ATTITUDE"] == pytest.approx(0.1)  # the default again
 
 
+def test_a_stream_declined_by_one_client_still_reaches_a_client_that_asked_nothing() -> None:
+    from sim_vehicle.vehicle import REQUEST_TIMEOUT_S
+
+    sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
+    wpt, ground_station = (240, 191), (255, 190)
+    gcs_heartbeat = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+    )
+    assert _ask(sim, wpt, mavlink.MAVLINK_MSG_ID_ATTITUDE, -1) == mavlink.MAV_RESULT_ACCEPTED
+    assert "ATTITUDE" not in sim.stream_intervals()  # its lone client declined it
+    sim.handle(_from(ground_station, gcs_heartbeat), sim.t)
+    assert sim.stream_intervals()["ATTITUDE"] == pytest.approx(0.1)  # the default, for it
+    for _ in range(round((REQUEST_TIMEOUT_S + 1.0) / sim.dt)):  # it falls silent; wpt talks
+        sim.advance()
+        list(sim.due_telemetry())
+        sim.handle(_from(wpt, gcs_heartbeat), sim.t)
+    assert "ATTITUDE" not in sim.stream_intervals()  # gone with it
+
+
 def test_the_default_streams_fall_on_different_steps_at_their_rates() -> None:
     sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     streams = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ACTUATOR_CONTROL_TARGET")

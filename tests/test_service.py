@@ -19,6 +19,7 @@ from wpt_service.core.controller import default_config
 from wpt_service.core.model import load_vehicle
 from wpt_service.core.plant import PlantState
 from wpt_service.service.daemon import (
+    UNREAD_TELEMETRY,
     FlightEndedError,
     Phase,
     Service,
@@ -95,6 +96,32 @@ def test_a_vehicle_that_restarts_mid_flight_is_set_up_again(caplog) -> None:
     assert "setting it up again" in caplog.text
     assert same_items(w.vehicle.mission.mission, ITEMS)  # uploaded again to the new vehicle
     assert not w.vehicle.armed
+
+
+def test_a_service_declines_the_telemetry_its_link_skips_also_after_a_restart() -> None:
+    w = world()
+    w.link.transport.ignore = frozenset()  # type: ignore[attr-defined] - keyed, as Zenoh's
+    assert w.link.skip(UNREAD_TELEMETRY)  # as a fleet's services do
+    streams: dict[str, set[str]] = {}
+
+    def watch(world: SimWorld) -> None:
+        v = world.vehicle
+        if "before" not in streams and v.t >= 5.0:
+            streams["before"] = set(v.stream_intervals())
+            world.restart(fresh_like(v))
+
+    w.on_step = watch
+    assert service(w).run() is True
+    after = set(w.vehicle.stream_intervals())  # the restarted vehicle, set up again
+    for seen in (streams["before"], after):
+        assert "ODOMETRY" in seen and "SYS_STATUS" in seen
+        assert not seen & UNREAD_TELEMETRY
+
+
+def test_a_service_whose_link_skips_nothing_declines_nothing() -> None:
+    w = world()
+    assert service(w).run() is True
+    assert set(w.vehicle.stream_intervals()) >= UNREAD_TELEMETRY
 
 
 def test_a_slowed_stream_counts_overruns_and_asks_for_the_rate_again(caplog) -> None:

@@ -97,6 +97,7 @@ class Link:
         self.codec = codec
         self.tlog = tlog
         self.wait = wait
+        self.skipping: frozenset[str] = frozenset()  # what `skip` drops on arrival
 
     @property
     def wait(self) -> str:
@@ -140,7 +141,7 @@ class Link:
         counted then (the skipped frames' sequence numbers are never seen)."""
         if self.tlog is not None or not hasattr(self.transport, "ignore"):
             return False
-        self.transport.ignore = frozenset(names)
+        self.transport.ignore = self.skipping = frozenset(names)
         self.codec.stats.counts_loss = False
         return True
 

@@ -569,6 +569,31 @@ class Service:
             raise ServiceError(
                 f"the vehicle refused ODOMETRY at {1 / self.period:g} Hz (MAV_RESULT {r})"
             )
+        self._decline_skipped()
+
+    def _decline_skipped(self) -> None:
+        """SET_MESSAGE_INTERVAL(-1), "off", for each stream the link skips on arrival
+        (Link.skip: a fleet's services, UNREAD_TELEMETRY): the vehicle need not build nor
+        send what this service never reads. Without waiting for the ACKs: a vehicle that
+        refuses sends them on, skipped as before. wpt-sim stops a stream only when no other
+        live client wants it, so a ground station watching the vehicle still gets its
+        telemetry; an autopilot that keeps one rate per link stops it for that link."""
+        for name in sorted(self.link.skipping):
+            self.link.send(
+                mavlink.MAVLink_command_long_message(
+                    self.target[0],
+                    self.target[1],
+                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
+                    0,
+                    getattr(mavlink, f"MAVLINK_MSG_ID_{name}"),
+                    -1,
+                    0,
+                    0,
+                    0,
+                    0,
+                    0,
+                )
+            )
 
     def _hand_over(self) -> None:
         r = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -894,6 +919,7 @@ class Service:
                 if not same_items(got, fence):
                     self._mission_op(lambda c, now: c.upload(fence, now), MISSION_TYPE_FENCE)
             self._hand_over()
+            self._decline_skipped()  # a restarted vehicle forgot what we declined
             self._next_t = None
             # the integral and the dynamic states start afresh (the vehicle may have been
             # anywhere meanwhile); w_hat, bounded by its projection, keeps what it learned
