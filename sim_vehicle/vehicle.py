@@ -234,6 +234,7 @@ class SimVehicle:
         self._next_due: dict[str, float] = {}
         self._effective: dict[str, float] = dict(self.intervals)
         self._next_lapse = math.inf  # vehicle time the earliest wish can lapse
+        self._below_default = False  # a stream slower than its default (see _reschedule)
         self.counters = VehicleCounters()
         self.params: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
         self.controller: tuple[int, int] | None = None  # who holds OFFBOARD control
@@ -507,7 +508,7 @@ class SimVehicle:
             self._heard.pop(min(self._heard, key=self._heard.__getitem__))  # the stalest
         back = not self._live(sender)
         self._heard[sender] = now
-        if back and self.requests:  # a client (again): the default schedule is its wish
+        if back and self._below_default:  # a client (again): the default schedule is its wish
             self._reschedule()
 
     def stream_intervals(self) -> dict[str, float]:
@@ -548,6 +549,10 @@ class SimVehicle:
             (self._heard.get(s, -math.inf) + REQUEST_TIMEOUT_S for s in senders), default=math.inf
         )
         effective = self.stream_intervals()
+        # some stream slower than its default (or off): a new client would change that
+        self._below_default = any(
+            effective.get(name, math.inf) > v + 1e-12 for name, v in self.intervals.items()
+        )
         for name in set(effective) | set(self._effective):
             if effective.get(name) != self._effective.get(name):
                 self._next_due.pop(name, None)

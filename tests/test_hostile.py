@@ -426,6 +426,26 @@ def test_a_stream_declined_by_one_client_still_reaches_a_client_that_asked_nothi
     assert "ATTITUDE" not in sim.stream_intervals()  # gone with it
 
 
+def test_a_flood_of_new_senders_settles_the_streams_once_not_per_sender(monkeypatch) -> None:
+    sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
+    settled = []
+    real = sim._reschedule
+    monkeypatch.setattr(sim, "_reschedule", lambda: (settled.append(1), real())[1])
+    hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, 8, 0, 0, 0, 3)
+    for k in range(200):  # nothing declined: a new client changes nothing
+        sim.handle(_from((100 + k % 100, 1 + k // 100), hb), sim.t)
+    assert not settled
+    sim2 = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
+    _ask(sim2, (240, 191), mavlink.MAVLINK_MSG_ID_ATTITUDE, -1)  # declined by its lone client
+    settled2 = []
+    real2 = sim2._reschedule
+    monkeypatch.setattr(sim2, "_reschedule", lambda: (settled2.append(1), real2())[1])
+    for k in range(200):
+        sim2.handle(_from((100 + k % 100, 1 + k // 100), hb), sim2.t)
+    assert len(settled2) == 1  # the first new client brings the default back; no more after
+    assert sim2.stream_intervals()["ATTITUDE"] == pytest.approx(0.1)
+
+
 def test_the_default_streams_fall_on_different_steps_at_their_rates() -> None:
     sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     streams = ("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ACTUATOR_CONTROL_TARGET")
