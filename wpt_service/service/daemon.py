@@ -579,21 +579,7 @@ class Service:
         live client wants it, so a ground station watching the vehicle still gets its
         telemetry; an autopilot that keeps one rate per link stops it for that link."""
         for name in sorted(self.link.skipping):
-            self.link.send(
-                mavlink.MAVLink_command_long_message(
-                    self.target[0],
-                    self.target[1],
-                    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
-                    0,
-                    getattr(mavlink, f"MAVLINK_MSG_ID_{name}"),
-                    -1,
-                    0,
-                    0,
-                    0,
-                    0,
-                    0,
-                )
-            )
+            self._set_interval(getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), -1)
 
     def _hand_over(self) -> None:
         r = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
@@ -775,14 +761,18 @@ class Service:
     def _ask_for_odometry(self) -> None:
         """SET_MESSAGE_INTERVAL(ODOMETRY, our period) without waiting for its ACK: the stream
         itself is the answer (setup asks through `command`, which waits)."""
+        self._set_interval(mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6)
+
+    def _set_interval(self, msg_id: int, interval_us: float) -> None:
+        """SET_MESSAGE_INTERVAL to the vehicle, its ACK not awaited (-1: off)."""
         self.link.send(
             mavlink.MAVLink_command_long_message(
                 self.target[0],
                 self.target[1],
                 mavlink.MAV_CMD_SET_MESSAGE_INTERVAL,
                 0,
-                mavlink.MAVLINK_MSG_ID_ODOMETRY,
-                self.period * 1e6,
+                msg_id,
+                interval_us,
                 0,
                 0,
                 0,
