@@ -467,7 +467,7 @@ def _fleet_inputs(args: argparse.Namespace) -> tuple:
 
 
 def _main_fleet(args: argparse.Namespace) -> int:
-    """`wpt-sim --fleet FILE`: every vehicle of the file, one thread each (sim_vehicle.fleet)."""
+    """`wpt-sim --fleet FILE`: every vehicle of the file, served by one loop (sim_vehicle.fleet)."""
     from sim_vehicle.fleet import POLL_S, FleetLinks, build_members, serve_fleet, start_of
 
     try:

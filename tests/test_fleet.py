@@ -195,7 +195,8 @@ def test_stopping_a_fleet_stops_every_flight() -> None:
 
 
 class FakeWaiter:
-    """A Waiter over fake links: `ring(key)` marks input waiting, as a transport would."""
+    """A Waiter over fake links: `ring()` marks input waiting on every added link, as their
+    transports would."""
 
     def __init__(self) -> None:
         self.cond = threading.Condition()
@@ -217,6 +218,11 @@ class FakeWaiter:
             self.cond.wait(timeout)
             ready, self.ringing = self.ringing, []
         return [k for k in ready if k in self.keys]
+
+    def ring(self) -> None:
+        with self.cond:
+            self.ringing.extend(self.keys)
+            self.cond.notify()
 
 
 class FlyingService(FakeService):
@@ -296,18 +302,21 @@ def test_a_failed_loop_ends_every_flight_rather_than_leaving_one_waiting() -> No
     assert all("the wait itself failed" in o.detail for o in outcomes.values())
 
 
+def _fly_one(waiter: FakeWaiter) -> tuple[FlyingService, threading.Thread]:
+    """One vehicle flying a long script through a FlightLoop on `waiter`, in a thread."""
+    s = FlyingService([Flight.ON] * 1000)
+    t = threading.Thread(target=Fleet({"a": s}, waiter).run)  # type: ignore[arg-type, dict-item]
+    t.start()
+    return s, t
+
+
 def test_a_vehicle_with_input_is_passed_when_its_link_rings() -> None:
     waiter = FakeWaiter()
-    s = FlyingService([Flight.ON] * 1000)
-    fleet = Fleet({"a": s}, waiter)  # type: ignore[arg-type, dict-item]
-    t = threading.Thread(target=fleet.run)
-    t.start()
+    s, t = _fly_one(waiter)
     time.sleep(0.3)  # joined; passed every BLOCK_WAKE_S (0.05 s) for its link watch
     idle = len(s.woke)
     for _ in range(20):
-        with waiter.cond:
-            waiter.ringing.extend(waiter.keys)
-            waiter.cond.notify()
+        waiter.ring()
         time.sleep(0.002)
     rung = len(s.woke) - idle
     s.script.clear()  # over at the next pass
@@ -318,19 +327,14 @@ def test_a_vehicle_with_input_is_passed_when_its_link_rings() -> None:
 
 def test_a_vehicle_whose_input_flows_gets_no_extra_watch_passes() -> None:
     waiter = FakeWaiter()
-    s = FlyingService([Flight.ON] * 1000)
-    fleet = Fleet({"a": s}, waiter)  # type: ignore[arg-type, dict-item]
-    t = threading.Thread(target=fleet.run)
-    t.start()
+    s, t = _fly_one(waiter)
     deadline = time.monotonic() + 5.0
     while not waiter.keys and time.monotonic() < deadline:
         time.sleep(0.005)  # joined
     before, rings = len(s.woke), 0
     for _ in range(30):  # input every ~10 ms for 0.3 s: six watch intervals
         n = len(s.woke)
-        with waiter.cond:
-            waiter.ringing.extend(waiter.keys)
-            waiter.cond.notify()
+        waiter.ring()
         rings += 1
         while len(s.woke) == n and time.monotonic() < deadline:
             time.sleep(0.001)  # its pass for this input

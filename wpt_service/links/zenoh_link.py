@@ -301,11 +301,12 @@ class ZenohTransport:
         self._spin = False
         self._queue = queue.SimpleQueue()
 
-    def deliver(self, sample: zenoh.Sample) -> bool:
-        """A sample for this transport (fed by a ZenohFleetWaiter); False when skipped or
-        dropped for want of room (counted)."""
+    def deliver(self, sample: zenoh.Sample, name: str | None = None) -> bool:
+        """A sample for this transport (fed by a ZenohFleetWaiter; `name`: its key's last
+        chunk, if the caller has it); False when skipped or dropped for want of room
+        (counted)."""
         q = self._queue
-        if q is None or (self.ignore and self._ignored(sample)):
+        if q is None or (self.ignore and self._ignored(sample, name)):
             return False
         if q.qsize() >= CHANNEL_CAPACITY:
             self.overflow += 1
@@ -344,8 +345,10 @@ class ZenohTransport:
             )
         )
 
-    def _ignored(self, sample: zenoh.Sample) -> bool:
-        if str(sample.key_expr).rpartition("/")[2] in self.ignore:
+    def _ignored(self, sample: zenoh.Sample, name: str | None = None) -> bool:
+        if name is None:
+            name = str(sample.key_expr).rpartition("/")[2]
+        if name in self.ignore:
             self.skipped += 1
             return True
         return False
@@ -560,7 +563,7 @@ class ZenohFleetWaiter:
     def _hand_out(self, sample: zenoh.Sample, ready: list) -> None:
         parts = str(sample.key_expr).split("/")
         t = self._by_id.get(parts[3]) if len(parts) > 3 else None
-        if t is not None and t.deliver(sample):
+        if t is not None and t.deliver(sample, parts[-1]):
             key = self._keys.get(t.vehicle_id)
             if key is not None and key not in ready:
                 ready.append(key)

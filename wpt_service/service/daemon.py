@@ -96,8 +96,9 @@ INSTANT_TOLERANCE_S = 1e-5
 RATE_WINDOW_S = 2.0  # s of vehicle time over which the ODOMETRY rate is checked
 #: The vehicle's telemetry streams for ground stations that the service never reads (its
 #: state is ODOMETRY): a fleet's links skip them on arrival where they can (Link.skip: over
-#: Zenoh by key), undecoded: ~40 % of the frames each service was handed. One vehicle's
-#: `wpt run` reads them all, so that its frames lost on the way are counted.
+#: Zenoh by key), undecoded: ~40 % of the frames each service was handed; and its services
+#: decline them (`Service._decline_skipped`). One vehicle's `wpt run` reads them all, so
+#: that its frames lost on the way are counted.
 UNREAD_TELEMETRY = frozenset(
     {"ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT", "ACTUATOR_CONTROL_TARGET"}
 )
