@@ -12,20 +12,47 @@ KERNELS := $(VENV)/.compiled
 # (pip), for the interoperability tests (tests/test_mavproxy.py)
 MAVPROXY_VENV := .venv-mavproxy
 MAVPROXY := $(MAVPROXY_VENV)/bin/mavproxy.py
-MAVPROXY_VERSION := 1.8.75
+# Installs are pinned: requirements/lock.txt holds every package and version (uv, universal: one
+# file for every platform and Python >= 3.11), refreshed by `make lock` from pyproject.toml and
+# requirements/*.in. `make test-latest` runs the suite against the newest releases instead.
+LOCK := requirements/lock.txt
+MAVPROXY_LOCK := requirements/mavproxy.txt
+# LOCKED=0 (make test-latest): install the newest releases that pyproject.toml admits
+LOCKED ?= 1
+UV_COMPILE = $(BIN)/uv pip compile --quiet --universal --python-version 3.11
 
-.PHONY: demo demo-offline test test-fast test-nojit lint bench docker clean compile
+.PHONY: demo demo-offline test test-fast test-nojit test-latest lock lint bench docker clean compile
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
 		{ echo "make: wpt needs Python >= 3.11 ($(PYTHON) is older or missing); run e.g. make PYTHON=python3.11"; exit 1; }
 	@echo "make: setting up $(VENV) (first run only: about a minute of pip, then ~10 s compiling)"
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
 	@# a line per package as a sign of life; the whole log is kept, and shown if pip fails
-	$(BIN)/pip install --progress-bar off -e '.[dev]' 2>&1 | tee $(VENV)/pip.log | grep -E '^(Collecting|Successfully)'; \
+ifeq ($(LOCKED),1)
+	@echo "make: installing the versions pinned in $(LOCK)"
+	$(BIN)/pip install --quiet --progress-bar off "$$(grep -E '^pip==' $(LOCK))"
+	$(BIN)/pip install --progress-bar off -r $(LOCK) 2>&1 | tee $(VENV)/pip.log | grep -E '^(Collecting|Successfully)'; \
 		test $${PIPESTATUS[0]} -eq 0 || { echo "make: pip install failed (log: $(VENV)/pip.log)"; tail -20 $(VENV)/pip.log; exit 1; }
+	$(BIN)/pip install --quiet --progress-bar off --no-deps --no-build-isolation -e . >> $(VENV)/pip.log 2>&1 || \
+		{ echo "make: installing wpt failed (log: $(VENV)/pip.log)"; tail -20 $(VENV)/pip.log; exit 1; }
+else
+	@echo "make: installing the NEWEST releases pyproject.toml admits (not the lock)"
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --progress-bar off --upgrade -e '.[dev]' 2>&1 | tee $(VENV)/pip.log | grep -E '^(Collecting|Successfully)'; \
+		test $${PIPESTATUS[0]} -eq 0 || { echo "make: pip install failed (log: $(VENV)/pip.log)"; tail -20 $(VENV)/pip.log; exit 1; }
+	$(BIN)/pip freeze --exclude-editable > $(VENV)/installed.txt
+	@echo "make: the newest releases are in $(VENV)/installed.txt (diff it against $(LOCK))"
+endif
+	$(BIN)/pip check
 	touch $(STAMP)
+
+# Refresh the lock after editing pyproject.toml's dependencies or requirements/*.in: newest
+# versions that satisfy them. tests/test_lock.py checks that the lock still covers pyproject.toml.
+lock: $(STAMP)
+	$(UV_COMPILE) pyproject.toml requirements/build.in --extra dev -o $(LOCK)
+	$(UV_COMPILE) requirements/mavproxy.in -o $(MAVPROXY_LOCK)
+	@echo "make: $(LOCK) and $(MAVPROXY_LOCK) refreshed; run make test, then commit them"
 
 # numba's kernel cache, refilled when a kernel's source changes. numba checks only a kernel's
 # own file, so `wpt compile` (every warm-up) recompiles them all when any core source changed
@@ -36,11 +63,12 @@ $(KERNELS): $(STAMP) $(wildcard wpt_service/core/*.py) wpt_service/cli/warmup.py
 
 compile: $(KERNELS)
 
-$(MAVPROXY):
-	@echo "make: installing MAVProxy $(MAVPROXY_VERSION) into $(MAVPROXY_VENV) (first run only)"
+$(MAVPROXY): $(MAVPROXY_LOCK)
+	@echo "make: installing MAVProxy into $(MAVPROXY_VENV) from $(MAVPROXY_LOCK) (first run only, ~30 s)"
 	$(PYTHON) -m venv $(MAVPROXY_VENV)
-	$(MAVPROXY_VENV)/bin/pip install --quiet --progress-bar off MAVProxy==$(MAVPROXY_VERSION) \
+	$(MAVPROXY_VENV)/bin/pip install --quiet --progress-bar off -r $(MAVPROXY_LOCK) \
 		> $(MAVPROXY_VENV)/pip.log 2>&1 || { echo "make: MAVProxy install failed (log: $(MAVPROXY_VENV)/pip.log)"; tail -20 $(MAVPROXY_VENV)/pip.log; exit 1; }
+	@touch $(MAVPROXY)
 
 # the case study over UDP: wpt-sim and wpt run as two processes, in lockstep
 demo: $(KERNELS)
@@ -57,8 +85,13 @@ test: $(KERNELS) $(MAVPROXY)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/python -m pytest -q
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q
 	$(MAKE) --no-print-directory test-nojit
+
+# the whole suite against the newest releases of every dependency, in its own environment
+# (.venv-latest), so that drift shows here before a lock refresh brings it to everyone
+test-latest:
+	$(MAKE) --no-print-directory test VENV=.venv-latest LOCKED=0
 
 # the inner loop (under a minute): no processes, no sockets
 test-fast: $(KERNELS)
@@ -77,4 +110,4 @@ bench: $(KERNELS)
 	$(BIN)/python -m benchmarks
 
 clean:
-	rm -rf $(VENV) $(MAVPROXY_VENV) out .pytest_cache
+	rm -rf $(VENV) .venv-latest $(MAVPROXY_VENV) out .pytest_cache

@@ -29,7 +29,8 @@ from wpt_service.wire.missions import mission_waypoints, read_plan
 PLAN = Path(__file__).resolve().parent.parent / "missions" / "case_study.plan"
 ENV = Environment((100.0, 100.0, 100.0, 0.0, 0.0, 0.0), (0.1, -0.2, 0.0))
 #: run_closed_loop's case study (ENV, 400 s) before this module existed (main at 881d60e):
-#: mission time, final w_hat (float.hex) and a digest of every trace array
+#: mission time and final w_hat (float.hex). Bit-identical on every install seen so far, but
+#: compared to GOLDEN_REL: a library release or another CPU may move the last bits.
 GOLDEN_TIME = "0x1.05ae147ae180dp+8"
 GOLDEN_W_HAT = (
     "0x1.3acbc73f67b8cp+8",
@@ -39,7 +40,28 @@ GOLDEN_W_HAT = (
     "-0x1.a4d65fa0de083p+8",
     "0x1.64ba2bbbbacbdp+6",
 )
-GOLDEN_DIGEST = "4eeeebb2856144a2b894a25dffb9aa63db933cb5bcee504203ce1beaf49ae1a7"
+#: every trace array of that flight as (sum, max |x|) over its finite values, recorded at
+#: 2ac7d34 (the same flight: its time and w_hat are GOLDEN_TIME and GOLDEN_W_HAT). A digest of
+#: the arrays' bytes is not portable: the one recorded at 881d60e held on the machine that CI
+#: ran on until 2026-12-21, while this machine gives another one under every numpy 2.2.6-2.4.6 /
+#: numba 0.61.2-0.68.1 tried, with time and w_hat bit-identical. Bits are promised only within
+#: one install: the three loops below agree bit for bit with each other.
+GOLDEN_TRACE = {
+    "actual": (2230213.059960598, 229.99999999999994),
+    "command": (2231076.410114656, 230.0),
+    "eta": (2244789.5373040684, 157.3758229560568),
+    "index": (33928.0, 6.0),
+    "nu": (25546.54225828904, 2.036610149515465),
+    "saturated": (3985.0, 1.0),
+    "t": (1712041.4000001682, 261.68000000005196),
+    "thrust_saturated": (2990.0, 1.0),
+    "u_d": (26170.0, 2.0),
+    "v2": (1149800.6389325769, 1513.9221110805436),
+    "w_hat": (1722672.777848265, 440.7828438390806),
+}
+#: relative tolerance on the golden values across library versions and machines: a flight
+#: whose every float moved by a few ulps stays well inside it; a changed law does not
+GOLDEN_REL = 1e-9
 
 
 @pytest.fixture(scope="module")
@@ -60,13 +82,34 @@ def digest(res) -> tuple[str, tuple[str, ...], str]:
     return res.sim_time_s.hex(), tuple(w.hex() for w in res.final_w_hat), h.hexdigest()
 
 
-def test_with_every_perturbation_off_the_flight_is_bit_identical_to_before(case) -> None:
+def trace_summary(res) -> dict[str, tuple[float, float]]:
+    out = {}
+    for name, arr in res.trace.arrays().items():
+        finite = arr[np.isfinite(arr)]
+        out[name] = (float(finite.sum()), float(np.abs(finite).max()))
+    return out
+
+
+def test_with_every_perturbation_off_all_three_loops_fly_the_same_flight_bit_for_bit(case) -> None:
     veh, cfg, wps, start = case
-    expected = (GOLDEN_TIME, GOLDEN_W_HAT, GOLDEN_DIGEST)
-    assert digest(run_closed_loop(veh, veh, cfg, wps, start, ENV, duration=400.0)) == expected
-    assert digest(fly(veh, veh, cfg, wps, start, ENV, duration=400.0)) == expected
+    compiled = digest(run_closed_loop(veh, veh, cfg, wps, start, ENV, duration=400.0))
+    assert digest(fly(veh, veh, cfg, wps, start, ENV, duration=400.0)) == compiled
     # the per-period path itself, forced, with nothing perturbed: the same flight
-    assert digest(run_perturbed(veh, veh, cfg, wps, start, ENV, duration=400.0)) == expected
+    assert digest(run_perturbed(veh, veh, cfg, wps, start, ENV, duration=400.0)) == compiled
+
+
+def test_with_every_perturbation_off_the_flight_is_the_one_recorded_before(case) -> None:
+    veh, cfg, wps, start = case
+    res = run_closed_loop(veh, veh, cfg, wps, start, ENV, duration=400.0)
+    assert math.isclose(res.sim_time_s, float.fromhex(GOLDEN_TIME), rel_tol=GOLDEN_REL)
+    for got, want in zip(res.final_w_hat, GOLDEN_W_HAT, strict=True):
+        assert math.isclose(got, float.fromhex(want), rel_tol=GOLDEN_REL), (got, want)
+    summary = trace_summary(res)
+    assert summary.keys() == GOLDEN_TRACE.keys()
+    for name, (total, peak) in GOLDEN_TRACE.items():
+        got_total, got_peak = summary[name]
+        assert math.isclose(got_total, total, rel_tol=GOLDEN_REL), (name, got_total, total)
+        assert math.isclose(got_peak, peak, rel_tol=GOLDEN_REL), (name, got_peak, peak)
 
 
 def test_perturbations_are_off_by_default_and_zero_magnitudes_stay_off() -> None:
