@@ -309,6 +309,7 @@ class SimVehicle:
         return [self.statustext(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)]
 
     def _mission_changed(self) -> None:
+        self._last_current = self.mission.current  # a new mission: nothing of it was left
         self._pending.append(self.mission.mission_current())
 
     def command(self) -> ActuatorCommand:
@@ -594,7 +595,13 @@ class SimVehicle:
         self, msg: Message, p1: float | None, p2: float | None
     ) -> list[Message]:
         seq = _whole(p1, 0, 65535)
-        if seq is None or not self.mission.set_current(seq):
+        if seq is not None and seq == len(self.mission.mission):
+            # one past the last item: the controller reached the last way-point (the `wpt`
+            # interface; MAVLink's spec refuses an out-of-range seq, and so does this vehicle)
+            done = self.mission.complete()
+        else:
+            done = seq is not None and self.mission.set_current(seq)
+        if not done:
             return [self._ack(msg, _DENIED)]
         return [self._ack(msg, _ACCEPTED), *self._current_changed()]
 

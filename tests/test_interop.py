@@ -164,6 +164,16 @@ def test_wpt_uploads_to_and_clears_mavsdks_vehicle_side_mission_server(tmp_path:
         got = from_raw(missions[-1].mission_items)  # the same fields as MissionRaw's items
         assert same_items(got, read_mission(MISSIONS / "case_study.plan").items)
         assert [r.current for r in missions[-1].mission_items].count(1) == 1
+        # it sends no HOME_POSITION: the downloaded plan stands its first way-point in, and says so
+        down = wpt("download", "-o", str(tmp_path / "back.plan"))
+        assert down.returncode == 0, down.stderr
+        assert "sent no HOME_POSITION" in down.stderr and len(down.stderr.splitlines()) == 1
+        back = read_mission(tmp_path / "back.plan")
+        sent = read_mission(MISSIONS / "case_study.plan")
+        assert same_items(back.items, sent.items)
+        first = next(i for i in sent.items if i.command == 16)
+        assert back.home[0:2] == pytest.approx((first.lat, first.lon), abs=1e-7)
+        assert back.home[2] == 0.0
         cl = wpt("clear")
         assert cl.returncode == 0, cl.stderr
         deadline = time.monotonic() + 5.0

@@ -27,6 +27,7 @@ from wpt_service.service.daemon import (
     ServiceSettings,
     VehicleBusyError,
 )
+from wpt_service.wire.codec import mavlink
 from wpt_service.wire.contract import MODE_FAILSAFE, MODE_HOLD, MODE_OFFBOARD
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN
 from wpt_service.wire.mission_protocol import same_items
@@ -225,4 +226,39 @@ def test_a_mission_with_jumps_and_rtl_reports_progress_item_by_item() -> None:
     assert svc.run() is True
     assert [e.reached for e in svc.events] == list(range(9))
     assert [wp.seq for wp in svc.waypoints] == [0, 2, 3, 4, 2, 3, 4, 6, 8]
-    assert reached == [0, 2, 3, 4, 2, 3, 4, 6]  # the last (RTL) ends the flight: no next item
+    assert reached == [0, 2, 3, 4, 2, 3, 4, 6, 8]  # the last (RTL) too: the mission completes
+
+
+def test_a_ground_station_sees_every_way_point_reached_and_the_mission_complete() -> None:
+    """The case study, item 0 a DO_CHANGE_SPEED and way-points 1-6: from the hand-over on
+    MISSION_CURRENT names the NAV item flown (1 on the first leg, never 0), every way-point is
+    reached once, the first and the last included, and the mission ends COMPLETE."""
+    from pathlib import Path
+
+    from wpt_service.wire.missions import read_plan
+
+    plan = read_plan(Path(__file__).resolve().parent.parent / "missions" / "case_study.plan")
+    assert plan.items[0].command == mavlink.MAV_CMD_DO_CHANGE_SPEED
+    vehicle = SimVehicle(VEH, origin=plan.home[0:2], start=PlantState(nu=(1.5, 0, 0, 0, 0, 0)))
+    w = SimWorld(vehicle)
+    seen: list[tuple[str, int, int]] = []  # (message, seq, mission_state) as a peer sees them
+
+    def record(m, _t: float) -> bool:
+        if m.get_type() == "MISSION_ITEM_REACHED":
+            seen.append(("reached", m.seq, -1))
+        elif m.get_type() == "MISSION_CURRENT" and vehicle.armed:
+            seen.append(("current", m.seq, m.mission_state))
+        return False
+
+    w.drop = record
+    svc = Service(w.link, VEH, default_config(VEH), plan.items, out=lambda s: None, clock=w.clock)
+    assert svc.run() is True
+    reached = [seq for kind, seq, _ in seen if kind == "reached"]
+    currents = [(seq, state) for kind, seq, state in seen if kind == "current"]
+    assert reached == [1, 2, 3, 4, 5, 6]
+    assert currents[0] == (1, mavlink.MISSION_STATE_ACTIVE)
+    assert all(seq != 0 for seq, _ in currents)
+    assert [seq for seq, _ in currents if seq != currents[0][0]][:1] == [2]
+    assert currents[-1] == (6, mavlink.MISSION_STATE_COMPLETE)
+    # the vehicle keeps saying COMPLETE after the flight (HOLD, disarmed)
+    assert vehicle.mission.mission_current().mission_state == mavlink.MISSION_STATE_COMPLETE

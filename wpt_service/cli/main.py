@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
@@ -43,10 +44,12 @@ from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.wire.codec import LinkError, load_signing_key
 from wpt_service.wire.fleet_file import FleetFileError
 from wpt_service.wire.geodesy import to_ned
+from wpt_service.wire.mission_commands import MAV_CMD_NAV_WAYPOINT
 from wpt_service.wire.mission_protocol import MissionTransferError
 from wpt_service.wire.missions import (
     Mission,
     MissionFileError,
+    MissionItem,
     mission_waypoints,
     read_mission,
     surface_waypoint,
@@ -335,6 +338,19 @@ def _transfer(action: Callable[[], object], what: str, done: list[str]) -> None:
         raise MissionTransferError(f"{what}: {exc} (the vehicle took: {', '.join(done)})") from None
 
 
+def fallback_home(items: Sequence[MissionItem]) -> tuple[float, float]:
+    """A downloaded plan's home when the vehicle names none (MAVSDK's MissionRawServer and many
+    companion computers send no HOME_POSITION): the first way-point's position, or failing
+    that the first item's that carries one."""
+    flown = [i for i in items if i.command == MAV_CMD_NAV_WAYPOINT] or list(items)
+    for it in flown:
+        if math.isfinite(it.lat) and math.isfinite(it.lon) and (it.lat, it.lon) != (0.0, 0.0):
+            return (it.lat, it.lon)
+    raise MissionTransferError(
+        "no HOME_POSITION from the vehicle and no item with a position to stand in (give --home)"
+    )
+
+
 def cmd_download(args: argparse.Namespace) -> int:
     """Download the vehicle's mission to a file (.plan, or WPL for .waypoints/.txt); to a .plan
     also its geofence and rally points, when the vehicle says it holds them (AUTOPILOT_VERSION
@@ -348,9 +364,16 @@ def cmd_download(args: argparse.Namespace) -> int:
         home = args.home
         if home is None and items:
             msg = request_message(link, target, "HOME_POSITION")
-            if msg is None:
-                raise MissionTransferError("no HOME_POSITION from the vehicle (give --home)")
-            home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
+            if msg is not None:
+                home = (msg.latitude * 1e-7, msg.longitude * 1e-7)
+            else:
+                home = fallback_home(items)
+                print(
+                    f"wpt: system {target[0]} sent no HOME_POSITION: the plan's home is its "
+                    f"first way-point at the surface, {home[0]:.7f}, {home[1]:.7f} "
+                    "(--home LAT,LON sets another)",
+                    file=sys.stderr,
+                )
         extra = {}
         if items and write_mission_kind(args.output) == "plan":
             extra = _download_fence_and_rally(link, target)
@@ -361,7 +384,7 @@ def cmd_download(args: argparse.Namespace) -> int:
             f"wpt: system {target[0]} holds no mission; {args.output} not written", file=sys.stderr
         )
         return EXIT_NOT_COMPLETE
-    mission = Mission(items=tuple(items), home=(*home, 0.0), **extra)
+    mission = Mission(items=tuple(items), home=(float(home[0]), float(home[1]), 0.0), **extra)
     write_mission(mission, args.output)
     also = ""
     if extra:

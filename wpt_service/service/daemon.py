@@ -598,6 +598,10 @@ class Service:
         self._last_sample_wall = self.clock.now()
         # answer the newest state at once: a lockstep vehicle need not wait for its timeout
         self.send_setpoint(NEUTRAL, self._latest_stamp)
+        # from the first leg on, the vehicle's current item is the NAV item flown to (item 0
+        # may be a DO_CHANGE_SPEED, passed through)
+        flying = min(self.ap.guidance.index, len(self.waypoints) - 1)
+        self._set_mission_current(self.waypoints[flying].seq)
         self.out(f"armed, OFFBOARD: flying {len(self.waypoints)} way-points")
 
     # ------------------------------------------------------------------ control
@@ -662,7 +666,16 @@ class Service:
             f"{ev.distance:.2f} m; w_hat = ({w[0]:.0f}, {w[1]:.0f}, {w[2]:.0f}) N"
         )
         nxt = ev.reached + 1
-        seq = self.waypoints[min(nxt, len(self.waypoints) - 1)].seq
+        if nxt < len(self.waypoints):
+            self._set_mission_current(self.waypoints[nxt].seq)
+        else:  # the last way-point: the mission is complete
+            self._set_mission_current(len(self.items or ()))
+
+    def _set_mission_current(self, seq: int) -> None:
+        """MAV_CMD_DO_SET_MISSION_CURRENT, unacknowledged (a lost one is repaired by the next):
+        the vehicle's MISSION_CURRENT names the item being flown and it sends
+        MISSION_ITEM_REACHED for the one left, to every peer. seq = the number of items says
+        the last was reached: the mission is complete (the `wpt` interface; README, `wpt run`)."""
         self.link.send(
             mavlink.MAVLink_command_long_message(
                 self.target[0],

@@ -243,6 +243,15 @@ class MissionServer:
         self.current = seq
         return True
 
+    def complete(self) -> bool:
+        """The mission was flown to its end: MISSION_CURRENT says MISSION_STATE_COMPLETE (and
+        its seq stays at the last item) until the current item is set again or a mission is
+        uploaded. False when there is no mission to complete."""
+        if not self.mission:
+            return False
+        self.current = len(self.mission)
+        return True
+
     def _swap(self, items: Sequence[MissionItem]) -> None:
         self.mission = tuple(items)
         self.current = 0
