@@ -13,6 +13,7 @@ from benchmarks import (
     bench_sweep,
     bench_upload,
     bench_zenoh,
+    study_autopilots,
     study_mismatch,
 )
 
@@ -24,6 +25,7 @@ SUITES = {
     "run": bench_run.main,
     "zenoh": bench_zenoh.main,
     "mismatch": study_mismatch.main,
+    "autopilots": study_autopilots.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
 }

@@ -34,6 +34,7 @@ from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
+from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, MavCodec, load_signing_key
 from wpt_service.wire.contract import vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
@@ -61,6 +62,15 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     add_vehicle_arg(p, "the simulated vehicle, the plant")
+    p.add_argument(
+        "--autopilot",
+        choices=sorted(PROFILES),
+        default="wpt",
+        help="the interface to speak: wpt (default: its own, actuator setpoints in OFFBOARD), "
+        "px4 (a PX4 UUV: OFFBOARD after a second of SET_ATTITUDE_TARGET, left after 1 s "
+        "without), ardupilot (ArduSub: GUIDED, SET_POSITION_TARGET_LOCAL_NED velocity and "
+        "yaw, no ODOMETRY, mission item 0 is home); README, Real autopilots",
+    )
     p.add_argument(
         "--fleet",
         type=Path,
@@ -399,11 +409,13 @@ def _main(args: argparse.Namespace) -> int:
         args.rate,
         start=start,
         perturb=perturb,  # the honest simulator: off by default
+        profile=PROFILES[args.autopilot],
     )
     link = Link(transport, MavCodec(1, 1, signing_key=key), wait=wait_mode(args))
     stop, stopped_by, since = _on_signals([sim])
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
-    print(f"wpt-sim: {veh.name} on {where}, {pace}", flush=True)
+    speaks = "" if args.autopilot == "wpt" else f", as {PROFILES[args.autopilot].title}"
+    print(f"wpt-sim: {veh.name} on {where}, {pace}{speaks}", flush=True)
     try:
         serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
     finally:
@@ -438,6 +450,8 @@ def _fleet_inputs(args: argparse.Namespace) -> tuple:
         given.append("--mavlink")
     if args.vehicle_id != "1":
         given.append("--vehicle-id")
+    if args.autopilot != "wpt":
+        raise BadInputError("--autopilot: a fleet speaks wpt-sim's own interface only, so far")
     if args.wait == "spin":
         raise BadInputError(
             "--wait spin: a fleet is served by one loop that blocks until any vehicle has "

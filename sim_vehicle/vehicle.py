@@ -29,22 +29,22 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from sim_vehicle.inner_loops import InnerGains
+from sim_vehicle.setpoints import make_sink
 from wpt_service.core.environment_models import SeaState
 from wpt_service.core.kinematics import rotation
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState, step
 from wpt_service.core.sensors import NavigationFeed
+from wpt_service.wire.autopilots import PROFILES, AutopilotProfile, px4
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import (
-    INTERFACE_TAG,
     MODE_FAILSAFE,
     MODE_HOLD,
-    MODE_NAMES,
     MODE_OFFBOARD,
     VEHICLE_SENSORS,
     VEHICLE_SENSORS_HEALTH,
-    command_from_controls,
     controls_from_command,
     odometry_message,
 )
@@ -65,6 +65,8 @@ from wpt_service.wire.mission_protocol import MissionServer
 from wpt_service.wire.missions import MissionItem, item_problem
 
 SETPOINT_TIMEOUT_S = 1.0  # s of vehicle time, as PX4's offboard loss timeout COM_OF_LOSS_T
+#: a pause longer than this (vehicle s) ends a run of setpoints (PX4's pre-OFFBOARD stream)
+STREAM_GAP_S = 0.5
 FIRMWARE_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release
 
 #: Default telemetry intervals in seconds of vehicle time (ODOMETRY follows --rate).
@@ -172,8 +174,14 @@ class SimVehicle:
         component: int = 1,
         start: PlantState | None = None,
         perturb: Perturbations | None = None,
+        profile: AutopilotProfile = PROFILES["wpt"],
+        gains: InnerGains = InnerGains(),
     ) -> None:
         self.veh, self.env, self.origin = veh, env, origin
+        self.profile = profile
+        self._twist_frame = profile.odometry_twist_frame or mavlink.MAV_FRAME_BODY_FRD
+        #: what a setpoint does (the profile's message through its inner loops, if any)
+        self.sink = make_sink(profile, veh, gains)
         self.system, self.component = system, component
         self.dt = 1.0 / rate
         self.state = start if start is not None else PlantState()
@@ -221,13 +229,15 @@ class SimVehicle:
         self.breach: str | None = None  # why the vehicle is outside its envelope now
         self.breaches: list[dict[str, Any]] = []  # each breach that tripped the failsafe
         self.armed = False
-        self.mode = MODE_HOLD
-        self.setpoint = ActuatorCommand()
+        self.mode = profile.hold
         self.setpoint_time = -math.inf
-        self.setpoint_stamp = -1  # time_usec of the state the last setpoint answers
+        self.setpoint_stamp = -1  # the stamp of the state the last setpoint answers
+        self._stream_since = -math.inf  # vehicle time the current run of setpoints began
         # ODOMETRY first: in lockstep the controller starts on it while the rest is encoded
         # the default schedule (--rate, the SR_* parameters), for streams nobody asked about
         self.intervals: dict[str, float] = {"ODOMETRY": self.dt, **DEFAULT_INTERVALS}
+        if "ODOMETRY" not in profile.state_streams:  # ArduPilot sends none
+            del self.intervals["ODOMETRY"]
         # SET_MESSAGE_INTERVAL per stream and per requester (system, component); None: off
         self.requests: dict[str, dict[tuple[int, int], float | None]] = {}
         self._heard: dict[tuple[int, int], float] = {}  # vehicle time each sender last spoke
@@ -237,6 +247,7 @@ class SimVehicle:
         self._below_default = False  # a stream slower than its default (see _reschedule)
         self.counters = VehicleCounters()
         self.params: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
+        self.params["FS_SETPOINT_T"] = profile.setpoint_timeout_s
         self.controller: tuple[int, int] | None = None  # who holds OFFBOARD control
         self._pending: list[Message] = []  # event messages to send with the next telemetry
         self._last_current = 0
@@ -252,9 +263,28 @@ class SimVehicle:
         return round(self.state.t * 1e6)
 
     @property
+    def answer_stamp(self) -> int:
+        """The stamp a setpoint answering the current state carries: ODOMETRY's time_usec
+        (SET_ACTUATOR_CONTROL_TARGET.time_usec), or time_boot_ms for the guided profiles'
+        setpoints (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED carry milliseconds)."""
+        if self.profile.setpoint == "SET_ACTUATOR_CONTROL_TARGET":
+            return self.stamp
+        return round(self.state.t * 1e3) & 0xFFFFFFFF
+
+    @property
     def answered(self) -> bool:
         """Has the setpoint that answers the current state arrived?"""
-        return self.setpoint_stamp == self.stamp
+        return self.setpoint_stamp == self.answer_stamp
+
+    @property
+    def flying(self) -> bool:
+        """Armed and in the profile's control mode: setpoints drive the actuators."""
+        return self.armed and self.mode == self.profile.control
+
+    @property
+    def setpoint(self) -> ActuatorCommand:
+        """What the held setpoint asks of the actuators now (thrust zero when none)."""
+        return self.sink.command(self.state, 0.0)
 
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
         return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
@@ -298,11 +328,11 @@ class SimVehicle:
         neutral, control free), with a STATUSTEXT; it is recorded for the report."""
         n, e, d = self.state.eta[0:3]
         self.breach = self.envelope.breach(n, e, d)
-        if self.breach is None or not (self.armed and self.mode == MODE_OFFBOARD):
+        if self.breach is None or not self.flying:
             return []
-        self.mode = MODE_FAILSAFE
+        self.mode = MODE_FAILSAFE if self.profile.name == "wpt" else self.profile.hold
         self.controller = None
-        self.setpoint = ActuatorCommand()
+        self.sink.stop()
         self.breaches.append(
             {"t": self.t, "what": self.breach, "ned_m": [float(n), float(e), float(d)]}
         )
@@ -314,28 +344,16 @@ class SimVehicle:
 
     def command(self) -> ActuatorCommand:
         """What the actuators are asked for now (the mode decides)."""
-        if self.armed and self.mode == MODE_OFFBOARD:
-            return self.setpoint
+        if self.flying:
+            return self.sink.command(self.state, self.dt)
         return ActuatorCommand()
 
     # ------------------------------------------------------------------ physics
     def advance(self) -> list[Message]:
         """One plant step of dt (vehicle time); returns event messages (failsafe)."""
         out: list[Message] = []
-        if (
-            self.armed
-            and self.mode == MODE_OFFBOARD
-            and (self.t - self.setpoint_time > self.params["FS_SETPOINT_T"])
-        ):
-            self.mode = MODE_FAILSAFE
-            self.controller = None  # control is free again: a fresh hand-over takes it
-            self.setpoint = ActuatorCommand()
-            out.append(
-                self.statustext(
-                    f"FAILSAFE: no setpoint for {self.params['FS_SETPOINT_T']:.1f} s, thrust zero",
-                    mavlink.MAV_SEVERITY_CRITICAL,
-                )
-            )
+        if self.flying and self.t - self.setpoint_time > self.params["FS_SETPOINT_T"]:
+            out.append(self._setpoints_lost())
         if self.sea is not None:
             w, current = self.sea.next()
             self.env = Environment(w, current)
@@ -343,6 +361,26 @@ class SimVehicle:
         if self.feed is not None:
             self.seen = self.feed.observe(self.state.eta, self.state.nu)
         return out + self._check_envelope()
+
+    def _setpoints_lost(self) -> Message:
+        """No setpoint for FS_SETPOINT_T in the control mode, as each autopilot reacts: wpt
+        to FAILSAFE (control free, a fresh hand-over takes it), PX4 out of OFFBOARD to Hold,
+        ArduSub drops the guided target and stops, still in GUIDED."""
+        lost = self.params["FS_SETPOINT_T"]
+        self.sink.stop()
+        if self.profile.name == "ardupilot":
+            self.setpoint_time = math.inf  # said once; the next setpoint resumes
+            return self.statustext(f"guided target timed out ({lost:.1f} s): stopping")
+        self.controller = None
+        if self.profile.name == "px4":
+            self.mode = self.profile.hold
+            return self.statustext(
+                f"Offboard lost ({lost:.1f} s): Hold", mavlink.MAV_SEVERITY_CRITICAL
+            )
+        self.mode = MODE_FAILSAFE
+        return self.statustext(
+            f"FAILSAFE: no setpoint for {lost:.1f} s, thrust zero", mavlink.MAV_SEVERITY_CRITICAL
+        )
 
     # ------------------------------------------------------------------ messages in
     def handle(self, msg: Message, now: float, wall: float | None = None) -> list[Message]:
@@ -356,7 +394,7 @@ class SimVehicle:
             return out
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             return self._on_command(msg)
-        if kind == "SET_ACTUATOR_CONTROL_TARGET":
+        if kind == self.profile.setpoint:
             self._on_setpoint(msg)
         if kind.startswith("PARAM_"):
             return self._on_param(msg)
@@ -427,22 +465,22 @@ class SimVehicle:
         return events + pending
 
     def _on_setpoint(self, msg: Message) -> None:
-        if msg.target_system not in (0, self.system) or msg.group_mlx != 0:
-            self.counters.setpoints_ignored += 1
-            return
-        c = msg.controls
-        if not all(math.isfinite(x) for x in c[0:3]):
-            self.counters.setpoints_ignored += 1
-            return
-        if not (self.armed and self.mode == MODE_OFFBOARD):
+        if msg.target_system not in (0, self.system):
             self.counters.setpoints_ignored += 1
             return
         if self.controller is not None and _sender(msg) != self.controller:
             self.counters.setpoints_foreign += 1  # OFFBOARD belongs to another controller
             return
-        self.setpoint = command_from_controls(self.veh, c)
+        # PX4 takes setpoints in any mode (a stream must flow before OFFBOARD is accepted);
+        # the others only while flying
+        if not (self.flying or self.profile.prestream_s > 0) or not self.sink.take(msg):
+            self.counters.setpoints_ignored += 1
+            return
+        if self.t - self.setpoint_time > STREAM_GAP_S:
+            self._stream_since = self.t  # a new run of setpoints
         self.setpoint_time = self.t
-        self.setpoint_stamp = int(msg.time_usec)
+        stamp = msg.time_usec if hasattr(msg, "time_usec") else msg.time_boot_ms
+        self.setpoint_stamp = int(stamp)
         self.counters.setpoints += 1
 
     def _ack(self, msg: Message, result: int) -> Message:
@@ -567,29 +605,60 @@ class SimVehicle:
             return [self._ack(msg, _DENIED), self._held_text()]
         self.armed = arm
         if not arm:  # anyone may stop the vehicle
-            self.setpoint = ActuatorCommand()
+            self.sink.stop()
             self.controller = None
         return [self._ack(msg, _ACCEPTED), self.statustext("armed" if arm else "disarmed")]
 
+    def _requested_mode(self, msg: Message, p1: float | None, p2: float | None) -> int | None:
+        """DO_SET_MODE's custom mode, as the profile's firmware reads it: param2 (wpt,
+        ArduPilot), or PX4's main mode in param2 and sub mode in param3; None unless it is
+        a mode this vehicle has and may be asked for."""
+        flags, main = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
+        if flags is None or main is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            return None
+        custom = main
+        if self.profile.name == "px4":
+            sub = _whole(_finite(msg.param3), 0, 255)
+            if sub is None or main > 255:
+                return None
+            custom = px4.custom_mode(main, sub)
+        settable = set(self.profile.modes.values())
+        if self.profile.name == "wpt":
+            settable = {MODE_HOLD, MODE_OFFBOARD}  # FAILSAFE is the vehicle's own
+        return custom if custom in settable else None
+
     def _cmd_set_mode(self, msg: Message, p1: float | None, p2: float | None) -> list[Message]:
-        flags, custom = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
-        if (
-            flags is None
-            or custom is None
-            or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-            or custom not in (MODE_HOLD, MODE_OFFBOARD)
-        ):
+        custom = self._requested_mode(msg, p1, p2)
+        if custom is None:
             return [self._ack(msg, _DENIED)]
-        if custom == MODE_OFFBOARD and self._held_by_other(msg):
+        control = self.profile.control
+        if custom == control and self._held_by_other(msg):
             return [self._ack(msg, _DENIED), self._held_text()]
+        if custom == control and self.profile.prestream_s > 0 and not self._stream_ready(msg):
+            # PX4: OFFBOARD only once setpoints have flowed for about a second
+            return [
+                self._ack(msg, _DENIED),
+                self.statustext(
+                    f"{self.profile.control_mode} needs {self.profile.prestream_s:g} s of "
+                    "setpoints first",
+                    mavlink.MAV_SEVERITY_WARNING,
+                ),
+            ]
         self.mode = custom
-        if custom == MODE_OFFBOARD:
-            self.setpoint_time = self.t  # the hand-over starts the setpoint watchdog
+        if custom == control:
+            if self.profile.prestream_s == 0:  # the hand-over starts the watchdog
+                self.setpoint_time = self.t
             self.controller = _sender(msg)  # one controller at a time: this one
-        else:  # HOLD: anyone may stop the vehicle, and control is free again
-            self.setpoint = ActuatorCommand()
+        else:  # any other mode: thrust zero, fins neutral, control free again
+            self.sink.stop()
             self.controller = None
-        return [self._ack(msg, _ACCEPTED), self.statustext(f"mode {MODE_NAMES[custom]}")]
+        name = self.profile.mode_name(custom)
+        return [self._ack(msg, _ACCEPTED), self.statustext(f"mode {name}")]
+
+    def _stream_ready(self, msg: Message) -> bool:
+        """Setpoints flowing now, for at least the profile's prestream_s."""
+        fresh = self.t - self.setpoint_time <= STREAM_GAP_S
+        return fresh and self.t - self._stream_since >= self.profile.prestream_s - 1e-9
 
     def _cmd_set_mission_current(
         self, msg: Message, p1: float | None, p2: float | None
@@ -617,12 +686,7 @@ class SimVehicle:
 
     def _held_by_other(self, msg: Message) -> bool:
         """OFFBOARD control is held (armed, in OFFBOARD) by another (system, component)."""
-        return (
-            self.controller is not None
-            and self.armed
-            and self.mode == MODE_OFFBOARD
-            and _sender(msg) != self.controller
-        )
+        return self.controller is not None and self.flying and _sender(msg) != self.controller
 
     def _held_text(self) -> Message:
         sysid, comp = self.controller or (0, 0)
@@ -647,14 +711,14 @@ class SimVehicle:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.mode == MODE_FAILSAFE:
+        if self.profile.name == "wpt" and self.mode == MODE_FAILSAFE:
             status = mavlink.MAV_STATE_CRITICAL
         elif self.armed:
             status = mavlink.MAV_STATE_ACTIVE
         else:
             status = mavlink.MAV_STATE_STANDBY
         return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_SUBMARINE, mavlink.MAV_AUTOPILOT_GENERIC, base, self.mode, status, 3
+            mavlink.MAV_TYPE_SUBMARINE, self.profile.mav_autopilot, base, self.mode, status, 3
         )
 
     def autopilot_version(self) -> Message:
@@ -667,7 +731,17 @@ class SimVehicle:
             | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
         )
         return mavlink.MAVLink_autopilot_version_message(
-            caps, FIRMWARE_VERSION, 0, 0, 0, INTERFACE_TAG, b"\0" * 8, b"\0" * 8, 0, 0, 1
+            caps,
+            FIRMWARE_VERSION,
+            0,
+            0,
+            0,
+            self.profile.interface_tag or b"\0" * 8,
+            b"\0" * 8,
+            b"\0" * 8,
+            0,
+            0,
+            1,
         )
 
     def message_by_id(self, msg_id: int) -> Message | None:
@@ -708,7 +782,7 @@ class SimVehicle:
         u, v, w, p, q, r = nu
         t_us = self.stamp
         if name == "ODOMETRY":  # every step: nothing built that it does not carry
-            return odometry_message(t_us, eta, nu)
+            return odometry_message(t_us, eta, nu, self._twist_frame)
         t_ms = round(s.t * 1e3) & 0xFFFFFFFF
         vel = (
             rotation(phi, theta, psi) @ (u, v, w)
@@ -789,7 +863,7 @@ class SimVehicle:
     def status(self) -> dict[str, Any]:
         return {
             "t": self.t,
-            "mode": MODE_NAMES[self.mode],
+            "mode": self.profile.mode_name(self.mode),
             "armed": self.armed,
             "mission_items": len(self.mission.mission),
             "current": self.mission.current,

@@ -378,14 +378,28 @@ def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None
     assert "Traceback" not in out + err
 
 
-@pytest.mark.parametrize(("autopilot", "name"), [(12, "PX4"), (3, "ArduPilot")])
-def test_a_px4_or_ardupilot_vehicle_is_never_armed(autopilot: int, name: str) -> None:
+@pytest.mark.parametrize(
+    ("autopilot", "says"),
+    [(3, "runs ArduSub: `wpt run` does not fly it yet"), (4, "no vehicle interface profile")],
+)
+def test_an_ardupilot_or_unknown_vehicle_is_never_armed(autopilot: int, says: str) -> None:
     from wpt_service.wire.codec import mavlink
 
     status, out, err, kinds = _run_against_a_heartbeat(autopilot)
     assert status == 4, out + err
-    assert f"runs {name}" in err and "nothing was sent" in err
+    assert says in err and "nothing was sent" in err
     # only our heartbeat and the request for the vehicle's: no mission, mode or arm command
+    assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
+
+
+def test_a_px4_vehicle_that_answers_nothing_is_never_armed() -> None:
+    """PX4 is flown (profile px4), but only once it answered setup: a heartbeat alone gets
+    requests and nothing else."""
+    from wpt_service.wire.codec import mavlink
+
+    status, out, err, kinds = _run_against_a_heartbeat(12, "--setup-timeout", "3")
+    assert status == 4, out + err
+    assert "PX4, flown as profile px4" in out and "origin (GPS_GLOBAL_ORIGIN)" in err
     assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
 
 

@@ -292,14 +292,19 @@ def controller_config(conf: ServiceConfig, veh: Vehicle) -> ControllerConfig:
 
 
 def service_settings(
-    conf: ServiceConfig, heartbeat_timeout: float, cruise_speed: float | None
+    conf: ServiceConfig,
+    heartbeat_timeout: float,
+    cruise_speed: float | None,
+    autopilot: str | None = None,
 ) -> ServiceSettings:
-    """wpt run's settings: the configuration's, the heartbeat wait (--timeout) and the
-    mission file's cruise speed (None: the default, for a vehicle's own mission)."""
+    """wpt run's settings: the configuration's, the heartbeat wait (--timeout), the mission
+    file's cruise speed (None: the default, for a vehicle's own mission) and --autopilot
+    (None: the profile the vehicle's HEARTBEAT names)."""
     from wpt_service.service.daemon import ServiceSettings
 
     extra = {} if cruise_speed is None else {"cruise_speed": cruise_speed}
     return ServiceSettings(
+        autopilot=autopilot,
         rate=conf["service.rate_hz"],
         heartbeat_timeout=heartbeat_timeout,
         setup_timeout=conf["service.setup_timeout_s"],

@@ -41,6 +41,7 @@ from wpt_service.cli.perturbation_args import add_perturbation_args
 from wpt_service.cli.vehicle_check import add_vehicle_commands
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.vehicle_file import SCALE_GROUPS
+from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, load_signing_key
 from wpt_service.wire.fleet_file import FleetFileError
 from wpt_service.wire.geodesy import to_ned
@@ -538,7 +539,9 @@ def _start_service(args: argparse.Namespace) -> tuple[Service, BinaryIO | None]:
         veh,
         cfg,
         mission.items if mission else None,
-        service_settings(conf, args.timeout, mission.cruise_speed if mission else None),
+        service_settings(
+            conf, args.timeout, mission.cruise_speed if mission else None, args.autopilot
+        ),
         fence=mission.fence if mission else None,
         rally=mission.rally if mission else (),
         out=lambda s: print(s, flush=True),
@@ -825,10 +828,12 @@ def build_parser() -> argparse.ArgumentParser:
         "run",
         help="fly a mission on a vehicle with the paper's controller",
         description=(
-            "Wait for the vehicle, learn its origin, upload --mission (or download the "
-            "vehicle's), arm, hand over to OFFBOARD and run guidance + controller at --rate Hz "
-            "of the vehicle's clock on its ODOMETRY, sending SET_ACTUATOR_CONTROL_TARGET every "
-            "cycle. Ends the mission with thrust zero, fins neutral, HOLD, disarmed. The "
+            "Wait for the vehicle, pick its interface profile (--autopilot), learn its "
+            "origin, upload --mission (or download the vehicle's), arm, hand over to its "
+            "control mode and run guidance + controller at --rate Hz of the vehicle's clock "
+            "on its ODOMETRY, sending a setpoint every cycle: SET_ACTUATOR_CONTROL_TARGET "
+            "(wpt), SET_ATTITUDE_TARGET in OFFBOARD (px4). Ends the mission with thrust zero, "
+            "fins neutral, the profile's hold mode (HOLD, PX4's Hold), disarmed. The "
             "plan's geofence is uploaded after the mission (a plan without one: the vehicle's "
             "is downloaded) and enforced with the --vehicle's max_depth: a breach aborts the "
             "flight (thrust zero, fins neutral, HOLD, a STATUSTEXT). Exit status: 0 mission "
@@ -854,6 +859,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_vehicle_arg(p, "the model the controller uses (the vehicle itself is the plant)")
     add_controller_args(p)
     add_service_args(p)
+    p.add_argument(
+        "--autopilot",
+        choices=sorted(PROFILES),
+        default=None,
+        help="fly the vehicle as this interface profile, and refuse one whose HEARTBEAT "
+        "names another autopilot (default: the profile its HEARTBEAT and AUTOPILOT_VERSION "
+        "name). wpt: actuator setpoints, the whole controller here; px4: OFFBOARD, "
+        "SET_ATTITUDE_TARGET from the LOS angles and the surge law's thrust, PX4's own "
+        "attitude loop (README, Real autopilots); ardupilot: not flown yet",
+    )
     p.add_argument(
         "--log",
         type=Path,

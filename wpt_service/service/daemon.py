@@ -30,6 +30,7 @@ a refusal that retrying cannot change (a mission the vehicle rejects) fails at o
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import logging
 import math
@@ -46,12 +47,19 @@ from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED
 from wpt_service.core.model import ActuatorCommand, Vehicle, state_problem, top_speed
 from wpt_service.links.link import SPIN_S, SYSTEM_CLOCK, Clock, Link
 from wpt_service.service.connection import find_vehicle, run_exchange
+from wpt_service.wire.autopilots import (
+    PROFILES,
+    AutopilotProfile,
+    UnknownAutopilotError,
+    ardupilot,
+    identify,
+    px4,
+)
+from wpt_service.wire.autopilots.profile import ACTUATORS, ATTITUDE, VELOCITY
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.command_protocol import CommandClient, CommandError
 from wpt_service.wire.contract import (
     INTERFACE_TAG,
-    MODE_HOLD,
-    MODE_OFFBOARD,
     InvalidSampleError,
     VehicleSample,
     controls_from_command,
@@ -108,10 +116,9 @@ class ServiceError(RuntimeError):
     """The vehicle refused a command or a setup step failed."""
 
 
-AUTOPILOT_NAMES = {
-    mavlink.MAV_AUTOPILOT_PX4: "PX4",
-    mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA: "ArduPilot",
-}
+#: vehicle seconds of setpoints sent before asking for the control mode, beyond what the
+#: profile says the autopilot needs (PX4: about a second)
+PRESTREAM_MARGIN_S = 0.3
 
 
 class VehicleBusyError(ServiceError):
@@ -188,6 +195,8 @@ class ServiceSettings:
     #: u_d until a DO_CHANGE_SPEED: the mission file's cruise speed (a vehicle's mission does
     #: not carry one: flying the vehicle's own mission, the default)
     cruise_speed: float = DEFAULT_SPEED_MPS  # m/s
+    #: the vehicle interface profile (wire.autopilots.PROFILES); None: as the vehicle says
+    autopilot: str | None = None
 
 
 class Service:
@@ -230,6 +239,9 @@ class Service:
         self._mismatch: int | None = None  # items the vehicle says it holds, to be judged
         self._continuous = False  # telemetry unbroken (no staleness, no clock jump back)
         self.target = (1, 1)
+        #: how this vehicle is flown (identified in setup, or settings.autopilot)
+        self.profile: AutopilotProfile = PROFILES[settings.autopilot or "wpt"]
+        self._last_eta: tuple[float, ...] | None = None  # the newest accepted state's pose
         self.origin: tuple[float, float] | None = None
         self.waypoints: list[Waypoint] = []
         self.ap = AutopilotState()
@@ -313,7 +325,7 @@ class Service:
             ours = self._continuous
         else:
             armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            ours = armed and hb.custom_mode == MODE_OFFBOARD
+            ours = armed and hb.custom_mode == self.profile.control
         if not ours and hb is None:
             return  # wait for the next HEARTBEAT
         self._mismatch = None
@@ -399,6 +411,35 @@ class Service:
             for msg, _ in self.link.receive(0.01):
                 self._observe(msg)
 
+    def _pick_profile(self, hb: Message) -> AutopilotProfile:
+        """The profile `--autopilot` names, or the one the HEARTBEAT names (an autopilot no
+        profile knows is refused: its custom modes mean other things, PX4's 1 is MANUAL and
+        ArduSub's 1 ACRO, so arming it and asking for a mode would do what nobody asked)."""
+        if self.settings.autopilot is not None:
+            p = PROFILES[self.settings.autopilot]
+            if hb.autopilot != p.mav_autopilot:
+                raise VehicleBusyError(
+                    f"system {self.target[0]} says it is autopilot {hb.autopilot}, not "
+                    f"{p.title} (MAV_AUTOPILOT {p.mav_autopilot}) as --autopilot "
+                    f"{p.name} says; nothing was sent"
+                )
+            return p
+        try:
+            p = identify(hb)
+        except UnknownAutopilotError as exc:
+            raise VehicleBusyError(
+                f"system {self.target[0]}: no vehicle interface profile for {exc} (wpt flies "
+                f"{', '.join(PROFILES)}); nothing was sent"
+            ) from None
+        if p.setpoint == VELOCITY:
+            raise VehicleBusyError(
+                f"system {self.target[0]} runs {p.title}: `wpt run` does not fly it yet "
+                "(wpt-sim --autopilot ardupilot speaks it; README, Real autopilots); "
+                "nothing was sent"
+            )
+        self.out(f"system {self.target[0]}: {p.title}, flown as profile {p.name}")
+        return p
+
     def _check_interface(self) -> None:
         """AUTOPILOT_VERSION must carry the interface tag: a vehicle that does not say it
         speaks wpt's interface is not armed (its modes and setpoints may mean other things)."""
@@ -447,21 +488,18 @@ class Service:
         hb = find_vehicle(self.link, self.settings.heartbeat_timeout, waiting, self.clock)
         self.target = (hb.get_srcSystem(), hb.get_srcComponent())
         self._last_frame_wall = self.clock.now()
-        if hb.autopilot != mavlink.MAV_AUTOPILOT_GENERIC:
-            # its custom modes mean other things (PX4: 1 = MANUAL; ArduSub: 1 = ACRO): arming
-            # it and sending "mode 1" would do what nobody asked for
-            name = AUTOPILOT_NAMES.get(hb.autopilot, f"autopilot {hb.autopilot}")
-            raise VehicleBusyError(
-                f"system {self.target[0]} runs {name}: wpt speaks only wpt-sim's interface "
-                "(MAV_AUTOPILOT_GENERIC, its own custom modes); nothing was sent"
-            )
-        if hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED and hb.custom_mode == MODE_OFFBOARD:
+        self.profile = self._pick_profile(hb)
+        p = self.profile
+        armed = hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
+        if armed and hb.custom_mode == p.control:
             # one controller at a time: someone else is flying it; touch nothing
             raise VehicleBusyError(
-                f"system {self.target[0]} is armed and in OFFBOARD: another controller holds "
-                "it (nothing was sent; stop that controller or put the vehicle in HOLD first)"
+                f"system {self.target[0]} is armed and in {p.control_mode}: another controller "
+                f"holds it (nothing was sent; stop that controller or put the vehicle in "
+                f"{p.hold_mode} first)"
             )
-        self._step("vehicle interface (AUTOPILOT_VERSION)", self._check_interface)
+        if p.interface_tag is not None:
+            self._step("vehicle interface (AUTOPILOT_VERSION)", self._check_interface)
         origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
         if self.items is not None:
             items: list[MissionItem] = self.items
@@ -587,11 +625,11 @@ class Service:
         if r != mavlink.MAV_RESULT_ACCEPTED:
             raise ServiceError(f"the vehicle refused to arm (MAV_RESULT {r})")
         self.handed_over = True  # armed: finish() disarms
-        r = self.command(
-            mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_OFFBOARD
-        )
+        self._prestream()
+        p = self.profile
+        r = self.command(mavlink.MAV_CMD_DO_SET_MODE, *p.set_mode_params(p.control_mode))
         if r != mavlink.MAV_RESULT_ACCEPTED:
-            raise ServiceError(f"the vehicle refused OFFBOARD mode (MAV_RESULT {r})")
+            raise ServiceError(f"the vehicle refused {p.control_mode} mode (MAV_RESULT {r})")
         self._continuous = True
         self._mismatch = None  # what the vehicle said before it took our mission is moot
         self._heartbeat = None  # judge the vehicle by heartbeats from after the hand-over
@@ -602,16 +640,61 @@ class Service:
         # may be a DO_CHANGE_SPEED, passed through)
         flying = min(self.ap.guidance.index, len(self.waypoints) - 1)
         self._set_mission_current(self.waypoints[flying].seq)
-        self.out(f"armed, OFFBOARD: flying {len(self.waypoints)} way-points")
+        self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points")
+
+    def _prestream(self) -> None:
+        """Setpoints before the control mode, for the profile's prestream_s of vehicle time
+        (PX4 accepts OFFBOARD only once a stream flows): each state answered with the neutral
+        setpoint (level at the present heading, no thrust)."""
+        need = self.profile.prestream_s
+        if need <= 0:
+            return
+        first: float | None = None
+        end = self.clock.now() + max(5.0, 10 * need)
+        while self.clock.now() < end:
+            self._stopped_in_setup()
+            for msg, _ in self.link.receive(0.01):
+                self._observe(msg)
+                if msg.get_type() != "ODOMETRY" or not self._from_vehicle(msg):
+                    continue
+                with contextlib.suppress(InvalidSampleError):
+                    self._last_eta = sample_from_odometry(msg, None).eta
+                t = msg.time_usec * 1e-6
+                first = t if first is None else first
+                self.send_setpoint(NEUTRAL, int(msg.time_usec))
+                if t - first >= need + PRESTREAM_MARGIN_S:
+                    return
+        raise ServiceError(
+            f"no ODOMETRY to answer with setpoints before {self.profile.control_mode}"
+        )
 
     # ------------------------------------------------------------------ control
-    def send_setpoint(self, cmd: ActuatorCommand, t_usec: int) -> None:
-        controls = controls_from_command(self.veh, cmd)
-        self.link.send(
-            mavlink.MAVLink_set_actuator_control_target_message(
-                t_usec, 0, self.target[0], self.target[1], controls
+    def send_setpoint(
+        self, cmd: ActuatorCommand, t_usec: int, res: StepResult | None = None
+    ) -> None:
+        """The profile's setpoint: the actuator command (wpt), or, at the guidance level, the
+        LOS angles (15)-(16) of `res` with the surge law's thrust (PX4) or the leg's speed
+        (ArduSub). Without LOS angles (neutral): level at the present heading, no thrust."""
+        p = self.profile
+        if p.setpoint == ACTUATORS:
+            controls = controls_from_command(self.veh, cmd)
+            self.link.send(
+                mavlink.MAVLink_set_actuator_control_target_message(
+                    t_usec, 0, self.target[0], self.target[1], controls
+                )
             )
-        )
+            return
+        los = res.los if res is not None else None
+        psi_now = self._last_eta[5] if self._last_eta is not None else 0.0
+        theta, psi = (los.theta_d, los.psi_d) if los is not None else (0.0, psi_now)
+        t_ms = round(t_usec / 1000)
+        if p.setpoint == ATTITUDE:
+            thrust = cmd.rpm / self.veh.propeller.max_rpm if los is not None else 0.0
+            self.link.send(px4.attitude_target(self.target, t_ms, theta, psi, thrust))
+        else:
+            index = min(self.ap.guidance.index, len(self.waypoints) - 1)
+            speed = self.waypoints[index].speed if los is not None and self.waypoints else 0.0
+            self.link.send(ardupilot.velocity_target(self.target, t_ms, speed, theta, psi))
 
     def control_cycle(self, sample: VehicleSample, received_wall: float) -> None:
         """One control instant: guidance + controller + allocation, setpoint out."""
@@ -631,7 +714,8 @@ class Service:
             return
         self.ap = res.state
         self.last_result = res
-        self.send_setpoint(res.command, msg_stamp(sample.t))
+        self._last_eta = sample.eta
+        self.send_setpoint(res.command, msg_stamp(sample.t), res)
         sent = self.clock.now()
         self.timing.latency.append(sent - received_wall)
         self.sent_wall.append((sample.t, sent))
@@ -802,7 +886,7 @@ class Service:
             return False
         return (
             not (hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            or hb.custom_mode != MODE_OFFBOARD
+            or hb.custom_mode != self.profile.control
         )
 
     def run(self, fly: Callable[[Service], None] | None = None) -> bool:
@@ -940,7 +1024,7 @@ class Service:
         for _ in range(3):
             self.send_setpoint(NEUTRAL, 0)
         for cmd, params in (
-            (mavlink.MAV_CMD_DO_SET_MODE, (mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_HOLD)),
+            (mavlink.MAV_CMD_DO_SET_MODE, self.profile.set_mode_params(self.profile.hold_mode)),
             (mavlink.MAV_CMD_COMPONENT_ARM_DISARM, (0,)),
         ):
             try:

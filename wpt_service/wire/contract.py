@@ -26,7 +26,12 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from wpt_service.core.kinematics import euler_from_quaternion, quaternion_from_euler, unwrap_near
+from wpt_service.core.kinematics import (
+    euler_from_quaternion,
+    quaternion_from_euler,
+    rotation_rows,
+    unwrap_near,
+)
 from wpt_service.core.model import ActuatorCommand, Vehicle
 from wpt_service.wire.codec import Message, mavlink
 
@@ -85,16 +90,25 @@ def command_from_controls(veh: Vehicle, controls: Sequence[float]) -> ActuatorCo
     )
 
 
-def odometry_message(t_usec: int, eta: Sequence[float], nu: Sequence[float]) -> Message:
+def odometry_message(
+    t_usec: int,
+    eta: Sequence[float],
+    nu: Sequence[float],
+    twist_frame: int = mavlink.MAV_FRAME_BODY_FRD,
+) -> Message:
     """The state (eta NED/Euler, nu body) as ODOMETRY; covariances unknown (NaN), as the
-    message's definition asks."""
+    message's definition asks. The linear velocity in the body frame (child_frame_id
+    MAV_FRAME_BODY_FRD), or in NED (MAV_FRAME_LOCAL_NED, as PX4 >= 1.14 sends it); the
+    angular rates are the body's in both."""
     x, y, z, phi, theta, psi = eta
     u, v, w, p, q, r = nu
+    if twist_frame == mavlink.MAV_FRAME_LOCAL_NED:
+        u, v, w = (a * u + b * v + c * w for a, b, c in rotation_rows(phi, theta, psi))
     unknown = [math.nan] + [0.0] * 20
     return mavlink.MAVLink_odometry_message(
         t_usec,
         mavlink.MAV_FRAME_LOCAL_NED,
-        mavlink.MAV_FRAME_BODY_FRD,
+        twist_frame,
         x,
         y,
         z,
@@ -125,7 +139,8 @@ class InvalidSampleError(ValueError):
 
 
 def sample_from_odometry(msg: Message, previous_psi: float | None) -> VehicleSample:
-    """ODOMETRY (MAV_FRAME_LOCAL_NED pose, MAV_FRAME_BODY_FRD twist) -> VehicleSample."""
+    """ODOMETRY (MAV_FRAME_LOCAL_NED pose; twist in MAV_FRAME_BODY_FRD, or in LOCAL_NED as
+    PX4 >= 1.14 sends it, rotated into the body here) -> VehicleSample."""
     q = tuple(float(x) for x in msg.q)
     values = (
         msg.x,
@@ -148,13 +163,19 @@ def sample_from_odometry(msg: Message, previous_psi: float | None) -> VehicleSam
     phi, theta, psi = euler_from_quaternion((qw, qx, qy, qz))
     if previous_psi is not None:
         psi = unwrap_near(psi, previous_psi)
+    u, v, w = float(msg.vx), float(msg.vy), float(msg.vz)
+    if msg.child_frame_id == mavlink.MAV_FRAME_LOCAL_NED:  # R^T v: NED into the body
+        rows = rotation_rows(phi, theta, psi)
+        u, v, w = (rows[0][k] * u + rows[1][k] * v + rows[2][k] * w for k in range(3))
+    elif msg.child_frame_id != mavlink.MAV_FRAME_BODY_FRD:
+        raise InvalidSampleError(f"ODOMETRY twist in frame {msg.child_frame_id}")
     return VehicleSample(
         t=msg.time_usec * 1e-6,
         eta=(float(msg.x), float(msg.y), float(msg.z), phi, theta, psi),
         nu=(
-            float(msg.vx),
-            float(msg.vy),
-            float(msg.vz),
+            u,
+            v,
+            w,
             float(msg.rollspeed),
             float(msg.pitchspeed),
             float(msg.yawspeed),

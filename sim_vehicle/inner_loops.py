@@ -1,0 +1,107 @@
+"""The inner loops an autopilot closes when it is flown at the guidance level (pure).
+
+`wpt-sim --autopilot px4` takes SET_ATTITUDE_TARGET as PX4's UUV attitude controller does
+(`uuv_att_control`): attitude errors to fin deflections by a PD, the thrust to the propeller.
+`wpt-sim --autopilot ardupilot` takes SET_POSITION_TARGET_LOCAL_NED velocity + yaw as
+ArduSub's guided velocity controller does: speed to the propeller (feed-forward and PI),
+heading and climb rate through the same attitude PD. Both are simpler than the firmware (no
+rate loop of its own, no feed-forward of the target's rates, no thrust curve), see the
+README. The fins act through the vehicle's own sign: `fin_signs` reads it off the model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
+from wpt_service.core.plant import Environment, PlantState, step
+
+
+@dataclass(frozen=True)
+class InnerGains:
+    """Attitude PD (fin deflection per rad of error and per rad/s of rate, as a fraction of
+    the fin's travel) and the speed PI (rpm fraction per m/s and per m of speed error)."""
+
+    heading_p: float = 2.0  # full rudder at ~29 deg of heading error
+    heading_d: float = 4.0  # s: damping on yaw rate
+    pitch_p: float = 2.0
+    pitch_d: float = 4.0
+    speed_p: float = 0.5  # of max rpm per m/s of speed error
+    speed_i: float = 0.05  # of max rpm per m of integrated speed error
+    speed_band: float = 0.2  # m/s: the integral runs only this close to the target
+    max_pitch_rad: float = math.radians(30.0)  # climb-rate targets become pitch within this
+
+
+@dataclass(frozen=True)
+class FinSigns:
+    """+1 or -1: the sign of the yaw rate a positive rudder gives, and of the pitch rate a
+    positive dive-plane angle gives, for this vehicle (its model's control derivatives)."""
+
+    rudder: float
+    dive: float
+
+
+def fin_signs(veh: Vehicle) -> FinSigns:
+    """Read off the model: a short run at cruise with a small deflection of each fin."""
+    u0 = 0.5 * top_speed(veh)
+    start = PlantState(nu=(u0, 0, 0, 0, 0, 0))
+    rpm = 0.5 * veh.propeller.max_rpm
+
+    def rates(rudder: float, dive: float) -> tuple[float, float]:
+        s = start
+        for _ in range(10):
+            s = step(s, ActuatorCommand(rpm, rudder, dive), 0.02, veh, Environment())
+        return s.nu[5], s.nu[4]
+
+    r, _ = rates(0.05 * veh.rudder.max_angle, 0.0)
+    _, q = rates(0.0, 0.05 * veh.dive_planes.max_angle)
+    return FinSigns(rudder=1.0 if r > 0 else -1.0, dive=1.0 if q > 0 else -1.0)
+
+
+def wrap(angle: float) -> float:
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def _clip(x: float) -> float:
+    return max(-1.0, min(1.0, x))
+
+
+def attitude_fins(
+    veh: Vehicle,
+    gains: InnerGains,
+    signs: FinSigns,
+    eta: tuple[float, ...],
+    nu: tuple[float, ...],
+    theta_d: float,
+    psi_d: float,
+) -> tuple[float, float]:
+    """Rudder and dive-plane angles (rad) that turn the vehicle toward (theta_d, psi_d)."""
+    e_psi = wrap(psi_d - eta[5])
+    e_theta = wrap(theta_d - eta[4])
+    rudder = _clip(gains.heading_p * e_psi - gains.heading_d * nu[5]) * signs.rudder
+    dive = _clip(gains.pitch_p * e_theta - gains.pitch_d * nu[4]) * signs.dive
+    return rudder * veh.rudder.max_angle, dive * veh.dive_planes.max_angle
+
+
+@dataclass(frozen=True)
+class SpeedLoop:
+    """The speed PI's integral, m (of speed error times time)."""
+
+    integral: float = 0.0
+
+
+def speed_rpm(
+    veh: Vehicle, gains: InnerGains, loop: SpeedLoop, u: float, u_d: float, dt: float
+) -> tuple[float, SpeedLoop]:
+    """Propeller rpm for surge speed u_d: feed-forward (thrust ~ rpm^2 and drag ~ u^2 make the
+    steady rpm about proportional to the speed) plus PI on the error; the integral runs only
+    near the target (within speed_band) and while the propeller is within its limit
+    (conditional integration: no wind-up while the vehicle accelerates or turns)."""
+    feed = u_d / top_speed(veh)
+    err = u_d - u
+    raw = feed + gains.speed_p * err + gains.speed_i * loop.integral
+    out = _clip(raw)
+    integrate = out == raw and abs(err) < gains.speed_band
+    integral = loop.integral + err * dt if integrate else loop.integral
+    return out * veh.propeller.max_rpm, SpeedLoop(integral)

@@ -1,0 +1,145 @@
+"""`wpt-sim --autopilot px4` as real processes: `wpt run` flies it over UDP and Zenoh, and
+MAVSDK (a PX4 client we did not write) judges whether it is PX4 enough: discovery, flight
+mode, arming, offboard attitude control and the offboard-loss timeout."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.conftest import ROOT, client_config, start_sim
+from wpt_service.service.connection import open_link
+from wpt_service.wire.autopilots import PROFILES
+from wpt_service.wire.codec import mavlink
+from wpt_service.wire.missions import read_mission
+
+pytestmark = pytest.mark.integration  # starts processes or opens sockets
+
+CASE = ROOT / "missions" / "case_study.plan"
+HOME = read_mission(CASE).home
+START = ["--start", f"{HOME[0]!r},{HOME[1]!r}", "--u0", "1.5"]
+PX4 = PROFILES["px4"]
+GCS_HEARTBEAT = mavlink.MAVLink_heartbeat_message(
+    mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3
+)
+
+
+def wpt(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "wpt_service.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+def test_wpt_run_flies_the_case_study_on_a_px4_vehicle_over_udp_in_lockstep() -> None:
+    sim = start_sim(
+        "--autopilot", "px4", "--lockstep", "--disturbance", "100,100,100,0,0,0", *START
+    )
+    try:
+        r = wpt("run", "--connect", sim.url, "--mission", str(CASE))
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "PX4, flown as profile px4" in r.stdout and "armed, OFFBOARD" in r.stdout
+    assert "reached 6/6 in" in r.stdout
+
+
+def test_wpt_run_flies_the_case_study_on_a_px4_vehicle_over_zenoh(tmp_path: Path, router) -> None:
+    sim = start_sim(
+        "--autopilot",
+        "px4",
+        "--zenoh",
+        "--vehicle-id",
+        "px",
+        "--zenoh-config",
+        str(client_config(tmp_path, "vehicle", router)),
+        "--lockstep",
+        "--disturbance",
+        "100,100,100,0,0,0",
+        *START,
+    )
+    try:
+        r = wpt(
+            "run",
+            "--connect",
+            "zenoh:px",
+            "--zenoh-config",
+            str(client_config(tmp_path, "service", router)),
+            "--mission",
+            str(CASE),
+            "--autopilot",
+            "px4",
+        )
+    finally:
+        sim.stop()
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "reached 6/6 in" in r.stdout
+
+
+def wait_for(what, seconds: float) -> bool:
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        if what():
+            return True
+        time.sleep(0.05)
+    return what()
+
+
+def test_mavsdk_discovers_arms_and_flies_offboard_attitude_on_wpt_sim_as_px4() -> None:
+    pytest.importorskip("mavsdk", reason="the mavsdk package is a dev dependency")
+    from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Attitude, Offboard
+    from mavsdk.plugins.telemetry import FlightMode, Telemetry
+
+    # x5 real time: MAVSDK's own 20 Hz setpoint stream is still 4 a vehicle second
+    sim = start_sim("--autopilot", "px4", "--speed", "5", *START)
+    peer = open_link(sim.url, system=201)  # a second ground station, to watch the modes
+    peer.send(GCS_HEARTBEAT)
+    mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        assert mav.add_any_connection(f"udpout://127.0.0.1:{sim.port}") == ConnectionResult.SUCCESS
+        system = mav.first_autopilot(10.0)
+        assert system is not None, "MAVSDK did not discover wpt-sim as an autopilot"
+        telemetry, action, offboard = Telemetry(system), Action(system), Offboard(system)
+        assert wait_for(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5.0)
+        action.arm()
+        assert wait_for(lambda: telemetry.armed(), 5.0)
+        offboard.set_attitude(Attitude(0.0, 0.0, 90.0, 0.6))  # heading east
+        time.sleep(0.5)  # 2.5 vehicle seconds of setpoints: more than PX4 asks
+        offboard.start()
+        assert wait_for(lambda: telemetry.flight_mode() == FlightMode.OFFBOARD, 5.0)
+        # the attitude loop turns the vehicle to the commanded heading
+        assert wait_for(lambda: abs(telemetry.heading().heading_deg - 90.0) < 5.0, 30.0), (
+            telemetry.heading()
+        )
+        mav.destroy()  # the setpoints stop with MAVSDK: COM_OF_LOSS_T later, Hold
+        mav = None
+        t0 = time.monotonic()
+        mode, next_hb = None, 0.0
+        while time.monotonic() - t0 < 5.0:
+            if time.monotonic() >= next_hb:  # a peer the vehicle answers: it speaks
+                peer.send(GCS_HEARTBEAT)
+                next_hb = time.monotonic() + 0.5
+            for m, _ in peer.receive(0.05):
+                if m.get_type() == "HEARTBEAT" and m.get_srcSystem() == 1:
+                    mode = m.custom_mode
+            if mode == PX4.hold:
+                break
+        assert mode == PX4.hold, f"still in {PX4.mode_name(mode or 0)}"
+        # about 1 s of vehicle time, 0.2 s of wall clock at x5 (heartbeats come at 1 Hz)
+        assert time.monotonic() - t0 < 2.5
+    finally:
+        if mav is not None:
+            mav.destroy()
+        peer.close()
+        sim.stop()
+    assert math.isfinite(t0)

@@ -1,0 +1,37 @@
+"""Vehicle interface profiles, one module each, found through one registry (PROFILES).
+
+Adding an autopilot: a module with a `PROFILE` and one line below.
+"""
+
+from __future__ import annotations
+
+from wpt_service.wire.autopilots import ardupilot, px4, wpt
+from wpt_service.wire.autopilots.profile import AutopilotProfile
+from wpt_service.wire.codec import Message
+
+PROFILES: dict[str, AutopilotProfile] = {
+    p.name: p for p in (wpt.PROFILE, px4.PROFILE, ardupilot.PROFILE)
+}
+
+
+class UnknownAutopilotError(ValueError):
+    """A vehicle no profile recognises: nothing but requests may be sent to it."""
+
+
+def identify(heartbeat: Message, version: Message | None = None) -> AutopilotProfile:
+    """The profile of the vehicle that sent this HEARTBEAT (and AUTOPILOT_VERSION, when the
+    profile needs its interface tag)."""
+    for profile in PROFILES.values():
+        if heartbeat.autopilot != profile.mav_autopilot:
+            continue
+        if (
+            profile.interface_tag is not None
+            and version is not None
+            and bytes(version.flight_custom_version) != profile.interface_tag
+        ):
+            continue
+        return profile
+    raise UnknownAutopilotError(f"HEARTBEAT autopilot {heartbeat.autopilot}, type {heartbeat.type}")
+
+
+__all__ = ["PROFILES", "AutopilotProfile", "UnknownAutopilotError", "identify"]

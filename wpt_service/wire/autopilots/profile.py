@@ -1,0 +1,71 @@
+"""What a vehicle interface profile says: one autopilot's identity, modes, hand-over, streams,
+setpoint and mission conventions, as data both sides read (pure).
+
+`wpt run` picks the profile of the vehicle it hears (`identify`, from HEARTBEAT.autopilot and
+type, and AUTOPILOT_VERSION); `wpt-sim --autopilot NAME` behaves as that profile says.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+#: Which message carries the controller's output, per profile
+ACTUATORS = "SET_ACTUATOR_CONTROL_TARGET"  # normalised rpm, rudder, dive planes (wpt)
+ATTITUDE = "SET_ATTITUDE_TARGET"  # attitude quaternion + thrust (PX4 offboard)
+VELOCITY = "SET_POSITION_TARGET_LOCAL_NED"  # velocity NED + yaw (ArduSub guided)
+CUSTOM_MODE_ENABLED = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE's param1
+
+
+@dataclass(frozen=True)
+class AutopilotProfile:
+    """One autopilot's side of the interface. Modes are HEARTBEAT.custom_mode values with
+    MAV_MODE_FLAG_CUSTOM_MODE_ENABLED; `control_mode` is the one the controller flies in,
+    `hold_mode` the one it leaves the vehicle in, `timeout_mode` where the vehicle goes when
+    setpoints stop for `setpoint_timeout_s`."""
+
+    name: str  # the registry key and the --autopilot value
+    title: str  # for messages: "PX4", "ArduSub"
+    mav_autopilot: int  # HEARTBEAT.autopilot (MAV_AUTOPILOT)
+    modes: Mapping[str, int]  # name -> custom_mode, as the firmware numbers them
+    control_mode: str
+    hold_mode: str
+    timeout_mode: str
+    setpoint: str  # ACTUATORS, ATTITUDE or VELOCITY
+    setpoint_timeout_s: float  # vehicle seconds without a setpoint before timeout_mode
+    #: seconds of setpoints the vehicle needs before it accepts control_mode (PX4: ~1 s)
+    prestream_s: float
+    #: telemetry that becomes the controller's state (ODOMETRY alone, or ArduPilot's three)
+    state_streams: tuple[str, ...]
+    home_at_item0: bool  # mission item 0 is the home position (ArduPilot)
+    #: AUTOPILOT_VERSION.flight_custom_version that names this interface (None: not checked)
+    interface_tag: bytes | None = None
+    #: ODOMETRY.child_frame_id of the twist (MAV_FRAME_BODY_FRD 12, or LOCAL_NED 1 for PX4)
+    odometry_twist_frame: int | None = None
+    #: DO_SET_MODE carries PX4's main mode in param2 and its sub mode in param3, rather
+    #: than the whole custom_mode in param2
+    split_custom_mode: bool = False
+
+    def mode_name(self, custom_mode: int) -> str:
+        for name, number in self.modes.items():
+            if number == custom_mode:
+                return name
+        return f"mode {custom_mode}"
+
+    def mode(self, name: str) -> int:
+        return self.modes[name]
+
+    def set_mode_params(self, name: str) -> tuple[float, float, float]:
+        """MAV_CMD_DO_SET_MODE's param1-3 that ask for this mode."""
+        custom = self.modes[name]
+        if self.split_custom_mode:
+            return (CUSTOM_MODE_ENABLED, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
+        return (CUSTOM_MODE_ENABLED, custom, 0.0)
+
+    @property
+    def control(self) -> int:
+        return self.modes[self.control_mode]
+
+    @property
+    def hold(self) -> int:
+        return self.modes[self.hold_mode]
