@@ -18,8 +18,8 @@ ROOT = Path(__file__).resolve().parent.parent
 PLAN = ROOT / "missions" / "case_study.plan"
 W = "100,100,100,0,0,0"  # N, N m: the case study's disturbance
 CONDITIONS = {"w = 100 N": None, "w = 100 N + 0.3 m/s east": "0,0.3,0"}
-#: the profiles `wpt run` flies (ardupilot: wpt-sim speaks it, wpt run does not fly it yet)
-FLOWN = ("wpt", "px4")
+#: the profiles, the native one first
+FLOWN = ("wpt", "px4", "ardupilot")
 
 
 def _port() -> int:
@@ -93,18 +93,18 @@ def fly(profile: str, current: str | None) -> dict:
 def main() -> None:
     print("Case study (nps-auv2) through each profile: wpt-sim --autopilot P --lockstep, wpt run")
     print(
-        f"{'condition':26} {'profile':8} {'reached':>7} {'time s':>7} {'max xtrack m':>12} "
+        f"{'condition':26} {'profile':10} {'reached':>7} {'time s':>7} {'max xtrack m':>12} "
         f"{'surge rms m/s':>13}  final w_hat (forces, N)"
     )
     for label, current in CONDITIONS.items():
         for profile in FLOWN:
             s = fly(profile, current)
             if "legs" not in s:
-                print(f"{label:26} {profile:8} failed (exit {s['exit']})")
+                print(f"{label:26} {profile:10} failed (exit {s['exit']})")
                 continue
             xt = max(leg["max_cross_track_m"] for leg in s["legs"])
             w = s["w_hat"]
             print(
-                f"{label:26} {profile:8} {s['reached']}/{s['total']:<5} {s['sim_time_s']:7.1f} "
+                f"{label:26} {profile:10} {s['reached']}/{s['total']:<5} {s['sim_time_s']:7.1f} "
                 f"{xt:12.2f} {s['surge_rms_mps']:13.4f}  ({w[0]:.0f}, {w[1]:.0f}, {w[2]:.0f})"
             )

@@ -339,6 +339,13 @@ class SimVehicle:
         return [self.statustext(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)]
 
     def _mission_changed(self) -> None:
+        held = self.mission.mission
+        if self.profile.home_at_item0 and held:
+            # ArduPilot keeps its home in item 0, whatever was uploaded there
+            home = MissionItem(
+                0, 0, mavlink.MAV_CMD_NAV_WAYPOINT, lat=self.origin[0], lon=self.origin[1]
+            )
+            self.mission.mission = (home, *held[1:])
         self._last_current = self.mission.current  # a new mission: nothing of it was left
         self._pending.append(self.mission.mission_current())
 
@@ -700,7 +707,8 @@ class SimVehicle:
         out = []
         new, old = self.mission.current, self._last_current
         items = self.mission.mission
-        if new != old and old < len(items) and items[old].command in _FLOWN_TO:
+        home = self.profile.home_at_item0 and old == 0  # ArduPilot's item 0: never flown to
+        if new != old and old < len(items) and items[old].command in _FLOWN_TO and not home:
             out.append(mavlink.MAVLink_mission_item_reached_message(old))
         self._last_current = new
         out.append(self.mission.mission_current())

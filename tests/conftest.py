@@ -170,3 +170,14 @@ def router():
     yield port
     proc.send_signal(signal.SIGTERM)
     proc.wait(10)
+
+
+def run_wpt(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    """`wpt ARGS...` as a user runs it, its output captured (bounded by `timeout`)."""
+    return subprocess.run(
+        [sys.executable, "-m", "wpt_service.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

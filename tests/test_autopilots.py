@@ -174,8 +174,15 @@ def max_cross_track(svc: Service) -> float:
     return max(leg["max_cross_track_m"] for leg in svc.summary()["legs"])
 
 
+@pytest.fixture(scope="module")
+def native_cross_track() -> float:
+    """The native profile's max cross-track on the same flight (the bar for the others)."""
+    native, _ = fly("wpt")
+    return max_cross_track(native)
+
+
 @pytest.mark.slow
-def test_wpt_run_flies_a_px4_uuv_through_offboard_attitude_setpoints() -> None:
+def test_wpt_run_flies_a_px4_uuv_through_offboard_attitude_setpoints(native_cross_track) -> None:
     """The case study (w = 100 N) at the guidance level: the LOS angles and the surge law's
     thrust in SET_ATTITUDE_TARGET, PX4's attitude loop on the fins. 6/6, the vehicle handed
     back in Hold and disarmed, and a max cross-track within 2x the native profile's."""
@@ -183,16 +190,32 @@ def test_wpt_run_flies_a_px4_uuv_through_offboard_attitude_setpoints() -> None:
     assert svc.profile is PROFILES["px4"]
     assert len(svc.events) == 6
     assert v.counters.setpoints > 10_000 and v.mode == PROFILES["px4"].hold and not v.armed
-    native, _ = fly("wpt")
-    assert max_cross_track(svc) <= 2 * max_cross_track(native)
+    assert max_cross_track(svc) <= 2 * native_cross_track
 
 
-def test_wpt_run_refuses_an_ardusub_vehicle_for_now_and_sends_it_nothing_but_requests() -> None:
+@pytest.mark.slow
+def test_wpt_run_flies_an_ardusub_vehicle_through_guided_velocity_setpoints(
+    native_cross_track,
+) -> None:
+    """The case study at the guidance level on ArduSub: velocity along the LOS angles at the
+    leg's speed, and yaw, in SET_POSITION_TARGET_LOCAL_NED; the state from ATTITUDE and
+    LOCAL_POSITION_NED (no ODOMETRY); the plan behind the vehicle's home at item 0, and the
+    progress reported in the vehicle's numbering. 6/6, within 2x the native cross-track."""
     w = world("ardupilot")
+    v = w.vehicle
+    v.state = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+    reached: list[int] = []
+    w.drop = lambda m, _t: m.get_type() == "MISSION_ITEM_REACHED" and bool(reached.append(m.seq))
     svc = Service(w.link, VEH, default_config(VEH), PLAN.items, out=lambda s: None, clock=w.clock)
-    with pytest.raises(VehicleBusyError, match="ArduSub"):
-        svc.run()
-    assert not w.vehicle.armed and len(w.vehicle.mission.mission) == 0
+    assert svc.run() is True
+    assert svc.profile is PROFILES["ardupilot"] and len(svc.events) == 6
+    assert v.counters.setpoints > 10_000 and v.mode == PROFILES["ardupilot"].hold and not v.armed
+    held = v.mission.mission
+    assert len(held) == len(PLAN.items) + 1
+    assert (held[0].lat, held[0].lon) == pytest.approx(PLAN.home[0:2])
+    assert [it.command for it in held[1:]] == [it.command for it in PLAN.items]
+    assert reached == [2, 3, 4, 5, 6, 7]  # the plan's way-points 1-6, one behind home
+    assert max_cross_track(svc) <= 2 * native_cross_track
 
 
 def test_wpt_run_refuses_a_vehicle_whose_heartbeat_contradicts_autopilot() -> None:

@@ -5,14 +5,19 @@ mode, arming, offboard attitude control and the offboard-loss timeout."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, client_config, start_sim
+from tests.conftest import ROOT, client_config, run_wpt, start_sim
+from tests.test_mission_progress import (
+    PEER_SYSTEM,
+    assert_progress_of_the_case_study,
+    finish,
+    watch,
+    wpt_run,
+)
 from wpt_service.service.connection import open_link
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import mavlink
@@ -29,36 +34,32 @@ GCS_HEARTBEAT = mavlink.MAVLink_heartbeat_message(
 )
 
 
-def wpt(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-
-
-def test_wpt_run_flies_the_case_study_on_a_px4_vehicle_over_udp_in_lockstep() -> None:
+@pytest.mark.parametrize(("profile", "mode"), [("px4", "OFFBOARD"), ("ardupilot", "GUIDED")])
+def test_wpt_run_flies_the_case_study_on_each_autopilot_over_udp_in_lockstep(
+    profile: str, mode: str
+) -> None:
     sim = start_sim(
-        "--autopilot", "px4", "--lockstep", "--disturbance", "100,100,100,0,0,0", *START
+        "--autopilot", profile, "--lockstep", "--disturbance", "100,100,100,0,0,0", *START
     )
     try:
-        r = wpt("run", "--connect", sim.url, "--mission", str(CASE))
+        r = run_wpt("run", "--connect", sim.url, "--mission", str(CASE))
     finally:
         sim.stop()
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "PX4, flown as profile px4" in r.stdout and "armed, OFFBOARD" in r.stdout
-    assert "reached 6/6 in" in r.stdout
+    assert f"{PROFILES[profile].title}, flown as profile {profile}" in r.stdout
+    assert f"armed, {mode}" in r.stdout and "reached 6/6 in" in r.stdout
 
 
-def test_wpt_run_flies_the_case_study_on_a_px4_vehicle_over_zenoh(tmp_path: Path, router) -> None:
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_wpt_run_flies_the_case_study_on_each_autopilot_over_zenoh_and_a_peer_sees_it(
+    tmp_path: Path, router, profile: str
+) -> None:
     sim = start_sim(
         "--autopilot",
-        "px4",
+        profile,
         "--zenoh",
         "--vehicle-id",
-        "px",
+        "ap",
         "--zenoh-config",
         str(client_config(tmp_path, "vehicle", router)),
         "--lockstep",
@@ -66,22 +67,24 @@ def test_wpt_run_flies_the_case_study_on_a_px4_vehicle_over_zenoh(tmp_path: Path
         "100,100,100,0,0,0",
         *START,
     )
+    # a ground station joins over Zenoh too: the progress it sees, in the vehicle's numbering
+    peer = open_link(
+        "zenoh:ap", system=PEER_SYSTEM, zenoh_config=str(client_config(tmp_path, "gcs", router))
+    )
     try:
-        r = wpt(
-            "run",
+        proc = wpt_run(
             "--connect",
-            "zenoh:px",
+            "zenoh:ap",
             "--zenoh-config",
             str(client_config(tmp_path, "service", router)),
-            "--mission",
-            str(CASE),
             "--autopilot",
-            "px4",
+            profile,
         )
+        seen = watch(peer, proc, timeout=240)
     finally:
-        sim.stop()
-    assert r.returncode == 0, r.stdout + r.stderr
-    assert "reached 6/6 in" in r.stdout
+        peer.close()
+        finish(proc, sim)
+    assert_progress_of_the_case_study(seen, PROFILES[profile].seq_offset)
 
 
 def wait_for(what, seconds: float) -> bool:

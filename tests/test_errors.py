@@ -378,11 +378,8 @@ def test_setup_gives_up_naming_the_step_a_silent_vehicle_never_answers() -> None
     assert "Traceback" not in out + err
 
 
-@pytest.mark.parametrize(
-    ("autopilot", "says"),
-    [(3, "runs ArduSub: `wpt run` does not fly it yet"), (4, "no vehicle interface profile")],
-)
-def test_an_ardupilot_or_unknown_vehicle_is_never_armed(autopilot: int, says: str) -> None:
+@pytest.mark.parametrize(("autopilot", "says"), [(4, "no vehicle interface profile")])
+def test_an_unknown_autopilot_is_never_armed(autopilot: int, says: str) -> None:
     from wpt_service.wire.codec import mavlink
 
     status, out, err, kinds = _run_against_a_heartbeat(autopilot)
@@ -392,14 +389,17 @@ def test_an_ardupilot_or_unknown_vehicle_is_never_armed(autopilot: int, says: st
     assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
 
 
-def test_a_px4_vehicle_that_answers_nothing_is_never_armed() -> None:
-    """PX4 is flown (profile px4), but only once it answered setup: a heartbeat alone gets
-    requests and nothing else."""
+@pytest.mark.parametrize(("autopilot", "name"), [(12, "PX4"), (3, "ArduSub")])
+def test_a_px4_or_ardusub_vehicle_that_answers_nothing_is_never_armed(
+    autopilot: int, name: str
+) -> None:
+    """PX4 and ArduSub are flown (their profiles), but only once they answered setup: a
+    heartbeat alone gets requests and nothing else."""
     from wpt_service.wire.codec import mavlink
 
-    status, out, err, kinds = _run_against_a_heartbeat(12, "--setup-timeout", "3")
+    status, out, err, kinds = _run_against_a_heartbeat(autopilot, "--setup-timeout", "3")
     assert status == 4, out + err
-    assert "PX4, flown as profile px4" in out and "origin (GPS_GLOBAL_ORIGIN)" in err
+    assert f"{name}, flown as profile" in out and "origin (GPS_GLOBAL_ORIGIN)" in err
     assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
 
 

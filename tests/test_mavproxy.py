@@ -190,3 +190,41 @@ def test_a_mission_comes_back_identical_through_pymavlinks_mavmission(tmp_path: 
     m = read_mission(wpl)
     assert not m.home_given  # line 1 is item 0 (DO_CHANGE_SPEED)
     same_to_file_precision(m.items, items)
+
+
+def test_mavproxy_flies_modes_arms_and_lists_the_mission_of_wpt_sim_as_ardusub(
+    mavproxy: Path, tmp_path: Path
+) -> None:
+    """`wpt-sim --autopilot ardupilot` to MAVProxy, which knows ArduSub: its mode names, `mode
+    GUIDED` and `arm throttle` accepted, and `wp list` with home at item 0 after `wpt upload`
+    (which puts the plan behind it)."""
+    sim = start_sim("--autopilot", "ardupilot")
+    try:
+        up = wpt("upload", str(CASE), "--connect", sim.url)
+        assert up.returncode == 0, up.stderr
+        out = drive(
+            mavproxy,
+            sim,
+            tmp_path,
+            [
+                ("mode", "Available modes"),
+                ("mode GUIDED", "DO_SET_MODE"),
+                ("arm throttle", "COMPONENT_ARM_DISARM"),
+                ("wp list", "Saved"),
+            ],
+        )
+    finally:
+        sim.stop()
+    assert "Detected vehicle 1:1" in out, out
+    for name in ("MANUAL", "STABILIZE", "ALT_HOLD", "POSHOLD", "GUIDED", "SURFACE"):
+        assert name in out
+    assert "DO_SET_MODE: ACCEPTED" in out
+    assert "COMPONENT_ARM_DISARM: ACCEPTED" in out
+    assert "AP: mode GUIDED" in out and "AP: armed" in out  # the vehicle's STATUSTEXTs
+    # `wp list`: the vehicle's home (NAV_WAYPOINT at the origin, frame 0) first, then the plan
+    listed = [ln.split()[0:2] for ln in out.splitlines() if ln[:1].isdigit() and " p1=" in ln]
+    plan = read_mission(CASE)
+    assert "Saved 8 waypoints" in out and len(listed) == 1 + len(plan.items), listed
+    assert listed[0] == ["16", "0"]
+    assert [int(c) for c, _ in listed[1:]] == [it.command for it in plan.items]
+    assert "Traceback" not in out

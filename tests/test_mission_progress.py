@@ -1,5 +1,6 @@
-"""Mission progress as a ground station that joins the flight sees it, over UDP and over
-Zenoh, and as MAVSDK (a client we did not write) reports it: MISSION_CURRENT names the NAV
+"""Mission progress as a ground station that joins the flight sees it, over UDP here and over
+Zenoh for each autopilot profile (tests/test_autopilots_live.py), and as MAVSDK (a client we
+did not write) reports it: MISSION_CURRENT names the NAV
 item being flown from the first leg, MISSION_ITEM_REACHED comes once for every way-point, the
 first and the last included, and the mission ends MISSION_STATE_COMPLETE."""
 
@@ -9,11 +10,10 @@ import subprocess
 import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, SimProcess, client_config, start_sim
+from tests.conftest import ROOT, SimProcess, start_sim
 from wpt_service.links.link import Link
 from wpt_service.service.connection import open_link
 from wpt_service.wire.codec import mavlink
@@ -83,16 +83,18 @@ def wpt_run(*args: str) -> subprocess.Popen:
     )
 
 
-def assert_progress_of_the_case_study(seen: Progress) -> None:
-    # item 0 is a DO_CHANGE_SPEED, passed through; the way-points are items 1-6
-    assert seen.reached == [1, 2, 3, 4, 5, 6], seen.events
-    first = seen.events.index(("reached", 1))
+def assert_progress_of_the_case_study(seen: Progress, offset: int = 0) -> None:
+    """Item 0 is a DO_CHANGE_SPEED, passed through; the way-points are items 1-6 (2-7 on a
+    vehicle whose item 0 is its home: `offset` 1)."""
+    first_wp, last_wp = 1 + offset, 6 + offset
+    assert seen.reached == list(range(first_wp, last_wp + 1)), seen.events
+    first = seen.events.index(("reached", first_wp))
     flying = [e for e in seen.events[:first] if e[0] == "current"]
-    assert flying and flying[-1][1] == 1, f"the first leg was not named item 1: {flying}"
-    after = seen.currents_after(seen.events.index(("reached", 6)))
+    assert flying and flying[-1][1] == first_wp, f"the first leg was not named: {flying}"
+    after = seen.currents_after(seen.events.index(("reached", last_wp)))
     assert after, "no MISSION_CURRENT after the last way-point"
     assert all(state == mavlink.MISSION_STATE_COMPLETE for _, state in after), after
-    assert all(seq == 6 for seq, _ in after), after
+    assert all(seq == last_wp for seq, _ in after), after
 
 
 def finish(proc: subprocess.Popen, sim: SimProcess) -> str:
@@ -107,88 +109,48 @@ def finish(proc: subprocess.Popen, sim: SimProcess) -> str:
     return out
 
 
-def test_a_third_peer_over_udp_sees_every_way_point_and_the_mission_complete() -> None:
-    sim = start_sim("--lockstep", "--disturbance", "100,100,100,0,0,0", *START)
-    peer = open_link(sim.url, system=PEER_SYSTEM)
-    try:
-        proc = wpt_run("--connect", sim.url)
-        seen = watch(peer, proc, timeout=240)
-    finally:
-        peer.close()
-        out = finish(proc, sim)
-    assert "6/6" in out
-    assert_progress_of_the_case_study(seen)
-
-
-def test_a_third_peer_over_zenoh_sees_every_way_point_and_the_mission_complete(
-    tmp_path: Path, router
-) -> None:
-    sim = start_sim(
-        "--zenoh",
-        "--vehicle-id",
-        "mp",
-        "--zenoh-config",
-        str(client_config(tmp_path, "vehicle", router)),
-        "--lockstep",
-        "--disturbance",
-        "100,100,100,0,0,0",
-        *START,
-    )
-    peer = open_link(
-        "zenoh:mp", system=PEER_SYSTEM, zenoh_config=str(client_config(tmp_path, "gcs", router))
-    )
-    try:
-        proc = wpt_run(
-            "--connect",
-            "zenoh:mp",
-            "--zenoh-config",
-            str(client_config(tmp_path, "service", router)),
-        )
-        seen = watch(peer, proc, timeout=240)
-    finally:
-        peer.close()
-        finish(proc, sim)
-    assert_progress_of_the_case_study(seen)
-
-
-def test_mavsdk_mission_progress_reaches_the_end_of_the_mission() -> None:
-    """MAVSDK as a ground station beside `wpt run`: Mission's progress (the six way-points, the
-    speed change folded into the first) ends at 6/6, and MissionRaw's current (the item flown,
-    0-based; equal to the item count once the mission is finished) at 7. MissionRaw reports a
-    total only for a mission it transferred itself (0 here)."""
-    mavsdk = pytest.importorskip("mavsdk", reason="the mavsdk package is a dev dependency")
+def test_a_third_peer_and_mavsdk_over_udp_see_every_way_point_and_the_mission_complete() -> None:
+    """Two ground stations beside `wpt run` in one flight: a pymavlink peer (the messages),
+    and MAVSDK (a client we did not write). MAVSDK's Mission progress (the six way-points,
+    the speed change folded into the first) ends at 6/6, and MissionRaw's current (the item
+    flown, 0-based; the item count once finished) at 7. MissionRaw reports a total only for
+    a mission it transferred itself (0 here)."""
+    pytest.importorskip("mavsdk", reason="the mavsdk package is a dev dependency")
     from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
     from mavsdk.plugins.mission import Mission
     from mavsdk.plugins.mission_raw import MissionRaw
 
-    assert mavsdk is not None
     sim = start_sim("--lockstep", "--disturbance", "100,100,100,0,0,0", *START)
+    peer = open_link(sim.url, system=PEER_SYSTEM)
     mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     proc = None
     try:
         assert mav.add_any_connection(f"udpout://127.0.0.1:{sim.port}") == ConnectionResult.SUCCESS
         system = mav.first_autopilot(10.0)
         assert system is not None, "MAVSDK did not discover wpt-sim"
-        raw, plain = [], []
+        raw: list[tuple[int, int]] = []
+        plain: list[tuple[int, int]] = []
         mission_raw, mission = MissionRaw(system), Mission(system)
         mission_raw.subscribe_mission_progress(lambda p, _ud: raw.append((p.current, p.total)))
         mission.subscribe_mission_progress(lambda p, _ud: plain.append((p.current, p.total)))
         proc = wpt_run("--connect", sim.url)
-        # Mission maps raw items to its own only for a mission it transferred: download it once
-        # wpt has uploaded it (the hand-over: MISSION_CURRENT names item 1)
+        # Mission maps raw items to its own only for a mission it transferred: download it
+        # once wpt has uploaded it (the hand-over: MISSION_CURRENT names item 1)
         deadline = time.monotonic() + 60
         while not any(c >= 1 for c, _ in raw) and time.monotonic() < deadline:
             time.sleep(0.02)
         mission.download_mission()
-        proc.communicate(timeout=240)
+        seen = watch(peer, proc, timeout=240)
         deadline = time.monotonic() + 3.0
         while (not plain or plain[-1] != (6, 6)) and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
-        if proc is not None and proc.poll() is None:
-            proc.kill()
+        peer.close()
         mav.destroy()
-        sim.stop()
-    assert proc.returncode == 0
-    assert raw and raw[-1][0] == 7, raw
+        if proc is not None:
+            finish(proc, sim)
+        else:
+            sim.stop()
+    assert_progress_of_the_case_study(seen)
     assert plain and plain[-1] == (6, 6), plain
+    assert raw and raw[-1][0] == 7, raw

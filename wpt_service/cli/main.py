@@ -270,7 +270,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def _connect(args: argparse.Namespace):
-    from wpt_service.service.connection import open_link, wait_heartbeat
+    link, target, _ = _connect_vehicle(args)
+    return link, target
+
+
+def _connect_vehicle(args: argparse.Namespace):
+    """The link, the vehicle's (system, component) and its interface profile (by its
+    HEARTBEAT; an autopilot no profile knows keeps its missions as they are, as wpt's)."""
+    from wpt_service.service.connection import find_vehicle, open_link
+    from wpt_service.wire.autopilots import UnknownAutopilotError, identify
 
     key = load_signing_key(args.signing_key) if args.signing_key else None
     link = open_link(
@@ -289,11 +297,15 @@ def _connect(args: argparse.Namespace):
         )
 
     try:
-        target = wait_heartbeat(link, args.timeout, waiting)
+        hb = find_vehicle(link, args.timeout, waiting)
     except BaseException:
         link.close()
         raise
-    return link, target
+    try:
+        profile = identify(hb)
+    except UnknownAutopilotError:
+        profile = PROFILES["wpt"]
+    return link, (hb.get_srcSystem(), hb.get_srcComponent()), profile
 
 
 def cmd_upload(args: argparse.Namespace) -> int:
@@ -313,10 +325,11 @@ def cmd_upload(args: argparse.Namespace) -> int:
     mission = read_mission(args.file)
     fence = mission_fence(mission)
     check_mission_in_fence(mission, fence, None, args.file)
-    link, target = _connect(args)
+    link, target, profile = _connect_vehicle(args)
     done = [f"{len(mission.items)} mission items"]
     try:
-        upload(link, target, mission.items)
+        # ArduPilot: behind its home at item 0, which it keeps whatever is sent there
+        upload(link, target, profile.to_vehicle(mission.items, mission.home[0:2]))
         if not fence.empty:
             items = fence_items(fence)
             _transfer(lambda: upload(link, target, items, MISSION_TYPE_FENCE), "fence", done)
@@ -359,9 +372,9 @@ def cmd_download(args: argparse.Namespace) -> int:
     from wpt_service.service.connection import download, request_message
 
     check_output(args.output, "-o")
-    link, target = _connect(args)
+    link, target, profile = _connect_vehicle(args)
     try:
-        items = download(link, target)
+        items = profile.from_vehicle(download(link, target))  # ArduPilot: without its home
         home = args.home
         if home is None and items:
             msg = request_message(link, target, "HOME_POSITION")
@@ -832,8 +845,9 @@ def build_parser() -> argparse.ArgumentParser:
             "origin, upload --mission (or download the vehicle's), arm, hand over to its "
             "control mode and run guidance + controller at --rate Hz of the vehicle's clock "
             "on its ODOMETRY, sending a setpoint every cycle: SET_ACTUATOR_CONTROL_TARGET "
-            "(wpt), SET_ATTITUDE_TARGET in OFFBOARD (px4). Ends the mission with thrust zero, "
-            "fins neutral, the profile's hold mode (HOLD, PX4's Hold), disarmed. The "
+            "(wpt), SET_ATTITUDE_TARGET in OFFBOARD (px4), SET_POSITION_TARGET_LOCAL_NED in "
+            "GUIDED (ardupilot). Ends the mission with thrust zero, fins neutral, the "
+            "profile's hold mode (HOLD, PX4's Hold, ArduSub's POSHOLD), disarmed. The "
             "plan's geofence is uploaded after the mission (a plan without one: the vehicle's "
             "is downloaded) and enforced with the --vehicle's max_depth: a breach aborts the "
             "flight (thrust zero, fins neutral, HOLD, a STATUSTEXT). Exit status: 0 mission "
@@ -867,7 +881,8 @@ def build_parser() -> argparse.ArgumentParser:
         "names another autopilot (default: the profile its HEARTBEAT and AUTOPILOT_VERSION "
         "name). wpt: actuator setpoints, the whole controller here; px4: OFFBOARD, "
         "SET_ATTITUDE_TARGET from the LOS angles and the surge law's thrust, PX4's own "
-        "attitude loop (README, Real autopilots); ardupilot: not flown yet",
+        "attitude loop; ardupilot: GUIDED, SET_POSITION_TARGET_LOCAL_NED velocity along "
+        "the LOS angles and yaw, ArduSub's own velocity loop (docs/autopilots.md)",
     )
     p.add_argument(
         "--log",

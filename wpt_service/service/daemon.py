@@ -55,7 +55,7 @@ from wpt_service.wire.autopilots import (
     identify,
     px4,
 )
-from wpt_service.wire.autopilots.profile import ACTUATORS, ATTITUDE, VELOCITY
+from wpt_service.wire.autopilots.profile import ACTUATORS, ATTITUDE
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.command_protocol import CommandClient, CommandError
 from wpt_service.wire.contract import (
@@ -63,6 +63,7 @@ from wpt_service.wire.contract import (
     InvalidSampleError,
     VehicleSample,
     controls_from_command,
+    sample_from_attitude_and_position,
     sample_from_odometry,
 )
 from wpt_service.wire.fence import (
@@ -172,6 +173,18 @@ class LoopTiming:
     cpu_s: float = 0.0
 
 
+def stamp_us(msg: Message) -> int:
+    """A state message's time, us of the vehicle's clock (time_usec, or time_boot_ms)."""
+    if hasattr(msg, "time_usec"):
+        return int(msg.time_usec)
+    return int(msg.time_boot_ms) * 1000
+
+
+def stamp_s(msg: Message) -> float:
+    """A state message's time, s of the vehicle's clock."""
+    return stamp_us(msg) * 1e-6
+
+
 def msg_stamp(t: float) -> int:
     """A vehicle time (s) as a uint64 time_usec, clamped: an absurd stamp echoed back must
     not overflow the field."""
@@ -242,6 +255,8 @@ class Service:
         #: how this vehicle is flown (identified in setup, or settings.autopilot)
         self.profile: AutopilotProfile = PROFILES[settings.autopilot or "wpt"]
         self._last_eta: tuple[float, ...] | None = None  # the newest accepted state's pose
+        #: ArduPilot: the newest ATTITUDE and LOCAL_POSITION_NED, until they pair up
+        self._pair: dict[str, Message] = {}
         self.origin: tuple[float, float] | None = None
         self.waypoints: list[Waypoint] = []
         self.ap = AutopilotState()
@@ -332,7 +347,8 @@ class Service:
         if ours:
             self.ended = (
                 f"the vehicle's mission changed during the flight: it holds {held} "
-                f"items, we flew {len(self.items or [])}; stopped (another client "
+                f"items, we flew {len(self.items or []) + self.profile.seq_offset}; stopped "
+                "(another client "
                 "uploaded or cleared it?)"
             )
 
@@ -354,13 +370,14 @@ class Service:
             lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
             if latlon_problem(lat, lon) is None:
                 self.origin = (lat, lon)
-        elif kind == "ODOMETRY":
-            self._latest_stamp = int(msg.time_usec)
+        elif kind in self._state_messages:  # ODOMETRY, or ArduPilot's pair
+            self._latest_stamp = stamp_us(msg)
         elif kind == "MISSION_CURRENT" and self.handed_over and self.items is not None:
             # spec: total 0 = not reported, UINT16_MAX = no mission. Judged at the next
             # HEARTBEAT: a vehicle that restarted (disarmed) is set up again instead
             held = 0 if msg.total == 65535 else msg.total
-            if msg.total != 0 and held != len(self.items) and self._mismatch is None:
+            ours = len(self.items) + self.profile.seq_offset
+            if msg.total != 0 and held != ours and self._mismatch is None:
                 self._mismatch = held
                 self._judge_mission(None)
         elif kind == "STATUSTEXT":
@@ -411,6 +428,11 @@ class Service:
             for msg, _ in self.link.receive(0.01):
                 self._observe(msg)
 
+    def _vehicle_items(self) -> list[MissionItem]:
+        """Our mission as the vehicle holds it (ArduPilot: behind its home at item 0)."""
+        assert self.origin is not None
+        return self.profile.to_vehicle(self.items or [], self.origin)
+
     def _pick_profile(self, hb: Message) -> AutopilotProfile:
         """The profile `--autopilot` names, or the one the HEARTBEAT names (an autopilot no
         profile knows is refused: its custom modes mean other things, PX4's 1 is MANUAL and
@@ -431,11 +453,12 @@ class Service:
                 f"system {self.target[0]}: no vehicle interface profile for {exc} (wpt flies "
                 f"{', '.join(PROFILES)}); nothing was sent"
             ) from None
-        if p.setpoint == VELOCITY:
+        skipped = set(p.state_streams) & set(self.link.skipping)
+        if skipped:  # a fleet's services skip telemetry that is ArduPilot's state
             raise VehicleBusyError(
-                f"system {self.target[0]} runs {p.title}: `wpt run` does not fly it yet "
-                "(wpt-sim --autopilot ardupilot speaks it; README, Real autopilots); "
-                "nothing was sent"
+                f"system {self.target[0]} runs {p.title}, whose state comes in "
+                f"{', '.join(sorted(skipped))}, which a fleet's services skip: fly it alone "
+                "(wpt run without --fleet); nothing was sent"
             )
         self.out(f"system {self.target[0]}: {p.title}, flown as profile {p.name}")
         return p
@@ -501,20 +524,21 @@ class Service:
         if p.interface_tag is not None:
             self._step("vehicle interface (AUTOPILOT_VERSION)", self._check_interface)
         origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
+        self.origin = origin
         if self.items is not None:
             items: list[MissionItem] = self.items
             self._check_range(origin)
+            held = self._vehicle_items()
             self._step(
-                "mission upload", lambda: self._mission_op(lambda c, now: c.upload(items, now))
+                "mission upload", lambda: self._mission_op(lambda c, now: c.upload(held, now))
             )
-            self.out(f"uploaded {len(items)} mission items to system {self.target[0]}")
+            self.out(f"uploaded {len(held)} mission items to system {self.target[0]}")
         else:
             client = self._step(
                 "mission download", lambda: self._mission_op(lambda c, now: c.download(now))
             )
-            items = self.items = client.items
-            self.out(f"downloaded {len(items)} mission items from system {self.target[0]}")
-        self.origin = origin
+            items = self.items = p.from_vehicle(client.items)
+            self.out(f"downloaded {len(client.items)} mission items from system {self.target[0]}")
         problem = mission_problem(items)
         if problem is not None:  # a vehicle's own mission we cannot fly
             raise ServiceError(f"the vehicle's mission cannot be flown: {problem[1]}")
@@ -600,14 +624,20 @@ class Service:
             )
         )
 
+    @property
+    def _state_messages(self) -> frozenset[str]:
+        """The telemetry the controller's state is made of, at the control rate: ODOMETRY,
+        or ArduPilot's ATTITUDE and LOCAL_POSITION_NED (GLOBAL_POSITION_INT is not needed)."""
+        return self.profile.control_streams
+
     def _request_stream(self) -> None:
-        r = self.command(
-            mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6
-        )
-        if r != mavlink.MAV_RESULT_ACCEPTED:
-            raise ServiceError(
-                f"the vehicle refused ODOMETRY at {1 / self.period:g} Hz (MAV_RESULT {r})"
-            )
+        for name in sorted(self._state_messages):
+            msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
+            r = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, self.period * 1e6)
+            if r != mavlink.MAV_RESULT_ACCEPTED:
+                raise ServiceError(
+                    f"the vehicle refused {name} at {1 / self.period:g} Hz (MAV_RESULT {r})"
+                )
         self._decline_skipped()
 
     def _decline_skipped(self) -> None:
@@ -639,7 +669,7 @@ class Service:
         # from the first leg on, the vehicle's current item is the NAV item flown to (item 0
         # may be a DO_CHANGE_SPEED, passed through)
         flying = min(self.ap.guidance.index, len(self.waypoints) - 1)
-        self._set_mission_current(self.waypoints[flying].seq)
+        self._set_mission_current(self.waypoints[flying].seq + self.profile.seq_offset)
         self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points")
 
     def _prestream(self) -> None:
@@ -750,10 +780,11 @@ class Service:
             f"{ev.distance:.2f} m; w_hat = ({w[0]:.0f}, {w[1]:.0f}, {w[2]:.0f}) N"
         )
         nxt = ev.reached + 1
+        offset = self.profile.seq_offset
         if nxt < len(self.waypoints):
-            self._set_mission_current(self.waypoints[nxt].seq)
+            self._set_mission_current(self.waypoints[nxt].seq + offset)
         else:  # the last way-point: the mission is complete
-            self._set_mission_current(len(self.items or ()))
+            self._set_mission_current(len(self.items or ()) + offset)
 
     def _set_mission_current(self, seq: int) -> None:
         """MAV_CMD_DO_SET_MISSION_CURRENT, unacknowledged (a lost one is repaired by the next):
@@ -794,9 +825,26 @@ class Service:
         if n & (n - 1) == 0:
             log.warning("ignored %s (%d so far): %s", kind, n, text)
 
+    def _sample_of(self, msg: Message) -> VehicleSample | None:
+        """The state a message completes: ODOMETRY alone, or ArduPilot's ATTITUDE and
+        LOCAL_POSITION_NED of one time_boot_ms, whichever comes second (they are separate
+        messages, and over Zenoh separate keys: either may come first). None until both."""
+        kind = msg.get_type()
+        if kind == "ODOMETRY":
+            return sample_from_odometry(msg, self._psi)
+        self._pair[kind] = msg
+        att, pos = self._pair.get("ATTITUDE"), self._pair.get("LOCAL_POSITION_NED")
+        if att is None or pos is None or att.time_boot_ms != pos.time_boot_ms:
+            return None
+        self._pair.clear()  # one sample per pair
+        return sample_from_attitude_and_position(att, pos, self._psi)
+
     def handle_odometry(self, msg: Message, received_wall: float) -> None:
+        """A state message (ODOMETRY, or ArduPilot's pair): a control cycle at each instant."""
         try:
-            sample = sample_from_odometry(msg, self._psi)
+            sample = self._sample_of(msg)
+            if sample is None:
+                return
             problem = state_problem(sample.eta, sample.nu, self.top_speed)
             if problem is not None:
                 raise InvalidSampleError(f"implausible ODOMETRY: {problem}")
@@ -811,12 +859,12 @@ class Service:
                 self._invalid_since = received_wall
             elif received_wall - self._invalid_since > DIVERGED_AFTER_S and self.ended is None:
                 last = self.rows.last_t
-                t = last if last is not None else msg.time_usec * 1e-6
+                t = last if last is not None else stamp_s(msg)
                 self.ended = (
                     f"diverged at t = {t:.2f} s: {exc} for "
                     f"{received_wall - self._invalid_since:.1f} s"
                 )
-            self.send_setpoint(NEUTRAL, msg_stamp(msg.time_usec * 1e-6))
+            self.send_setpoint(NEUTRAL, msg_stamp(stamp_s(msg)))
             return
         self._invalid_since = None
         self._last_good_t = sample.t
@@ -857,9 +905,10 @@ class Service:
         self._rate_window = (t, self.timing.overruns)
 
     def _ask_for_odometry(self) -> None:
-        """SET_MESSAGE_INTERVAL(ODOMETRY, our period) without waiting for its ACK: the stream
-        itself is the answer (setup asks through `command`, which waits)."""
-        self._set_interval(mavlink.MAVLINK_MSG_ID_ODOMETRY, self.period * 1e6)
+        """SET_MESSAGE_INTERVAL(the state's streams, our period) without waiting for its ACK:
+        the stream itself is the answer (setup asks through `command`, which waits)."""
+        for name in sorted(self._state_messages):
+            self._set_interval(getattr(mavlink, f"MAVLINK_MSG_ID_{name}"), self.period * 1e6)
 
     def _set_interval(self, msg_id: int, interval_us: float) -> None:
         """SET_MESSAGE_INTERVAL to the vehicle, its ACK not awaited (-1: off)."""
@@ -937,7 +986,8 @@ class Service:
             self._last_rx = now
         for msg, _ in batch:
             self._observe(msg)
-            if msg.get_type() == "ODOMETRY" and self._from_vehicle(msg) and not self.breach:
+            kind = msg.get_type()
+            if kind in self._state_messages and self._from_vehicle(msg) and not self.breach:
                 self.handle_odometry(msg, received)
             if self.complete:
                 return Flight.OVER
@@ -997,7 +1047,7 @@ class Service:
         log.warning("vehicle left OFFBOARD control (restart or failsafe): setting it up again")
         self._heartbeat = None
         try:
-            ours = self.items or []
+            ours = self._vehicle_items()
             held = self._mission_op(lambda c, now: c.download(now)).items
             if not same_items(held, ours):
                 self._mission_op(lambda c, now: c.upload(ours, now))

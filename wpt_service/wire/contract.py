@@ -181,3 +181,38 @@ def sample_from_odometry(msg: Message, previous_psi: float | None) -> VehicleSam
             float(msg.yawspeed),
         ),
     )
+
+
+def sample_from_attitude_and_position(
+    att: Message, pos: Message, previous_psi: float | None
+) -> VehicleSample:
+    """ATTITUDE (Euler angles, body rates) and LOCAL_POSITION_NED (NED position and velocity)
+    of one time_boot_ms -> VehicleSample, the velocity rotated into the body: the state as
+    ArduPilot streams it (it sends no ODOMETRY)."""
+    values = (
+        att.roll,
+        att.pitch,
+        att.yaw,
+        att.rollspeed,
+        att.pitchspeed,
+        att.yawspeed,
+        pos.x,
+        pos.y,
+        pos.z,
+        pos.vx,
+        pos.vy,
+        pos.vz,
+    )
+    if not all(math.isfinite(v) for v in values):
+        raise InvalidSampleError("non-finite value in ATTITUDE or LOCAL_POSITION_NED")
+    phi, theta, psi = float(att.roll), float(att.pitch), float(att.yaw)
+    if previous_psi is not None:
+        psi = unwrap_near(psi, previous_psi)
+    rows = rotation_rows(phi, theta, psi)
+    vn, ve, vd = float(pos.vx), float(pos.vy), float(pos.vz)
+    u, v, w = (rows[0][k] * vn + rows[1][k] * ve + rows[2][k] * vd for k in range(3))
+    return VehicleSample(
+        t=pos.time_boot_ms * 1e-3,
+        eta=(float(pos.x), float(pos.y), float(pos.z), phi, theta, psi),
+        nu=(u, v, w, float(att.rollspeed), float(att.pitchspeed), float(att.yawspeed)),
+    )

@@ -7,8 +7,11 @@ type, and AUTOPILOT_VERSION); `wpt-sim --autopilot NAME` behaves as that profile
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from functools import cached_property
+
+from wpt_service.wire.missions import MissionItem
 
 #: Which message carries the controller's output, per profile
 ACTUATORS = "SET_ACTUATOR_CONTROL_TARGET"  # normalised rpm, rudder, dive planes (wpt)
@@ -61,6 +64,33 @@ class AutopilotProfile:
         if self.split_custom_mode:
             return (CUSTOM_MODE_ENABLED, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
         return (CUSTOM_MODE_ENABLED, custom, 0.0)
+
+    @cached_property
+    def control_streams(self) -> frozenset[str]:
+        """The state streams asked for at the control rate (GLOBAL_POSITION_INT, a position
+        LOCAL_POSITION_NED already gives, stays at its default)."""
+        return frozenset(self.state_streams) - {"GLOBAL_POSITION_INT"}
+
+    @property
+    def seq_offset(self) -> int:
+        """The vehicle's seq of the plan's item 0 (1 where item 0 is home)."""
+        return 1 if self.home_at_item0 else 0
+
+    def to_vehicle(
+        self, items: Sequence[MissionItem], home: tuple[float, float]
+    ) -> list[MissionItem]:
+        """A plan's items as this vehicle holds them: behind a home item 0 (ArduPilot, which
+        keeps its own home there whatever is uploaded), else as they are."""
+        if not self.home_at_item0:
+            return list(items)
+        home_item = MissionItem(seq=0, frame=0, command=16, lat=home[0], lon=home[1], alt=0.0)
+        return [home_item, *(replace(it, seq=it.seq + 1, current=False) for it in items)]
+
+    def from_vehicle(self, items: Sequence[MissionItem]) -> list[MissionItem]:
+        """The vehicle's items as a plan's: without its home item 0 (ArduPilot)."""
+        if not self.home_at_item0 or not items:
+            return list(items)
+        return [replace(it, seq=it.seq - 1) for it in items[1:]]
 
     @property
     def control(self) -> int:
