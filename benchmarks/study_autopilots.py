@@ -6,15 +6,12 @@ disturbance and with a 0.3 m/s cross current added. Prints the README's table:
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+from tests.conftest import ROOT, run_wpt, start_sim
+from wpt_service.wire.missions import read_mission
+
 PLAN = ROOT / "missions" / "case_study.plan"
 W = "100,100,100,0,0,0"  # N, N m: the case study's disturbance
 CONDITIONS = {"w = 100 N": None, "w = 100 N + 0.3 m/s east": "0,0.3,0"}
@@ -22,72 +19,23 @@ CONDITIONS = {"w = 100 N": None, "w = 100 N + 0.3 m/s east": "0,0.3,0"}
 FLOWN = ("wpt", "px4", "ardupilot")
 
 
-def _port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def fly(profile: str, current: str | None) -> dict:
-    with open(PLAN) as f:
-        home = json.load(f)["mission"]["plannedHomePosition"]
-    port = _port()
-    sim_args = [
-        sys.executable,
-        "-m",
-        "sim_vehicle.cli",
-        "--mavlink",
-        f"127.0.0.1:{port}",
-        "--autopilot",
-        profile,
-        "--lockstep",
-        "--disturbance",
-        W,
-        "--start",
-        f"{home[0]},{home[1]}",
-        "--u0",
-        "1.5",
-        "--duration",
-        "600",
-    ]
+    """One flight: wpt run's --json summary, and its exit status."""
+    home = read_mission(PLAN).home
+    args = ["--autopilot", profile, "--lockstep", "--disturbance", W, "--u0", "1.5"]
+    args += ["--start", f"{home[0]!r},{home[1]!r}"]
     if current is not None:
-        sim_args += ["--current", current]
-    sim = subprocess.Popen(sim_args, cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        args += ["--current", current]
+    sim = start_sim(*args, duration=600.0)
     try:
-        assert sim.stdout is not None
-        for line in sim.stdout:
-            if line.startswith("wpt-sim:") and " on udp " in line:
-                break
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run.json"
-            r = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "wpt_service.cli",
-                    "run",
-                    "--connect",
-                    f"udpout:127.0.0.1:{port}",
-                    "--mission",
-                    str(PLAN),
-                    "--json",
-                    str(out),
-                ],
-                cwd=ROOT,
-                capture_output=True,
-                text=True,
-                timeout=300,
-                env=dict(os.environ),
-            )
+            r = run_wpt("run", "--connect", sim.url, "--mission", str(PLAN), "--json", str(out))
             summary = json.loads(out.read_text()) if out.exists() else {}
-        summary["exit"] = r.returncode
-        return summary
     finally:
-        sim.send_signal(signal.SIGTERM)
-        try:
-            sim.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
+        sim.stop()
+    summary["exit"] = r.returncode
+    return summary
 
 
 def main() -> None:

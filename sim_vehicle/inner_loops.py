@@ -14,23 +14,28 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from wpt_service.core.kinematics import clip, wrap_pi
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.plant import Environment, PlantState, step
 
 
 @dataclass(frozen=True)
 class InnerGains:
-    """Attitude PD (fin deflection per rad of error and per rad/s of rate, as a fraction of
-    the fin's travel) and the speed PI (rpm fraction per m/s and per m of speed error)."""
+    """Attitude PD (fin deflection, as a fraction of the fin's travel, per rad of error and
+    per rad/s of rate) and the speed PI (propeller rpm, as a fraction of max rpm, per m/s and
+    per m of speed error). Chosen for this emulation, not taken from either firmware (PX4's
+    UUV_* and ArduSub's PSC_*/ATC_* gains act on thrusters, not on these fins): checked on
+    nps-auv2, where a 90 deg turn at 1.5 m/s settles within 5 deg in 60 s and the speed
+    loop holds 1.5 m/s within 0.15 m/s (tests/test_autopilots.py)."""
 
-    heading_p: float = 2.0  # full rudder at ~29 deg of heading error
-    heading_d: float = 4.0  # s: damping on yaw rate
-    pitch_p: float = 2.0
-    pitch_d: float = 4.0
-    speed_p: float = 0.5  # of max rpm per m/s of speed error
-    speed_i: float = 0.05  # of max rpm per m of integrated speed error
+    heading_p: float = 2.0  # 1/rad: full rudder at ~29 deg of heading error
+    heading_d: float = 4.0  # s (1/(rad/s)): damping on the yaw rate
+    pitch_p: float = 2.0  # 1/rad
+    pitch_d: float = 4.0  # s
+    speed_p: float = 0.5  # 1/(m/s)
+    speed_i: float = 0.05  # 1/m (of integrated speed error)
     speed_band: float = 0.2  # m/s: the integral runs only this close to the target
-    max_pitch_rad: float = math.radians(30.0)  # climb-rate targets become pitch within this
+    max_pitch_rad: float = math.radians(30.0)  # rad: climb-rate targets become pitch within
 
 
 @dataclass(frozen=True)
@@ -59,14 +64,6 @@ def fin_signs(veh: Vehicle) -> FinSigns:
     return FinSigns(rudder=1.0 if r > 0 else -1.0, dive=1.0 if q > 0 else -1.0)
 
 
-def wrap(angle: float) -> float:
-    return math.atan2(math.sin(angle), math.cos(angle))
-
-
-def _clip(x: float) -> float:
-    return max(-1.0, min(1.0, x))
-
-
 def attitude_fins(
     veh: Vehicle,
     gains: InnerGains,
@@ -77,10 +74,10 @@ def attitude_fins(
     psi_d: float,
 ) -> tuple[float, float]:
     """Rudder and dive-plane angles (rad) that turn the vehicle toward (theta_d, psi_d)."""
-    e_psi = wrap(psi_d - eta[5])
-    e_theta = wrap(theta_d - eta[4])
-    rudder = _clip(gains.heading_p * e_psi - gains.heading_d * nu[5]) * signs.rudder
-    dive = _clip(gains.pitch_p * e_theta - gains.pitch_d * nu[4]) * signs.dive
+    e_psi = wrap_pi(psi_d - eta[5])
+    e_theta = wrap_pi(theta_d - eta[4])
+    rudder = clip(gains.heading_p * e_psi - gains.heading_d * nu[5], 1.0) * signs.rudder
+    dive = clip(gains.pitch_p * e_theta - gains.pitch_d * nu[4], 1.0) * signs.dive
     return rudder * veh.rudder.max_angle, dive * veh.dive_planes.max_angle
 
 
@@ -101,7 +98,7 @@ def speed_rpm(
     feed = u_d / top_speed(veh)
     err = u_d - u
     raw = feed + gains.speed_p * err + gains.speed_i * loop.integral
-    out = _clip(raw)
+    out = clip(raw, 1.0)
     integrate = out == raw and abs(err) < gains.speed_band
     integral = loop.integral + err * dt if integrate else loop.integral
     return out * veh.propeller.max_rpm, SpeedLoop(integral)

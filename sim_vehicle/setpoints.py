@@ -25,7 +25,7 @@ from sim_vehicle.inner_loops import (
     fin_signs,
     speed_rpm,
 )
-from wpt_service.core.kinematics import euler_from_quaternion
+from wpt_service.core.kinematics import clip, euler_from_quaternion
 from wpt_service.core.model import ActuatorCommand, Vehicle
 from wpt_service.core.plant import PlantState
 from wpt_service.wire.autopilots.profile import ACTUATORS, ATTITUDE, VELOCITY, AutopilotProfile
@@ -88,7 +88,7 @@ class AttitudeSink:
         if not all(math.isfinite(x) for x in (*q, thrust)) or not 0.5 < norm < 1.5:
             return False
         _, theta, psi = euler_from_quaternion(tuple(x / norm for x in q))  # type: ignore[arg-type]
-        self.target = (theta, psi, max(-1.0, min(1.0, thrust)))
+        self.target = (theta, psi, clip(thrust, 1.0))
         return True
 
     def command(self, state: PlantState, dt: float) -> ActuatorCommand:
@@ -121,8 +121,8 @@ class VelocitySink:
         if not all(math.isfinite(x) for x in (vx, vy, vz, yaw if use_yaw else 0.0)):
             return False
         speed = math.sqrt(vx * vx + vy * vy + vz * vz)
-        theta = 0.0 if speed < 1e-6 else -math.asin(max(-1.0, min(1.0, vz / speed)))
-        theta = max(-self.gains.max_pitch_rad, min(self.gains.max_pitch_rad, theta))
+        theta = 0.0 if speed < 1e-6 else -math.asin(clip(vz / speed, 1.0))
+        theta = clip(theta, self.gains.max_pitch_rad)
         psi = yaw if use_yaw else math.atan2(vy, vx)
         self.target = (speed, theta, psi)
         return True

@@ -37,12 +37,10 @@ from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState, step
 from wpt_service.core.sensors import NavigationFeed
-from wpt_service.wire.autopilots import PROFILES, AutopilotProfile, px4
+from wpt_service.wire.autopilots import PROFILES, AutopilotProfile
+from wpt_service.wire.autopilots.profile import ACTUATORS
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import (
-    MODE_FAILSAFE,
-    MODE_HOLD,
-    MODE_OFFBOARD,
     VEHICLE_SENSORS,
     VEHICLE_SENSORS_HEALTH,
     controls_from_command,
@@ -267,7 +265,7 @@ class SimVehicle:
         """The stamp a setpoint answering the current state carries: ODOMETRY's time_usec
         (SET_ACTUATOR_CONTROL_TARGET.time_usec), or time_boot_ms for the guided profiles'
         setpoints (SET_ATTITUDE_TARGET, SET_POSITION_TARGET_LOCAL_NED carry milliseconds)."""
-        if self.profile.setpoint == "SET_ACTUATOR_CONTROL_TARGET":
+        if self.profile.setpoint == ACTUATORS:
             return self.stamp
         return round(self.state.t * 1e3) & 0xFFFFFFFF
 
@@ -330,7 +328,8 @@ class SimVehicle:
         self.breach = self.envelope.breach(n, e, d)
         if self.breach is None or not self.flying:
             return []
-        self.mode = MODE_FAILSAFE if self.profile.name == "wpt" else self.profile.hold
+        p = self.profile
+        self.mode = p.modes[p.failsafe_mode or p.hold_mode]
         self.controller = None
         self.sink.stop()
         self.breaches.append(
@@ -370,24 +369,20 @@ class SimVehicle:
         return out + self._check_envelope()
 
     def _setpoints_lost(self) -> Message:
-        """No setpoint for FS_SETPOINT_T in the control mode, as each autopilot reacts: wpt
-        to FAILSAFE (control free, a fresh hand-over takes it), PX4 out of OFFBOARD to Hold,
-        ArduSub drops the guided target and stops, still in GUIDED."""
+        """No setpoint for FS_SETPOINT_T in the control mode, as the profile's autopilot
+        reacts: to its timeout mode with control free (wpt: FAILSAFE, a fresh hand-over takes
+        it back; PX4: Hold), or, where that is the control mode itself (ArduSub's GUIDED),
+        the target is dropped and the vehicle stops, in the mode, until the next setpoint."""
+        p = self.profile
         lost = self.params["FS_SETPOINT_T"]
+        text = p.timeout_text.format(lost=lost)
         self.sink.stop()
-        if self.profile.name == "ardupilot":
-            self.setpoint_time = math.inf  # said once; the next setpoint resumes
-            return self.statustext(f"guided target timed out ({lost:.1f} s): stopping")
+        if p.timeout_mode == p.control_mode:
+            self.setpoint_time = math.inf  # said once: the next setpoint resumes
+            return self.statustext(text)
         self.controller = None
-        if self.profile.name == "px4":
-            self.mode = self.profile.hold
-            return self.statustext(
-                f"Offboard lost ({lost:.1f} s): Hold", mavlink.MAV_SEVERITY_CRITICAL
-            )
-        self.mode = MODE_FAILSAFE
-        return self.statustext(
-            f"FAILSAFE: no setpoint for {lost:.1f} s, thrust zero", mavlink.MAV_SEVERITY_CRITICAL
-        )
+        self.mode = p.modes[p.timeout_mode]
+        return self.statustext(text, mavlink.MAV_SEVERITY_CRITICAL)
 
     # ------------------------------------------------------------------ messages in
     def handle(self, msg: Message, now: float, wall: float | None = None) -> list[Message]:
@@ -617,22 +612,12 @@ class SimVehicle:
         return [self._ack(msg, _ACCEPTED), self.statustext("armed" if arm else "disarmed")]
 
     def _requested_mode(self, msg: Message, p1: float | None, p2: float | None) -> int | None:
-        """DO_SET_MODE's custom mode, as the profile's firmware reads it: param2 (wpt,
-        ArduPilot), or PX4's main mode in param2 and sub mode in param3; None unless it is
-        a mode this vehicle has and may be asked for."""
-        flags, main = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
-        if flags is None or main is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+        """DO_SET_MODE's custom mode, as the profile's firmware reads param2 and param3
+        (AutopilotProfile.requested_mode); None unless it is a mode that may be asked for."""
+        flags, custom = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
+        if flags is None or custom is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return None
-        custom = main
-        if self.profile.name == "px4":
-            sub = _whole(_finite(msg.param3), 0, 255)
-            if sub is None or main > 255:
-                return None
-            custom = px4.custom_mode(main, sub)
-        settable = set(self.profile.modes.values())
-        if self.profile.name == "wpt":
-            settable = {MODE_HOLD, MODE_OFFBOARD}  # FAILSAFE is the vehicle's own
-        return custom if custom in settable else None
+        return self.profile.requested_mode(custom, _whole(_finite(msg.param3), 0, 255))
 
     def _cmd_set_mode(self, msg: Message, p1: float | None, p2: float | None) -> list[Message]:
         custom = self._requested_mode(msg, p1, p2)
@@ -719,7 +704,8 @@ class SimVehicle:
         base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if self.armed:
             base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        if self.profile.name == "wpt" and self.mode == MODE_FAILSAFE:
+        failsafe = self.profile.failsafe_mode
+        if failsafe is not None and self.mode == self.profile.modes[failsafe]:
             status = mavlink.MAV_STATE_CRITICAL
         elif self.armed:
             status = mavlink.MAV_STATE_ACTIVE

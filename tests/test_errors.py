@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, free_udp_port
+from tests.conftest import ROOT, free_udp_port, run_wpt
 from wpt_service.wire.missions import Mission, read_plan, waypoint_items, write_plan
 
 pytestmark = pytest.mark.integration  # starts processes or opens sockets
@@ -89,13 +89,7 @@ def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
 
 
 def wpt(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+    return run_wpt(*args, timeout=timeout)
 
 
 def sim(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, client_config, start_sim
+from tests.conftest import ROOT, client_config, run_wpt, start_sim
 from wpt_service.wire.fence import Fence, Polygon, RallyPoint, fence_items, rally_items
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned
 from wpt_service.wire.mission_protocol import same_items
@@ -26,14 +25,8 @@ FENCED = ROOT / "missions" / "case_study_fenced.plan"
 CASE = ROOT / "missions" / "case_study.plan"
 
 
-def wpt(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def wpt(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+    return run_wpt(*args, timeout=timeout)
 
 
 def ll(n: float, e: float) -> tuple[float, float]:

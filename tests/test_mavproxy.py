@@ -17,7 +17,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, SimProcess, start_sim
+from tests.conftest import ROOT, SimProcess, run_wpt, start_sim
 from wpt_service.wire.missions import read_mission
 
 pytestmark = pytest.mark.integration  # starts processes or opens sockets
@@ -111,13 +111,7 @@ def test_mavproxy_sees_no_loss_no_ardusub_mode_no_fence_breach_and_our_parameter
 
 
 def wpt(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=60,
-    )
+    return run_wpt(*args, timeout=60.0)
 
 
 def same_to_file_precision(got: tuple, want: tuple) -> None:

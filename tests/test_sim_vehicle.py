@@ -6,7 +6,6 @@ import random
 import socket
 import statistics
 import subprocess
-import sys
 import time
 from itertools import pairwise
 from pathlib import Path
@@ -14,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from sim_vehicle.vehicle import SimVehicle
-from tests.conftest import ROOT, start_sim
+from tests.conftest import ROOT, run_wpt, start_sim
 from tests.simworld import SimWorld
 from wpt_service.core.model import load_vehicle
 from wpt_service.links.link import Link
@@ -52,14 +51,8 @@ def ack_of(msgs: list, cmd: int):
     return acks[-1].result
 
 
-def wpt(*args: str, timeout: float = 60) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def wpt(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
+    return run_wpt(*args, timeout=timeout)
 
 
 @pytest.fixture

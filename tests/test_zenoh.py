@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from tests.conftest import ROOT, client_config, free_tcp_port, start_sim
+from tests.conftest import ROOT, client_config, free_tcp_port, run_wpt, start_sim
 from wpt_service.analysis.tlog import read_tlog
 from wpt_service.core.closed_loop import run_closed_loop
 from wpt_service.core.controller import default_config
@@ -52,14 +52,8 @@ def home_args(plan: Path) -> list[str]:
     return ["--start", f"{h[0]!r},{h[1]!r}", "--u0", "1.5"]
 
 
-def wpt(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", *args],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
+def wpt(*args: str, timeout: float = 240.0) -> subprocess.CompletedProcess:
+    return run_wpt(*args, timeout=timeout)
 
 
 def test_case_study_over_zenoh_in_lockstep_matches_wpt_simulate(tmp_path: Path, router) -> None:

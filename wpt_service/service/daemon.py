@@ -445,14 +445,14 @@ class Service:
                     f"{p.title} (MAV_AUTOPILOT {p.mav_autopilot}) as --autopilot "
                     f"{p.name} says; nothing was sent"
                 )
-            return p
-        try:
-            p = identify(hb)
-        except UnknownAutopilotError as exc:
-            raise VehicleBusyError(
-                f"system {self.target[0]}: no vehicle interface profile for {exc} (wpt flies "
-                f"{', '.join(PROFILES)}); nothing was sent"
-            ) from None
+        else:
+            try:
+                p = identify(hb)
+            except UnknownAutopilotError as exc:
+                raise VehicleBusyError(
+                    f"system {self.target[0]}: no vehicle interface profile for {exc} (wpt "
+                    f"flies {', '.join(PROFILES)}); nothing was sent"
+                ) from None
         skipped = set(p.state_streams) & set(self.link.skipping)
         if skipped:  # a fleet's services skip telemetry that is ArduPilot's state
             raise VehicleBusyError(
@@ -685,26 +685,28 @@ class Service:
             self._stopped_in_setup()
             for msg, _ in self.link.receive(0.01):
                 self._observe(msg)
-                if msg.get_type() != "ODOMETRY" or not self._from_vehicle(msg):
+                if msg.get_type() not in self._state_messages or not self._from_vehicle(msg):
                     continue
                 with contextlib.suppress(InvalidSampleError):
-                    self._last_eta = sample_from_odometry(msg, None).eta
-                t = msg.time_usec * 1e-6
+                    sample = self._sample_of(msg)
+                    if sample is None:
+                        continue  # half of a pair
+                    self._last_eta = sample.eta
+                t = stamp_s(msg)
                 first = t if first is None else first
-                self.send_setpoint(NEUTRAL, int(msg.time_usec))
+                self.send_setpoint(NEUTRAL, stamp_us(msg))
                 if t - first >= need + PRESTREAM_MARGIN_S:
                     return
-        raise ServiceError(
-            f"no ODOMETRY to answer with setpoints before {self.profile.control_mode}"
-        )
+        raise ServiceError(f"no state to answer with setpoints before {self.profile.control_mode}")
 
     # ------------------------------------------------------------------ control
     def send_setpoint(
         self, cmd: ActuatorCommand, t_usec: int, res: StepResult | None = None
     ) -> None:
         """The profile's setpoint: the actuator command (wpt), or, at the guidance level, the
-        LOS angles (15)-(16) of `res` with the surge law's thrust (PX4) or the leg's speed
-        (ArduSub). Without LOS angles (neutral): level at the present heading, no thrust."""
+        LOS angles (15)-(16) of `res` with the surge law (36)'s thrust through the allocation
+        (PX4: rpm / max rpm) or the leg's speed u_d (ArduSub). Without LOS angles (neutral):
+        level at the present heading, no thrust (docs/equations.md 4.8)."""
         p = self.profile
         if p.setpoint == ACTUATORS:
             controls = controls_from_command(self.veh, cmd)
@@ -847,11 +849,13 @@ class Service:
                 return
             problem = state_problem(sample.eta, sample.nu, self.top_speed)
             if problem is not None:
-                raise InvalidSampleError(f"implausible ODOMETRY: {problem}")
+                raise InvalidSampleError(f"implausible {msg.get_type()}: {problem}")
             last = self._last_good_t
             flowing = received_wall - self._last_sample_wall < 1.0  # not after a silence
             if last is not None and flowing and sample.t > last + MAX_TIME_JUMP_S:
-                raise InvalidSampleError(f"ODOMETRY time jumps {sample.t - last:.3g} s ahead")
+                raise InvalidSampleError(
+                    f"{msg.get_type()} time jumps {sample.t - last:.3g} s ahead"
+                )
         except InvalidSampleError as exc:
             self.timing.invalid_samples += 1
             self._reject(str(exc).split(":")[0], f"{exc}; neutral setpoint")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 
+from wpt_service.core.kinematics import wrap_pi
 from wpt_service.wire.autopilots.profile import VELOCITY, AutopilotProfile
 from wpt_service.wire.codec import Message, mavlink
 
@@ -45,6 +46,7 @@ PROFILE = AutopilotProfile(
     prestream_s=0.0,
     state_streams=("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"),
     home_at_item0=True,
+    timeout_text="guided target timed out ({lost:.1f} s): stopping",
 )
 
 #: SET_POSITION_TARGET_LOCAL_NED type_mask: velocity and yaw only
@@ -80,6 +82,6 @@ def velocity_target(
         0.0,
         0.0,
         0.0,
-        math.atan2(math.sin(psi), math.cos(psi)),
+        wrap_pi(psi),
         0.0,
     )

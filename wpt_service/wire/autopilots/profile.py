@@ -20,12 +20,24 @@ VELOCITY = "SET_POSITION_TARGET_LOCAL_NED"  # velocity NED + yaw (ArduSub guided
 CUSTOM_MODE_ENABLED = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED: DO_SET_MODE's param1
 
 
+def pack_main_sub(main: int, sub: int = 0) -> int:
+    """A custom_mode of PX4's layout (`px4_custom_mode.h`): main mode in bits 16-23, sub
+    mode in bits 24-31; a profile with split_custom_mode numbers its modes so."""
+    return (main << 16) | (sub << 24)
+
+
+def unpack_main_sub(custom: int) -> tuple[int, int]:
+    return (custom >> 16) & 0xFF, (custom >> 24) & 0xFF
+
+
 @dataclass(frozen=True)
 class AutopilotProfile:
     """One autopilot's side of the interface. Modes are HEARTBEAT.custom_mode values with
     MAV_MODE_FLAG_CUSTOM_MODE_ENABLED; `control_mode` is the one the controller flies in,
     `hold_mode` the one it leaves the vehicle in, `timeout_mode` where the vehicle goes when
-    setpoints stop for `setpoint_timeout_s`."""
+    setpoints stop for `setpoint_timeout_s` (the control mode itself: it stays and stops),
+    saying `timeout_text`; `failsafe_mode`, if any, is the vehicle's own (a breach, lost
+    setpoints), never asked for."""
 
     name: str  # the registry key and the --autopilot value
     title: str  # for messages: "PX4", "ArduSub"
@@ -48,6 +60,25 @@ class AutopilotProfile:
     #: DO_SET_MODE carries PX4's main mode in param2 and its sub mode in param3, rather
     #: than the whole custom_mode in param2
     split_custom_mode: bool = False
+    failsafe_mode: str | None = None
+    #: the STATUSTEXT when setpoints stop, {lost} the timeout in s
+    timeout_text: str = "no setpoint for {lost:.1f} s"
+
+    @property
+    def settable_modes(self) -> frozenset[int]:
+        """The custom modes DO_SET_MODE may ask for (all but the failsafe)."""
+        return frozenset(v for k, v in self.modes.items() if k != self.failsafe_mode)
+
+    def requested_mode(self, param2: int, param3: int | None) -> int | None:
+        """The custom_mode a DO_SET_MODE's whole-number param2 (and, split, param3: None if
+        it is not a whole number) asks for, as this firmware reads them; None unless it is a
+        settable mode."""
+        custom = param2
+        if self.split_custom_mode:
+            if param3 is None or not 0 <= param2 <= 255:
+                return None
+            custom = pack_main_sub(param2, param3)
+        return custom if custom in self.settable_modes else None
 
     def mode_name(self, custom_mode: int) -> str:
         for name, number in self.modes.items():
@@ -62,7 +93,7 @@ class AutopilotProfile:
         """MAV_CMD_DO_SET_MODE's param1-3 that ask for this mode."""
         custom = self.modes[name]
         if self.split_custom_mode:
-            return (CUSTOM_MODE_ENABLED, (custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
+            return (CUSTOM_MODE_ENABLED, *unpack_main_sub(custom))
         return (CUSTOM_MODE_ENABLED, custom, 0.0)
 
     @cached_property

@@ -12,14 +12,11 @@ body FRD (12) before.
 
 from __future__ import annotations
 
-from wpt_service.core.kinematics import quaternion_from_euler
-from wpt_service.wire.autopilots.profile import ATTITUDE, AutopilotProfile
+from wpt_service.core.kinematics import clip, quaternion_from_euler
+from wpt_service.wire.autopilots.profile import ATTITUDE, AutopilotProfile, pack_main_sub
 from wpt_service.wire.codec import Message, mavlink
 
-
-def custom_mode(main: int, sub: int = 0) -> int:
-    """PX4's custom_mode: main mode in bits 16-23, sub mode in bits 24-31."""
-    return (main << 16) | (sub << 24)
+custom_mode = pack_main_sub  # PX4's custom_mode: main mode << 16 | sub mode << 24
 
 
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = (
@@ -63,6 +60,7 @@ PROFILE = AutopilotProfile(
     home_at_item0=False,
     odometry_twist_frame=mavlink.MAV_FRAME_LOCAL_NED,
     split_custom_mode=True,
+    timeout_text="Offboard lost ({lost:.1f} s): Hold",
 )
 
 
@@ -78,7 +76,7 @@ def attitude_target(
         | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE
         | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
     )
-    thrust = max(-1.0, min(1.0, thrust))
+    thrust = clip(thrust, 1.0)
     return mavlink.MAVLink_set_attitude_target_message(
         t_ms & 0xFFFFFFFF,
         target[0],

@@ -28,4 +28,6 @@ PROFILE = AutopilotProfile(
     home_at_item0=False,
     interface_tag=INTERFACE_TAG,
     odometry_twist_frame=mavlink.MAV_FRAME_BODY_FRD,
+    failsafe_mode=MODE_NAMES[MODE_FAILSAFE],
+    timeout_text="FAILSAFE: no setpoint for {lost:.1f} s, thrust zero",
 )
