@@ -23,19 +23,39 @@ from wpt_service.core.plant import Environment, PlantState, step
 class InnerGains:
     """Attitude PD (fin deflection, as a fraction of the fin's travel, per rad of error and
     per rad/s of rate) and the speed PI (propeller rpm, as a fraction of max rpm, per m/s and
-    per m of speed error). Chosen for this emulation, not taken from either firmware (PX4's
-    UUV_* and ArduSub's PSC_*/ATC_* gains act on thrusters, not on these fins): checked on
-    nps-auv2, where a 90 deg turn at 1.5 m/s settles within 5 deg in 60 s and the speed
-    loop holds 1.5 m/s within 0.15 m/s (tests/test_autopilots.py)."""
+    per m of speed error). Per vehicle: its file's [inner_loops] section, every key optional
+    (`inner_gains`; units, defaults and where they were checked: vehicle_file's
+    _INNER_LOOP_KEYS, docs/vehicle-files.md). Chosen for this emulation, not taken from
+    either firmware: PX4's UUV_* and ArduSub's PSC_*/ATC_* gains act on thrusters, not on
+    these fins."""
 
-    heading_p: float = 2.0  # 1/rad: full rudder at ~29 deg of heading error
-    heading_d: float = 4.0  # s (1/(rad/s)): damping on the yaw rate
-    pitch_p: float = 2.0  # 1/rad
-    pitch_d: float = 4.0  # s
-    speed_p: float = 0.5  # 1/(m/s)
-    speed_i: float = 0.05  # 1/m (of integrated speed error)
-    speed_band: float = 0.2  # m/s: the integral runs only this close to the target
-    max_pitch_rad: float = math.radians(30.0)  # rad: climb-rate targets become pitch within
+    heading_p: float  # 1/rad
+    heading_d: float  # s
+    pitch_p: float  # 1/rad
+    pitch_d: float  # s
+    speed_p: float  # s/m
+    speed_i: float  # 1/m
+    speed_band: float  # m/s
+    max_pitch_rad: float  # rad
+
+
+def inner_gains(veh: Vehicle) -> InnerGains:
+    """The vehicle file's [inner_loops] gains (their defaults where the file gives none)."""
+    t = veh.table
+
+    def g(name: str) -> float:
+        return t.number("inner_loops", name)
+
+    return InnerGains(
+        heading_p=g("heading_p"),
+        heading_d=g("heading_d"),
+        pitch_p=g("pitch_p"),
+        pitch_d=g("pitch_d"),
+        speed_p=g("speed_p"),
+        speed_i=g("speed_i"),
+        speed_band=g("speed_band"),
+        max_pitch_rad=math.radians(g("max_pitch")),
+    )
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sim_vehicle.inner_loops import InnerGains
+from sim_vehicle.inner_loops import InnerGains, inner_gains
 from sim_vehicle.setpoints import make_sink
 from wpt_service.core.environment_models import SeaState
 from wpt_service.core.kinematics import rotation
@@ -173,13 +173,13 @@ class SimVehicle:
         start: PlantState | None = None,
         perturb: Perturbations | None = None,
         profile: AutopilotProfile = PROFILES["wpt"],
-        gains: InnerGains = InnerGains(),
+        gains: InnerGains | None = None,
     ) -> None:
         self.veh, self.env, self.origin = veh, env, origin
         self.profile = profile
         self._twist_frame = profile.odometry_twist_frame or mavlink.MAV_FRAME_BODY_FRD
         #: what a setpoint does (the profile's message through its inner loops, if any)
-        self.sink = make_sink(profile, veh, gains)
+        self.sink = make_sink(profile, veh, gains or inner_gains(veh))
         self.system, self.component = system, component
         self.dt = 1.0 / rate
         self.state = start if start is not None else PlantState()

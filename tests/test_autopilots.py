@@ -4,19 +4,24 @@ attitude setpoints. On a simulated clock (tests/simworld.py): no sockets, no sle
 
 from __future__ import annotations
 
+import copy
 import math
+import tomllib
 from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
 
+from sim_vehicle.inner_loops import inner_gains
 from sim_vehicle.vehicle import SimVehicle
 from tests.simworld import SimWorld
 from wpt_service.core.controller import default_config
 from wpt_service.core.kinematics import quaternion_from_euler
-from wpt_service.core.model import load_vehicle
+from wpt_service.core.model import load_vehicle, vehicle_from_dict, vehicle_path
+from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.plant import Environment, PlantState
-from wpt_service.service.daemon import Service, VehicleBusyError
+from wpt_service.service.daemon import Service
+from wpt_service.service.errors import VehicleBusyError
 from wpt_service.wire.autopilots import PROFILES, UnknownAutopilotError, ardupilot, identify, px4
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.contract import odometry_message, sample_from_odometry
@@ -219,7 +224,7 @@ def test_wpt_run_flies_an_ardusub_vehicle_through_guided_velocity_setpoints(
 
 
 def test_wpt_run_refuses_a_vehicle_whose_heartbeat_contradicts_autopilot() -> None:
-    from wpt_service.service.daemon import ServiceSettings
+    from wpt_service.service.settings import ServiceSettings
 
     w = world("px4")
     svc = Service(
@@ -240,3 +245,37 @@ def test_a_px4_attitude_target_says_what_pymavlink_reads_back() -> None:
     msg = px4.attitude_target((1, 1), 1234, 0.1, -2.0, 0.7)
     assert list(msg.q) == pytest.approx(list(quaternion_from_euler(0.0, 0.1, -2.0)))
     assert msg.thrust == pytest.approx(0.7) and msg.time_boot_ms == 1234
+
+
+def _turned_after(veh_data: dict, seconds: float) -> float:
+    """Heading (rad) a PX4-profile vehicle reaches from north, commanded to east at cruise."""
+    veh = vehicle_from_dict(veh_data, "inner.toml")
+    w = SimWorld(SimVehicle(veh, Environment(), origin=PLAN.home[0:2], profile=PROFILES["px4"]))
+    v = w.vehicle
+    command(w, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    for _ in range(12):
+        attitude(w, 0.0, math.pi / 2, 0.6)
+        run(w, 0.1)
+    command(w, mavlink.MAV_CMD_DO_SET_MODE, *PROFILES["px4"].set_mode_params("OFFBOARD"))
+    v.state = PlantState(t=v.t, nu=(1.5, 0, 0, 0, 0, 0))
+    for _ in range(round(seconds * 10)):
+        attitude(w, 0.0, math.pi / 2, 0.6)
+        run(w, 0.1)
+    return v.state.eta[5]
+
+
+def test_the_inner_loops_take_their_gains_from_the_vehicle_file() -> None:
+    data = tomllib.loads(vehicle_path("nps-auv2").read_text())
+    assert inner_gains(vehicle_from_dict(copy.deepcopy(data), "x.toml")).heading_p == 2.0
+    soft = copy.deepcopy(data)
+    soft["inner_loops"] = {"heading_p": {"value": 0.2, "unit": "1/rad", "source": "test"}}
+    assert inner_gains(vehicle_from_dict(copy.deepcopy(soft), "x.toml")).heading_p == 0.2
+    # the same 10 s of a 90 deg turn: a tenth of the heading gain turns it visibly less
+    assert _turned_after(soft, 10.0) < 0.7 * _turned_after(data, 10.0)
+
+
+def test_a_misspelt_inner_loop_gain_is_refused_by_name() -> None:
+    data = tomllib.loads(vehicle_path("nps-auv2").read_text())
+    data["inner_loops"] = {"heading_pp": {"value": 1.0, "unit": "1/rad", "source": "test"}}
+    with pytest.raises(VehicleFileError, match=r"unknown key 'heading_pp' in \[inner_loops\]"):
+        vehicle_from_dict(data, "x.toml")

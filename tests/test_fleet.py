@@ -18,8 +18,9 @@ from tests.conftest import ROOT, free_udp_port
 from wpt_service.analysis.tlog import read_tlog
 from wpt_service.cli.main import main as wpt_main
 from wpt_service.links.udp import UdpTransport, UdpWaiter
-from wpt_service.service.daemon import Flight, FlightEndedError, SafetyBreachError
+from wpt_service.service.errors import FlightEndedError, SafetyBreachError
 from wpt_service.service.fleet import Fleet
+from wpt_service.service.settings import Flight
 from wpt_service.wire.fleet_file import FIRST_UDP_PORT, FleetFileError, read_fleet
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan
 

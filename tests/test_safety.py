@@ -13,7 +13,9 @@ from tests.simworld import SimWorld
 from wpt_service.core.controller import default_config
 from wpt_service.core.model import ActuatorCommand, load_vehicle
 from wpt_service.core.plant import Environment, PlantState
-from wpt_service.service.daemon import Phase, SafetyBreachError, Service, ServiceError
+from wpt_service.service.daemon import Service
+from wpt_service.service.errors import SafetyBreachError, ServiceError
+from wpt_service.service.settings import Phase
 from wpt_service.wire.codec import MavCodec, mavlink
 from wpt_service.wire.contract import MODE_FAILSAFE, MODE_HOLD, MODE_OFFBOARD
 from wpt_service.wire.fence import Circle, Fence, Polygon, fence_items

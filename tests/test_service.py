@@ -18,15 +18,9 @@ from tests.simworld import SimWorld, fresh_like
 from wpt_service.core.controller import default_config
 from wpt_service.core.model import load_vehicle
 from wpt_service.core.plant import PlantState
-from wpt_service.service.daemon import (
-    UNREAD_TELEMETRY,
-    FlightEndedError,
-    Phase,
-    Service,
-    ServiceError,
-    ServiceSettings,
-    VehicleBusyError,
-)
+from wpt_service.service.daemon import Service
+from wpt_service.service.errors import FlightEndedError, ServiceError, VehicleBusyError
+from wpt_service.service.settings import UNREAD_TELEMETRY, Phase, ServiceSettings
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.contract import MODE_FAILSAFE, MODE_HOLD, MODE_OFFBOARD
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN

@@ -22,7 +22,7 @@ from wpt_service.core.model_names import LOOP_RESOLUTIONS
 if TYPE_CHECKING:
     from wpt_service.core.controller import ControllerConfig
     from wpt_service.core.model import Vehicle
-    from wpt_service.service.daemon import ServiceSettings
+    from wpt_service.service.settings import ServiceSettings
 
 GAIN_RULES = ("scaled", "paper", "explicit")
 
@@ -300,7 +300,7 @@ def service_settings(
     """wpt run's settings: the configuration's, the heartbeat wait (--timeout), the mission
     file's cruise speed (None: the default, for a vehicle's own mission) and --autopilot
     (None: the profile the vehicle's HEARTBEAT names)."""
-    from wpt_service.service.daemon import ServiceSettings
+    from wpt_service.service.settings import ServiceSettings
 
     extra = {} if cruise_speed is None else {"cruise_speed": cruise_speed}
     return ServiceSettings(

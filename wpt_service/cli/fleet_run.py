@@ -91,7 +91,8 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     (services by id, tlog files, the shared Zenoh session or None)."""
     from wpt_service.core.model import load_vehicle
     from wpt_service.service.connection import open_link
-    from wpt_service.service.daemon import UNREAD_TELEMETRY, Service
+    from wpt_service.service.daemon import Service
+    from wpt_service.service.settings import UNREAD_TELEMETRY
     from wpt_service.wire.fence import check_mission_in_fence, mission_fence
     from wpt_service.wire.missions import check_mission_for_vehicle
 
@@ -160,7 +161,7 @@ def _waiter(services: dict[str, Service], session: object) -> Waiter:
     selector over their sockets."""
     if session is not None:
         from wpt_service.links.zenoh_link import ZenohFleetWaiter, ZenohTransport
-        from wpt_service.service.daemon import BLOCK_WAKE_S
+        from wpt_service.service.settings import BLOCK_WAKE_S
 
         transports = [s.link.transport for s in services.values()]
         zenoh = [t for t in transports if isinstance(t, ZenohTransport)]

@@ -459,7 +459,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     """Fly a mission on a vehicle: upload (or download), arm, OFFBOARD, control, finish."""
     import logging
 
-    from wpt_service.service.daemon import (
+    from wpt_service.service.errors import (
         FlightEndedError,
         MissionRangeError,
         SafetyBreachError,

@@ -115,6 +115,77 @@ def _fin_keys(section: str, what: str) -> tuple[Key, ...]:
     )
 
 
+#: The inner loops `wpt-sim --autopilot px4|ardupilot` closes for a guidance-level setpoint
+#: (sim_vehicle.inner_loops): not the model's, not the controller's, and every one optional.
+#: The defaults were chosen for this emulation and checked on nps-auv2 (a 90 deg turn at
+#: 1.5 m/s settles within 5 deg in 60 s; the speed loop holds 1.5 m/s within 0.15 m/s).
+_INNER_LOOP_KEYS: tuple[Key, ...] = (
+    _k(
+        "inner_loops",
+        "heading_p",
+        "1/rad",
+        "rudder, as a fraction of its travel, per rad of heading error",
+        default=2.0,
+        sign=">0",
+    ),
+    _k(
+        "inner_loops",
+        "heading_d",
+        "s",
+        "rudder fraction per rad/s of yaw rate (damping)",
+        default=4.0,
+        sign=">=0",
+    ),
+    _k(
+        "inner_loops",
+        "pitch_p",
+        "1/rad",
+        "dive planes, as a fraction of their travel, per rad of pitch error",
+        default=2.0,
+        sign=">0",
+    ),
+    _k(
+        "inner_loops",
+        "pitch_d",
+        "s",
+        "dive-plane fraction per rad/s of pitch rate (damping)",
+        default=4.0,
+        sign=">=0",
+    ),
+    _k(
+        "inner_loops",
+        "speed_p",
+        "s/m",
+        "propeller, as a fraction of max rpm, per m/s of speed error",
+        default=0.5,
+        sign=">=0",
+    ),
+    _k(
+        "inner_loops",
+        "speed_i",
+        "1/m",
+        "propeller fraction per m of integrated speed error",
+        default=0.05,
+        sign=">=0",
+    ),
+    _k(
+        "inner_loops",
+        "speed_band",
+        "m/s",
+        "the speed integral runs only this close to the target",
+        default=0.2,
+        sign=">0",
+    ),
+    _k(
+        "inner_loops",
+        "max_pitch",
+        "deg",
+        "a climb-rate target becomes a pitch within this (ArduSub)",
+        default=30.0,
+        sign="angle",
+    ),
+)
+
 #: Every key of the format, in the order of docs/vehicle-files.md.
 VEHICLE_KEYS: tuple[Key, ...] = (
     _k("environment", "rho", "kg/m^3", "water density", default=1025.0, sign=">0"),
@@ -219,6 +290,7 @@ VEHICLE_KEYS: tuple[Key, ...] = (
     _k("propeller", "kq1", "N m s/(m rev/s)", "roll torque per u abs(n)", default=0.0),
     *_fin_keys("rudder", "rudder"),
     *_fin_keys("dive_planes", "dive planes"),
+    *_INNER_LOOP_KEYS,
     _k(
         "limits",
         "max_depth",

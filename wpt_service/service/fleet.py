@@ -23,16 +23,15 @@ from dataclasses import dataclass, field
 
 from wpt_service.links.link import Waiter
 from wpt_service.service.connection import VehicleNotFoundError
-from wpt_service.service.daemon import (
-    BLOCK_WAKE_S,
-    Flight,
+from wpt_service.service.daemon import Service
+from wpt_service.service.errors import (
     FlightEndedError,
     MissionRangeError,
     SafetyBreachError,
-    Service,
     ServiceError,
     ServiceStoppedError,
 )
+from wpt_service.service.settings import BLOCK_WAKE_S, Flight
 from wpt_service.wire.mission_protocol import MissionTransferError
 
 log = logging.getLogger("wpt")

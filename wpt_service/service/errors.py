@@ -1,0 +1,27 @@
+"""What can end `wpt run`: setup refused or failed, the flight ended early."""
+
+from __future__ import annotations
+
+
+class ServiceError(RuntimeError):
+    """The vehicle refused a command or a setup step failed."""
+
+
+class VehicleBusyError(ServiceError):
+    """Another controller holds the vehicle (armed, OFFBOARD): nothing was sent to it."""
+
+
+class MissionRangeError(ServiceError):
+    """The mission cannot be flown in the vehicle's local frame (bad input: nothing sent)."""
+
+
+class ServiceStoppedError(ServiceError):
+    """stop() was called during setup (a fleet's SIGINT/SIGTERM): nothing more is tried."""
+
+
+class FlightEndedError(RuntimeError):
+    """The flight ended without completing: the vehicle was lost or its state diverged."""
+
+
+class SafetyBreachError(FlightEndedError):
+    """The flight was aborted: the vehicle left the fence or went below the maximum depth."""
