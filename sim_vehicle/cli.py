@@ -255,6 +255,10 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
             "foreign_datagrams": getattr(tr, "foreign", 0),
             "lost": st.lost,
         },
+        "received": {  # what the vehicle was asked: setpoints, and COMMAND_LONGs by MAV_CMD
+            "setpoints": c.setpoints,
+            "commands": {str(k): n for k, n in sorted(c.commands.items())},
+        },
         "refused": {
             "setpoints": c.setpoints_ignored,
             "commands": c.commands_denied,

@@ -183,6 +183,7 @@ def max_cross_track(svc: Service) -> float:
 def native_cross_track() -> float:
     """The native profile's max cross-track on the same flight (the bar for the others)."""
     native, _ = fly("wpt")
+    assert native.summary()["saturation_fraction"] is not None
     return max_cross_track(native)
 
 
@@ -193,6 +194,9 @@ def test_wpt_run_flies_a_px4_uuv_through_offboard_attitude_setpoints(native_cros
     back in Hold and disarmed, and a max cross-track within 2x the native profile's."""
     svc, v = fly("px4")
     assert svc.profile is PROFILES["px4"]
+    s = svc.summary()  # the fins are PX4's: their saturation is not reported as the paper's
+    assert s["profile"] == "px4" and s["saturation_fraction"] is None
+    assert s["thrust_saturation_fraction"] is not None  # the thrust is still ours
     assert len(svc.events) == 6
     assert v.counters.setpoints > 10_000 and v.mode == PROFILES["px4"].hold and not v.armed
     assert max_cross_track(svc) <= 2 * native_cross_track

@@ -12,7 +12,7 @@ import sys
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, BinaryIO
+from typing import TYPE_CHECKING, BinaryIO, TypeVar
 
 from wpt_service.cli.args import (
     BadInputError,
@@ -58,7 +58,11 @@ from wpt_service.wire.missions import (
 )
 
 if TYPE_CHECKING:
+    from wpt_service.service.base import ServiceBase
     from wpt_service.service.daemon import Service
+
+#: the service `wpt run` starts: a flight (`Service`) or a dry run (`DryRun`)
+S = TypeVar("S", bound="ServiceBase")
 
 __version__ = "0.1.0"
 
@@ -161,10 +165,12 @@ def print_summary(summary: dict) -> None:
             f"{wp['index'] + 1:>3} {wp['seq']:>4} {n:>8.1f} {e:>8.1f} {z:>6.1f} {t:>8} {d:>7}"
             f" {xt:>12}"
         )
+    sat = summary["saturation_fraction"]
+    saturated = "n/a (the autopilot's fins)" if sat is None else f"{sat:.1%}"
     print(
         f"reached {summary['reached']}/{summary['total']} in {summary['sim_time_s']:.1f} s"
         f" (wall {summary['wall_time_s']:.2f} s); surge rms {summary['surge_rms_mps']} m/s"
-        f" (all: {summary['surge_rms_all_mps']}); saturated {summary['saturation_fraction']:.1%}"
+        f" (all: {summary['surge_rms_all_mps']}); saturated {saturated}"
     )
     print("w_hat [N, N, N, N m, N m, N m]: " + ", ".join(f"{x:.1f}" for x in summary["w_hat"]))
 
@@ -467,18 +473,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
 
     if args.fleet is not None:
-        from wpt_service.cli.fleet_run import cmd_run_fleet
-
-        logging.basicConfig(
-            level=logging.INFO if args.verbose else logging.WARNING,
-            format="%(asctime)s wpt %(threadName)s %(levelname)s %(message)s",
-        )
-        return cmd_run_fleet(args)
+        return _run_fleet(args)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(asctime)s wpt %(levelname)s %(message)s",
     )
-    service, tlog = _start_service(args)
+    from wpt_service.service.daemon import Service
+
+    if args.dry_run:
+        return _dry_run(args)
+
+    service, tlog = _start_service(args, Service)
     stopped_by = _stop_on_signals(service)
     ended: str | None = None
     breach = False
@@ -505,6 +510,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     _report_run(args, service.summary())
     if ended is not None:
         print(f"wpt: {ended}", file=sys.stderr)
+    return _run_status(complete, breach, stopped_by)
+
+
+def _run_status(complete: bool, breach: bool, stopped_by: list[int]) -> int:
+    """`wpt run`'s exit status once it flew (its --help lists them)."""
     if stopped_by:
         return 128 + stopped_by[0]  # 130 SIGINT, 143 SIGTERM: stopped, thrust left at zero
     if breach:
@@ -512,12 +522,58 @@ def cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if complete else EXIT_NOT_COMPLETE
 
 
-def _start_service(args: argparse.Namespace) -> tuple[Service, BinaryIO | None]:
+def _run_fleet(args: argparse.Namespace) -> int:
+    """`wpt run --fleet`: every vehicle of the fleet file (cli/fleet_run.py)."""
+    import logging
+
+    from wpt_service.cli.fleet_run import cmd_run_fleet
+
+    if args.dry_run:
+        print("wpt: --dry-run checks one vehicle: leave out --fleet", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    logging.basicConfig(
+        level=logging.INFO if args.verbose else logging.WARNING,
+        format="%(asctime)s wpt %(threadName)s %(levelname)s %(message)s",
+    )
+    return cmd_run_fleet(args)
+
+
+def _dry_run(args: argparse.Namespace) -> int:
+    """`wpt run --dry-run`: the setup's checks and what a flight would send; nothing armed,
+    uploaded or changed. Exit 0: `wpt run` would fly; 4: a finding would stop it."""
+    from wpt_service.service.dry_run import DryRun
+    from wpt_service.service.errors import MissionRangeError, ServiceError
+
+    if args.json:
+        print("wpt: --json: a dry run writes no summary; leave it out", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    service, tlog = _start_service(args, DryRun)
+    try:
+        findings = service.inspect()
+    except MissionRangeError as exc:
+        print(f"wpt: {args.mission}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ServiceError as exc:
+        print(f"wpt: dry run: {exc}", file=sys.stderr)
+        return EXIT_TRANSFER_FAILED
+    finally:
+        service.link.close()
+        if tlog is not None:
+            tlog.close()
+    for f in findings:
+        print(f"wpt: dry run: {f}", file=sys.stderr)
+    if findings:
+        return EXIT_TRANSFER_FAILED
+    print("dry run: wpt run would fly this mission", flush=True)
+    return EXIT_OK
+
+
+def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO | None]:
     """`wpt run`'s inputs checked (output paths, vehicle, mission speeds), the kernels warm,
-    the link open: the service, and the .tlog it writes (the caller closes both)."""
+    the link open: the service (a `kind`: `Service`, or `DryRun`), and the .tlog it writes
+    (the caller closes both)."""
     from wpt_service.core.model import load_vehicle
     from wpt_service.service.connection import open_link
-    from wpt_service.service.daemon import Service
     from wpt_service.wire.fence import check_mission_in_fence, mission_fence
     from wpt_service.wire.missions import check_mission_for_vehicle
 
@@ -547,7 +603,7 @@ def _start_service(args: argparse.Namespace) -> tuple[Service, BinaryIO | None]:
     )
     tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - cmd_run closes it
     link.tlog = tlog
-    service = Service(
+    service = kind(
         link,
         veh,
         cfg,
@@ -873,6 +929,15 @@ def build_parser() -> argparse.ArgumentParser:
     add_vehicle_arg(p, "the model the controller uses (the vehicle itself is the plant)")
     add_controller_args(p)
     add_service_args(p)
+    p.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="connect, name the autopilot and the profile, check the mission, envelope and "
+        "state streams, and print what a flight would send (the first setpoint computed from "
+        "the vehicle's state); arms, uploads and changes nothing: only requests and mission "
+        "downloads are sent. Exit 0: wpt run would fly; 2: the mission does not fit; 3: no "
+        "vehicle; 4: a finding would stop the flight",
+    )
     p.add_argument(
         "--autopilot",
         choices=sorted(PROFILES),

@@ -53,6 +53,10 @@ from wpt_service.wire.missions import (
 
 log = logging.getLogger("wpt")
 
+#: ATTITUDE and LOCAL_POSITION_NED pair up when their stamps are at most this fraction of a
+#: control period apart (less than half: no message can pair with two)
+PAIR_WITHIN = 0.4
+
 
 @dataclass
 class LoopTiming:
@@ -303,6 +307,12 @@ class ServiceBase:
     def send_setpoint(
         self, cmd: ActuatorCommand, t_usec: int, res: StepResult | None = None
     ) -> None:
+        """The profile's setpoint (`setpoint_message`) to the vehicle."""
+        self.link.send(self.setpoint_message(cmd, t_usec, res))
+
+    def setpoint_message(
+        self, cmd: ActuatorCommand, t_usec: int, res: StepResult | None = None
+    ) -> Message:
         """The profile's setpoint: the actuator command (wpt), or, at the guidance level, the
         LOS angles (15)-(16) of `res` with the surge law (36)'s thrust through the allocation
         (PX4: rpm / max rpm) or the leg's speed u_d (ArduSub). Without LOS angles (neutral):
@@ -310,23 +320,19 @@ class ServiceBase:
         p = self.profile
         if p.setpoint == ACTUATORS:
             controls = controls_from_command(self.veh, cmd)
-            self.link.send(
-                mavlink.MAVLink_set_actuator_control_target_message(
-                    t_usec, 0, self.target[0], self.target[1], controls
-                )
+            return mavlink.MAVLink_set_actuator_control_target_message(
+                t_usec, 0, self.target[0], self.target[1], controls
             )
-            return
         los = res.los if res is not None else None
         psi_now = self._last_eta[5] if self._last_eta is not None else 0.0
         theta, psi = (los.theta_d, los.psi_d) if los is not None else (0.0, psi_now)
         t_ms = round(t_usec / 1000)
         if p.setpoint == ATTITUDE:
             thrust = cmd.rpm / self.veh.propeller.max_rpm if los is not None else 0.0
-            self.link.send(px4.attitude_target(self.target, t_ms, theta, psi, thrust))
-        else:
-            index = min(self.ap.guidance.index, len(self.waypoints) - 1)
-            speed = self.waypoints[index].speed if los is not None and self.waypoints else 0.0
-            self.link.send(ardupilot.velocity_target(self.target, t_ms, speed, theta, psi))
+            return px4.attitude_target(self.target, t_ms, theta, psi, thrust)
+        index = min(self.ap.guidance.index, len(self.waypoints) - 1)
+        speed = self.waypoints[index].speed if los is not None and self.waypoints else 0.0
+        return ardupilot.velocity_target(self.target, t_ms, speed, theta, psi)
 
     def _set_mission_current(self, seq: int) -> None:
         """MAV_CMD_DO_SET_MISSION_CURRENT, unacknowledged (a lost one is repaired by the next):
@@ -355,16 +361,21 @@ class ServiceBase:
         if n & (n - 1) == 0:
             log.warning("ignored %s (%d so far): %s", kind, n, text)
 
-    def _sample_of(self, msg: Message) -> VehicleSample | None:
+    def _sample_of(self, msg: Message, within_s: float | None = None) -> VehicleSample | None:
         """The state a message completes: ODOMETRY alone, or ArduPilot's ATTITUDE and
-        LOCAL_POSITION_NED of one time_boot_ms, whichever comes second (they are separate
-        messages, and over Zenoh separate keys: either may come first). None until both."""
+        LOCAL_POSITION_NED, whichever comes second (they are separate messages, and over
+        Zenoh separate keys: either may come first). A pair is two stamps at most
+        `within_s` apart (default PAIR_WITHIN of a period: ArduPilot stamps each message as
+        it sends it, so one pass of its streams may differ by a few ms). None until both."""
         kind = msg.get_type()
         if kind == "ODOMETRY":
             return sample_from_odometry(msg, self._psi)
         self._pair[kind] = msg
         att, pos = self._pair.get("ATTITUDE"), self._pair.get("LOCAL_POSITION_NED")
-        if att is None or pos is None or att.time_boot_ms != pos.time_boot_ms:
+        if att is None or pos is None:
+            return None
+        within_ms = 1e3 * (PAIR_WITHIN * self.period if within_s is None else within_s)
+        if abs(int(att.time_boot_ms) - int(pos.time_boot_ms)) > within_ms:
             return None
         self._pair.clear()  # one sample per pair
         return sample_from_attitude_and_position(att, pos, self._psi)

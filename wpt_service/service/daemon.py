@@ -59,6 +59,7 @@ from wpt_service.service.settings import (
     Phase,
 )
 from wpt_service.service.setup import SetupPhase
+from wpt_service.wire.autopilots.profile import ACTUATORS, VELOCITY
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import (
     InvalidSampleError,
@@ -386,6 +387,13 @@ class Service(SetupPhase):
                 final_w_hat=self.ap.controller.w_hat,
             )
             out = summarize(res)
+            if self.profile.setpoint != ACTUATORS:
+                # at the guidance level the fins are the autopilot's, not the controller's
+                # (and on ArduSub the propeller too): their saturation here means nothing
+                out["saturation_fraction"] = None
+                if self.profile.setpoint == VELOCITY:
+                    out["thrust_saturation_fraction"] = None
+        out["profile"] = self.profile.name
         out.update(
             cycles=len(lat),
             latency_median_ms=None if not lat else 1e3 * lat[len(lat) // 2],

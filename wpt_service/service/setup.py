@@ -151,6 +151,26 @@ class SetupPhase(ServiceBase):
 
     def setup(self) -> None:
         """Find the vehicle, learn the origin, give it the mission, arm, hand over."""
+        self._identify()
+        origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
+        if self.items is not None:
+            self._check_range(origin)
+            held = self._vehicle_items()
+            self._step(
+                "mission upload", lambda: self._mission_op(lambda c, now: c.upload(held, now))
+            )
+            self.out(f"uploaded {len(held)} mission items to system {self.target[0]}")
+        else:
+            self.items = self.profile.from_vehicle(self._download_mission())
+        self._plan_waypoints(self.items, origin)
+        self._step("fence", self._setup_fence)
+        self._check_envelope_before_flight()
+        self._step("telemetry rate (SET_MESSAGE_INTERVAL)", self._request_stream)
+        self._step("arm and OFFBOARD", self._hand_over)
+
+    def _identify(self) -> Message:
+        """Wait for the vehicle's HEARTBEAT, pick its profile, refuse a vehicle another
+        controller holds, check the interface tag (wpt): nothing but requests is sent."""
 
         def waiting(elapsed: float) -> None:
             self._stopped_in_setup()
@@ -171,22 +191,19 @@ class SetupPhase(ServiceBase):
             )
         if p.interface_tag is not None:
             self._step("vehicle interface (AUTOPILOT_VERSION)", self._check_interface)
-        origin = self._step("origin (GPS_GLOBAL_ORIGIN)", self._request_origin)
-        self.origin = origin
-        if self.items is not None:
-            items: list[MissionItem] = self.items
-            self._check_range(origin)
-            held = self._vehicle_items()
-            self._step(
-                "mission upload", lambda: self._mission_op(lambda c, now: c.upload(held, now))
-            )
-            self.out(f"uploaded {len(held)} mission items to system {self.target[0]}")
-        else:
-            client = self._step(
-                "mission download", lambda: self._mission_op(lambda c, now: c.download(now))
-            )
-            items = self.items = p.from_vehicle(client.items)
-            self.out(f"downloaded {len(client.items)} mission items from system {self.target[0]}")
+        return hb
+
+    def _download_mission(self) -> list[MissionItem]:
+        """The vehicle's mission as it holds it (its numbering: ArduPilot's home at item 0)."""
+        client = self._step(
+            "mission download", lambda: self._mission_op(lambda c, now: c.download(now))
+        )
+        self.out(f"downloaded {len(client.items)} mission items from system {self.target[0]}")
+        return client.items
+
+    def _plan_waypoints(self, items: list[MissionItem], origin: tuple[float, float]) -> None:
+        """The way-points the flight follows: the mission's NAV items in the local frame (and
+        a last one at the surface, with end_of_mission = surface)."""
         problem = mission_problem(items)
         if problem is not None:  # a vehicle's own mission we cannot fly
             raise ServiceError(f"the vehicle's mission cannot be flown: {problem[1]}")
@@ -201,21 +218,19 @@ class SetupPhase(ServiceBase):
             raise ServiceError("the mission has no way-points")
         if self.settings.end_of_mission == "surface":  # a one-way-point mission heads on from home
             self.waypoints.append(surface_waypoint(self.waypoints, (0.0, 0.0), self.cfg.theta_max))
-        self._step("fence", self._setup_fence)
-        self._check_envelope_before_flight()
-        self._step("telemetry rate (SET_MESSAGE_INTERVAL)", self._request_stream)
-        self._step("arm and OFFBOARD", self._hand_over)
 
-    def _setup_fence(self) -> None:
+    def _setup_fence(self, upload: bool = True) -> None:
         """The plan's fence and rally points to the vehicle (after the mission), or, when the
         plan has no fence, the vehicle's own fence (if it advertises fences); the envelope the
-        flight is held to: that fence and the model's max_depth."""
+        flight is held to: that fence and the model's max_depth. upload False (a dry run):
+        the plan's fence and rally points are held to, not sent."""
         caps = self._version.capabilities if self._version is not None else 0
         if self.plan_fence is not None:
-            items = fence_items(self.plan_fence)
-            self._mission_op(lambda c, now: c.upload(items, now), MISSION_TYPE_FENCE)
             self.fence = self.plan_fence
-            self.out(f"uploaded a fence of {self.fence.describe()} to system {self.target[0]}")
+            if upload:
+                items = fence_items(self.plan_fence)
+                self._mission_op(lambda c, now: c.upload(items, now), MISSION_TYPE_FENCE)
+                self.out(f"uploaded a fence of {self.fence.describe()} to system {self.target[0]}")
         elif caps & mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE:
             held = self._mission_op(lambda c, now: c.download(now), MISSION_TYPE_FENCE).items
             try:
@@ -224,7 +239,7 @@ class SetupPhase(ServiceBase):
                 raise ServiceError(f"the vehicle's {exc}") from None
             if not self.fence.empty:
                 self.out(f"the vehicle's fence: {self.fence.describe()}")
-        if self.plan_rally:
+        if self.plan_rally and upload:
             rally = rally_items(self.plan_rally)
             self._mission_op(lambda c, now: c.upload(rally, now), MISSION_TYPE_RALLY)
         assert self.origin is not None
