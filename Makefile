@@ -76,6 +76,7 @@ demo: $(KERNELS)
 
 # the same mission in one process, no sockets
 demo-offline: $(KERNELS)
+	@mkdir -p out
 	$(BIN)/wpt simulate missions/case_study.plan --disturbance 100,100,100,0,0,0 \
 		--json out/case_study.json --plot out/case_study_offline.png
 

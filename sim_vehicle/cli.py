@@ -17,6 +17,7 @@ from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
 from wpt_service.analysis.recording import percentile
 from wpt_service.cli.args import (
     BadInputError,
+    Parser,
     add_environment_args,
     add_vehicle_arg,
     add_wait_arg,
@@ -52,7 +53,7 @@ class _Stop(BaseException):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="wpt-sim",
         description=(
             "Software-in-the-loop 6-DOF AUV that speaks MAVLink 2 over UDP: HEARTBEAT, "

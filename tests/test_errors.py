@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, free_udp_port, run_wpt
+from tests.conftest import ROOT, free_tcp_port, free_udp_port, run_wpt
 from wpt_service.wire.missions import Mission, read_plan, waypoint_items, write_plan
 
 pytestmark = pytest.mark.integration  # starts processes or opens sockets
@@ -109,11 +109,11 @@ CASES = [
     ("wpt", ["plot", "{empty.tlog}", "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
     ("wpt", ["plot", str(CASE), "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
     ("wpt", ["plot", "{binary.bin}", "-o", "{dir}/p.png"], 2, "no vehicle ODOMETRY"),
-    ("wpt", ["plot", "{empty.tlog}", "-o", "/proc/nope/p.png"], 2, "-o /proc/nope/p.png: cannot"),
+    ("wpt", ["plot", "{empty.tlog}", "-o", "/proc/nope/p.png"], 2, "directory /proc/nope does not"),
     ("wpt", ["simulate", str(CASE), "--plot", "{dir}"], 2, "is a directory"),
     ("wpt", ["simulate", str(CASE), "--plot", "{dir}/x.xyz"], 2, "expected a file name ending"),
     ("wpt", ["simulate", str(CASE), "--json", "/proc/nope/x.json"], 2, "--json /proc/nope/x.json"),
-    ("wpt", ["simulate", str(CASE), "--json", "/dev/null/x.json"], 2, "cannot write"),
+    ("wpt", ["simulate", str(CASE), "--json", "/dev/null/x.json"], 2, "is not a directory"),
     ("wpt", ["simulate", "{binary.plan}"], 2, "not a text file"),
     ("wpt", ["simulate", "{binary.waypoints}"], 2, "not a text file"),
     ("wpt", ["simulate", "/nope.plan"], 2, "/nope.plan: cannot read"),
@@ -152,7 +152,9 @@ CASES = [
         3,
         "no HEARTBEAT",
     ),
-    ("wpt", ["download", "--connect", NOWHERE, "-o", "/proc/nope/m.plan"], 2, "cannot write"),
+    ("wpt", ["download", "--connect", NOWHERE, "-o", "/proc/nope/m.plan"], 2, "does not exist"),
+    ("wpt", ["download", "--connect", NOWHERE, "-o", "{dir}/m.kml"], 2, "ending in .plan, "),
+    ("wpt", ["simulate", str(CASE), "--plot", "{dir}/no/such/x.png"], 2, "does not exist"),
     ("wpt", ["run", "--connect", NOWHERE, "--mission", "{speed200.plan}"], 2, "top speed"),
     (
         "wpt",
@@ -492,3 +494,77 @@ def test_a_silent_vehicle_is_logged_at_doublings_then_declared_lost(caplog) -> N
     assert 10.0 < now < 10.1
     rerequests = [m for m in svc.link.sent if m.get_type() == "COMMAND_LONG"]
     assert len(rerequests) >= 3  # the ODOMETRY stream asked for again from 1 s on
+
+
+@pytest.mark.parametrize(
+    ("prog", "args", "flag"),
+    [
+        ("wpt", ["simulate", str(CASE), "--disturbance", "1,2"], "--disturbance"),
+        ("wpt", ["simulate", str(CASE), "--u0", "fast"], "--u0"),
+        ("wpt-sim", ["--origin", "95,10"], "--origin"),
+    ],
+)
+def test_a_bad_flag_value_is_two_lines_naming_the_flag_once(
+    prog: str, args: list[str], flag: str
+) -> None:
+    r = (wpt if prog == "wpt" else sim)(*args)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 2, r.stderr
+    assert lines[0].startswith(f"{prog}") and f"error: argument {flag}: " in lines[0]
+    assert lines[0].count(flag) == 1, lines[0]
+    assert "--help" in lines[1] and "usage:" not in r.stderr
+
+
+def test_an_output_in_a_missing_directory_creates_nothing(tmp_path: Path) -> None:
+    r = wpt("simulate", str(CASE), "--plot", str(tmp_path / "no" / "such" / "x.png"))
+    assert r.returncode == 2 and "mkdir -p" in r.stderr
+    assert not (tmp_path / "no").exists()
+
+
+@pytest.mark.integration
+def test_an_upload_the_vehicle_rejects_names_the_item_and_why(sim, tmp_path: Path) -> None:
+    """A plan sound in itself (near its own home) but 550 km from the vehicle's origin: the
+    vehicle rejects its first way-point, and `wpt upload` says which item and what the
+    vehicle said of it, as `wpt run` would."""
+    doc = json.loads(CASE.read_text())
+    m = doc["mission"]
+    m["plannedHomePosition"][0] += 5.0
+    for it in m["items"]:
+        if it["command"] == 16:
+            it["params"][4] += 5.0
+    far = tmp_path / "far_from_vehicle.plan"
+    far.write_text(json.dumps(doc))
+    r = wpt("upload", str(far), "--connect", sim.url)
+    assert r.returncode == 4, r.stdout + r.stderr
+    line = r.stderr.strip().splitlines()[-1]
+    assert f"{far}: mission item 2 (seq 1, NAV_WAYPOINT at 68.44" in line, line
+    assert "MAV_MISSION_INVALID_PARAM5_X" in line and "the vehicle says: " in line
+    assert " km from" in line  # STATUSTEXT holds 50 characters: the distance fits
+
+
+def test_a_wait_for_a_vehicle_says_when_nothing_listens_at_the_udp_port() -> None:
+    r = wpt("upload", str(CASE), "--connect", "udpout:127.0.0.1:9", "--timeout", "2")
+    assert r.returncode == 3 and "Traceback" not in r.stderr
+    assert "(1 s; nothing listens at 127.0.0.1:9: ICMP port unreachable)" in r.stderr
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.endswith("within 2 s: nothing listens at 127.0.0.1:9: ICMP port unreachable")
+
+
+def test_a_wait_for_a_vehicle_says_when_no_zenoh_peer_is_connected(tmp_path: Path) -> None:
+    conf = tmp_path / "lonely.json5"  # a peer (it opens without anyone), nobody there
+    conf.write_text(
+        json.dumps(
+            {
+                "mode": "peer",
+                "connect": {"endpoints": [f"tcp/127.0.0.1:{free_tcp_port()}"]},
+                "listen": {"endpoints": ["tcp/127.0.0.1:0"]},
+                "scouting": {"multicast": {"enabled": False}},
+            }
+        )
+    )
+    r = wpt(
+        "upload", str(CASE), "--connect", "zenoh:auv9", "--zenoh-config", str(conf),
+        "--timeout", "2",
+    )  # fmt: skip
+    assert r.returncode == 3 and "Traceback" not in r.stderr
+    assert "no Zenoh router or peer connected" in r.stderr.strip().splitlines()[-1]

@@ -162,9 +162,33 @@ def test_tlog_is_read_back_by_pymavlink_and_plotted(lockstep_run, tmp_path: Path
     )
     assert r.returncode == 0, r.stderr
     assert out.stat().st_size > 20_000
+    # the log does not name its vehicle: the plot says whose limits it drew with
+    assert "run.tlog does not name its vehicle: the actuators are drawn with nps-auv2" in r.stderr
     # the service's way-point index, as the plot's u_d follows it: 0, 1, ..., 5 in order
-    idx = read_tlog(tmp / "run.tlog")["wp_index"]
-    assert list(dict.fromkeys(idx.tolist())) == [0, 1, 2, 3, 4, 5]
+    log = read_tlog(tmp / "run.tlog")
+    assert list(dict.fromkeys(log["wp_index"].tolist())) == [0, 1, 2, 3, 4, 5]
+    # u_d as the service flew it (WPT_SPEED), the mission's speeds and no default's
+    flown = {w.speed for w in mission_waypoints(read_mission(CASE), DEFAULT_ORIGIN)}
+    assert len(log["u_d"]) > 1000 and set(np.round(log["u_d"], 4)) == flown
+
+
+def test_the_actuator_legend_covers_no_trace() -> None:
+    from wpt_service.analysis.plotting import plt, run_figure
+
+    t = np.linspace(0, 100, 500)
+    eta = np.zeros((500, 6))
+    nu = np.ones((500, 6))
+    act = np.column_stack([np.full(500, 1000.0), 0.3 * np.sin(t), 0.2 * np.cos(t)])
+    fig = run_figure(t, eta, nu, np.ones(500), act, [Waypoint(10, 0, 0)], "run.tlog")
+    try:
+        fig.canvas.draw()
+        ax = fig.axes[3]
+        legend = ax.get_legend()
+        assert legend is not None and len(legend.get_texts()) == 3  # rudder, dive, rpm
+        assert not legend.get_window_extent().overlaps(ax.get_window_extent())
+        assert fig.texts[0].get_text() == "run.tlog"  # the log's name, not its path
+    finally:
+        plt.close(fig)
 
 
 def test_plotted_u_d_follows_the_way_point_being_steered_for() -> None:
@@ -194,15 +218,20 @@ def test_vehicle_failsafe_trips_when_the_service_is_killed() -> None:
     assert "FAILSAFE" in out
 
 
-def test_sigterm_leaves_thrust_at_zero() -> None:
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_in_flight_leaves_thrust_at_zero_and_says_so(sig: int, status: int) -> None:
     sim = start_sim("--speed", "2", *home_args())
     try:
         run = start_run(sim, "--mission", str(CASE))
         wait_for_line(run, "armed, OFFBOARD", 30)
         time.sleep(1.0)
-        run.send_signal(signal.SIGTERM)
+        run.send_signal(sig)
         out, _ = run.communicate(timeout=20)
-        assert run.returncode == 143, out
+        assert run.returncode == status, out
+        name = signal.Signals(sig).name
+        assert f"wpt: stopped by {name} at t = " in out, out
+        assert "before the mission completed: thrust zero, fins neutral, HOLD, disarmed" in out
+        assert "Traceback" not in out
         hb, act = vehicle_heartbeat(sim, 1.2)
         assert hb.custom_mode == MODE_HOLD and not (hb.base_mode & 128)  # disarmed
         assert abs(act.controls[0]) < 0.05

@@ -102,7 +102,7 @@ def test_a_sweep_writes_a_line_per_scenario_a_summary_and_a_picture(tmp_path, ca
         "p95",
         "p100",
     }
-    assert out.with_suffix(".png").stat().st_size > 10_000
+    assert out.with_suffix(".sweep.png").stat().st_size > 10_000  # not s.png: a flight plot's name
     captured = capsys.readouterr()
     assert "6/6 flown" in captured.err and "success 6/6" in captured.out
 
@@ -218,3 +218,19 @@ def test_a_sweep_stopped_by_a_signal_exits_cleanly_and_resumes_to_the_same_recor
     assert again.returncode == 0, again.stderr
     assert main(["sweep", str(spec), "-o", str(whole), "--workers", "1"]) == 0
     assert records(stopped) == records(whole)
+
+
+@pytest.mark.parametrize("name", ["case_study", "stress", "noise_only"])
+def test_every_shipped_sweep_reads_and_samples(name: str) -> None:
+    spec = read_spec(Path(__file__).resolve().parent.parent / "sweeps" / f"{name}.toml")
+    scenarios = spec.sample()
+    assert len(scenarios) > 0 and len({s["id"] for s in scenarios}) == len(scenarios)
+
+
+def test_the_noise_only_sweep_varies_the_navigation_and_nothing_of_the_sea_or_the_plant() -> None:
+    spec = read_spec(Path(__file__).resolve().parent.parent / "sweeps" / "noise_only.toml")
+    for s in spec.sample():
+        keys = set(s["params"])
+        assert not {k for k in keys if k.split(".")[0] in ("plant_scale", "current_variation")}
+        assert not {k for k in keys if k.startswith("disturbance_variation")}
+        assert "current_mps" not in keys and s["params"]["navigation.position_noise_m"] == 0.5

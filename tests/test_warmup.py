@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -92,3 +93,17 @@ def test_the_digest_follows_every_core_source(tmp_path: Path, monkeypatch) -> No
     before = warmup.sources_digest()
     (copy / "model.py").write_text((copy / "model.py").read_text() + "\n# edited\n")
     assert warmup.sources_digest() != before
+
+
+def test_a_long_compilation_is_not_silence() -> None:
+    from wpt_service.cli.warmup import ticking
+
+    said: list[str] = []
+    with ticking(said.append, every_s=0.05):
+        time.sleep(0.18)
+    n = len(said)
+    assert n >= 2 and all(s.endswith(" s ... ") for s in said), said
+    time.sleep(0.12)
+    assert len(said) == n  # the ticks stop with the work
+    with ticking(None, every_s=0.01):  # nobody to tell: no thread, nothing said
+        time.sleep(0.03)

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")  # files only: no display on servers and in CI
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from wpt_service.core.guidance import Waypoint
 
@@ -25,6 +26,22 @@ def plot_run(
     title: str = "",
 ) -> None:
     """Write a PNG: xy (east-north), xz (north-depth), surge vs u_d, rpm and fin angles."""
+    fig = run_figure(t, eta, nu, u_d, actual, waypoints, title)
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def run_figure(
+    t: np.ndarray,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    u_d: np.ndarray,
+    actual: np.ndarray,
+    waypoints: Sequence[Waypoint],
+    title: str = "",
+) -> Figure:
+    """The figure `plot_run` writes (the caller closes it)."""
     fig, ax = plt.subplots(2, 2, figsize=(12, 9))
     wp = np.array([w.position for w in waypoints]) if waypoints else np.zeros((0, 3))
     ax[0, 0].plot(eta[:, 1], eta[:, 0], label="vehicle")
@@ -52,13 +69,14 @@ def plot_run(
     ax2.plot(t, actual[:, 0], "k:", label="propeller [rpm]")
     ax2.set_ylabel("rpm")
     ax[1, 1].set(xlabel="t [s]", ylabel="fin angle [deg]", title="actuators")
-    ax[1, 1].legend(loc="upper left")
-    ax2.legend(loc="upper right")
+    # one legend for both axes, below the panel: inside, it covers the traces it names
+    handles = ax[1, 1].get_legend_handles_labels()[0] + ax2.get_legend_handles_labels()[0]
+    ax[1, 1].legend(
+        handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, frameon=False
+    )
     for a in ax.flat:
         a.grid(True, alpha=0.3)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig

@@ -20,13 +20,15 @@ class TlogError(ValueError):
 
 def read_tlog(path: str | Path) -> dict:
     """Vehicle samples, actual actuator state, the mission items sent, the origin, and the
-    service's way-point index over time (its WPT_LOS DEBUG_VECT: x = index)."""
+    service's way-point index and u_d over time (its DEBUG_VECT WPT_LOS x = index, WPT_SPEED
+    x = u_d)."""
     from pymavlink import mavutil
 
     path = Path(path)
     _check_readable(path)
     mlog = mavutil.mavlink_connection(str(path), dialect="common")
-    t, eta, nu, act_t, act, wp_t, wp = [], [], [], [], [], [], []
+    t, eta, nu, act_t, act = [], [], [], [], []
+    reports: dict[str, list[tuple[float, float]]] = {}
     items: dict[int, MissionItem] = {}
     origin = None
     psi = None
@@ -52,11 +54,12 @@ def read_tlog(path: str | Path) -> dict:
             act.append(tuple(m.controls[0:3]))
         elif kind == "MISSION_ITEM_INT" and m.get_srcSystem() != vehicle:
             items[m.seq] = item_from_msg(m)
-        elif kind == "DEBUG_VECT" and m.name == "WPT_LOS":
-            wp_t.append(m.time_usec * 1e-6)
-            wp.append(round(m.x))
+        elif kind == "DEBUG_VECT":  # the service's reports, by name: (t, x)
+            reports.setdefault(m.name, []).append((m.time_usec * 1e-6, float(m.x)))
         elif kind == "GPS_GLOBAL_ORIGIN":
             origin = (m.latitude * 1e-7, m.longitude * 1e-7)
+    los = np.array(reports.get("WPT_LOS", []), dtype=float).reshape(-1, 2)
+    speed = np.array(reports.get("WPT_SPEED", []), dtype=float).reshape(-1, 2)  # since 12-22
     return {
         "t": np.array(t),
         "eta": np.array(eta),
@@ -65,8 +68,10 @@ def read_tlog(path: str | Path) -> dict:
         "actuator": np.array(act),
         "items": [items[k] for k in sorted(items)],
         "origin": origin,
-        "wp_index_t": np.array(wp_t),
-        "wp_index": np.array(wp, dtype=int),
+        "wp_index_t": los[:, 0],
+        "wp_index": np.round(los[:, 1]).astype(int),
+        "u_d_t": speed[:, 0],
+        "u_d": speed[:, 1],
     }
 
 
@@ -96,9 +101,21 @@ def desired_speed(
     return speeds[np.clip(idx, 0, len(speeds) - 1)]
 
 
-def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -> None:
+def logged_speed(t: np.ndarray, u_d_t: np.ndarray, u_d: np.ndarray) -> np.ndarray:
+    """u_d at each time from the service's own reports (its last at or before t; before the
+    first, the first)."""
+    k = np.clip(np.searchsorted(u_d_t, t, side="right") - 1, 0, len(u_d) - 1)
+    return u_d[k]
+
+
+def plot_tlog(path: str | Path, output: str | Path, vehicle: str | None = None, note=print) -> None:
+    """The Fig.-2-style plot of a `wpt run --log`. u_d as the service reported it (WPT_SPEED;
+    an older log: from the mission's items, whose cruise speed the log does not hold). The
+    actuators are scaled with `vehicle`'s limits; the log does not name its vehicle, so
+    without one nps-auv2's are taken and `note` says so."""
     from wpt_service.analysis.plotting import plot_run
     from wpt_service.core.model import load_vehicle
+    from wpt_service.core.model_names import DEFAULT_VEHICLE
 
     d = read_tlog(path)
     if len(d["t"]) == 0:
@@ -106,6 +123,12 @@ def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -
     wps = []
     if d["items"] and d["origin"] is not None:
         wps = mission_waypoints(Mission(items=tuple(d["items"]), home=(0, 0, 0)), d["origin"])
+    if vehicle is None:
+        vehicle = DEFAULT_VEHICLE
+        note(
+            f"wpt plot: {Path(path).name} does not name its vehicle: the actuators are drawn "
+            f"with {vehicle}'s limits (--vehicle NAME|FILE.toml names the one flown)"
+        )
     veh = load_vehicle(vehicle)
     # actuators (normalised) back to rpm and radians, resampled on the ODOMETRY times
     act = np.zeros((len(d["t"]), 3))
@@ -113,5 +136,12 @@ def plot_tlog(path: str | Path, output: str | Path, vehicle: str = "nps-auv2") -
         scale = (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)
         for k in range(3):
             act[:, k] = np.interp(d["t"], d["actuator_t"], d["actuator"][:, k]) * scale[k]
-    u_d = desired_speed(d["t"], d["wp_index_t"], d["wp_index"], wps)
-    plot_run(output, d["t"], d["eta"], d["nu"], u_d, act, wps, title=f"{path}")
+    if len(d["u_d"]):
+        u_d = logged_speed(d["t"], d["u_d_t"], d["u_d"])
+    else:
+        u_d = desired_speed(d["t"], d["wp_index_t"], d["wp_index"], wps)
+        note(
+            f"wpt plot: {Path(path).name} holds no u_d reports (a log from before WPT_SPEED): "
+            "u_d drawn from the mission's speed items, the plan's cruise speed not known"
+        )
+    plot_run(output, d["t"], d["eta"], d["nu"], u_d, act, wps, title=Path(path).name)

@@ -11,14 +11,25 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NoReturn
 
 from wpt_service.core.model_names import DEFAULT_VEHICLE, VEHICLE_NAMES
 from wpt_service.wire.geodesy import latlon_problem
 
 if TYPE_CHECKING:  # the model loads numba: not for --help
     from wpt_service.core.model import Vehicle
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse, with a bad argument told in two lines rather than under the whole usage
+    (18 lines for `wpt run`): what is wrong, flag named once, and where the help is."""
+
+    def error(self, message: str) -> NoReturn:
+        # the types below name their flag for other callers too: argparse names it again
+        message = re.sub(r"^argument (\S+): \1: ", r"argument \1: ", message)
+        self.exit(2, f"{self.prog}: error: {message}\n(`{self.prog} --help` lists the options)\n")
 
 
 def number(what: str, lo: float | None = None, hi: float | None = None, lo_open: bool = False):
@@ -114,12 +125,14 @@ VEHICLE_HELP = (
 )
 
 
-def add_vehicle_arg(p: argparse.ArgumentParser, role: str) -> None:
+def add_vehicle_arg(
+    p: argparse.ArgumentParser, role: str, default: str | None = DEFAULT_VEHICLE
+) -> None:
     """--vehicle NAME|FILE.toml; role says what the vehicle is to this command."""
     p.add_argument(
         "--vehicle",
         type=vehicle_choice("--vehicle"),
-        default=DEFAULT_VEHICLE,
+        default=default,
         metavar="NAME|FILE.toml",
         help=f"{role}: {VEHICLE_HELP}",
     )
@@ -193,20 +206,28 @@ def wait_mode(args: argparse.Namespace) -> str:
     return "block" if getattr(args, "fleet", None) is not None else "spin"
 
 
-def check_output(path: Path | None, what: str, suffixes: tuple[str, ...] = ()) -> None:
+def check_output(
+    path: Path | None, what: str, suffixes: tuple[str, ...] = (), make_parents: bool = False
+) -> None:
     """Before any work: an output path (or "-", standard output) that can be written.
 
-    Creates missing parent directories (as writing would) and proves the file can be opened
-    for writing; a file that did not exist is removed again."""
+    Its directory must exist, as for cp or curl -o (a mistyped path is an error, not a new
+    tree), unless `make_parents` (a default path such as out/, made as writing would make
+    it). Proves the file can be opened for writing; a file that did not exist is removed
+    again."""
     if path is None or str(path) == "-":
         return
     if path.is_dir():
         raise BadInputError(f"{what} {path}: is a directory (give a file name)")
     if suffixes and path.suffix.lower() not in suffixes:
         raise BadInputError(f"{what} {path}: expected a file name ending in {', '.join(suffixes)}")
+    parent = path.parent
+    if not make_parents and not parent.is_dir():
+        problem = "is not a directory" if parent.exists() else "does not exist"
+        raise BadInputError(f"{what} {path}: the directory {parent} {problem} (mkdir -p it first)")
     existed = path.exists()
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
+        parent.mkdir(parents=True, exist_ok=True)
         with path.open("ab"):
             pass
     except OSError as exc:

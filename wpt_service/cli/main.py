@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, BinaryIO, TypeVar
 
 from wpt_service.cli.args import (
     BadInputError,
+    Parser,
     add_environment_args,
     add_vehicle_arg,
     add_wait_arg,
@@ -45,9 +46,11 @@ from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, load_signing_key
 from wpt_service.wire.fleet_file import FleetFileError
 from wpt_service.wire.geodesy import to_ned
-from wpt_service.wire.mission_commands import MAV_CMD_NAV_WAYPOINT
+from wpt_service.wire.mission_commands import MAV_CMD_NAV_WAYPOINT, command_name
 from wpt_service.wire.mission_protocol import MissionTransferError
 from wpt_service.wire.missions import (
+    MISSION_SUFFIXES,
+    WPL_SUFFIXES,
     Mission,
     MissionFileError,
     MissionItem,
@@ -139,9 +142,15 @@ def cmd_compile(args: argparse.Namespace) -> int:
     """Compile every kernel into numba's cache now (make runs this after installing)."""
     from wpt_service.cli.warmup import cache_is_cold, warm_up
 
-    if cache_is_cold():
-        print("wpt compile: compiling kernels, first run only (about 10 s) ...", flush=True)
-    w = warm_up("all")
+    cold = cache_is_cold()
+    if cold:
+        print("wpt compile: compiling kernels, first run only (10-30 s) ...", flush=True)
+
+    def tick(text: str) -> None:
+        if not text.startswith("compiling") and not text.startswith("done"):
+            print(f"wpt compile: still compiling: {text.rstrip(' .')}", flush=True)
+
+    w = warm_up("all", tick if cold else None)
     if w.compiled:
         what = f"compiled {w.compiled} kernel specialisations in {w.seconds:.1f} s"
     else:
@@ -295,9 +304,10 @@ def _connect_vehicle(args: argparse.Namespace):
         component=args.component_id,
     )
 
-    def waiting(elapsed: float) -> None:
+    def waiting(elapsed: float, why: str | None) -> None:
+        told = "" if why is None else f"; {why}"
         print(
-            f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s)",
+            f"waiting for a vehicle heartbeat on {args.connect} ({elapsed:.0f} s{told})",
             file=sys.stderr,
             flush=True,
         )
@@ -335,7 +345,12 @@ def cmd_upload(args: argparse.Namespace) -> int:
     done = [f"{len(mission.items)} mission items"]
     try:
         # ArduPilot: behind its home at item 0, which it keeps whatever is sent there
-        upload(link, target, profile.to_vehicle(mission.items, mission.home[0:2]))
+        held = profile.to_vehicle(mission.items, mission.home[0:2])
+        try:
+            upload(link, target, held)
+        except MissionTransferError as exc:
+            text = _rejected_item(exc, held, profile.seq_offset, args.file)
+            raise MissionTransferError(text) from None
         if not fence.empty:
             items = fence_items(fence)
             _transfer(lambda: upload(link, target, items, MISSION_TYPE_FENCE), "fence", done)
@@ -348,6 +363,20 @@ def cmd_upload(args: argparse.Namespace) -> int:
         link.close()
     print(f"uploaded {', '.join(done)} from {args.file} to system {target[0]}")
     return EXIT_OK
+
+
+def _rejected_item(
+    exc: MissionTransferError, held: Sequence[MissionItem], offset: int, path: Path
+) -> str:
+    """A rejected upload's message, naming the file's item the vehicle refused (its number
+    in the file, its command and position) when the vehicle's answer tells which."""
+    if exc.seq is None or not offset <= exc.seq < len(held):
+        return str(exc)
+    it = held[exc.seq]
+    seq = exc.seq - offset  # the file's numbering (ArduPilot's home at 0 is not the file's)
+    name = command_name(it.command)
+    where = f" at {it.lat:.7f}, {it.lon:.7f}" if it.command == MAV_CMD_NAV_WAYPOINT else ""
+    return f"{path}: mission item {seq + 1} (seq {seq}, {name}{where}): {exc}"
 
 
 def _transfer(action: Callable[[], object], what: str, done: list[str]) -> None:
@@ -377,7 +406,7 @@ def cmd_download(args: argparse.Namespace) -> int:
     capabilities MISSION_FENCE, MISSION_RALLY)."""
     from wpt_service.service.connection import download, request_message
 
-    check_output(args.output, "-o")
+    check_output(args.output, "-o", MISSION_SUFFIXES)
     link, target, profile = _connect_vehicle(args)
     try:
         items = profile.from_vehicle(download(link, target))  # ArduPilot: without its home
@@ -416,7 +445,7 @@ def cmd_download(args: argparse.Namespace) -> int:
 
 def write_mission_kind(path: Path) -> str:
     """What `write_mission` writes to path: "wpl" or "plan"."""
-    return "wpl" if Path(path).suffix in (".waypoints", ".txt", ".wpl") else "plan"
+    return "wpl" if Path(path).suffix.lower() in WPL_SUFFIXES else "plan"
 
 
 def _download_fence_and_rally(link, target: tuple[int, int]) -> dict:
@@ -510,6 +539,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     _report_run(args, service.summary())
     if ended is not None:
         print(f"wpt: {ended}", file=sys.stderr)
+    if stopped_by and not complete:
+        t = service.rows.last_t
+        when = "" if t is None else f" at t = {t:.1f} s"
+        print(
+            f"wpt: stopped by {signal.Signals(stopped_by[0]).name}{when}, before the mission "
+            f"completed: thrust zero, fins neutral, {service.profile.hold_mode}, disarmed",
+            file=sys.stderr,
+        )
     return _run_status(complete, breach, stopped_by)
 
 
@@ -665,7 +702,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from wpt_service.analysis.tlog import plot_tlog
 
     check_output(args.output, "-o", plot_suffixes())
-    plot_tlog(args.tlog, args.output, args.vehicle)
+    plot_tlog(args.tlog, args.output, args.vehicle, note=lambda s: print(s, file=sys.stderr))
     print(f"wrote {args.output}")
     return EXIT_OK
 
@@ -747,7 +784,7 @@ def _add_output_args(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = Parser(
         prog="wpt",
         description="Adaptive way-point tracking (Borhaug & Pettersen) for underactuated "
         "vehicles: fly missions offline or on a vehicle over MAVLink/Zenoh, move missions.",
@@ -765,7 +802,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "compile",
         help="compile the numeric kernels into numba's cache",
-        description="Compile every numba kernel now (about 10 s), so that no "
+        description="Compile every numba kernel now (10-30 s), so that no "
         "command compiles on its first run. make runs it after installing; the "
         "cache is NUMBA_CACHE_DIR if set, else __pycache__ beside the modules.",
     )
@@ -989,7 +1026,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FILE.png",
         help="image to write (.png, .pdf, .svg, ...)",
     )
-    add_vehicle_arg(p, "the vehicle flown (scales the actuator plot)")
+    add_vehicle_arg(
+        p,
+        "the vehicle flown (scales the actuator plot; the log does not name it: without "
+        "--vehicle, nps-auv2's limits, and a line says so)",
+        default=None,
+    )
     p.set_defaults(func=cmd_plot)
     return parser
 

@@ -61,7 +61,8 @@ def add_sweep_parser(sub: Any, func: Callable[[argparse.Namespace], int]) -> Non
         type=Path,
         default=None,
         metavar="FILE.png",
-        help="the picture (default: --out with .png)",
+        help="the picture (default: --out with .sweep.png: out/case_study.sweep.png for "
+        "sweeps/case_study.toml, beside make demo's out/case_study.png, not over it)",
     )
     p.add_argument(
         "--workers",
@@ -97,13 +98,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise BadInputError(str(exc)) from None
     out = args.out or Path("out") / f"{args.spec.stem}.jsonl"
     summary_path = args.summary or out.with_suffix(".summary.json")
-    plot_path = args.plot or out.with_suffix(".png")
-    for path, what, suffixes in (
-        (out, "--out", (".jsonl",)),
-        (summary_path, "--summary", (".json",)),
+    # not out/SPEC.png: `make demo` draws the case study's flight there
+    plot_path = args.plot or out.with_suffix(".sweep.png")
+    for path, what, suffixes, given in (
+        (out, "--out", (".jsonl",), args.out),
+        (summary_path, "--summary", (".json",), args.summary),
+        (plot_path, "--plot", (".png", ".pdf", ".svg"), args.plot),
     ):
-        check_output(path, what, suffixes)
-    check_output(plot_path, "--plot", (".png", ".pdf", ".svg"))
+        check_output(path, what, suffixes, make_parents=given is None)  # out/ by default
     scenarios = spec.sample()
     done = read_records(out, spec.digest)
     todo = [s for s in scenarios if s["id"] not in done][: args.limit]

@@ -23,13 +23,15 @@ measured by `python -m benchmarks startup`).
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import hashlib
 import os
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -271,6 +273,34 @@ def _exercise_offline() -> None:
     GaussMarkovSource(GaussMarkov((1.0,), 1.0), 0.02, np.random.default_rng(0)).draw(2)
 
 
+#: s between the "still compiling" marks on a cold cache (10-30 s in all: a loaded machine
+#: takes three times a quiet one's)
+TICK_S = 10.0
+
+
+@contextlib.contextmanager
+def ticking(notify: Callable[[str], None] | None, every_s: float = TICK_S) -> Iterator[None]:
+    """While the body runs, `notify` gets the elapsed time every `every_s` (" 10 s ..."):
+    a long compilation is not silence."""
+    if notify is None:
+        yield
+        return
+    stop = threading.Event()
+    t0 = time.perf_counter()
+
+    def tick() -> None:
+        while not stop.wait(every_s):
+            notify(f"{time.perf_counter() - t0:.0f} s ... ")
+
+    thread = threading.Thread(target=tick, name="warm-up-ticks", daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        thread.join()
+
+
 def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> WarmUp:
     """Run every kernel `role` needs once. On a cold cache, `notify` gets the start of a line
     before and its end (the time) after; on a warm one it is not called."""
@@ -280,20 +310,22 @@ def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> W
     forget_stale_kernels(cache_dir(), sources_digest())
     cold = cache_is_cold()
     if cold and notify is not None:
-        notify("compiling kernels, first run only (about 10 s) ... ")
+        notify("compiling kernels, first run only (10-30 s) ... ")
     before = compiled_count()
-    # a cold cache: the control law compiles in a second process meanwhile (its kernels go to
-    # the cache, where `_fly` then finds them); this process compiles the rest, `_fly` last
-    helper = _law_helper() if cold and role in ("service", "all") else None
-    if helper is not None:
-        _exercise_fly_callees()
-    if role in ("vehicle", "all"):
-        _exercise_vehicle()
-    if role == "all":  # wpt simulate and wpt sweep
-        _exercise_offline()
-    compiled_elsewhere = 0 if helper is None else _helper_compiled(helper)
-    if role in ("service", "all"):
-        _exercise_service()
+    with ticking(notify if cold else None):
+        # a cold cache: the control law compiles in a second process meanwhile (its kernels
+        # go to the cache, where `_fly` then finds them); this process compiles the rest,
+        # `_fly` last
+        helper = _law_helper() if cold and role in ("service", "all") else None
+        if helper is not None:
+            _exercise_fly_callees()
+        if role in ("vehicle", "all"):
+            _exercise_vehicle()
+        if role == "all":  # wpt simulate and wpt sweep
+            _exercise_offline()
+        compiled_elsewhere = 0 if helper is None else _helper_compiled(helper)
+        if role in ("service", "all"):
+            _exercise_service()
     compiled = compiled_count() - before + compiled_elsewhere
     seconds = time.perf_counter() - t0
     if cold and notify is not None:

@@ -58,6 +58,11 @@ class Transport(Protocol):
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]: ...
 
+    def unreachable(self) -> str | None:
+        """Why nobody can be answering, when the transport knows (UDP: the peer's port is
+        closed; Zenoh: no router or peer connected), else None: for a wait's progress."""
+        ...
+
     def close(self) -> None: ...
 
 

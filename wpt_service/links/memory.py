@@ -62,6 +62,9 @@ class MemoryTransport:
         self.inbox.clear()
         return out
 
+    def unreachable(self) -> str | None:
+        return None  # a pipe: its other end is always there
+
     def close(self) -> None:
         self.closed = True
 

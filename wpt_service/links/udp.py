@@ -6,6 +6,7 @@ import contextlib
 import select
 import selectors
 import socket
+import sys
 import time
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
@@ -37,6 +38,10 @@ def _resolve(peer: Peer) -> Peer:
         raise LinkError(f"cannot resolve host {peer[0]!r} ({exc.strerror or exc})") from None
     host, port = info[0][4][0], info[0][4][1]
     return (str(host), int(port))
+
+
+#: Linux's IP_RECVERR (<linux/in.h>; Python's socket module does not name it)
+IP_RECVERR = 11
 
 
 def _is_loopback(host: str) -> bool:
@@ -86,6 +91,12 @@ class UdpTransport:
             self.sock.close()
             raise LinkError(f"cannot bind UDP {bind}: {exc.strerror or exc}") from exc
         self.sock.setblocking(False)
+        #: ICMP port unreachable for what we sent (Linux reports it to an unconnected socket
+        #: with IP_RECVERR: a udpout to a port where nothing listens says so at once)
+        self.refused = 0
+        self._refused_seen = 0
+        if target is not None and sys.platform == "linux":
+            self.sock.setsockopt(socket.SOL_IP, IP_RECVERR, 1)
         self.target = target
         self.outputs = list(outputs)
         self.peer_timeout = peer_timeout
@@ -142,8 +153,12 @@ class UdpTransport:
     def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:
         try:
             self.sock.sendto(data, peer)
+        except ConnectionRefusedError:  # ICMP port unreachable for an earlier datagram
+            self.send_errors += 1
+            self.refused += 1
+            self._drain_errors()
         except OSError:
-            self.send_errors += 1  # e.g. a peer that went away (ICMP port unreachable)
+            self.send_errors += 1  # e.g. a peer that went away
 
     def receive(self, timeout: float) -> list[tuple[bytes, Peer]]:
         out: list[tuple[bytes, Peer]] = []
@@ -156,7 +171,12 @@ class UdpTransport:
                 data, addr = self.sock.recvfrom(65535)
             except (BlockingIOError, InterruptedError):
                 break
-            except OSError:  # e.g. ECONNREFUSED reported for an earlier send
+            except ConnectionRefusedError:  # ICMP port unreachable for an earlier send
+                self.refused += 1
+                self._drain_errors()
+                continue
+            except OSError:  # another error reported for an earlier send
+                self._drain_errors()
                 continue
             only = self.target or self.locked
             if only is not None and addr != only:
@@ -164,6 +184,25 @@ class UdpTransport:
                 continue
             out.append((data, addr))
         return out
+
+    def _drain_errors(self) -> None:
+        """Empty the socket's error queue (IP_RECVERR): each reported error once."""
+        if self.target is None or sys.platform != "linux":
+            return
+        for _ in range(64):
+            try:
+                self.sock.recvmsg(1, 512, socket.MSG_ERRQUEUE)
+            except OSError:
+                return
+
+    def unreachable(self) -> str | None:
+        """'nothing listens at HOST:PORT' when our datagrams came back port unreachable since
+        the last call (a udpout client), else None."""
+        if self.target is None or self.refused == self._refused_seen:
+            return None
+        self._refused_seen = self.refused
+        host, port = self.target
+        return f"nothing listens at {host}:{port}: ICMP port unreachable"
 
     def note_peer(self, addr: Peer) -> None:
         """`addr` sent a frame that decoded (and passed signing): it is a peer `send` reaches

@@ -432,6 +432,20 @@ class ZenohTransport:
                 break
         return out
 
+    def unreachable(self) -> str | None:
+        """'no Zenoh router or peer connected' while the session has none (its connect
+        endpoints unreachable, or nobody listening): for a wait's progress."""
+        try:
+            info = self.session.info
+            if list(info.routers_zid()) or list(info.peers_zid()):
+                return None
+        except zenoh.ZError:
+            return None
+        return (
+            "no Zenoh router or peer connected: is one listening where this session connects "
+            f"(--zenoh-config; default {DEFAULT_ENDPOINT})?"
+        )
+
     def close(self) -> None:
         if self._waker is not None:
             self._waker.close()

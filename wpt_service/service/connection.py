@@ -78,7 +78,7 @@ def gcs_heartbeat() -> Message:
 def wait_heartbeat(
     link: Link,
     timeout: float = 10.0,
-    on_wait: Callable[[float], None] | None = None,
+    on_wait: Callable[[float, str | None], None] | None = None,
     clock: Clock = SYSTEM_CLOCK,
 ) -> tuple[int, int]:
     """The (system, component) of the first vehicle heard (see find_vehicle)."""
@@ -89,20 +89,25 @@ def wait_heartbeat(
 def find_vehicle(
     link: Link,
     timeout: float = 10.0,
-    on_wait: Callable[[float], None] | None = None,
+    on_wait: Callable[[float, str | None], None] | None = None,
     clock: Clock = SYSTEM_CLOCK,
 ) -> Message:
     """Announce ourselves and wait for a vehicle's HEARTBEAT; returns it.
 
     A vehicle over udpout only learns our address from what we send, so we send a HEARTBEAT
-    every second while we wait. `on_wait(elapsed)` is called once a second (progress text).
+    every second while we wait. `on_wait(elapsed, why)` is called once a second (progress
+    text); `why` is what the transport knows of nobody answering (nothing listens at the
+    UDP port, no Zenoh peer), else None. The wait goes on even so: a vehicle may still be
+    starting (a container stack); the timeout's error says it too.
     """
     start = clock.now()
     next_hb = start
+    why: str | None = None
     while True:
         now = clock.now()
         if now - start > timeout:
-            raise VehicleNotFoundError(f"no HEARTBEAT from a vehicle within {timeout:.0f} s")
+            told = "" if why is None else f": {why}"
+            raise VehicleNotFoundError(f"no HEARTBEAT from a vehicle within {timeout:.0f} s{told}")
         if now >= next_hb:
             link.send(gcs_heartbeat())
             # ask for a HEARTBEAT now rather than wait up to a second for the next one
@@ -121,8 +126,11 @@ def find_vehicle(
                     0,
                 )
             )
-            if on_wait is not None and now - start >= 1.0:
-                on_wait(now - start)
+            if now - start >= 1.0:
+                now_why = link.transport.unreachable()  # since the last second's
+                why = now_why or why
+                if on_wait is not None:
+                    on_wait(now - start, now_why)
             next_hb += 1.0
         for msg, peer in link.receive(min(0.1, max(0.0, next_hb - now))):
             if (
@@ -224,11 +232,36 @@ run_mission_operation = run_exchange  # the name the mission commands use
 # mission_type: MAV_MISSION_TYPE_MISSION (0), _FENCE (1), _RALLY (2); clear also _ALL (255)
 
 
+#: s a rejected upload waits for the vehicle's STATUSTEXT saying why (it may follow the NACK)
+REJECTION_TEXT_WAIT_S = 0.3
+
+
 def upload(
     link: Link, target: tuple[int, int], items: Sequence[MissionItem], mission_type: int = 0
 ) -> None:
+    """Upload `items`; a rejection's MissionTransferError carries the item (its seq) and
+    what the vehicle said of it meanwhile (its STATUSTEXT, if any)."""
     client = MissionClient(link.codec.system, link.codec.component, target, mission_type)
-    run_mission_operation(link, client, client.upload(items, time.monotonic()))
+    said: list[str] = []
+
+    def listen(msg: Message) -> None:
+        if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == target[0]:
+            said.append(str(msg.text))
+
+    try:
+        run_mission_operation(link, client, client.upload(items, time.monotonic()), other=listen)
+    except MissionTransferError as exc:
+        if exc.result is None:
+            raise
+        end = time.monotonic() + REJECTION_TEXT_WAIT_S  # the reason may follow the NACK
+        while not said and time.monotonic() < end:
+            for msg, _ in link.receive(0.02):
+                listen(msg)
+        if not said:
+            raise
+        told = MissionTransferError(f"{exc}; the vehicle says: {said[-1]}", seq=exc.seq)
+        told.result = exc.result
+        raise told from None
 
 
 def download(link: Link, target: tuple[int, int], mission_type: int = 0) -> list[MissionItem]:

@@ -11,7 +11,8 @@ in lockstep, flies the same mission as in real time. Each setpoint carries the t
 the sample it answers (lockstep simulators wait for it).
 
 Observers: every 0.2 s of vehicle time DEBUG_VECT "WPT_LOS" (x = way-point index, y = distance
-e in m, z = psi~ in rad), "WPT_WHATF" (w_hat forces, N) and "WPT_WHATM" (w_hat moments, N m);
+e in m, z = psi~ in rad), "WPT_WHATF" (w_hat forces, N), "WPT_WHATM" (w_hat moments, N m) and
+"WPT_SPEED" (x = u_d, y = u, m/s);
 a way-point switch sends MAV_CMD_DO_SET_MISSION_CURRENT so the vehicle's MISSION_CURRENT and
 MISSION_ITEM_REACHED (and any ground station) follow the mission.
 
@@ -164,10 +165,13 @@ class Service(SetupPhase):
         law, los = res.law, res.los
         assert law is not None and los is not None
         w = self.ap.controller.w_hat
+        index = self.ap.guidance.index
+        u_d = self.waypoints[min(index, len(self.waypoints) - 1)].speed
         for name, v in (
-            (b"WPT_LOS", (float(self.ap.guidance.index), float(los.e), float(law.z1[2]))),
+            (b"WPT_LOS", (float(index), float(los.e), float(law.z1[2]))),
             (b"WPT_WHATF", w[0:3]),
             (b"WPT_WHATM", w[3:6]),
+            (b"WPT_SPEED", (u_d, sample.nu[0], 0.0)),
         ):
             self.link.send(mavlink.MAVLink_debug_vect_message(name, t_us, *map(float, v)))
 

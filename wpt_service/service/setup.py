@@ -172,9 +172,10 @@ class SetupPhase(ServiceBase):
         """Wait for the vehicle's HEARTBEAT, pick its profile, refuse a vehicle another
         controller holds, check the interface tag (wpt): nothing but requests is sent."""
 
-        def waiting(elapsed: float) -> None:
+        def waiting(elapsed: float, why: str | None) -> None:
             self._stopped_in_setup()
-            self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s)")
+            told = "" if why is None else f"; {why}"
+            self.out(f"waiting for a vehicle heartbeat ({elapsed:.0f} s{told})")
 
         hb = find_vehicle(self.link, self.settings.heartbeat_timeout, waiting, self.clock)
         self.target = (hb.get_srcSystem(), hb.get_srcComponent())

@@ -434,9 +434,11 @@ class MissionServer:
 class MissionTransferError(RuntimeError):
     """A mission operation failed; `result` is the MAV_MISSION_RESULT when the vehicle said."""
 
-    def __init__(self, message: str, result: int | None = None) -> None:
+    def __init__(self, message: str, result: int | None = None, seq: int | None = None) -> None:
         super().__init__(f"{message} ({result_name(result)})" if result is not None else message)
         self.result = result
+        #: an upload's item the vehicle rejected (the last it asked for), None if not known
+        self.seq = seq
 
 
 class MissionClient:
@@ -582,7 +584,9 @@ class MissionClient:
                 if self._final_sent or not self._upload:
                     return self._finish()
                 return []  # an ACK for someone else's transfer, or a stale one
-            return self._finish(MissionTransferError("upload rejected", msg.type))
+            seq = self._answered[0] if self._answered[0] >= 0 else None
+            where = "" if seq is None else f" at item {seq}"
+            return self._finish(MissionTransferError(f"upload rejected{where}", msg.type, seq))
         return []
 
     def _download_handle(self, kind: str, msg: Message, now: float) -> list[Message]:

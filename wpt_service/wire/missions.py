@@ -608,12 +608,21 @@ def read_mission(path: str | Path) -> Mission:
     return read_plan(path)
 
 
+#: the file names `write_mission` writes QGC WPL 110 to; .plan is QGroundControl's JSON
+WPL_SUFFIXES = (".waypoints", ".txt", ".wpl")
+MISSION_SUFFIXES = (".plan", *WPL_SUFFIXES)
+
+
 def write_mission(mission: Mission, path: str | Path) -> None:
-    """Write .plan, or QGC WPL 110 when the name ends in .waypoints or .txt."""
-    if Path(path).suffix in (".waypoints", ".txt", ".wpl"):
+    """Write .plan, or QGC WPL 110 when the name ends in .waypoints, .txt or .wpl (any other
+    name is refused: no format is guessed)."""
+    suffix = Path(path).suffix.lower()
+    if suffix in WPL_SUFFIXES:
         write_wpl(mission, path)
-    else:
+    elif suffix == ".plan":
         write_plan(mission, path)
+    else:
+        raise MissionFileError(f"{path}: expected a name ending in {', '.join(MISSION_SUFFIXES)}")
 
 
 def mission_waypoints(
