@@ -13,6 +13,7 @@ from benchmarks import (
     bench_sweep,
     bench_upload,
     bench_zenoh,
+    study_adaptation,
     study_autopilots,
     study_mismatch,
 )
@@ -26,6 +27,7 @@ SUITES = {
     "zenoh": bench_zenoh.main,
     "mismatch": study_mismatch.main,
     "autopilots": study_autopilots.main,
+    "adaptation": study_adaptation.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
 }

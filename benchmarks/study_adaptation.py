@@ -1,0 +1,100 @@
+"""Does the adaptation learn under noisy navigation? (issue #28) `python -m benchmarks
+adaptation [RECORDS.jsonl ...]`.
+
+For each record of a sweep (the default: sweeps/case_study.toml and sweeps/noise_only.toml,
+flown first into out/), the scenario's noise-free twin is flown: the same seed, mismatch,
+current and sea, with perfect navigation (no `navigation.*` parameter). What ŵ should have
+learned in a scenario is what its twin learned: with a current or a mismatched plant, ŵ
+rightly absorbs them as well as w. The table gives |ŵ - ŵ_twin| over the forces, and for
+reference |ŵ - w| and the sweep's own figures. Deterministic: the same code gives the same
+table.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from tests.conftest import ROOT
+
+SWEEPS = ("noise_only", "case_study")
+
+
+def _twin(record: dict[str, Any]) -> list[float]:
+    """ŵ of the record's scenario flown with perfect navigation."""
+    from wpt_service.analysis.scenario import run_scenario
+
+    params = {k: v for k, v in record["params"].items() if not k.startswith("navigation.")}
+    common = {"vehicle": "nps-auv2", "duration_s": 900.0, "rate_hz": 50.0, "base": "sweeps"}
+    twin = run_scenario({**record, "params": params}, common)
+    return twin["result"].get("w_hat") or [float("nan")] * 6
+
+
+def _records(name: str) -> Path:
+    """out/NAME.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
+    out = ROOT / "out" / f"{name}.jsonl"
+    subprocess.run(
+        [sys.executable, "-m", "wpt_service.cli", "sweep", f"sweeps/{name}.toml", "-o", str(out)],
+        cwd=ROOT,
+        check=True,
+        timeout=1800,
+    )
+    return out
+
+
+def study(path: Path) -> dict[str, Any]:
+    recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    with get_context("spawn").Pool(2) as pool:
+        twins = pool.map(_twin, recs)
+    w_hat = np.array([r["result"].get("w_hat") or [np.nan] * 6 for r in recs])[:, 0:3]
+    twin = np.array(twins)[:, 0:3]
+    w = np.array([r["params"].get("disturbance_n", [0.0] * 6)[0:3] for r in recs])
+    res = [r["result"] for r in recs]
+
+    def q(x: np.ndarray, p: float) -> float:
+        return float(np.nanpercentile(x, p))
+
+    vs_twin = np.linalg.norm(w_hat - twin, axis=1)
+    vs_w = np.linalg.norm(w_hat - w, axis=1)
+    sat = np.array([r.get("saturation_fraction", np.nan) for r in res], dtype=float)
+    xt = np.array([r.get("max_cross_track_m") or np.nan for r in res], dtype=float)
+    tm = np.array([r.get("mission_time_s", np.nan) for r in res], dtype=float)
+    return {
+        "records": str(path),
+        "scenarios": len(recs),
+        "complete": sum(bool(r.get("complete")) for r in res),
+        "w_hat_vs_twin_n": (q(vs_twin, 50), q(vs_twin, 95)),
+        "w_hat_vs_w_n": (q(vs_w, 50), q(vs_w, 95)),
+        "saturated": (q(sat, 50), q(sat, 95)),
+        "max_cross_track_m": (q(xt, 50), q(xt, 95)),
+        "mission_time_s": (q(tm, 50), q(tm, 95)),
+    }
+
+
+def main(argv: list[str] | None = None) -> None:
+    paths = [Path(a) for a in argv or []] or [_records(name) for name in SWEEPS]
+    print("adaptation under noisy navigation: each scenario against its noise-free twin")
+    print(
+        f"{'records':<34} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
+        f"{'|w^-w| p50/p95 N':>17} {'saturated p50':>13} {'xtrack p95 m':>12} {'time p95 s':>10}"
+    )
+    for path in paths:
+        s = study(path)
+        print(
+            f"{Path(s['records']).name:<34} {s['complete']:>4}/{s['scenarios']:<4} "
+            f"{s['w_hat_vs_twin_n'][0]:>10.1f} /{s['w_hat_vs_twin_n'][1]:>8.1f}  "
+            f"{s['w_hat_vs_w_n'][0]:>7.1f} /{s['w_hat_vs_w_n'][1]:>7.1f} "
+            f"{s['saturated'][0]:>13.1%} {s['max_cross_track_m'][1]:>12.1f} "
+            f"{s['mission_time_s'][1]:>10.1f}",
+            flush=True,
+        )
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
