@@ -14,6 +14,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.wire.missions import read_mission
 
 ROOT = Path(__file__).resolve().parents[2]  # the checkout: wpt_service/cli/demo.py
@@ -103,7 +104,8 @@ def _demo() -> int:
     if run.returncode != 0:
         print(f"make demo: wpt run failed (exit {run.returncode}); no plot", file=sys.stderr)
         return run.returncode
-    plot = subprocess.run([*wpt, "plot", str(tlog), "-o", str(png)])
+    # both processes fly the default vehicle: the plot scales the actuators with its limits
+    plot = subprocess.run([*wpt, "plot", str(tlog), "-o", str(png), "--vehicle", DEFAULT_VEHICLE])
     written = [str(p) for p in (tlog, summary, png) if p.exists()]
     print("make demo: wrote " + ", ".join(written))
     return plot.returncode
