@@ -1,8 +1,9 @@
 """Does the adaptation learn under noisy navigation? (issue #28) `python -m benchmarks
-adaptation [RECORDS.jsonl ...]`.
+adaptation [SPEC.toml ...]`.
 
-For each record of a sweep (the default: sweeps/case_study.toml and sweeps/noise_only.toml,
-flown first into out/), the scenario's noise-free twin is flown: the same seed, mismatch,
+Each sweep (by default sweeps/noise_only.toml and sweeps/case_study.toml) is flown, or
+resumed, into out/SPEC.jsonl; then for each record the scenario's noise-free twin is flown
+with the spec's own settings (vehicle, duration, rate, paths): the same seed, mismatch,
 current and sea, with perfect navigation (no `navigation.*` parameter). What ŵ should have
 learned in a scenario is what its twin learned: with a current or a mismatched plant, ŵ
 rightly absorbs them as well as w. The table gives |ŵ - ŵ_twin| over the forces, and for
@@ -23,24 +24,25 @@ import numpy as np
 
 from tests.conftest import ROOT
 
-SWEEPS = ("noise_only", "case_study")
+SWEEPS = (ROOT / "sweeps" / "noise_only.toml", ROOT / "sweeps" / "case_study.toml")
 
 
-def _twin(record: dict[str, Any]) -> list[float]:
-    """ŵ of the record's scenario flown with perfect navigation."""
+def _twin(job: tuple[dict[str, Any], dict[str, Any]]) -> list[float]:
+    """ŵ of the record's scenario flown with perfect navigation (the spec's `common`)."""
     from wpt_service.analysis.scenario import run_scenario
 
+    record, common = job
     params = {k: v for k, v in record["params"].items() if not k.startswith("navigation.")}
-    common = {"vehicle": "nps-auv2", "duration_s": 900.0, "rate_hz": 50.0, "base": "sweeps"}
     twin = run_scenario({**record, "params": params}, common)
     return twin["result"].get("w_hat") or [float("nan")] * 6
 
 
-def _records(name: str) -> Path:
-    """out/NAME.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
-    out = ROOT / "out" / f"{name}.jsonl"
+def _records(spec: Path) -> Path:
+    """out/SPEC.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
+    out = ROOT / "out" / f"{spec.stem}.jsonl"
+    out.parent.mkdir(exist_ok=True)
     subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", "sweep", f"sweeps/{name}.toml", "-o", str(out)],
+        [sys.executable, "-m", "wpt_service.cli", "sweep", str(spec), "-o", str(out)],
         cwd=ROOT,
         check=True,
         timeout=1800,
@@ -48,10 +50,14 @@ def _records(name: str) -> Path:
     return out
 
 
-def study(path: Path) -> dict[str, Any]:
+def study(spec: Path, path: Path) -> dict[str, Any]:
+    """The records in `path` of the sweep `spec` against their twins."""
+    from wpt_service.analysis.sweep_spec import read_spec
+
+    common = read_spec(spec).common
     recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     with get_context("spawn").Pool(2) as pool:
-        twins = pool.map(_twin, recs)
+        twins = pool.map(_twin, [(r, common) for r in recs])
     w_hat = np.array([r["result"].get("w_hat") or [np.nan] * 6 for r in recs])[:, 0:3]
     twin = np.array(twins)[:, 0:3]
     w = np.array([r["params"].get("disturbance_n", [0.0] * 6)[0:3] for r in recs])
@@ -78,14 +84,14 @@ def study(path: Path) -> dict[str, Any]:
 
 
 def main(argv: list[str] | None = None) -> None:
-    paths = [Path(a) for a in argv or []] or [_records(name) for name in SWEEPS]
+    specs = [Path(a) for a in argv or []] or list(SWEEPS)
     print("adaptation under noisy navigation: each scenario against its noise-free twin")
     print(
         f"{'records':<34} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
         f"{'|w^-w| p50/p95 N':>17} {'saturated p50':>13} {'xtrack p95 m':>12} {'time p95 s':>10}"
     )
-    for path in paths:
-        s = study(path)
+    for spec in specs:
+        s = study(spec, _records(spec))
         print(
             f"{Path(s['records']).name:<34} {s['complete']:>4}/{s['scenarios']:<4} "
             f"{s['w_hat_vs_twin_n'][0]:>10.1f} /{s['w_hat_vs_twin_n'][1]:>8.1f}  "

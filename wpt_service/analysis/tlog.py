@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -108,7 +108,12 @@ def logged_speed(t: np.ndarray, u_d_t: np.ndarray, u_d: np.ndarray) -> np.ndarra
     return u_d[k]
 
 
-def plot_tlog(path: str | Path, output: str | Path, vehicle: str | None = None, note=print) -> None:
+def plot_tlog(
+    path: str | Path,
+    output: str | Path,
+    vehicle: str | None = None,
+    note: Callable[[str], None] = print,
+) -> None:
     """The Fig.-2-style plot of a `wpt run --log`. u_d as the service reported it (WPT_SPEED;
     an older log: from the mission's items, whose cruise speed the log does not hold). The
     actuators are scaled with `vehicle`'s limits; the log does not name its vehicle, so
