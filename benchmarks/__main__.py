@@ -15,6 +15,7 @@ from benchmarks import (
     bench_zenoh,
     study_adaptation,
     study_autopilots,
+    study_corner,
     study_mismatch,
 )
 
@@ -28,6 +29,7 @@ SUITES = {
     "mismatch": study_mismatch.main,
     "autopilots": study_autopilots.main,
     "adaptation": study_adaptation.main,
+    "corner": study_corner.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
 }

@@ -66,6 +66,35 @@ def closed_loop(vehicle: str, plan: str, w: float) -> tuple[float, list[float], 
     return sim, walls, reached
 
 
+def honest_loop(estimate: bool) -> float:
+    """Wall seconds per control period of the case study in the honest simulator (the
+    typical INS/DVL errors and 0.1 s of latency), on the raw navigation or on the state
+    estimate (core/estimator.py)."""
+    from wpt_service.core.estimator import EstimatorConfig
+    from wpt_service.core.perturbed_loop import Perturbations, run_perturbed
+    from wpt_service.core.sensors import TYPICAL, NavigationErrors
+
+    veh = load_vehicle("nps-auv2")
+    mission = read_plan(MISSIONS / "case_study.plan")
+    wps = mission_waypoints(mission)
+    home = to_ned(*mission.home, DEFAULT_ORIGIN)
+    start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    perturb = Perturbations(NavigationErrors(**TYPICAL, latency_s=0.1), seed=1)
+    res = run_perturbed(
+        veh,
+        veh,
+        default_config(veh),
+        wps,
+        start,
+        Environment((100.0,) * 3 + (0.0,) * 3),
+        perturb,
+        duration=900,
+        clock=time.perf_counter,
+        estimator=EstimatorConfig(enabled=estimate),
+    )
+    return res.wall_time_s / (res.sim_time_s / 0.02)
+
+
 def main() -> None:
     print("controller: one autopilot step (LOS + law (32, 36-41) + allocation + anti-windup)")
     print(f"{'loop':<10} {'median us':>10} {'min us':>8} {'max us':>8} {'before us':>10}")
@@ -109,6 +138,20 @@ def main() -> None:
         f"{before.CLOSED_LOOP_RTF['nps-auv2']:.0f}x / {before.CLOSED_LOOP_RTF['remus100']:.0f}x; "
         f"target >= {before.CLOSED_LOOP_TARGET_RTF:.0f}x real time on the case study)"
     )
+    print()
+    print("closed loop in the honest simulator (typical INS/DVL errors, latency 0.1 s), per period")
+    print(f"{'flown on':<16} {'median us':>10} {'min us':>8} {'max us':>8}")
+    runs: dict[str, list[float]] = {"raw navigation": [], "state estimate": []}
+    for _ in range(5):  # alternating, so that both see the same machine
+        for name in runs:
+            runs[name].append(honest_loop(name == "state estimate"))
+    for name, t in runs.items():
+        print(
+            f"{name:<16} {statistics.median(t) * 1e6:>10.1f} {min(t) * 1e6:>8.1f}"
+            f" {max(t) * 1e6:>8.1f}"
+        )
+    ratio = statistics.median(runs["state estimate"]) / statistics.median(runs["raw navigation"])
+    print(f"(5 runs each, alternating; the estimate costs {ratio:.2f}x; issue #28: <= 1.5x)")
 
 
 if __name__ == "__main__":

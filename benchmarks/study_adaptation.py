@@ -2,7 +2,9 @@
 adaptation [SPEC.toml ...]`.
 
 Each sweep (by default sweeps/noise_only.toml and sweeps/case_study.toml) is flown, or
-resumed, into out/SPEC.jsonl; then for each record the scenario's noise-free twin is flown
+resumed, twice: on the state estimate (the default, into out/SPEC.jsonl) and on the raw
+navigation (benchmarks/configs/raw_navigation.toml, into out/SPEC.raw.jsonl: the controller
+as it was before the estimator). Then for each scenario its noise-free twin is flown
 with the spec's own settings (vehicle, duration, rate, paths): the same seed, mismatch,
 current and sea, with perfect navigation (no `navigation.*` parameter). What ŵ should have
 learned in a scenario is what its twin learned: with a current or a mismatched plant, ŵ
@@ -25,24 +27,30 @@ import numpy as np
 from tests.conftest import ROOT
 
 SWEEPS = (ROOT / "sweeps" / "noise_only.toml", ROOT / "sweeps" / "case_study.toml")
+#: the variants flown side by side: name -> (--config or None, the records' suffix)
+VARIANTS = {
+    "raw navigation": (ROOT / "benchmarks" / "configs" / "raw_navigation.toml", ".raw"),
+    "state estimate": (None, ""),
+}
 
 
-def _twin(job: tuple[dict[str, Any], dict[str, Any]]) -> list[float]:
-    """ŵ of the record's scenario flown with perfect navigation (the spec's `common`)."""
+def _twin(job: tuple[dict[str, Any], dict[str, Any]]) -> dict[str, Any]:
+    """The record's scenario flown with perfect navigation (the spec's `common`): its
+    record."""
     from wpt_service.analysis.scenario import run_scenario
 
     record, common = job
     params = {k: v for k, v in record["params"].items() if not k.startswith("navigation.")}
-    twin = run_scenario({**record, "params": params}, common)
-    return twin["result"].get("w_hat") or [float("nan")] * 6
+    return run_scenario({**record, "params": params}, common)
 
 
-def _records(spec: Path) -> Path:
-    """out/SPEC.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
-    out = ROOT / "out" / f"{spec.stem}.jsonl"
+def _records(spec: Path, config: Path | None, suffix: str) -> Path:
+    """out/SPEC{suffix}.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
+    out = ROOT / "out" / f"{spec.stem}{suffix}.jsonl"
     out.parent.mkdir(exist_ok=True)
+    extra = [] if config is None else ["--config", str(config)]
     subprocess.run(
-        [sys.executable, "-m", "wpt_service.cli", "sweep", str(spec), "-o", str(out)],
+        [sys.executable, "-m", "wpt_service.cli", "sweep", str(spec), "-o", str(out), *extra],
         cwd=ROOT,
         check=True,
         timeout=1800,
@@ -50,16 +58,24 @@ def _records(spec: Path) -> Path:
     return out
 
 
-def study(spec: Path, path: Path) -> dict[str, Any]:
-    """The records in `path` of the sweep `spec` against their twins."""
+def twins(spec: Path, path: Path) -> list[dict[str, Any]]:
+    """The twin of each record in `path`, in id order (perfect navigation: no estimator runs,
+    so one set of twins serves every variant)."""
     from wpt_service.analysis.sweep_spec import read_spec
 
     common = read_spec(spec).common
     recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     with get_context("spawn").Pool(2) as pool:
-        twins = pool.map(_twin, [(r, common) for r in recs])
+        return pool.map(_twin, [(r, common) for r in sorted(recs, key=lambda r: r["id"])])
+
+
+def study(path: Path | str, twins: list[dict[str, Any]], recs: list | None = None) -> dict:
+    """The records in `path` (or `recs`) against their twins (in id order)."""
+    if recs is None:
+        recs = [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+    recs.sort(key=lambda r: r["id"])
     w_hat = np.array([r["result"].get("w_hat") or [np.nan] * 6 for r in recs])[:, 0:3]
-    twin = np.array(twins)[:, 0:3]
+    twin = np.array([t["result"].get("w_hat") or [np.nan] * 6 for t in twins])[:, 0:3]
     w = np.array([r["params"].get("disturbance_n", [0.0] * 6)[0:3] for r in recs])
     res = [r["result"] for r in recs]
 
@@ -87,19 +103,26 @@ def main(argv: list[str] | None = None) -> None:
     specs = [Path(a) for a in argv or []] or list(SWEEPS)
     print("adaptation under noisy navigation: each scenario against its noise-free twin")
     print(
-        f"{'records':<34} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
+        f"{'records':<34} {'flown on':<15} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
         f"{'|w^-w| p50/p95 N':>17} {'saturated p50':>13} {'xtrack p95 m':>12} {'time p95 s':>10}"
     )
     for spec in specs:
-        s = study(spec, _records(spec))
-        print(
-            f"{Path(s['records']).name:<34} {s['complete']:>4}/{s['scenarios']:<4} "
-            f"{s['w_hat_vs_twin_n'][0]:>10.1f} /{s['w_hat_vs_twin_n'][1]:>8.1f}  "
-            f"{s['w_hat_vs_w_n'][0]:>7.1f} /{s['w_hat_vs_w_n'][1]:>7.1f} "
-            f"{s['saturated'][0]:>13.1%} {s['max_cross_track_m'][1]:>12.1f} "
-            f"{s['mission_time_s'][1]:>10.1f}",
-            flush=True,
-        )
+        paths = {name: _records(spec, cfg, suffix) for name, (cfg, suffix) in VARIANTS.items()}
+        twin = twins(spec, next(iter(paths.values())))
+        _row("noise-free twin", study(f"{spec.stem} twins", twin, list(twin)))
+        for name, path in paths.items():
+            _row(name, study(path, twin))
+
+
+def _row(name: str, s: dict[str, Any]) -> None:
+    print(
+        f"{Path(s['records']).name:<34} {name:<15} {s['complete']:>4}/{s['scenarios']:<4} "
+        f"{s['w_hat_vs_twin_n'][0]:>10.1f} /{s['w_hat_vs_twin_n'][1]:>8.1f}  "
+        f"{s['w_hat_vs_w_n'][0]:>7.1f} /{s['w_hat_vs_w_n'][1]:>7.1f} "
+        f"{s['saturated'][0]:>13.1%} {s['max_cross_track_m'][1]:>12.1f} "
+        f"{s['mission_time_s'][1]:>10.1f}",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

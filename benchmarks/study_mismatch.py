@@ -7,7 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from wpt_service.analysis.recording import summarize
-from wpt_service.core.closed_loop import run_closed_loop
+from wpt_service.core.closed_loop import SimResult, run_closed_loop
 from wpt_service.core.controller import default_config
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.plant import Environment, PlantState
@@ -33,12 +33,14 @@ UP = (1.25, 1.5, 2.0, 3.0, 5.0, 10.0)
 GROUPS = ("damping", "added_mass", "inertia", "thrust", "rudder", "dive_planes", "buoyancy")
 
 
-def fly(model: Vehicle, plant: Vehicle) -> dict:
+def case_study(model: Vehicle, plant: Vehicle) -> SimResult:
+    """The case study (w = 100 N, 900 s at most) flown on `plant` by the controller whose
+    model is `model`, perfect navigation."""
     mission = read_plan(PLAN)
     origin = mission.home[0:2]
     home = to_ned(*mission.home, origin)
     start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
-    res = run_closed_loop(
+    return run_closed_loop(
         plant,  # the truth
         model,  # the controller's
         default_config(model),
@@ -47,6 +49,10 @@ def fly(model: Vehicle, plant: Vehicle) -> dict:
         Environment(W),
         duration=900.0,
     )
+
+
+def fly(model: Vehicle, plant: Vehicle) -> dict:
+    res = case_study(model, plant)
     s = summarize(res)
     s["diverged"] = res.diverged_at is not None
     return s

@@ -61,6 +61,10 @@ BAD = [
     ('[controller]\ngains = "explicit"\nK = [1, 1, 1]\n', r'gains = "explicit" needs'),
     ("[controller]\nK = [1, 1, 1]\n", r"controller.K apply only with gains = \"explicit\""),
     ("[service\n", r"not TOML"),
+    ("[controller]\ncommand_filter_s = -0.1\n", r"command_filter_s: -0.1 must be zero or a pos"),
+    ("[estimator]\nheading_noise_deg = -1\n", r"heading_noise_deg: -1 must be zero or a pos"),
+    ("[estimator]\nvelocity_bias_mps = [0.01, 0.01]\n", r"velocity_bias_mps: expected a list of 3"),
+    ("[estimator]\nenabled = 0\n", r"estimator.enabled: expected true or false"),
 ]
 
 
@@ -70,6 +74,30 @@ def test_a_bad_file_names_the_file_and_the_key(tmp_path: Path, text: str, messag
     with pytest.raises(BadInputError, match=message) as err:
         resolve(build_parser().parse_args(["config", "show", "--config", str(f)]))
     assert str(f) in str(err.value)
+
+
+def test_the_estimator_runs_in_wpt_run_only_with_the_navigations_figures(tmp_path: Path) -> None:
+    from wpt_service.cli.config import describe_estimator, service_settings
+
+    assert service_settings(conf_for(), 5.0, None).estimator is None
+    assert "not run" in describe_estimator(conf_for())
+    f = write(tmp_path, "[estimator]\nposition_noise_m = 0.5\nheading_noise_deg = 0.5\n")
+    conf = conf_for("--config", str(f))
+    est = service_settings(conf, 5.0, None).estimator
+    assert est is not None and est.noise is not None
+    assert est.noise[0] == est.noise[1] == 0.5 and math.isclose(est.noise[5], math.radians(0.5))
+    assert est.noise[6] == 0.0 and est.velocity_bias == (0.01, 0.01, 0.01)
+    assert describe_estimator(conf).startswith("state estimate: on")
+    off = write(tmp_path, "[estimator]\nenabled = false\nposition_noise_m = 0.5\n")
+    assert service_settings(conf_for("--config", str(off)), 5.0, None).estimator is None
+    assert "off" in describe_estimator(conf_for("--config", str(off)))
+
+
+def test_the_fin_command_filter_reaches_the_controller(tmp_path: Path) -> None:
+    f = write(tmp_path, "[controller]\ncommand_filter_s = 0.2\n")
+    cfg = controller_config(conf_for("--config", str(f)), load_vehicle("nps-auv2"))
+    assert cfg.command_filter_s == 0.2
+    assert controller_config(conf_for(), load_vehicle("nps-auv2")).command_filter_s == 0.0
 
 
 def test_explicit_gains_reach_the_controller(tmp_path: Path) -> None:

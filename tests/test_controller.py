@@ -202,6 +202,23 @@ def test_allocation_saturates_and_flags_at_its_limits() -> None:
     assert not sat.any and cmd.rudder == 0.0 and 0 < cmd.rpm < 230
 
 
+def test_a_shaped_fin_moves_part_of_the_way_and_is_saturated_only_when_the_shaped_step_is() -> None:
+    """Command shaping (docs/equations.md 4.10): with T_f = 0.3 s at 50 Hz a fin moves
+    0.02/0.32 of the way to its demand, then the rate limit (0.2 deg a period) applies."""
+    prev = ActuatorCommand(rudder=0.0)
+    a = 0.02 / 0.32
+    # a demand of 2 deg: the shaped step (0.125 deg) is within the rate limit: not saturated
+    tau6 = math.radians(2.0) * NPS.rudder.x * NPS.rudder.force_coefficient * 4.0  # u = 2 m/s
+    cmd, sat = allocate(NPS, (100.0, 0, 0, 0, 0, tau6), 2.0, prev, 0.02, 0.5, 0.3)
+    assert cmd.rudder == pytest.approx(a * math.radians(2.0)) and not sat.rudder
+    # unshaped, the same demand meets the rate limit: saturated
+    cmd, sat = allocate(NPS, (100.0, 0, 0, 0, 0, tau6), 2.0, prev, 0.02, 0.5)
+    assert cmd.rudder == pytest.approx(math.radians(0.2)) and sat.rudder
+    # a demand of 10 deg: shaped step 0.625 deg, rate-limited to 0.2: saturated
+    cmd, sat = allocate(NPS, (100.0, 0, 0, 0, 0, 5 * tau6), 2.0, prev, 0.02, 0.5, 0.3)
+    assert cmd.rudder == pytest.approx(math.radians(0.2)) and sat.rudder
+
+
 def test_allocation_is_finite_at_zero_speed() -> None:
     for u in (0.0, -0.0, 1e-12, -0.3):
         cmd, _ = allocate(NPS, (50.0, 0, 0, 0, 100.0, 100.0), u, ActuatorCommand(), 0.02, 0.5)

@@ -128,6 +128,37 @@ def test_resuming_into_a_file_another_spec_wrote_is_refused(tmp_path, capsys) ->
     assert "written by another specification" in capsys.readouterr().err
 
 
+def test_a_configuration_flies_every_scenario_with_its_settings_and_is_remembered(
+    tmp_path, capsys
+) -> None:
+    spec = write_spec(tmp_path)
+    raw = tmp_path / "raw.toml"
+    raw.write_text("[estimator]\nenabled = false\n")
+    est, off = tmp_path / "est.jsonl", tmp_path / "off.jsonl"
+    assert main(["sweep", str(spec), "-o", str(est), "--workers", "1"]) == 0
+    assert main(["sweep", str(spec), "-o", str(off), "--workers", "1", "--config", str(raw)]) == 0
+    a, b = records(est), records(off)
+    assert [r["params"] for r in a] == [r["params"] for r in b]
+    assert [r["result"] for r in a] != [r["result"] for r in b]  # flown on the raw navigation
+    # resuming the records with another configuration (here: none) is refused
+    assert main(["sweep", str(spec), "-o", str(off), "--workers", "1"]) == 2
+    assert "another specification or --config" in capsys.readouterr().err
+    # a configuration that changes nothing keeps the spec's digest
+    same = tmp_path / "same.toml"
+    same.write_text("[estimator]\nenabled = true\n")
+    assert main(["sweep", str(spec), "-o", str(est), "--workers", "1", "--config", str(same)]) == 0
+
+
+def test_a_configuration_with_settings_a_sweep_does_not_use_is_refused(tmp_path, capsys) -> None:
+    spec = write_spec(tmp_path)
+    conf = tmp_path / "c.toml"
+    conf.write_text("[service]\nrate_hz = 20.0\n")
+    out = tmp_path / "s.jsonl"
+    assert main(["sweep", str(spec), "-o", str(out), "--workers", "1", "--config", str(conf)]) == 2
+    assert "service.rate_hz does not apply to a sweep" in capsys.readouterr().err
+    assert not out.exists()
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [

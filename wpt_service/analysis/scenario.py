@@ -15,6 +15,7 @@ import numpy as np
 from wpt_service.analysis.recording import summarize
 from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
+from wpt_service.core.estimator import EstimatorConfig
 from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.perturbed_loop import Perturbations, fly
@@ -25,9 +26,12 @@ from wpt_service.wire.missions import mission_waypoints, read_mission
 
 
 @lru_cache(maxsize=8)
-def _vehicle(name: str) -> tuple[Vehicle, ControllerConfig]:
+def _vehicle(
+    name: str, controller: tuple[tuple[str, Any], ...] = ()
+) -> tuple[Vehicle, ControllerConfig]:
+    """The vehicle and its default controller, with the sweep's overrides of its settings."""
     veh = load_vehicle(name)
-    return veh, default_config(veh)
+    return veh, default_config(veh, **dict(controller))
 
 
 @lru_cache(maxsize=64)
@@ -81,7 +85,9 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     """Fly one scenario; its record: id, seed, params and the result (metrics)."""
     t0 = time.perf_counter()
     params = scenario["params"]
-    model, cfg = _vehicle(common["vehicle"])
+    overrides = tuple(sorted(common.get("controller", {}).items()))
+    model, cfg = _vehicle(common["vehicle"], overrides)
+    estimator = EstimatorConfig(**common.get("estimator", {}))
     scales = tuple(sorted(_section(params, "plant_scale.").items()))
     mission = str(Path(common["base"]) / params["mission"])
     waypoints, home = _mission(mission)
@@ -95,6 +101,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     res = fly(
         plant, model, cfg, waypoints, start_state(params, home), env,
         perturbations(params, scenario["seed"]), 1.0 / common["rate_hz"], common["duration_s"],
+        estimator=estimator,
     )  # fmt: skip
     s = summarize(res)
     crosstrack = [leg["max_cross_track_m"] for leg in s["legs"] if leg["max_cross_track_m"]]

@@ -29,8 +29,9 @@ GAIN_RULES = ("scaled", "paper", "explicit")
 
 @dataclass(frozen=True)
 class Setting:
-    """One configuration key. kind: "number" (> 0 unless lo says), "choice", "bool",
-    "list3", "list6"; flag: the command-line flag that overrides it (dest in args)."""
+    """One configuration key. kind: "number" (> 0), "number0" (>= 0), "choice", "bool",
+    "list3", "list3_0" (each >= 0), "list6"; flag: the command-line flag that overrides it
+    (dest in args)."""
 
     section: str
     name: str
@@ -111,6 +112,70 @@ SETTINGS: tuple[Setting, ...] = (
         "low-speed guard: the fin allocation divides by max(u, u_guard)^2",
     ),
     Setting(
+        "controller",
+        "command_filter_s",
+        "s",
+        0.0,
+        "number0",
+        "time constant T_f of the fin commands' first-order filter before their rate limit "
+        "(docs/equations.md, 'Command shaping'); 0: none",
+    ),
+    Setting(
+        "estimator",
+        "enabled",
+        "",
+        True,
+        "bool",
+        "wpt simulate and wpt sweep: the controller flies on the estimator's state (run "
+        "only when the navigation has noise or latency); false: on the navigation itself",
+        "--no-estimator",
+        "no_estimator",
+    ),
+    *(
+        Setting("estimator", name, unit, None, kind, f"{meaning} (unset: the navigation's)")
+        for name, unit, kind, meaning in (
+            ("position_noise_m", "m", "number0", "north/east white noise, 1 sigma"),
+            ("depth_noise_m", "m", "number0", "depth white noise"),
+            ("attitude_noise_deg", "deg", "number0", "roll and pitch white noise"),
+            ("heading_noise_deg", "deg", "number0", "heading white noise"),
+            ("rate_noise_deg_s", "deg/s", "number0", "body rates' white noise"),
+            ("velocity_noise_mps", "m/s", "number0", "body velocities' white noise (DVL)"),
+        )
+    ),
+    Setting(
+        "estimator",
+        "velocity_bias_mps",
+        "m/s",
+        None,
+        "list3_0",
+        "bound of the DVL's bias per body axis (u, v, w), in the positions' process noise "
+        "(unset: 0.01 each when the navigation is noisy)",
+    ),
+    Setting(
+        "estimator",
+        "accel_noise_mps2",
+        "m/s^2",
+        0.05,
+        "number",
+        "the model's acceleration error in surge, sway and heave (process noise)",
+    ),
+    Setting(
+        "estimator",
+        "angular_accel_noise_deg_s2",
+        "deg/s^2",
+        0.5,
+        "number",
+        "the model's angular acceleration error (process noise)",
+    ),
+    Setting(
+        "estimator",
+        "compensate_latency",
+        "",
+        True,
+        "bool",
+        "carry each measurement forward over its age (its time against the estimate's)",
+    ),
+    Setting(
         "guidance",
         "acceptance_radius_m",
         "m",
@@ -183,7 +248,8 @@ def _checked(s: Setting, value: Any, where: str) -> Any:
         if not isinstance(value, bool):
             raise BadInputError(f"{at}: expected true or false, not {value!r}")
         return value
-    n = {"number": 0, "list3": 3, "list6": 6}[s.kind]
+    n = {"number": 0, "number0": 0, "list3": 3, "list3_0": 3, "list6": 6}[s.kind]
+    zero_ok = s.kind in ("number0", "list3_0")
     items = value if isinstance(value, list) else [value]
     if (n == 0) == isinstance(value, list) or (n and len(items) != n):
         want = "a number" if n == 0 else f"a list of {n} numbers"
@@ -192,9 +258,10 @@ def _checked(s: Setting, value: Any, where: str) -> Any:
         if (
             isinstance(x, bool)
             or not isinstance(x, int | float)
-            or not (math.isfinite(x) and x > 0)
+            or not (math.isfinite(x) and (x >= 0 if zero_ok else x > 0))
         ):
-            raise BadInputError(f"{at}: {x!r} must be a positive number ({s.unit})")
+            what = "zero or a positive number" if zero_ok else "a positive number"
+            raise BadInputError(f"{at}: {x!r} must be {what} ({s.unit})")
     return float(items[0]) if n == 0 else tuple(float(x) for x in items)
 
 
@@ -226,7 +293,7 @@ def _flag_value(s: Setting, args: argparse.Namespace) -> Any:
     if s.dest is None:
         return None
     v = getattr(args, s.dest, None)
-    if s.dest == "no_adapt":
+    if s.dest in ("no_adapt", "no_estimator"):
         return False if v else None
     return v
 
@@ -287,8 +354,43 @@ def controller_config(conf: ServiceConfig, veh: Vehicle) -> ControllerConfig:
         adapt=conf["controller.adapt"],
         theta_max=math.radians(conf["controller.theta_max_deg"]),
         u_guard=conf["controller.u_guard_mps"],
+        command_filter_s=conf["controller.command_filter_s"],
     )
     return replace(cfg, gains=gains)
+
+
+#: [estimator] keys -> (EstimatorConfig's noise channels (eta, nu) they set, to SI)
+_ESTIMATOR_NOISE = {
+    "position_noise_m": ((0, 1), 1.0),
+    "depth_noise_m": ((2,), 1.0),
+    "attitude_noise_deg": ((3, 4), math.pi / 180.0),
+    "heading_noise_deg": ((5,), math.pi / 180.0),
+    "velocity_noise_mps": ((6, 7, 8), 1.0),
+    "rate_noise_deg_s": ((9, 10, 11), math.pi / 180.0),
+}
+
+
+def estimator_settings(conf: ServiceConfig) -> dict[str, Any]:
+    """The [estimator] section as EstimatorConfig's keyword arguments (plain data: a sweep
+    sends it to its workers). Noise figures the configuration leaves unset are the
+    navigation's (EstimatorConfig.for_navigation); any set fixes all twelve channels, the
+    unset ones at zero."""
+    out: dict[str, Any] = {
+        "enabled": conf["estimator.enabled"],
+        "accel_noise": conf["estimator.accel_noise_mps2"],
+        "angular_accel_noise": math.radians(conf["estimator.angular_accel_noise_deg_s2"]),
+        "compensate_latency": conf["estimator.compensate_latency"],
+    }
+    given = {k: conf[f"estimator.{k}"] for k in _ESTIMATOR_NOISE}
+    if any(v is not None for v in given.values()):
+        noise = [0.0] * 12
+        for key, (channels, unit) in _ESTIMATOR_NOISE.items():
+            for i in channels:
+                noise[i] = (given[key] or 0.0) * unit
+        out["noise"] = tuple(noise)
+    if conf["estimator.velocity_bias_mps"] is not None:
+        out["velocity_bias"] = tuple(conf["estimator.velocity_bias_mps"])
+    return out
 
 
 def service_settings(
@@ -302,7 +404,10 @@ def service_settings(
     (None: the profile the vehicle's HEARTBEAT names)."""
     from wpt_service.service.settings import ServiceSettings
 
-    extra = {} if cruise_speed is None else {"cruise_speed": cruise_speed}
+    extra: dict[str, Any] = {} if cruise_speed is None else {"cruise_speed": cruise_speed}
+    estimator = service_estimator(conf)
+    if estimator is not None:
+        extra["estimator"] = estimator
     return ServiceSettings(
         autopilot=autopilot,
         rate=conf["service.rate_hz"],
@@ -313,6 +418,41 @@ def service_settings(
         acceptance_radius=conf["guidance.acceptance_radius_m"],
         end_of_mission=conf["guidance.end_of_mission"],
         **extra,
+    )
+
+
+def service_estimator(conf: ServiceConfig) -> Any:
+    """wpt run's state estimator (core.estimator.EstimatorConfig): run when the
+    configuration gives the vehicle's navigation figures ([estimator] *_noise_*; a vehicle's
+    telemetry does not carry them) and does not switch it off; else None (the controller
+    flies on the telemetry itself)."""
+    from dataclasses import replace
+
+    from wpt_service.core.estimator import DEFAULT_VELOCITY_BIAS, EstimatorConfig
+
+    settings = estimator_settings(conf)
+    if not settings["enabled"] or "noise" not in settings:
+        return None
+    cfg = EstimatorConfig(**settings)
+    if cfg.velocity_bias is None:
+        cfg = replace(cfg, velocity_bias=(DEFAULT_VELOCITY_BIAS,) * 3)
+    return cfg if cfg.noisy else None
+
+
+def describe_estimator(conf: ServiceConfig) -> str:
+    """wpt run's line on what the controller flies on."""
+    if service_estimator(conf) is not None:
+        given = [
+            f"{k} {conf[f'estimator.{k}']:g}"
+            for k in _ESTIMATOR_NOISE
+            if conf[f"estimator.{k}"] is not None
+        ]
+        return "state estimate: on, with the navigation figures " + ", ".join(given)
+    if not conf["estimator.enabled"]:
+        return "state estimate: off ([estimator] enabled = false): the telemetry itself"
+    return (
+        "state estimate: not run (the configuration gives no navigation figures: set "
+        "[estimator] position_noise_m, heading_noise_deg, ... to filter the telemetry)"
     )
 
 
@@ -375,6 +515,15 @@ def add_controller_args(p: argparse.ArgumentParser) -> None:
 
 def add_no_adapt_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-adapt", action="store_true", help="switch the adaptive law (41) off")
+
+
+def add_no_estimator_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--no-estimator",
+        action="store_true",
+        help="fly on the navigation itself, not on the state estimator's output "
+        "(docs/equations.md, 'The state estimate')",
+    )
 
 
 def add_rate_arg(p: argparse.ArgumentParser) -> None:

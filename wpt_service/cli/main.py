@@ -32,9 +32,12 @@ from wpt_service.cli.config import (
     add_config_commands,
     add_controller_args,
     add_no_adapt_arg,
+    add_no_estimator_arg,
     add_rate_arg,
     add_service_args,
     controller_config,
+    describe_estimator,
+    estimator_settings,
     resolve,
     service_settings,
 )
@@ -195,8 +198,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     mission = read_mission(args.mission)
     from wpt_service.analysis.recording import summarize
     from wpt_service.cli.args import start_speed_problem
+    from wpt_service.core.estimator import EstimatorConfig
     from wpt_service.core.model import load_vehicle, scaled_vehicle
-    from wpt_service.core.perturbed_loop import fly
+    from wpt_service.core.perturbed_loop import estimator_summary, fly
     from wpt_service.core.plant import Environment, PlantState
     from wpt_service.wire.geodesy import range_problem
     from wpt_service.wire.missions import check_mission_for_vehicle
@@ -221,6 +225,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if problem is not None:
         raise BadInputError(problem)
     cfg = controller_config(conf, veh)
+    estimator = EstimatorConfig(**estimator_settings(conf))
     waypoints = mission_waypoints(mission, origin, conf["guidance.acceptance_radius_m"])
     home = to_ned(mission.home[0], mission.home[1], 0.0, origin)
     if waypoints and conf["guidance.end_of_mission"] == "surface":
@@ -243,9 +248,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         1.0 / rate,
         args.duration,
         clock=time.perf_counter,
+        estimator=estimator,
     )
     summary = summarize(res)
     summary.update(perturbation_summary(perturb))
+    summary["estimator"] = estimator_summary(estimator, perturb)
     summary["mission"] = str(args.mission)
     summary["gains"] = cfg.gains.rule
     summary["loop"] = cfg.loop
@@ -640,6 +647,7 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     )
     tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - cmd_run closes it
     link.tlog = tlog
+    print(describe_estimator(conf), flush=True)
     service = kind(
         link,
         veh,
@@ -861,6 +869,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_controller_args(p)
     add_no_adapt_arg(p)
+    add_no_estimator_arg(p)
     _add_output_args(p)
     p.add_argument(
         "--plot",

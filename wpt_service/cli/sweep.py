@@ -5,6 +5,7 @@ a summary and a picture (analysis/sweep_summary.py)."""
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import signal
@@ -80,6 +81,15 @@ def add_sweep_parser(sub: Any, func: Callable[[argparse.Namespace], int]) -> Non
         "worker needs wpt installed, and the mission files at the same paths)",
     )
     p.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="the controller's and the estimator's settings for every scenario (the "
+        "[controller] and [estimator] sections of wpt's configuration: wpt config show); "
+        "the records remember it, so a resume with another configuration is refused",
+    )
+    p.add_argument(
         "--limit",
         type=whole("--limit", 1, 10**9),
         default=None,
@@ -106,21 +116,65 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         (plot_path, "--plot", (".png", ".pdf", ".svg"), args.plot),
     ):
         check_output(path, what, suffixes, make_parents=given is None)  # out/ by default
-    scenarios = spec.sample()
-    done = read_records(out, spec.digest)
+    common, digest = sweep_settings(args.config, spec.common, spec.digest)
+    scenarios = [{**s, "spec": digest} for s in spec.sample()]
+    done = read_records(out, digest)
     todo = [s for s in scenarios if s["id"] not in done][: args.limit]
     print(f"wpt sweep: {args.spec}: {len(scenarios)} scenarios ({spec.sampling}), "
           f"{len(done)} already in {out}, {len(todo)} to fly", file=sys.stderr)  # fmt: skip
     from wpt_service.cli.warmup import warm_up
 
     warm_up("all")  # the kernels' cache, fresh, before any worker loads it
-    errors = fly_all(todo, spec.common, out, args)
-    records = sorted(read_records(out, spec.digest).values(), key=lambda r: r["id"])
+    errors = fly_all(todo, common, out, args)
+    records = sorted(read_records(out, digest).values(), key=lambda r: r["id"])
     records = [r for r in records if r["id"] < len(scenarios)]
     if len(records) < len(scenarios):
         print(f"wpt sweep: {len(records)} of {len(scenarios)} flown; run again to resume",
               file=sys.stderr)  # fmt: skip
     return report(records, summary_path, plot_path) if not errors else 1
+
+
+def sweep_settings(
+    config: Path | None, common: dict[str, Any], digest: str
+) -> tuple[dict[str, Any], str]:
+    """The scenarios' shared settings with --config's [controller] and [estimator] (their
+    overrides of the defaults), and the records' digest: the spec's, with the settings'
+    own when a configuration changes anything."""
+    if config is None:
+        return common, digest
+    from dataclasses import fields
+
+    from wpt_service.cli.config import (
+        controller_config,
+        estimator_settings,
+        read_config_file,
+        resolve,
+    )
+    from wpt_service.core.controller import default_config
+    from wpt_service.core.model import load_vehicle
+
+    given = read_config_file(config)
+    elsewhere = [k for k in given if k.split(".")[0] not in ("controller", "estimator")]
+    if elsewhere:
+        raise BadInputError(
+            f"{config}: {elsewhere[0]} does not apply to a sweep (only [controller] and "
+            "[estimator] do; the spec's [sweep] table sets the rate and the duration)"
+        )
+    conf = resolve(argparse.Namespace(config=config))
+    veh = load_vehicle(common["vehicle"])
+    cfg, base = controller_config(conf, veh), default_config(veh)
+    controller = {
+        f.name: getattr(cfg, f.name)
+        for f in fields(cfg)
+        if getattr(cfg, f.name) != getattr(base, f.name)
+    }
+    default = estimator_settings(resolve(argparse.Namespace()))
+    estimator = {k: v for k, v in estimator_settings(conf).items() if default.get(k) != v}
+    if not controller and not estimator:
+        return common, digest
+    settings = {"controller": controller, "estimator": estimator}
+    key = hashlib.sha256(repr(sorted(settings.items())).encode()).hexdigest()[:8]
+    return {**common, **settings}, f"{digest}+{key}"
 
 
 def read_records(out: Path, digest: str) -> dict[int, dict[str, Any]]:
@@ -142,8 +196,8 @@ def read_records(out: Path, digest: str) -> dict[int, dict[str, Any]]:
                 raise BadInputError(f"{out}: line {n}: not a sweep record") from None
             if spec != digest:
                 raise BadInputError(
-                    f"{out}: written by another specification (digest {spec}, this one "
-                    f"{digest}): give another --out, or delete it to start again"
+                    f"{out}: written by another specification or --config (digest {spec}, "
+                    f"this one {digest}): give another --out, or delete it to start again"
                 )
             records[rid] = rec
     return records

@@ -52,13 +52,23 @@ def _kernel_modules() -> list[ModuleType]:
         autopilot,
         controller,
         environment_models,
+        estimator,
         guidance,
         kinematics,
         model,
         plant,
     )
 
-    return [kinematics, model, plant, guidance, controller, autopilot, environment_models]
+    return [
+        kinematics,
+        model,
+        plant,
+        guidance,
+        controller,
+        autopilot,
+        environment_models,
+        estimator,
+    ]
 
 
 def kernels() -> list:
@@ -205,7 +215,7 @@ def _exercise_fly_callees() -> None:
     wps = np.array(((10.0, 0.0, 2.0, 2.0, 1.0),))
     ap._switch_period(row, state, x, wps, 0, 0.0)
     law = unpack_law(np.zeros(LAW_SIZE), 0.0, 0.0, 0.0)
-    command = ap._allocate(veh.p, law.tau, 1.0, (0.0, 0.0, 0.0), 0.02, 0.5)
+    command = ap._allocate(veh.p, law.tau, 1.0, (0.0, 0.0, 0.0), 0.02, 0.5, 1.0)
     controller = ap._anti_windup(cp, law, command[3], 0.0, state[4:7], state[7:13], 0.02)
     ap._record_period(row, 0, los, law, controller, command)
     _implausible(x, 2.0)
@@ -269,8 +279,13 @@ def _exercise_offline() -> None:
     import numpy as np
 
     from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
+    from wpt_service.core.estimator import EST_SIZE, GAIN_SIZE, _estimate
+    from wpt_service.core.model import load_vehicle
 
     GaussMarkovSource(GaussMarkov((1.0,), 1.0), 0.02, np.random.default_rng(0)).draw(2)
+    x, y, z3, z6 = np.zeros(EST_SIZE), np.zeros(12), np.zeros(3), np.zeros(6)  # as run_perturbed
+    y[6] = 1.0
+    _estimate(load_vehicle("nps-auv2").p, np.ones(GAIN_SIZE), x, y, 0.02, 0.02, z3, z6, True, 0.02)
 
 
 #: s between the "still compiling" marks on a cold cache (10-30 s in all: a loaded machine

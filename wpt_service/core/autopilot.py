@@ -10,10 +10,17 @@ Allocation (the inverse of the actuator map for tau_1, tau_5, tau_6):
     delta_s = -tau_5 / (x_s Z_d u_g^2)            clipped to |delta| <= delta_max, rate-limited
 with u_g = max(u, u_guard): fin authority goes as u^2 (paper, Sec. V) and vanishes at u = 0.
 
+Command shaping (ControllerConfig.command_filter_s = T_f, 0 by default: none): each fin moves
+a = dt / (T_f + dt) of the way from its last command to the clipped demand, before the rate
+limit (a first-order filter; docs/equations.md 4.10). A fin counts as saturated when its demand
+is clipped or its shaped step is rate-limited; with T_f = 0 that is the unshaped command's
+clipping or rate limiting, bit for bit.
+
 Anti-windup (documented choice): conditional integration plus projection.
 - the surge integral int u~ is frozen while the thrust is clipped and u~ would push it further;
-- w_hat is frozen while any actuator is clipped (its update (41) then learns the clipping,
-  not the disturbance), and is projected onto a box |w_hat_i| <= bound_i after every update.
+- w_hat is frozen while any actuator is saturated (clipped, or its shaped step rate-limited:
+  its update (41) then learns the clipping, not the disturbance), and is projected onto a box
+  |w_hat_i| <= bound_i after every update.
 
 End of mission: when the last sphere of acceptance is entered the autopilot commands zero
 thrust and neutral fins and reports `complete`; the controller states are kept as they were.
@@ -203,24 +210,35 @@ def _allocate(
     previous: tuple[float, float, float],
     dt: float,
     u_guard: float,
+    shaping: float = 1.0,
 ) -> tuple[float, float, float, Saturation]:
     """Kernel of allocate, the inverse of Sec. V's actuator map (module docstring):
-    (rpm, rudder, dive (rad), saturation) from tau_1, tau_5, tau_6; previous = the last command."""
+    (rpm, rudder, dive (rad), saturation) from tau_1, tau_5, tau_6; previous = the last
+    command; shaping = dt / (T_f + dt), the fins' command filter (1: none)."""
     rpm = _rpm_for_thrust(prm, tau[0], u)  # T^-1(tau_1, u)
     n = clip(rpm, prm.n_max)
     ug2 = max(u, u_guard) ** 2  # fin authority goes as u^2
     want_r = tau[5] / (prm.x_r * prm.Y_delta * ug2)  # delta_r = tau_6 / (x_r Y_delta u_g^2)
     want_s = -tau[4] / (prm.x_s * prm.Z_delta * ug2)  # delta_s = -tau_5 / (x_s Z_delta u_g^2)
-    rudder = _fin(want_r, previous[1], prm.delta_r_max, prm.delta_r_rate * dt)
-    dive = _fin(want_s, previous[2], prm.delta_s_max, prm.delta_s_rate * dt)
-    sat = Saturation(abs(n - rpm) > 1e-9, abs(rudder - want_r) > 1e-12, abs(dive - want_s) > 1e-12)
-    return n, rudder, dive, sat
+    max_r, step_r = prm.delta_r_max, prm.delta_r_rate * dt
+    max_s, step_s = prm.delta_s_max, prm.delta_s_rate * dt
+    rudder, sat_r = _fin(want_r, previous[1], max_r, step_r, shaping)
+    dive, sat_s = _fin(want_s, previous[2], max_s, step_s, shaping)
+    return n, rudder, dive, Saturation(abs(n - rpm) > 1e-9, sat_r, sat_s)
 
 
 @jit
-def _fin(want: float, previous: float, max_angle: float, max_step: float) -> float:
-    """A fin angle clipped to |delta| <= max_angle and moved at most max_step from previous."""
-    return previous + clip(clip(want, max_angle) - previous, max_step)
+def _fin(
+    want: float, previous: float, max_angle: float, max_step: float, shaping: float
+) -> tuple[float, bool]:
+    """A fin angle: the command clipped to |delta| <= max_angle, shaped (moved `shaping` of
+    the way from previous: a first-order filter), then moved at most max_step from previous;
+    and whether it is saturated: clipped, or the shaped step rate-limited (module
+    docstring). With shaping 1, exactly the clipped, rate-limited command."""
+    target = clip(want, max_angle)
+    step = shaping * (target - previous)
+    saturated = abs(want) - max_angle > 1e-12 or abs(step) - max_step > 1e-12
+    return previous + clip(step, max_step), saturated
 
 
 def allocate(
@@ -230,8 +248,9 @@ def allocate(
     previous: ActuatorCommand,
     dt: float,
     u_guard: float,
+    command_filter_s: float = 0.0,
 ) -> tuple[ActuatorCommand, Saturation]:
-    """tau_1, tau_5, tau_6 -> (n, delta_r, delta_s), saturated and rate-limited."""
+    """tau_1, tau_5, tau_6 -> (n, delta_r, delta_s), saturated, shaped and rate-limited."""
     rpm, rudder, dive, sat = _allocate(
         veh.p,
         np.asarray(tau, dtype=np.float64),
@@ -239,8 +258,16 @@ def allocate(
         (float(previous.rpm), float(previous.rudder), float(previous.dive)),
         float(dt),
         float(u_guard),
+        fin_shaping(command_filter_s, dt),
     )
     return ActuatorCommand(rpm, rudder, dive), sat
+
+
+@jit
+def fin_shaping(command_filter_s: float, dt: float) -> float:
+    """dt / (T_f + dt): the share of the way a fin command moves in one period of dt under a
+    first-order filter of time constant T_f (backward Euler; 1 for T_f = 0)."""
+    return dt / (command_filter_s + dt)
 
 
 @structref.register
@@ -458,7 +485,8 @@ def _fly(
         if not cp.exact:
             tau_actual = _actuator_wrench(prm, actual[0], actual[1], actual[2], u)
         law = _control_law(prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual)
-        command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard)
+        shaping = fin_shaping(cp.command_filter_s, dt)
+        command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard, shaping)
         controller = _anti_windup(cp, law, command[3], int_u, alpha234, w_hat, dt)
         _record_period(r, index, los, law, controller, command)
         _copy(state, r[0:STATE_SIZE])

@@ -123,6 +123,9 @@ class ControllerConfig:
     loop: str = "exact"
     adapt: bool = True
     u_guard: float = 0.5  # m/s: fin allocation divides by max(u, u_guard)^2
+    # s: the time constant T_f of the fin commands' filter before their rate limit
+    # (autopilot.py, "Command shaping"); 0: none
+    command_filter_s: float = 0.0
     theta_max: float = DEFAULT_THETA_MAX_RAD
     # box for the projection of w_hat (N, N m); None: no bound
     w_hat_bound: Vec6 | None = None
@@ -133,6 +136,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         if self.loop not in LOOP_RESOLUTIONS:
             raise ValueError(f"loop must be one of {LOOP_RESOLUTIONS}, not {self.loop!r}")
+        if not (math.isfinite(self.command_filter_s) and self.command_filter_s >= 0.0):
+            raise ValueError(f"command_filter_s must be >= 0 s, not {self.command_filter_s}")
 
     @cached_property
     def _params(self) -> ControllerParams:
@@ -168,7 +173,7 @@ class ControllerParams(structref.StructRefProxy):
 
     k (3, 1/s), c (6), gamma (6): K, the diagonal of C and of Gamma in (32), (36)-(39), (41)
     exact, adapt: the loop resolution ("exact") and whether (41) runs
-    u_guard (m/s), theta_max (rad): ControllerConfig's
+    u_guard (m/s), command_filter_s (s), theta_max (rad): ControllerConfig's
     project_w_hat, w_hat_bound (6; N, N m): the box w_hat is projected onto (if project_w_hat)
     bound_states, state_bound (4; m, m/s, m/s, rad/s): the bounds on int u~, alpha_2,3,4
     """
@@ -180,6 +185,7 @@ class ControllerParams(structref.StructRefProxy):
         exact: bool
         adapt: bool
         u_guard: float
+        command_filter_s: float
         theta_max: float
         project_w_hat: bool
         w_hat_bound: np.ndarray
@@ -194,6 +200,7 @@ CONTROLLER_PARAM_FIELDS = (
     "exact",
     "adapt",
     "u_guard",
+    "command_filter_s",
     "theta_max",
     "project_w_hat",
     "w_hat_bound",
@@ -225,6 +232,7 @@ def controller_params(cfg: ControllerConfig) -> ControllerParams:
         exact=cfg.loop == "exact",
         adapt=bool(cfg.adapt),
         u_guard=float(cfg.u_guard),
+        command_filter_s=float(cfg.command_filter_s),
         theta_max=float(cfg.theta_max),
         project_w_hat=cfg.w_hat_bound is not None,
         w_hat_bound=f64(cfg.w_hat_bound, 6),

@@ -40,6 +40,12 @@ from wpt_service.core.closed_loop import (
 )
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
+from wpt_service.core.estimator import (
+    EstimatorConfig,
+    _estimate,
+    estimator_entry,
+    initial_estimate,
+)
 from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import STATE_OK, Vehicle, _implausible, state_problem, top_speed
 from wpt_service.core.plant import Environment, PlantState, _advance
@@ -90,12 +96,25 @@ def fly(
     dt: float = 0.02,
     duration: float = 600.0,
     clock: Callable[[], float] | None = None,
+    estimator: EstimatorConfig = EstimatorConfig(),
 ) -> SimResult:
     """The flight: the compiled loop (run_closed_loop) when nothing is perturbed, else
     run_perturbed."""
     if not perturb.active or not waypoints:
         return run_closed_loop(truth, model, cfg, waypoints, start, env, dt, duration, 1, clock)
-    return run_perturbed(truth, model, cfg, waypoints, start, env, perturb, dt, duration, clock)
+    return run_perturbed(
+        truth, model, cfg, waypoints, start, env, perturb, dt, duration, clock, estimator
+    )
+
+
+def estimator_summary(estimator: EstimatorConfig, perturb: Perturbations) -> str:
+    """What the controller flew on, for a flight's summary."""
+    nav = perturb.navigation
+    if estimator.for_navigation(nav).active(nav.delayed) and perturb.active:
+        return "on: the state estimate (estimator.py)"
+    if not estimator.enabled:
+        return "off (--no-estimator or [estimator] enabled = false): the navigation itself"
+    return "not run: the navigation is exact and has no latency"
 
 
 class _Draws:
@@ -135,10 +154,17 @@ def run_perturbed(
     dt: float = 0.02,
     duration: float = 600.0,
     clock: Callable[[], float] | None = None,
+    estimator: EstimatorConfig = EstimatorConfig(),
 ) -> SimResult:
-    """Fly the way-points with the controller on the state it sees (module docstring); the
-    trace records the true state."""
+    """Fly the way-points with the controller on the state it sees (module docstring), or on
+    its estimate of it (estimator.py; its figures default to the navigation's, and it is not
+    run when the navigation is exact); the trace records the true state."""
     clock = clock or (lambda: 0.0)
+    est = estimator.for_navigation(perturb.navigation)
+    estimating = est.active(perturb.navigation.delayed)
+    gains = est.gains(dt) if estimating else np.zeros(12)
+    # the estimator's compiled code for the types it is called with below (no dispatch)
+    step_estimate = estimator_entry(model, gains) if estimating else _estimate
     fp = flight_params(model, cfg, truth)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
@@ -148,6 +174,7 @@ def run_perturbed(
     draws = _Draws(perturb, env, dt, periods)
     seen = np.empty((periods, 12))  # the measurement taken at each period (truth + errors)
     xm = np.empty(15)  # what the autopilot's kernel reads: the seen state, the last command
+    xe = np.empty(0)  # the estimate (estimator.EST_SIZE), from the first period on
     _fly(fp, s, x, wps, 0, float(dt), 0, False)  # compile (or load) before the clock
     trace, events = Trace(), []
     t, k, complete, diverged = start.t, 0, False, None
@@ -159,7 +186,19 @@ def run_perturbed(
         done = 0
         for j in range(n):
             seen[k] = x[0:12] if errors is None else x[0:12] + errors[j]
-            xm[0:12] = seen[draws.delays[k]]
+            index = draws.delays[k]
+            if not estimating:
+                xm[0:12] = seen[index]
+            elif k == 0:  # the first measurement: the initial state, known
+                xe = initial_estimate(seen[index], start.t + index * dt)
+                xm[0:12] = xe[0:12]
+            else:
+                xe = step_estimate(
+                    model.p, gains, xe, seen[index], start.t + index * dt, t,
+                    s[ST_COMMAND : ST_COMMAND + 3], s[ST_W_HAT : ST_W_HAT + 6],
+                    est.compensate_latency, float(dt),
+                )  # fmt: skip
+                xm[0:12] = xe[0:12]
             xm[12:15] = s[ST_COMMAND : ST_COMMAND + 3]
             r = rec[j]
             r[:] = _fly(fp, s, xm, wps, 0, float(dt), 1, False)[0]

@@ -9,10 +9,12 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from wpt_service.core.autopilot import AutopilotState, StepResult
 from wpt_service.core.closed_loop import Series, TraceRows
 from wpt_service.core.controller import ControllerConfig
+from wpt_service.core.estimator import EstimatorState
 from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.links.link import SYSTEM_CLOCK, Clock, Link
@@ -50,6 +52,9 @@ from wpt_service.wire.mission_protocol import MissionClient, MissionTransferErro
 from wpt_service.wire.missions import (
     MissionItem,
 )
+
+if TYPE_CHECKING:
+    import numpy as np
 
 log = logging.getLogger("wpt")
 
@@ -134,6 +139,8 @@ class ServiceBase:
         #: how this vehicle is flown (identified in setup, or settings.autopilot)
         self.profile: AutopilotProfile = PROFILES[settings.autopilot or "wpt"]
         self._last_eta: tuple[float, ...] | None = None  # the newest accepted state's pose
+        self._est: EstimatorState | None = None  # the state estimate (settings.estimator)
+        self._est_gains: np.ndarray | None = None
         #: ArduPilot: the newest ATTITUDE and LOCAL_POSITION_NED, until they pair up
         self._pair: dict[str, Message] = {}
         self.origin: tuple[float, float] | None = None

@@ -39,6 +39,7 @@ from collections.abc import Callable
 from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
 from wpt_service.core.closed_loop import SimResult, Trace
+from wpt_service.core.estimator import estimate
 from wpt_service.core.model import state_problem
 from wpt_service.links.link import SPIN_S
 from wpt_service.service.base import msg_stamp, stamp_s
@@ -51,6 +52,7 @@ from wpt_service.service.settings import (
     BLOCK_WAKE_S,
     DEBUG_PERIOD_S,
     DIVERGED_AFTER_S,
+    ESTIMATE_GAP_S,
     INSTANT_TOLERANCE_S,
     MAX_TIME_JUMP_S,
     RATE_WINDOW_S,
@@ -100,15 +102,41 @@ class Service(SetupPhase):
             )
         )
 
+    def _estimated(self, sample: VehicleSample) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(eta, nu) the controller flies on: the sample, or the estimator's state after it
+        (settings.estimator; core/estimator.py)."""
+        est = self.settings.estimator
+        if est is None:
+            return sample.eta, sample.nu
+        if self._est_gains is None:
+            self._est_gains = est.gains(self.period)
+        a = self.ap
+        w_hat = a.controller.w_hat  # the controller's own, as the offline loop's estimator
+        c = a.command
+        self._est = estimate(
+            self.veh.p,
+            est,
+            self._est_gains,
+            self._est,
+            (*sample.eta, *sample.nu),
+            sample.t,
+            sample.t,  # the vehicle stamps what it sends: its age is not known here
+            (c.rpm, c.rudder, c.dive),
+            w_hat,
+            ESTIMATE_GAP_S,
+        )
+        return self._est.eta, self._est.nu
+
     def control_cycle(self, sample: VehicleSample, received_wall: float) -> None:
         """One control instant: guidance + controller + allocation, setpoint out."""
+        eta, nu = self._estimated(sample)
         res = autopilot_step(
             self.veh,
             self.cfg,
             self.ap,
             self.waypoints,
-            sample.eta,
-            sample.nu,
+            eta,
+            nu,
             sample.t,
             self.period,
         )
@@ -398,6 +426,7 @@ class Service(SetupPhase):
                 if self.profile.setpoint == VELOCITY:
                     out["thrust_saturation_fraction"] = None
         out["profile"] = self.profile.name
+        out["estimator"] = "off" if self.settings.estimator is None else "on"
         out.update(
             cycles=len(lat),
             latency_median_ms=None if not lat else 1e3 * lat[len(lat) // 2],

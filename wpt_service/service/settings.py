@@ -6,6 +6,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
+from wpt_service.core.estimator import EstimatorConfig
 from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS
 
 STALE_S = 0.25  # s of wall clock without ODOMETRY: no control, neutral setpoint
@@ -14,6 +15,7 @@ WAKE_AHEAD_S = 0.001  # and from this long before the next state is due (waking 
 BLOCK_WAKE_S = 0.05  # s: a blocking wait wakes at least this often (the link watch's resolution)
 REREQUEST_AFTER_S = 1.0  # s without ODOMETRY: ask for the stream again
 DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has diverged
+ESTIMATE_GAP_S = 1.0  # s between samples after which the state estimate starts again
 LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
 SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
 MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a flowing
@@ -70,3 +72,6 @@ class ServiceSettings:
     cruise_speed: float = DEFAULT_SPEED_MPS  # m/s
     #: the vehicle interface profile (wire.autopilots.PROFILES); None: as the vehicle says
     autopilot: str | None = None
+    #: the state estimator the controller flies on (core/estimator.py, with the
+    #: navigation's noise figures); None: the telemetry itself
+    estimator: EstimatorConfig | None = None
