@@ -118,7 +118,7 @@ SETTINGS: tuple[Setting, ...] = (
         0.0,
         "number0",
         "time constant T_f of the fin commands' first-order filter before their rate limit "
-        "(docs/equations.md, 'Command shaping'); 0: none",
+        "(docs/equations.md 4.10); 0: none",
     ),
     Setting(
         "estimator",
@@ -522,7 +522,7 @@ def add_no_estimator_arg(p: argparse.ArgumentParser) -> None:
         "--no-estimator",
         action="store_true",
         help="fly on the navigation itself, not on the state estimator's output "
-        "(docs/equations.md, 'The state estimate')",
+        "(docs/equations.md 4.9)",
     )
 
 
