@@ -21,6 +21,7 @@ from wpt_service.core.model_names import LOOP_RESOLUTIONS
 
 if TYPE_CHECKING:
     from wpt_service.core.controller import ControllerConfig
+    from wpt_service.core.estimator import EstimatorConfig
     from wpt_service.core.model import Vehicle
     from wpt_service.service.settings import ServiceSettings
 
@@ -126,8 +127,9 @@ SETTINGS: tuple[Setting, ...] = (
         "",
         True,
         "bool",
-        "wpt simulate and wpt sweep: the controller flies on the estimator's state (run "
-        "only when the navigation has noise or latency); false: on the navigation itself",
+        "the controller flies on the state estimate (wpt simulate, wpt sweep: when the "
+        "navigation has noise or latency; wpt run: when this section gives the navigation's "
+        "figures); false: on the navigation itself",
         "--no-estimator",
         "no_estimator",
     ),
@@ -421,21 +423,16 @@ def service_settings(
     )
 
 
-def service_estimator(conf: ServiceConfig) -> Any:
-    """wpt run's state estimator (core.estimator.EstimatorConfig): run when the
-    configuration gives the vehicle's navigation figures ([estimator] *_noise_*; a vehicle's
-    telemetry does not carry them) and does not switch it off; else None (the controller
-    flies on the telemetry itself)."""
-    from dataclasses import replace
-
-    from wpt_service.core.estimator import DEFAULT_VELOCITY_BIAS, EstimatorConfig
+def service_estimator(conf: ServiceConfig) -> EstimatorConfig | None:
+    """wpt run's state estimator: run when the configuration gives the vehicle's navigation
+    figures ([estimator] *_noise_*; a vehicle's telemetry does not carry them) and does not
+    switch it off; else None (the controller flies on the telemetry itself)."""
+    from wpt_service.core.estimator import EstimatorConfig
 
     settings = estimator_settings(conf)
     if not settings["enabled"] or "noise" not in settings:
         return None
-    cfg = EstimatorConfig(**settings)
-    if cfg.velocity_bias is None:
-        cfg = replace(cfg, velocity_bias=(DEFAULT_VELOCITY_BIAS,) * 3)
+    cfg = EstimatorConfig(**settings).for_navigation()  # the figures given, the bias bound
     return cfg if cfg.noisy else None
 
 

@@ -60,9 +60,10 @@ from wpt_service.core.plant import _derivative
 from wpt_service.core.sensors import NavigationErrors, white_sigmas
 
 #: The model's acceleration error the velocity channels allow for, m/s^2 (surge, sway, heave)
-#: and rad/s^2 (roll, pitch, yaw rate): of the order of the case study's +-20 % mismatch of
-#: the largest accelerations a turn needs (nps-auv2 at 1.5 m/s: sway ~0.1 m/s^2, yaw ~0.05
-#: rad/s^2; README, "An honest simulator"); tuned on sweeps/noise_only.toml (README)
+#: and rad/s^2 (roll, pitch, yaw rate): assumed, for a model mismatched by the case study's
+#: +-20 %. Measured on 30 scenarios of sweeps/noise_only.toml: 0.02 to 0.1 m/s^2 (with
+#: 0.005 to 0.02 rad/s^2) moved |w_hat - w| by under 1 N; 0.1 saturated the fins more (26 %
+#: of the periods against 21 %)
 DEFAULT_ACCEL_NOISE = 0.05
 DEFAULT_ANGULAR_ACCEL_NOISE = math.radians(0.5)
 
@@ -100,10 +101,10 @@ class EstimatorConfig:
     """The estimator's settings (module docstring), SI units.
 
     noise: the navigation's white noise per channel of (eta, nu) (12; m, rad, m/s, rad/s);
-    velocity_bias: the DVL's bias bound per body axis (3, m/s: part of the positions' process
-    noise; the bias is not estimated); None (the default): DEFAULT_VELOCITY_BIAS when the
-    navigation is noisy;
-    noise None (the default): the navigation's own figures (`for_navigation`);
+    None (the default): the navigation's own figures (`for_navigation`);
+    velocity_bias: the DVL's bias bound per body axis (3, m/s): part of the positions' process
+    noise, and the bound of the heave bias estimate; None (the default):
+    DEFAULT_VELOCITY_BIAS each when the noise figures are not all zero;
     accel_noise (m/s^2), angular_accel_noise (rad/s^2): the model's acceleration error;
     compensate_latency: carry each measurement forward over its age;
     enabled: False flies on the navigation itself (the controller as the paper has it)."""
@@ -126,14 +127,15 @@ class EstimatorConfig:
             if not all(math.isfinite(x) and x >= 0.0 for x in values):
                 raise ValueError(f"{name}: must be finite and zero or positive, not {v}")
 
-    def for_navigation(self, nav: NavigationErrors) -> EstimatorConfig:
-        """These settings with the figures left to the navigation taken from `nav`."""
+    def for_navigation(self, nav: NavigationErrors = NavigationErrors()) -> EstimatorConfig:
+        """These settings with the figures left to the navigation taken from `nav` (by
+        default none: the figures given, and the default bias bound)."""
         noise = self.noise
         if noise is None:
             noise = tuple(float(s) for s in white_sigmas(nav))
         bias = self.velocity_bias
         if bias is None:
-            bias = (DEFAULT_VELOCITY_BIAS if nav.noisy else 0.0,) * 3
+            bias = (DEFAULT_VELOCITY_BIAS if any(s > 0.0 for s in noise) else 0.0,) * 3
         return replace(self, noise=noise, velocity_bias=bias)
 
     @property

@@ -114,7 +114,7 @@ def estimator_summary(estimator: EstimatorConfig, perturb: Perturbations) -> str
         return "on: the state estimate (estimator.py)"
     if not estimator.enabled:
         return "off (--no-estimator or [estimator] enabled = false): the navigation itself"
-    return "not run: the navigation is exact and has no latency"
+    return "not run: the navigation has no noise and no latency to compensate"
 
 
 class _Draws:
