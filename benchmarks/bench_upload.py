@@ -3,20 +3,29 @@
 Both upload the same mission to the same simulator process in the same run. Two figures each:
 the whole command (process start to exit, what a user waits for) and the transfer alone
 (MISSION_COUNT to the final ACK, timed in-process after the vehicle is found).
+
+Then what an upload costs the vehicle's other clients: a quiet ground station (a 1 Hz
+HEARTBEAT, asking nothing) records the gaps between the ODOMETRY and HEARTBEAT it receives
+while the largest mission wpt-sim takes (2000 items) is uploaded as fast as it is requested,
+against the same length of time without an upload, in the same run.
 """
 
 from __future__ import annotations
 
+import itertools
+import socket
 import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
 from tests.conftest import ROOT, start_sim
 from wpt_service.service.connection import open_link, run_mission_operation, wait_heartbeat
-from wpt_service.wire.mission_protocol import MissionClient
+from wpt_service.wire.codec import mavlink
+from wpt_service.wire.mission_protocol import MissionClient, MissionServer
 from wpt_service.wire.missions import Mission, read_mission, waypoint_items, write_plan
 
 N_ITEMS = 500
@@ -38,10 +47,87 @@ mav.destroy()
 """
 
 
-def make_mission(path: Path) -> list:
-    pts = [(10.0 * (i % 50), 10.0 * (i // 50), 5.0) for i in range(N_ITEMS - 1)]
+def make_mission(path: Path, n_items: int = N_ITEMS) -> list:
+    pts = [(10.0 * (i % 50), 10.0 * (i // 50), 5.0) for i in range(n_items - 1)]
     write_plan(Mission(items=waypoint_items(pts, speed=2.0), home=(63.44, 10.4, 0.0)), path)
     return list(read_mission(path).items)
+
+
+class QuietGroundStation:
+    """A ground station that sends a HEARTBEAT a second and asks nothing, on its own socket
+    and thread: the arrival times of the vehicle's ODOMETRY and HEARTBEAT."""
+
+    def __init__(self, port: int) -> None:
+        self.port = port
+        self.times: dict[str, list[float]] = {"ODOMETRY": [], "HEARTBEAT": []}
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._listen, daemon=True)
+
+    def __enter__(self) -> QuietGroundStation:
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop.set()
+        self.thread.join(5)
+
+    def _listen(self) -> None:
+        enc = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)
+        hb = enc.heartbeat_encode(6, 8, 0, 0, 0).pack(enc)
+        decoder = mavlink.MAVLink(None)
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            s.settimeout(0.01)
+            next_hb = 0.0
+            while not self.stop.is_set():
+                now = time.monotonic()
+                if now >= next_hb:
+                    s.sendto(hb, ("127.0.0.1", self.port))
+                    next_hb = now + 1.0
+                try:
+                    data = s.recv(65536)
+                except TimeoutError:
+                    continue
+                t = time.monotonic()
+                for m in decoder.parse_buffer(data) or []:
+                    if m.get_type() in self.times:
+                        self.times[m.get_type()].append(t)
+
+    def max_gap(self, kind: str, t0: float, t1: float) -> float:
+        """The longest wait for `kind` within [t0, t1] (from t0, and up to t1)."""
+        ts = [t0] + [t for t in self.times[kind] if t0 <= t <= t1] + [t1]
+        return max(b - a for a, b in itertools.pairwise(ts))
+
+
+def telemetry_during_upload(tmp: Path) -> None:
+    n = MissionServer.CAPACITY
+    items = make_mission(tmp / f"m{n}.plan", n)
+    sim = start_sim()
+    try:
+        with QuietGroundStation(sim.port) as gcs:
+            time.sleep(2.0)  # the ground station is a client, its streams flowing
+            link = open_link(sim.url)
+            target = wait_heartbeat(link, 10)
+            rows = []
+            for _ in range(REPEATS):
+                c = MissionClient(link.codec.system, link.codec.component, target)
+                t0 = time.monotonic()
+                run_mission_operation(link, c, c.upload(items, time.monotonic()))
+                t1 = time.monotonic()
+                time.sleep(t1 - t0)  # as long again without an upload
+                t2 = time.monotonic()
+                rows.append((t1 - t0, *(gcs.max_gap(k, t0, t1) for k in gcs.times),
+                             *(gcs.max_gap(k, t1, t2) for k in gcs.times)))  # fmt: skip
+            link.close()
+    finally:
+        sim.stop()
+    med = [statistics.median(col) for col in zip(*rows, strict=True)]
+    print(f"a quiet ground station's telemetry while {n} items are uploaded, median of {REPEATS}")
+    print(f"{'window':<24} {'s':>6} {'ODOMETRY max gap ms':>20} {'HEARTBEAT max gap s':>20}")
+    print(f"{'during the upload':<24} {med[0]:>6.2f} {1e3 * med[1]:>20.1f} {med[2]:>20.2f}")
+    print(f"{'as long, no upload':<24} {med[0]:>6.2f} {1e3 * med[3]:>20.1f} {med[4]:>20.2f}")
+    print("(ODOMETRY's period is 20 ms at 50 Hz, HEARTBEAT's 1 s; a window shorter than 1 s may")
+    print(" hold no HEARTBEAT, so its gap is the window)")
 
 
 def main() -> None:
@@ -132,6 +218,8 @@ def main() -> None:
         "(target: wpt upload <= 0.3 s, and faster than MAVSDK; MAVSDK's whole command "
         "includes waiting for the vehicle's 1 Hz HEARTBEAT)"
     )
+    print()
+    telemetry_during_upload(tmp)
 
 
 if __name__ == "__main__":

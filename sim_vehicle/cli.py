@@ -254,6 +254,7 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
             "bad_encoding_samples": getattr(tr, "bad_encoding", 0),
             "oversized_samples": getattr(tr, "oversized", 0),
             "foreign_datagrams": getattr(tr, "foreign", 0),
+            "peers_refused": getattr(tr, "peers_refused", 0),  # UDP: the table full of live peers
             "lost": st.lost,
         },
         "received": {  # what the vehicle was asked: setpoints, and COMMAND_LONGs by MAV_CMD
@@ -265,6 +266,8 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
             "commands": c.commands_denied,
             "setpoints_foreign": c.setpoints_foreign,
             "replies_throttled": c.replies_throttled,
+            "backlog_dropped": c.backlog_dropped,
+            "requesters_refused": c.requesters_refused,
             "handler_errors": c.handler_errors,
         },
         "safety": {  # the geofence action: the uploaded fence and the vehicle file's max_depth
@@ -295,8 +298,10 @@ def print_report(r: dict) -> None:
         f"wpt-sim: refused {rf['setpoints']} setpoints, {rf['commands']} commands "
         f"(bad parameters or unknown); {lk['oversized_samples']} oversized samples, "
         f"{lk['foreign_datagrams']} foreign datagrams, {rf['handler_errors']} handler errors, "
-        f"{rf['replies_throttled']} replies throttled, {rf['setpoints_foreign']} setpoints "
-        "from a controller not holding OFFBOARD",
+        f"{rf['replies_throttled']} replies throttled, {rf['backlog_dropped']} dropped from a "
+        f"burst, {rf['setpoints_foreign']} setpoints from a controller not holding OFFBOARD, "
+        f"{rf['requesters_refused']} stream requests and {lk['peers_refused']} peers beyond "
+        "the live clients' tables",
         flush=True,
     )
     for b in r["safety"]["breaches"]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 
@@ -14,6 +15,8 @@ log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
 SPIN_AHEAD_S = 0.0005  # wake this long before a step's deadline and poll until it
 #: Replies that are events for every peer; every other reply answers its asker alone
+#: messages received but not yet answered, at most (a burst beyond is dropped and counted)
+MAX_BACKLOG = 8192
 BROADCAST = frozenset({"STATUSTEXT", "MISSION_CURRENT", "MISSION_ITEM_REACHED"})
 
 
@@ -87,23 +90,40 @@ class _ServeLoop:
         self.published: float | None = None
         self.errors: dict[str, int] = {}  # handler failures per message kind
         self.budget = ReplyBudget()
+        # input not yet answered when a step fell due: answered first in the next cycle
+        self.backlog: list[tuple[Message, Peer]] = []
 
     def cycle(self) -> None:
         now = time.monotonic()
         self.heartbeat(now)
         deadline = self._deadline(now)
-        batch = self.link.receive(self._receive_timeout(now, deadline))
+        timeout = 0.0 if self.backlog else self._receive_timeout(now, deadline)
+        batch = self.link.receive(timeout)
         self.tick()
-        if self.take(batch, now):
+        if self.take(batch, now, deadline):
             deadline = time.monotonic()
         if time.monotonic() >= deadline:
             self.step()
 
-    def take(self, batch: list[tuple[Message, Peer]], now: float) -> bool:
-        """Answer a batch of input; True when, in lockstep, the step is due at once."""
+    def take(
+        self, batch: list[tuple[Message, Peer]], now: float, deadline: float = math.inf
+    ) -> bool:
+        """Answer the backlog, then a batch of input, until the step falls due (`deadline`):
+        what is left waits for the next cycle, so that no burst (a 2000-item upload, a flood)
+        holds the vehicle's heartbeat and telemetry back by more than one step. At most
+        MAX_BACKLOG messages wait; beyond, the newest are dropped and counted. True when, in
+        lockstep, the step is due at once."""
         if batch:
             self.last_rx = now
-        for msg, peer in batch:
+        pending = self.backlog + batch if self.backlog else batch
+        if len(pending) > MAX_BACKLOG:
+            self.vehicle.counters.backlog_dropped += len(pending) - MAX_BACKLOG
+            pending = pending[:MAX_BACKLOG]
+        self.backlog = []
+        for k, (msg, peer) in enumerate(pending):
+            if k and time.monotonic() >= deadline:
+                self.backlog = pending[k:]
+                break
             self._answer(msg, peer)
         if self.vehicle.answered:
             self._record_answer()

@@ -37,6 +37,7 @@ from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState, step
 from wpt_service.core.sensors import NavigationFeed
+from wpt_service.wire import param_encoding
 from wpt_service.wire.autopilots import PROFILES, AutopilotProfile
 from wpt_service.wire.autopilots.profile import ACTUATORS
 from wpt_service.wire.codec import Message, mavlink
@@ -119,7 +120,7 @@ def _param_name(raw: object) -> str:
 MIN_INTERVAL_US = 1e3  # SET_MESSAGE_INTERVAL: at most 1 kHz ...
 MAX_INTERVAL_US = 3.6e9  # ... and at least once an hour; anything else is DENIED
 REQUEST_TIMEOUT_S = 10.0  # s of vehicle time: a silent requester's stream rates lapse
-MAX_REQUESTERS = 64  # senders remembered for their stream requests (the stalest forgotten)
+MAX_REQUESTERS = 64  # senders remembered for their stream requests (a silent one's place freed)
 _ACCEPTED, _DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
 #: A command handler: (vehicle, COMMAND_LONG/_INT, param1, param2) -> the messages to send
 _CommandHandler = Callable[["SimVehicle", Message, float | None, float | None], list[Message]]
@@ -147,6 +148,8 @@ class VehicleCounters:
     handler_errors: int = 0  # messages whose handling raised (logged and dropped)
     commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
     replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
+    requesters_refused: int = 0  # senders not remembered: MAX_REQUESTERS live ones already
+    backlog_dropped: int = 0  # received in a burst beyond server.MAX_BACKLOG: not answered
     params_refused: int = 0  # PARAM_SET out of range
     setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
     # wall seconds from publishing a state to receiving the setpoint that answers it
@@ -431,8 +434,10 @@ class SimVehicle:
             return [self._param_value(name)] if name in PARAMS else []
         if kind == "PARAM_SET" and name in PARAMS:
             _, lo, hi, _ = PARAMS[name]
-            v = float(msg.param_value)
-            if math.isfinite(v) and lo <= v <= hi:
+            # the value as its param_type says, in this autopilot's encoding (an integer
+            # type sets the REAL32 parameter to that integer)
+            v = param_encoding.decode(msg.param_value, msg.param_type, self.profile.param_bytewise)
+            if v is not None and math.isfinite(v) and lo <= v <= hi:
                 self.params[name] = v
                 self._apply_param(name)
             else:
@@ -530,6 +535,8 @@ class SimVehicle:
         name = None if msg_id is None else MSG_NAMES.get(msg_id)
         if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION") or p2 is None:
             return [self._ack(msg, _DENIED)]
+        if _sender(msg) not in self._heard:  # MAX_REQUESTERS live clients already
+            return [self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
         # spec: -1 disables, 0 restores the default, else the interval in us; each requester's
         # wish is its own (see `stream_intervals`)
         wishes = self.requests.setdefault(name, {})
@@ -546,7 +553,13 @@ class SimVehicle:
 
     def _note_sender(self, sender: tuple[int, int], now: float) -> None:
         if sender not in self._heard and len(self._heard) >= MAX_REQUESTERS:
-            self._heard.pop(min(self._heard, key=self._heard.__getitem__))  # the stalest
+            # only a sender silent past REQUEST_TIMEOUT_S makes room: a live client, however
+            # quiet, keeps its place (and its wishes) whatever the number of newcomers
+            for s in [s for s in self._heard if not self._live(s)]:
+                del self._heard[s]
+            if len(self._heard) >= MAX_REQUESTERS:
+                self.counters.requesters_refused += 1
+                return  # not remembered: its stream wishes do not count
         back = not self._live(sender)
         self._heard[sender] = now
         if back and self._below_default:  # a client (again): the default schedule is its wish
@@ -723,6 +736,7 @@ class SimVehicle:
             | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
             | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
             | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+            | param_encoding.capability(self.profile.param_bytewise)
         )
         return mavlink.MAVLink_autopilot_version_message(
             caps,

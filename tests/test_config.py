@@ -53,6 +53,7 @@ def test_show_prints_toml_that_reads_back_as_the_same_configuration(tmp_path: Pa
 
 BAD = [
     ("[controler]\nk = 1\n", r"unknown section \[controler\]"),
+    ("rate_hz = 10\n", r"key 'rate_hz' outside its section: write it under \[service\]"),
     ("[controller]\nkk = 1\n", r"unknown key controller.kk \(known: gains, k, "),
     ("[controller]\nk = -1\n", r"controller.k: -1 must be a positive number \(1/s\)"),
     ("[controller]\nk = [1, 2]\n", r"controller.k: expected a number \(1/s\)"),
@@ -60,7 +61,7 @@ BAD = [
     ("[controller]\nadapt = 1\n", r"controller.adapt: expected true or false"),
     ('[controller]\ngains = "explicit"\nK = [1, 1, 1]\n', r'gains = "explicit" needs'),
     ("[controller]\nK = [1, 1, 1]\n", r"controller.K apply only with gains = \"explicit\""),
-    ("[service\n", r"not TOML"),
+    ("[service\n", r"not valid TOML"),
     ("[controller]\ncommand_filter_s = -0.1\n", r"command_filter_s: -0.1 must be zero or a pos"),
     ("[estimator]\nheading_noise_deg = -1\n", r"heading_noise_deg: -1 must be zero or a pos"),
     ("[estimator]\nvelocity_bias_mps = [0.01, 0.01]\n", r"velocity_bias_mps: expected a list of 3"),

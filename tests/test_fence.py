@@ -111,6 +111,17 @@ def test_a_polygon_whose_vertex_counts_disagree_is_invalid_param1() -> None:
     assert problem is not None and problem[0:2] == (2, mavlink.MAV_MISSION_INVALID_PARAM1)
 
 
+def test_a_polygon_that_crosses_itself_is_refused_over_mavlink_as_invalid_param1() -> None:
+    """MAVLink's fence polygons must not self-intersect: a bow-tie upload is refused at its
+    first vertex, naming the crossing edges."""
+    bow_tie = Polygon(True, (ll(0, 0), ll(10, 10), ll(10, 0), ll(0, 10)))
+    problem = fence_items_problem(fence_items(Fence(polygons=(bow_tie,))))
+    assert problem is not None and problem[0:2] == (0, mavlink.MAV_MISSION_INVALID_PARAM1)
+    assert "edges 1 and 3 cross" in problem[2]
+    concave = Polygon(True, (ll(0, 0), ll(0, 20), ll(10, 10), ll(20, 20), ll(20, 0)))
+    assert fence_items_problem(fence_items(Fence(polygons=(concave,)))) is None
+
+
 def test_a_polygon_cut_short_is_invalid_param1() -> None:
     items = fence_items(Fence(polygons=(box(0, 0, 10, 10),)))[0:3]
     problem = fence_items_problem(items)

@@ -106,7 +106,7 @@ def test_a_duplicate_identity_or_address_is_refused(what: str, second: str, tmp_
         f'[[vehicle]]\nid = "a"\nsystem_id = 1\nudp = "127.0.0.1:1"\nmission = "{plan}"\n'
         f'[[vehicle]]\n{second}\nmission = "{plan}"\n'
     )
-    with pytest.raises(FleetFileError, match=f"{what} .* is also vehicle 'a'"):
+    with pytest.raises(FleetFileError, match=f"{what} .* is also that of vehicle 'a'"):
         read_fleet(write_fleet(tmp_path, body))
 
 
@@ -115,7 +115,7 @@ def test_a_duplicate_identity_or_address_is_refused(what: str, second: str, tmp_
     [
         ("", "no [[vehicle]] tables"),
         ("[fleet]\nx = 1\n", "unknown section 'fleet'"),
-        ("[[", "not TOML"),
+        ("[[", "not valid TOML"),
     ],
 )
 def test_a_file_without_vehicles_is_refused(body: str, expected: str, tmp_path: Path) -> None:

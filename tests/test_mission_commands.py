@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from wpt_service.wire.mission_commands import (
     MAX_FLOWN_STEPS,
+    MAX_VISITED_ITEMS,
     PASSED_THROUGH,
     REFUSED,
     command_table,
@@ -62,6 +63,19 @@ def test_a_jump_to_a_jump_takes_both_counts() -> None:
 def test_repeat_minus_one_flies_for_ever_up_to_the_bound() -> None:
     order = flight_order(items((WP,), (WP,), (JUMP, 0, -1), (WP,)))
     assert len(order) == MAX_FLOWN_STEPS and 3 not in order
+
+
+def test_the_cost_of_laying_out_jumps_over_many_items_passed_through_is_bounded() -> None:
+    """65,000 items passed through between a way-point and a jump back to it: a counted
+    jump that needs more than MAX_VISITED_ITEMS visits is refused, a jump for ever stops
+    there (the walk, not the flight, is bounded)."""
+    body = [(WP,)] + [(CAM,)] * 65_000 + [(WP,)]
+    counted = mission_problem(items(*body, (JUMP, 0, 100), (WP,)))
+    assert counted is not None and counted[0] == mavlink.MAV_MISSION_INVALID_PARAM1
+    assert f"more than {MAX_VISITED_ITEMS:,} items" in counted[1]
+    order = flight_order(items(*body, (JUMP, 0, -1), (WP,)))
+    assert 2 <= order.count(0) <= MAX_VISITED_ITEMS // 65_000 + 1
+    assert flight_order(items(*body, (JUMP, 0, 1), (WP,))).count(0) == 2  # within the bound
 
 
 def test_jumps_that_fly_no_way_point_are_refused() -> None:

@@ -166,7 +166,7 @@ def test_malformed_plans_name_the_file_item_and_problem(tmp_path: Path, doc, mat
 
 
 def test_missing_file_is_a_clear_error(tmp_path: Path) -> None:
-    with pytest.raises(MissionFileError, match="cannot read"):
+    with pytest.raises(MissionFileError, match="no such file"):
         read_plan(tmp_path / "nope.plan")
 
 

@@ -13,16 +13,18 @@ from typing import Any
 import numpy as np
 
 from wpt_service.analysis.recording import summarize
+from wpt_service.analysis.sweep_spec import Spec, SpecError
 from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
 from wpt_service.core.estimator import EstimatorConfig
 from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
+from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.sensors import NavigationErrors
 from wpt_service.wire.geodesy import to_ned
-from wpt_service.wire.missions import mission_waypoints, read_mission
+from wpt_service.wire.missions import MissionFileError, mission_waypoints, read_mission
 
 
 @lru_cache(maxsize=8)
@@ -46,6 +48,20 @@ def _mission(path: str) -> tuple[list[Waypoint], tuple[float, float, float]]:
     origin = (m.home[0], m.home[1])
     north, east, down = to_ned(m.home[0], m.home[1], 0.0, origin)
     return mission_waypoints(m, origin), (north, east, down)
+
+
+def preflight(spec: Spec) -> None:
+    """Load what every scenario shares as a flight would, before any flies: the vehicle and
+    each mission (SpecError naming the specification, the key and the file's own error)."""
+    try:
+        _vehicle(spec.vehicle)
+    except (VehicleFileError, ValueError) as exc:
+        raise SpecError(f"{spec.path}: [sweep] vehicle: {exc}") from None
+    for m in spec.missions:
+        try:
+            _mission(str(spec.path.parent / m))
+        except (MissionFileError, ValueError) as exc:
+            raise SpecError(f"{spec.path}: [scenario] mission: {exc}") from None
 
 
 def _section(params: dict[str, Any], prefix: str) -> dict[str, Any]:
@@ -79,6 +95,23 @@ def start_state(params: dict[str, Any], home: tuple[float, float, float]) -> Pla
     u0 = params.get("start_speed_mps", 1.5)
     eta = (home[0] + off[0], home[1] + off[1], max(0.0, off[2]), 0.0, 0.0, psi)
     return PlantState(eta=eta, nu=(u0, 0.0, 0.0, 0.0, 0.0, 0.0))
+
+
+#: every key of a flown scenario's result (a refused plant's has complete and refused)
+RESULT_KEYS = (
+    "complete",
+    "diverged_at_s",
+    "reached",
+    "total",
+    "mission_time_s",
+    "max_cross_track_m",
+    "surge_rms_mps",
+    "surge_rms_all_mps",
+    "saturation_fraction",
+    "w_hat",
+    "w_hat_force_error_n",
+    "wall_s",
+)
 
 
 def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, Any]:
@@ -120,4 +153,17 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
         "w_hat_force_error_n": round(w_err, 3),
         "wall_s": round(time.perf_counter() - t0, 3),
     }
-    return {**scenario, "result": result}
+    assert tuple(result) == RESULT_KEYS
+    return {**scenario, "result": _finite(result)}
+
+
+def _finite(value: Any) -> Any:
+    """The value with every non-finite float as None (JSON has no NaN; a diverged flight's
+    figures may be one), so that the resume file's strict reader takes its own records."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    return value

@@ -12,13 +12,13 @@ import hashlib
 import itertools
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from wpt_service.core.input_file import path_problem, read_toml
 from wpt_service.core.sensors import NavigationErrors
 from wpt_service.core.vehicle_file import SCALE_GROUPS
 
@@ -27,28 +27,36 @@ class SpecError(ValueError):
     """A specification that cannot be used: file, key and what is wrong (exit 2)."""
 
 
-#: [scenario] keys -> (components, 0 for a scalar; unit; lowest value allowed or None)
-SCENARIO_KEYS: dict[str, tuple[int, str, float | None]] = {
-    "mission": (-1, "path", None),  # a .plan or WPL file, relative to the spec
-    "disturbance_n": (6, "N, N m (inertial, constant part)", None),
-    "current_mps": (3, "m/s NED (constant part)", None),
-    "start_offset_m": (3, "m NED from the plan's home (down >= 0)", None),
-    "start_heading_deg": (0, "deg from north", None),
-    "start_speed_mps": (0, "m/s, surge", 0.0),
-    **{f"plant_scale.{g}": (0, "factor", 0.0) for g in SCALE_GROUPS},
+#: [scenario] keys -> (components, 0 for a scalar; unit; lowest value allowed or None;
+#: largest magnitude allowed). The magnitudes bound what a scenario can mean, not what it
+#: can survive: a w of 1 MN, a 10 m/s current or 100 m of position noise still fly (and
+#: fail, as a record); beyond them a value is a typo.
+SCENARIO_KEYS: dict[str, tuple[int, str, float | None, float]] = {
+    "mission": (-1, "path", None, 0.0),  # a .plan or WPL file, relative to the spec
+    "disturbance_n": (6, "N, N m (inertial, constant part)", None, 1e6),
+    "current_mps": (3, "m/s NED (constant part)", None, 10.0),
+    "start_offset_m": (3, "m NED from the plan's home (down >= 0)", None, 10e3),
+    "start_heading_deg": (0, "deg from north", None, 360.0),
+    "start_speed_mps": (0, "m/s, surge", 0.0, 10.0),
+    **{f"plant_scale.{g}": (0, "factor", 0.0, 10.0) for g in SCALE_GROUPS},
     **{
-        f"navigation.{k}": (3, "m/s", None)
+        f"navigation.{k}": (3, "m/s", None, 10.0)
         if k == "velocity_bias_mps"
-        else (0, k.split("_", 2)[-1], 0.0)
+        else (0, k.split("_", 2)[-1], 0.0, 10.0 if k.startswith("latency") else 100.0)
         for k in NavigationErrors.__dataclass_fields__
     },
-    "current_variation.sigma_mps": (3, "m/s", 0.0),
-    "current_variation.tau_s": (0, "s", 0.0),
-    "current_variation.bound_mps": (3, "m/s", 0.0),
-    "disturbance_variation.sigma_n": (6, "N, N m", 0.0),
-    "disturbance_variation.tau_s": (0, "s", 0.0),
-    "disturbance_variation.bound_n": (6, "N, N m", 0.0),
+    "current_variation.sigma_mps": (3, "m/s", 0.0, 10.0),
+    "current_variation.tau_s": (0, "s", 0.0, 1e6),
+    "current_variation.bound_mps": (3, "m/s", 0.0, 10.0),
+    "disturbance_variation.sigma_n": (6, "N, N m", 0.0, 1e6),
+    "disturbance_variation.tau_s": (0, "s", 0.0, 1e6),
+    "disturbance_variation.bound_n": (6, "N, N m", 0.0, 1e6),
 }
+#: [sweep] duration_s and rate_hz: the bounds of wpt simulate's --duration and --rate
+MAX_DURATION_S = 1e6
+RATE_RANGE_HZ = (1.0, 1000.0)
+#: a grid axis's steps, and a sweep's scenarios, at most
+MAX_SCENARIOS = 1_000_000
 SWEEP_KEYS = {
     "sampling": "random|grid",
     "scenarios": "count (random)",
@@ -82,6 +90,11 @@ class Axis:
             return self.choices[int(rng.integers(len(self.choices)))]
         lo, hi = np.asarray(self.low, float), np.asarray(self.high, float)
         return _plain(lo + (hi - lo) * rng.random(lo.shape))
+
+    @property
+    def count(self) -> int:
+        """The values on a grid (without making them)."""
+        return len(self.choices) if self.choices else self.steps
 
     @property
     def varies(self) -> bool:
@@ -119,6 +132,11 @@ class Spec:
         ]
 
     @property
+    def missions(self) -> tuple[str, ...]:
+        """The mission files the scenarios fly (relative to the specification)."""
+        return next(a.choices for a in self.axes if a.key == "mission")
+
+    @property
     def common(self) -> dict[str, Any]:
         """What every scenario shares (the [sweep] table)."""
         return {"vehicle": self.vehicle, "duration_s": self.duration_s, "rate_hz": self.rate_hz,
@@ -134,25 +152,20 @@ def read_spec(path: Path) -> Spec:
         raise SpecError(f"{path}: [scenario] mission: required (a .plan or WPL file, or a list)")
     axes = tuple(_axis(k, flat[k], path, s["sampling"]) for k in sorted(flat))
     for m in next(a for a in axes if a.key == "mission").choices:
-        if not (path.parent / m).is_file():
-            raise SpecError(f"{path}: [scenario] mission: {m}: no such file (relative to the spec)")
+        problem = path_problem(path.parent / m)
+        if problem is not None:
+            raise SpecError(f"{path}: [scenario] mission: {m}: {problem} (relative to the spec)")
     digest = hashlib.sha256(raw).hexdigest()[:16]
     spec = Spec(path, s["sampling"], int(s.get("scenarios", 0)), s["seed"], s["vehicle"],
                 float(s["duration_s"]), float(s["rate_hz"]), axes, digest)  # fmt: skip
-    count = math.prod(len(a.grid()) for a in axes) if spec.sampling == "grid" else spec.scenarios
-    if count > 1_000_000:
-        raise SpecError(f"{path}: {count} scenarios: at most 1,000,000 per sweep")
+    count = math.prod(a.count for a in axes) if spec.sampling == "grid" else spec.scenarios
+    if count > MAX_SCENARIOS:
+        raise SpecError(f"{path}: {count} scenarios: at most {MAX_SCENARIOS:,} per sweep")
     return spec
 
 
 def _load(path: Path) -> tuple[bytes, dict[str, Any]]:
-    try:
-        raw = path.read_bytes()
-        doc = tomllib.loads(raw.decode("utf-8"))
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        raise SpecError(f"{path}: not valid TOML: {exc}") from None
+    raw, doc = read_toml(path, "a sweep specification (TOML)", error=SpecError)
     unknown = set(doc) - {"sweep", "scenario"}
     if unknown:
         raise SpecError(
@@ -175,10 +188,10 @@ def _sweep_settings(doc: dict[str, Any], path: Path) -> dict[str, Any]:
     problems = {
         "sampling": None if s["sampling"] in ("random", "grid") else
         f"must be 'random' or 'grid', not {s['sampling']!r}",
-        "duration_s": None if _number(s["duration_s"]) and s["duration_s"] > 0 else
-        "must be a positive number of seconds",
-        "rate_hz": None if _number(s["rate_hz"]) and s["rate_hz"] > 0 else
-        "must be a positive number (Hz)",
+        "duration_s": None if _number(s["duration_s"]) and 0 < s["duration_s"] <= MAX_DURATION_S
+        else f"must be a positive number of seconds, at most {MAX_DURATION_S:g}",
+        "rate_hz": None if _number(s["rate_hz"]) and RATE_RANGE_HZ[0] <= s["rate_hz"] <=
+        RATE_RANGE_HZ[1] else "must be in [{:g}, {:g}] Hz (as --rate)".format(*RATE_RANGE_HZ),
         "seed": None if _whole(s["seed"], 0) else "must be a whole number >= 0",
         "vehicle": None if isinstance(s["vehicle"], str) else
         "must be a name or a file (a string)",
@@ -218,7 +231,7 @@ def _number(v: Any) -> bool:
 
 def _value(key: str, v: Any, path: Path) -> Any:
     """One value of key, checked: a number, an n-vector or a path."""
-    n, unit, lo = SCENARIO_KEYS[key]
+    n, unit, lo, most = SCENARIO_KEYS[key]
     where = f"{path}: [scenario] {key}"
     if n < 0:
         if not isinstance(v, str):
@@ -234,6 +247,8 @@ def _value(key: str, v: Any, path: Path) -> Any:
         vals = [float(x) for x in v]
     if lo is not None and any(x < lo for x in vals):
         raise SpecError(f"{where}: must be >= {lo:g} ({unit}), got {v!r}")
+    if any(abs(x) > most for x in vals):
+        raise SpecError(f"{where}: out of range: at most {most:g} in magnitude ({unit}), got {v!r}")
     return vals[0] if n == 0 else vals
 
 
@@ -252,8 +267,12 @@ def _axis(key: str, v: Any, path: Path, sampling: str) -> Axis:
         if np.any(np.asarray(low) > np.asarray(high)):
             raise SpecError(f"{where}: min must not exceed max")
         steps = v.get("steps", 0)
-        if sampling == "grid" and (not isinstance(steps, int) or steps < 2):
-            raise SpecError(f"{where}: a range on a grid needs steps (a whole number >= 2)")
+        if sampling == "grid" and not (_whole(steps, 2) and steps <= MAX_SCENARIOS):
+            got = "" if "steps" not in v else f", got {steps!r}"
+            raise SpecError(
+                f"{where}: a range on a grid needs steps, a whole number in "
+                f"[2, {MAX_SCENARIOS}]{got}"
+            )
         return Axis(key, (), low, high, int(steps))
     is_choice = isinstance(v, list) and (n <= 0 or (v and isinstance(v[0], list)))
     if is_choice:

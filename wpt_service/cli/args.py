@@ -15,6 +15,7 @@ import re
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
 
+from wpt_service.core.input_file import path_problem
 from wpt_service.core.model_names import DEFAULT_VEHICLE, VEHICLE_NAMES
 from wpt_service.wire.geodesy import latlon_problem
 
@@ -99,8 +100,9 @@ def vehicle_choice(what: str):
                 f"{what}: '{text}' is neither a bundled vehicle ({', '.join(VEHICLE_NAMES)}) "
                 "nor a vehicle file (.toml)"
             )
-        if not path.is_file():
-            raise argparse.ArgumentTypeError(f"{what}: {text}: no such file")
+        problem = path_problem(path)
+        if problem is not None:
+            raise argparse.ArgumentTypeError(f"{what}: {text}: {problem}")
         return text
 
     return parse

@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from wpt_service.cli.args import BadInputError, number, vehicle_choice
+from wpt_service.core.input_file import read_toml
 from wpt_service.core.model_names import LOOP_RESOLUTIONS
 
 if TYPE_CHECKING:
@@ -32,7 +32,8 @@ GAIN_RULES = ("scaled", "paper", "explicit")
 class Setting:
     """One configuration key. kind: "number" (> 0), "number0" (>= 0), "choice", "bool",
     "list3", "list3_0" (each >= 0), "list6"; flag: the command-line flag that overrides it
-    (dest in args)."""
+    (dest in args); most: the largest value a number (each of a list's) may take, the same
+    for the file and the flag; least: the smallest, where "> 0" is not enough."""
 
     section: str
     name: str
@@ -43,6 +44,8 @@ class Setting:
     flag: str | None = None
     dest: str | None = None
     choices: tuple[str, ...] = ()
+    most: float | None = None
+    least: float | None = None
 
     @property
     def key(self) -> str:
@@ -62,10 +65,28 @@ SETTINGS: tuple[Setting, ...] = (
         "gains",
         GAIN_RULES,
     ),
-    Setting("controller", "k", "1/s", 0.2, "number", "scaled rule: z1 pole, K = k I"),
-    Setting("controller", "lambda", "1/s", 1.0, "number", "scaled rule: z2 pole, C = lambda M_ii"),
-    Setting("controller", "gamma_ratio", "1/s^2", 0.04, "number", "scaled: Gamma = ratio M_ii"),
-    Setting("controller", "K", "1/s", None, "list3", "explicit rule: diagonal of K in (32)"),
+    Setting("controller", "k", "1/s", 0.2, "number", "scaled rule: z1 pole, K = k I", most=100.0),
+    Setting(
+        "controller",
+        "lambda",
+        "1/s",
+        1.0,
+        "number",
+        "scaled rule: z2 pole, C = lambda M_ii",
+        most=100.0,
+    ),
+    Setting(
+        "controller",
+        "gamma_ratio",
+        "1/s^2",
+        0.04,
+        "number",
+        "scaled: Gamma = ratio M_ii",
+        most=100.0,
+    ),
+    Setting(
+        "controller", "K", "1/s", None, "list3", "explicit rule: diagonal of K in (32)", most=100.0
+    ),
     Setting(
         "controller",
         "C",
@@ -73,6 +94,7 @@ SETTINGS: tuple[Setting, ...] = (
         None,
         "list6",
         "explicit rule: diagonal of C in (36)-(39)",
+        most=1e9,
     ),
     Setting(
         "controller",
@@ -81,6 +103,7 @@ SETTINGS: tuple[Setting, ...] = (
         None,
         "list6",
         "explicit rule: diagonal of Gamma in (41)",
+        most=1e9,
     ),
     Setting(
         "controller",
@@ -103,7 +126,9 @@ SETTINGS: tuple[Setting, ...] = (
         "--no-adapt",
         "no_adapt",
     ),
-    Setting("controller", "theta_max_deg", "deg", 30.0, "number", "LOS pitch limit theta_max"),
+    Setting(
+        "controller", "theta_max_deg", "deg", 30.0, "number", "LOS pitch limit theta_max", most=89.0
+    ),
     Setting(
         "controller",
         "u_guard_mps",
@@ -111,6 +136,7 @@ SETTINGS: tuple[Setting, ...] = (
         0.5,
         "number",
         "low-speed guard: the fin allocation divides by max(u, u_guard)^2",
+        most=10.0,
     ),
     Setting(
         "controller",
@@ -120,6 +146,7 @@ SETTINGS: tuple[Setting, ...] = (
         "number0",
         "time constant T_f of the fin commands' first-order filter before their rate limit "
         "(docs/equations.md 4.10); 0: none",
+        most=10.0,
     ),
     Setting(
         "estimator",
@@ -134,14 +161,16 @@ SETTINGS: tuple[Setting, ...] = (
         "no_estimator",
     ),
     *(
-        Setting("estimator", name, unit, None, kind, f"{meaning} (unset: the navigation's)")
-        for name, unit, kind, meaning in (
-            ("position_noise_m", "m", "number0", "north/east white noise, 1 sigma"),
-            ("depth_noise_m", "m", "number0", "depth white noise"),
-            ("attitude_noise_deg", "deg", "number0", "roll and pitch white noise"),
-            ("heading_noise_deg", "deg", "number0", "heading white noise"),
-            ("rate_noise_deg_s", "deg/s", "number0", "body rates' white noise"),
-            ("velocity_noise_mps", "m/s", "number0", "body velocities' white noise (DVL)"),
+        Setting(
+            "estimator", name, unit, None, kind, f"{meaning} (unset: the navigation's)", most=most
+        )
+        for name, unit, kind, meaning, most in (
+            ("position_noise_m", "m", "number0", "north/east white noise, 1 sigma", 100.0),
+            ("depth_noise_m", "m", "number0", "depth white noise", 100.0),
+            ("attitude_noise_deg", "deg", "number0", "roll and pitch white noise", 90.0),
+            ("heading_noise_deg", "deg", "number0", "heading white noise", 180.0),
+            ("rate_noise_deg_s", "deg/s", "number0", "body rates' white noise", 360.0),
+            ("velocity_noise_mps", "m/s", "number0", "body velocities' white noise (DVL)", 10.0),
         )
     ),
     Setting(
@@ -152,6 +181,7 @@ SETTINGS: tuple[Setting, ...] = (
         "list3_0",
         "bound of the DVL's bias per body axis (u, v, w), in the positions' process noise "
         "(unset: 0.01 each when the navigation is noisy)",
+        most=10.0,
     ),
     Setting(
         "estimator",
@@ -160,6 +190,7 @@ SETTINGS: tuple[Setting, ...] = (
         0.05,
         "number",
         "the model's acceleration error in surge, sway and heave (process noise)",
+        most=100.0,
     ),
     Setting(
         "estimator",
@@ -168,6 +199,7 @@ SETTINGS: tuple[Setting, ...] = (
         0.5,
         "number",
         "the model's angular acceleration error (process noise)",
+        most=3600.0,
     ),
     Setting(
         "estimator",
@@ -184,6 +216,7 @@ SETTINGS: tuple[Setting, ...] = (
         4.0,
         "number",
         "sphere of acceptance of a way-point whose item gives none (param2 = 0)",
+        most=10000.0,
     ),
     Setting(
         "guidance",
@@ -195,7 +228,18 @@ SETTINGS: tuple[Setting, ...] = (
         "(a way-point at the surface ahead of the last one, then stop)",
         choices=("stop", "surface"),
     ),
-    Setting("service", "rate_hz", "Hz", 50.0, "number", "control rate", "--rate", "rate"),
+    Setting(
+        "service",
+        "rate_hz",
+        "Hz",
+        50.0,
+        "number",
+        "control rate",
+        "--rate",
+        "rate",
+        most=1000.0,
+        least=1.0,
+    ),
     Setting(
         "service",
         "stale_telemetry_s",
@@ -203,6 +247,7 @@ SETTINGS: tuple[Setting, ...] = (
         0.25,
         "number",
         "wpt run: no ODOMETRY this long: no control, neutral setpoint",
+        most=3600.0,
     ),
     Setting(
         "service",
@@ -213,6 +258,7 @@ SETTINGS: tuple[Setting, ...] = (
         "wpt run: the vehicle silent this long ends the run",
         "--link-timeout",
         "link_timeout",
+        most=3600.0,
     ),
     Setting(
         "service",
@@ -223,6 +269,7 @@ SETTINGS: tuple[Setting, ...] = (
         "wpt run: each setup step is retried this long",
         "--setup-timeout",
         "setup_timeout",
+        most=3600.0,
     ),
 )
 _BY_KEY = {s.key: s for s in SETTINGS}
@@ -264,20 +311,23 @@ def _checked(s: Setting, value: Any, where: str) -> Any:
         ):
             what = "zero or a positive number" if zero_ok else "a positive number"
             raise BadInputError(f"{at}: {x!r} must be {what} ({s.unit})")
+        if (s.most is not None and x > s.most) or (s.least is not None and x < s.least):
+            raise BadInputError(f"{at}: {x!r} is out of range: {bounds_text(s)} ({s.unit})")
     return float(items[0]) if n == 0 else tuple(float(x) for x in items)
 
 
 def read_config_file(path: Path) -> dict[str, Any]:
     """The file's settings by key, checked (BadInputError names the file and the key)."""
-    try:
-        data = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise BadInputError(f"--config {path}: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise BadInputError(f"{path}: not TOML: {exc}") from None
+    _, data = read_toml(path, "a configuration file (TOML)", error=BadInputError)
     out: dict[str, Any] = {}
     for section, table in data.items():
         if section not in SECTIONS or not isinstance(table, dict):
+            home = [x.section for x in SETTINGS if x.name == section]
+            if home and not isinstance(table, dict):  # a key written outside its section
+                raise BadInputError(
+                    f"{path}: key {section!r} outside its section: write it under "
+                    f"[{home[0]}] as {home[0]}.{section}"
+                )
             raise BadInputError(
                 f"{path}: unknown section [{section}] (sections: {', '.join(SECTIONS)})"
             )
@@ -288,6 +338,20 @@ def read_config_file(path: Path) -> dict[str, Any]:
                 raise BadInputError(f"{path}: unknown key {section}.{name} (known: {known})")
             out[s.key] = _checked(s, value, str(path))
     return out
+
+
+def bounds_text(s: Setting) -> str:
+    """The setting's range in words ("at most 89", "in [1, 1000]")."""
+    if s.least is not None:
+        return f"must be in [{s.least:g}, {s.most:g}]"
+    return f"at most {s.most:g}"
+
+
+def setting_flag(key: str):
+    """argparse type of the flag that overrides `key`: the file's bounds, the flag's name."""
+    s = _BY_KEY[key]
+    assert s.flag is not None and s.kind == "number"
+    return number(s.flag, 0.0 if s.least is None else s.least, s.most, lo_open=s.least is None)
 
 
 def _flag_value(s: Setting, args: argparse.Namespace) -> Any:
@@ -472,6 +536,8 @@ def show(conf: ServiceConfig) -> str:
         for s in (x for x in SETTINGS if x.section == section):
             v = conf.values[s.key]
             unit = f"{s.unit}; " if s.unit else ""
+            if s.most is not None:
+                unit += f"{bounds_text(s)}; "
             note = f"  # {unit}{conf.origins[s.key]}: {s.meaning}"
             if v is None:
                 lines.append(f"# {s.name} = ...{note}")
@@ -526,7 +592,7 @@ def add_no_estimator_arg(p: argparse.ArgumentParser) -> None:
 def add_rate_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--rate",
-        type=number("--rate", 0.0, 1000.0, lo_open=True),
+        type=setting_flag("service.rate_hz"),
         default=None,
         metavar="HZ",
         help="control rate, Hz (default 50)",
@@ -537,7 +603,7 @@ def add_service_args(p: argparse.ArgumentParser) -> None:
     """`wpt run`'s setup and link-loss thresholds."""
     p.add_argument(
         "--setup-timeout",
-        type=number("--setup-timeout", 0.0, 3600.0, lo_open=True),
+        type=setting_flag("service.setup_timeout_s"),
         default=None,
         metavar="S",
         help="retry each setup step (origin, upload, stream rate, arm, "
@@ -545,7 +611,7 @@ def add_service_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--link-timeout",
-        type=number("--link-timeout", 0.0, 3600.0, lo_open=True),
+        type=setting_flag("service.link_timeout_s"),
         default=None,
         metavar="S",
         help="end the run (exit 1) when the vehicle has been silent this long (default 10)",

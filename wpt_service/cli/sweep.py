@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from wpt_service.cli.args import BadInputError, check_output, whole
+from wpt_service.core.input_file import parse_json, path_problem
 
 DESCRIPTION = """\
 Fly every scenario of a specification (TOML: docs/sweep.md) and judge them: the
@@ -100,16 +101,21 @@ def add_sweep_parser(sub: Any, func: Callable[[argparse.Namespace], int]) -> Non
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from wpt_service.analysis.scenario import preflight
     from wpt_service.analysis.sweep_spec import SpecError, read_spec
 
     try:
         spec = read_spec(args.spec)
+        preflight(spec)
     except SpecError as exc:
         raise BadInputError(str(exc)) from None
     out = args.out or Path("out") / f"{args.spec.stem}.jsonl"
     summary_path = args.summary or out.with_suffix(".summary.json")
     # not out/SPEC.png: `make demo` draws the case study's flight there
     plot_path = args.plot or out.with_suffix(".sweep.png")
+    problem = path_problem(out)  # it is read back to resume: a FIFO would block
+    if problem not in (None, "no such file"):
+        raise BadInputError(f"--out {out}: {problem}")
     for path, what, suffixes, given in (
         (out, "--out", (".jsonl",), args.out),
         (summary_path, "--summary", (".json",), args.summary),
@@ -118,7 +124,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         check_output(path, what, suffixes, make_parents=given is None)  # out/ by default
     common, digest = sweep_settings(args.config, spec.common, spec.digest)
     scenarios = [{**s, "spec": digest} for s in spec.sample()]
-    done = read_records(out, digest)
+    done = read_records(out, scenarios)
     todo = [s for s in scenarios if s["id"] not in done][: args.limit]
     print(f"wpt sweep: {args.spec}: {len(scenarios)} scenarios ({spec.sampling}), "
           f"{len(done)} already in {out}, {len(todo)} to fly", file=sys.stderr)  # fmt: skip
@@ -126,8 +132,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     warm_up("all")  # the kernels' cache, fresh, before any worker loads it
     errors = fly_all(todo, common, out, args)
-    records = sorted(read_records(out, digest).values(), key=lambda r: r["id"])
-    records = [r for r in records if r["id"] < len(scenarios)]
+    records = sorted(read_records(out, scenarios).values(), key=lambda r: r["id"])
     if len(records) < len(scenarios):
         print(f"wpt sweep: {len(records)} of {len(scenarios)} flown; run again to resume",
               file=sys.stderr)  # fmt: skip
@@ -177,38 +182,81 @@ def sweep_settings(
     return {**common, **settings}, f"{digest}+{key}"
 
 
-def read_records(out: Path, digest: str) -> dict[int, dict[str, Any]]:
-    """The records already in `out` by id (none if it does not exist); refuses a file another
-    specification wrote, or a line that is not a record."""
-    if not out.exists():
+#: a resume file's line longer than this is not a record (one is about 1 kB)
+MAX_RECORD_BYTES = 64 * 1024
+
+
+def read_records(out: Path, scenarios: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """The records already in `out` by id (none if it does not exist), read strictly.
+
+    A record is this sweep's when its id, seed, params and spec digest are those of the
+    scenario with its id, and its result is whole (RESULT_KEYS, or a refused plant). A file
+    with any other line is refused and left as it is; only then is a last line cut by a stop
+    (no newline) removed, to be flown again."""
+    problem = path_problem(out)
+    if problem == "no such file":
         return {}
-    drop_cut_line(out)
-    records = {}
-    with out.open() as f:
-        for n, line in enumerate(f, 1):
-            if not line.strip():
+    if problem is not None:
+        raise BadInputError(f"--out {out}: {problem}")
+    records: dict[int, dict[str, Any]] = {}
+    cut_at: int | None = None
+    offset = 0
+    with out.open("rb") as f:
+        for n, raw in enumerate(iter(lambda: f.readline(MAX_RECORD_BYTES + 1), b""), 1):
+            if not raw.endswith(b"\n") and len(raw) <= MAX_RECORD_BYTES:
+                cut_at = offset  # the last line, cut by a stop
+                break
+            offset += len(raw)
+            if not raw.strip():
                 continue
-            try:
-                rec = json.loads(line)
-                rid, spec = int(rec["id"]), rec["spec"]
-                rec["result"]["complete"]
-            except (ValueError, KeyError, TypeError):
-                raise BadInputError(f"{out}: line {n}: not a sweep record") from None
-            if spec != digest:
-                raise BadInputError(
-                    f"{out}: written by another specification or --config (digest {spec}, "
-                    f"this one {digest}): give another --out, or delete it to start again"
-                )
-            records[rid] = rec
+            rec = _record(raw, n, out, scenarios)
+            if rec["id"] in records:
+                raise BadInputError(f"{out}: line {n}: scenario {rec['id']} is recorded twice")
+            records[rec["id"]] = rec
+    if cut_at is not None:
+        if not records:
+            raise BadInputError(
+                f"{out}: its only line is cut short, so nothing shows it is this sweep's "
+                "records: delete it to start again"
+            )
+        with out.open("rb+") as f:
+            f.truncate(cut_at)
     return records
 
 
-def drop_cut_line(out: Path) -> None:
-    """Remove a last line without its newline (a record cut by a stop: flown again)."""
-    with out.open("rb+") as f:
-        data = f.read()
-        if data and not data.endswith(b"\n"):
-            f.truncate(data.rfind(b"\n") + 1)
+def _record(raw: bytes, n: int, out: Path, scenarios: list[dict[str, Any]]) -> dict[str, Any]:
+    """One line of a resume file as this sweep's record, or BadInputError naming the line."""
+    from wpt_service.analysis.scenario import RESULT_KEYS
+
+    where = f"{out}: line {n}"
+    if len(raw) > MAX_RECORD_BYTES:
+        raise BadInputError(f"{where}: longer than {MAX_RECORD_BYTES} bytes: not a sweep record")
+    try:
+        rec = parse_json(raw.decode("utf-8"), where, BadInputError)
+    except UnicodeDecodeError:
+        raise BadInputError(f"{where}: not UTF-8: not a sweep record") from None
+    if not isinstance(rec, dict) or not {"id", "seed", "params", "spec", "result"} <= set(rec):
+        raise BadInputError(f"{where}: not a sweep record (id, seed, params, spec, result)")
+    rid, digest = rec["id"], scenarios[0]["spec"] if scenarios else None
+    if rec["spec"] != digest:
+        raise BadInputError(
+            f"{out}: written by another specification or --config (digest {rec['spec']!r}, "
+            f"this one {digest}): give another --out, or delete it to start again"
+        )
+    if isinstance(rid, bool) or not isinstance(rid, int) or not 0 <= rid < len(scenarios):
+        raise BadInputError(
+            f"{where}: id {rid!r} is not one of this sweep's (0 to {len(scenarios) - 1})"
+        )
+    mine = scenarios[rid]
+    if rec["seed"] != mine["seed"] or rec["params"] != mine["params"]:
+        raise BadInputError(
+            f"{where}: scenario {rid}'s seed or parameters differ from the specification's"
+        )
+    result = rec["result"]
+    refused = isinstance(result, dict) and set(result) == {"complete", "refused"}
+    if not isinstance(result, dict) or not (refused or set(RESULT_KEYS) <= set(result)):
+        raise BadInputError(f"{where}: scenario {rid}'s result is incomplete")
+    return rec
 
 
 def _quiet_worker() -> None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import functools
 import math
-import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
@@ -34,6 +33,7 @@ import numpy as np
 from numba.core import types as nbtypes
 from numba.experimental import structref
 
+from wpt_service.core.input_file import read_toml
 from wpt_service.core.kinematics import (
     JIT_DISABLED,
     j_inverse_apply,
@@ -154,10 +154,12 @@ def load_vehicle(name_or_path: str | Path = DEFAULT_VEHICLE) -> Vehicle:
     path = Path(name_or_path)
     if str(name_or_path) in VEHICLE_NAMES:
         path = vehicle_path(str(name_or_path))
-    try:
-        data = tomllib.loads(path.read_text())
-    except (OSError, tomllib.TOMLDecodeError) as exc:
-        raise VehicleFileError(f"{path}: {exc}") from exc
+    elif path.suffix != ".toml":
+        raise VehicleFileError(
+            f"unknown vehicle '{name_or_path}' (bundled: {', '.join(VEHICLE_NAMES)}; "
+            "or a vehicle file FILE.toml)"
+        )
+    _, data = read_toml(path, "a vehicle file", error=VehicleFileError)
     return vehicle_from_dict(data, str(path))
 
 

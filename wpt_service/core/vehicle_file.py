@@ -25,6 +25,12 @@ _LINEAR = "N s/m (1-3), N m s/rad (4-6)"
 _QUADRATIC = "kg/m (1-3), kg m^2 (4-6)"
 
 
+#: The largest magnitude of any value in SI units: 1e9 is the mass in kg of a
+#: million-tonne ship; our vehicles' largest is 5.34e4 (the NPS AUV II's weight in N).
+#: Beyond it the model's products overflow (kt0 = 1e308 gave an infinite thrust).
+MAX_MAGNITUDE = 1e9
+
+
 @dataclass(frozen=True)
 class Key:
     """One key of the format.
@@ -401,6 +407,11 @@ def _entry_value(key: Key, entry: object, where: str) -> Value:
     for x in items:
         if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
             raise VehicleFileError(f"{at}: {x!r} is not a finite number ({key.unit})")
+        if abs(x) > MAX_MAGNITUDE:
+            raise VehicleFileError(
+                f"{at}: {float(x):g} is out of range: a coefficient is at most {MAX_MAGNITUDE:g} "
+                f"in magnitude ({key.unit})"
+            )
         if not _sign_ok(float(x), key.sign):
             raise VehicleFileError(f"{at}: {x} must be {_SIGN_TEXT[key.sign]} ({key.meaning})")
         numbers.append(float(x))

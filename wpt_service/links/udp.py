@@ -101,6 +101,7 @@ class UdpTransport:
         self.outputs = list(outputs)
         self.peer_timeout = peer_timeout
         self.peers: dict[Peer, float] = {}
+        self.peers_refused = 0  # new senders not served: MAX_PEERS live peers already
 
     @classmethod
     def from_url(cls, url: str) -> UdpTransport:
@@ -210,13 +211,17 @@ class UdpTransport:
         cannot buy a telemetry stream with garbage, nor without the key when signing is on."""
         if self.target is not None or self.locked is not None:
             return
+        now = time.monotonic()
         if addr not in self.peers and len(self.peers) >= self.MAX_PEERS:
-            self._evict_oldest()
-        self.peers[addr] = time.monotonic()
-
-    def _evict_oldest(self) -> None:
-        oldest = min(self.peers, key=self.peers.__getitem__)
-        del self.peers[oldest]
+            # only a peer silent past peer_timeout makes room: a live one, however quiet
+            # (a ground station's 1 Hz HEARTBEAT), is never evicted by newcomers
+            stale = [p for p, seen in self.peers.items() if now - seen > self.peer_timeout]
+            for p in stale:
+                del self.peers[p]
+            if len(self.peers) >= self.MAX_PEERS:
+                self.peers_refused += 1  # the table is full of live peers: not served
+                return
+        self.peers[addr] = now
 
     def close(self) -> None:
         self.sock.close()

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from wpt_service.wire.geodesy import from_ned, to_ned
+from wpt_service.wire.geodesy import from_ned, polygon_problem, segment_distance, to_ned
 
 TRANSECT_VERSIONS = {"survey": 5, "CorridorScan": 3}
 STRUCTURE_SCAN_VERSION = 3
@@ -128,6 +128,23 @@ def offset_polygon(points: list[tuple[float, float]], distance: float) -> list[t
     return out
 
 
+def _check_clearance(
+    structure: list[tuple[float, float]], path: list[tuple[float, float]], distance: float
+) -> None:
+    """The scan's path stays DistanceToSurface from the structure (to 1 %), never inside it."""
+    n, m = len(structure), len(path)
+    closest = min(
+        segment_distance(path[i], path[(i + 1) % m], structure[j], structure[(j + 1) % n])
+        for i in range(m)
+        for j in range(n)
+    )
+    if closest < 0.99 * distance:
+        raise ComplexItemError(
+            f"StructureScan: the generated path comes within {closest:.2f} m of the "
+            f"structure, not DistanceToSurface {distance:g} m"
+        )
+
+
 def _structure_scan_items(item: dict[str, Any]) -> list[dict]:
     _version(item, "StructureScan", STRUCTURE_SCAN_VERSION)
     poly = _polygon(item)
@@ -145,7 +162,14 @@ def _structure_scan_items(item: dict[str, Any]) -> list[dict]:
     distance = _number(camera, "DistanceToSurface", positive=True)
     origin = poly[0]
     local = [to_ned(lat, lon, 0.0, origin)[0:2] for lat, lon in poly]
+    problem = polygon_problem(local, convex=True)
+    if problem is not None:
+        raise ComplexItemError(
+            f"StructureScan: polygon: {problem} (the scan is offset from a simple convex "
+            "outline: split a concave structure into convex scans)"
+        )
     path = offset_polygon(local, distance)
+    _check_clearance(local, path, distance)
     band = height / layers
     alts = [bottom + (k + 0.5) * band for k in range(layers)]
     if item.get("StartFromTop", True):

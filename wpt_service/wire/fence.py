@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from wpt_service.wire.codec import mavlink
-from wpt_service.wire.geodesy import latlon_problem, range_problem, to_ned
+from wpt_service.wire.geodesy import latlon_problem, polygon_problem, range_problem, to_ned
 from wpt_service.wire.missions import (
     FLOAT32_MAX,
     GLOBAL_FRAMES,
@@ -245,8 +245,18 @@ def fence_items_problem(items: Sequence[MissionItem]) -> tuple[int, int, str] | 
             problem = fence_item_problem(other)
             if problem is not None:
                 return j, *problem
+        shape = shape_problem([(it.lat, it.lon) for it in items[k : k + n]])
+        if shape is not None:
+            return k, _INVALID_PARAM1, f"polygon at item {k}: {shape} (it must be simple)"
         k += n
     return None
+
+
+def shape_problem(vertices: Sequence[tuple[float, float]]) -> str | None:
+    """Why a polygon of (lat, lon) vertices is not simple (geodesy.polygon_problem, in the
+    local frame about its first vertex), or None."""
+    origin = vertices[0]
+    return polygon_problem([to_ned(lat, lon, 0.0, origin)[0:2] for lat, lon in vertices])
 
 
 def rally_item_problem(item: MissionItem) -> tuple[int, str] | None:
@@ -388,12 +398,11 @@ def read_geofence(doc: object, path: Path) -> Fence:
         verts = z.get("polygon")
         if not isinstance(verts, list) or len(verts) < 3:
             raise MissionFileError(f"{where}: polygon must list at least 3 [lat, lon] vertices")
-        polygons.append(
-            Polygon(
-                z["inclusion"],
-                tuple(_latlon(v, f"{where} vertex {k + 1}") for k, v in enumerate(verts)),
-            )
-        )
+        latlon = tuple(_latlon(v, f"{where} vertex {k + 1}") for k, v in enumerate(verts))
+        problem = shape_problem(latlon)
+        if problem is not None:
+            raise MissionFileError(f"{where}: {problem} (a fence polygon must be simple)")
+        polygons.append(Polygon(z["inclusion"], latlon))
     circles = []
     for i, raw in enumerate(_list(sec, "circles", f"{path}: geoFence")):
         where = f"{path}: geoFence circle {i + 1}"

@@ -20,10 +20,11 @@ the file, the vehicle and what is wrong (FleetFileError); nothing is flown.
 
 from __future__ import annotations
 
-import tomllib
+import socket
 from dataclasses import dataclass
 from pathlib import Path
 
+from wpt_service.core.input_file import read_toml
 from wpt_service.wire.contract import vehicle_id_ok
 from wpt_service.wire.geodesy import latlon_problem
 from wpt_service.wire.missions import Mission, MissionFileError, read_mission
@@ -125,14 +126,22 @@ def _vehicle(table: object, index: int, path: Path) -> FleetVehicle:
     )
 
 
+def _resolved(v: FleetVehicle, path: Path) -> str:
+    """The vehicle's UDP address as the socket will bind it (localhost and 127.0.0.1 are one
+    address): IP:PORT, resolved through the system's resolver (/etc/hosts for names)."""
+    host, port = v.udp
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (OSError, UnicodeError) as exc:
+        raise FleetFileError(
+            f"{path}: vehicle {v.id!r}: udp host {host!r} does not resolve ({exc})"
+        ) from None
+    return f"{infos[0][4][0]}:{port}"
+
+
 def read_fleet(path: Path) -> list[FleetVehicle]:
     """The vehicles of a fleet file, checked (FleetFileError naming what is wrong)."""
-    try:
-        doc = tomllib.loads(path.read_text())
-    except OSError as exc:
-        raise FleetFileError(f"{path}: {exc.strerror or exc}") from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise FleetFileError(f"{path}: not TOML: {exc}") from None
+    _, doc = read_toml(path, "a fleet file (TOML)", error=FleetFileError)
     unknown = sorted(set(doc) - {"vehicle"})
     if unknown:
         raise FleetFileError(f"{path}: unknown section {unknown[0]!r} (only [[vehicle]])")
@@ -145,14 +154,17 @@ def read_fleet(path: Path) -> list[FleetVehicle]:
     for what, key in (
         ("id", lambda v: v.id),
         ("system_id", lambda v: v.system_id),
-        ("udp", lambda v: f"{v.udp[0]}:{v.udp[1]}"),
+        ("udp", lambda v: _resolved(v, path)),
     ):
         seen: dict[object, str] = {}
         for v in fleet:
             k = key(v)
             if k in seen:
+                shown = repr(k)
+                if what == "udp" and f"{v.udp[0]}:{v.udp[1]}" != k:
+                    shown = f"'{v.udp[0]}:{v.udp[1]}' ({k})"
                 raise FleetFileError(
-                    f"{path}: vehicle {v.id!r}: {what} {k!r} is also vehicle {seen[k]!r}'s"
+                    f"{path}: vehicle {v.id!r}: {what} {shown} is also that of vehicle {seen[k]!r}"
                 )
             seen[k] = v.id
     return fleet

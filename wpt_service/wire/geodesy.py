@@ -70,3 +70,95 @@ def from_ned(
     scale = 1.0 + (north * north + east * east) / (2.0 * EARTH_MEAN_RADIUS_M**2)
     lat, lon, _ = pymap3d.ned2geodetic(north * scale, east * scale, 0.0, origin[0], origin[1], 0.0)
     return (float(lat), float(lon), -float(down))
+
+
+# ---- planar polygons in the local frame (north, east), m -----------------------------------
+
+
+def _orientation(a: Sequence[float], b: Sequence[float], c: Sequence[float]) -> float:
+    """Twice the signed area of the triangle a, b, c (> 0: counter-clockwise in (n, e))."""
+    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+
+
+def _segments_touch(
+    p: Sequence[float], q: Sequence[float], r: Sequence[float], s: Sequence[float], eps: float
+) -> bool:
+    """Whether segments pq and rs cross or touch (within eps m^2 of area)."""
+    d1, d2 = _orientation(r, s, p), _orientation(r, s, q)
+    d3, d4 = _orientation(p, q, r), _orientation(p, q, s)
+    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
+        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
+    ):
+        return True
+
+    def on(a: Sequence[float], b: Sequence[float], c: Sequence[float], d: float) -> bool:
+        return (
+            abs(d) <= eps
+            and min(a[0], b[0]) <= c[0] <= max(a[0], b[0])
+            and (min(a[1], b[1]) <= c[1] <= max(a[1], b[1]))
+        )
+
+    return on(r, s, p, d1) or on(r, s, q, d2) or on(p, q, r, d3) or on(p, q, s, d4)
+
+
+#: vertices closer than this are one (m): below a vehicle's navigation error
+POLYGON_TOLERANCE_M = 0.01
+
+
+def polygon_problem(points: Sequence[Sequence[float]], convex: bool = False) -> str | None:
+    """Why a polygon (local (north, east) vertices, m; closed implicitly) is not simple, or
+    not convex with `convex`: repeated vertices, no area (collinear), edges that cross or
+    touch; None for a simple (convex) polygon. O(n^2) in the vertices."""
+    n = len(points)
+    for i in range(n):
+        a, b = points[i], points[(i + 1) % n]
+        if math.hypot(b[0] - a[0], b[1] - a[1]) < POLYGON_TOLERANCE_M:
+            return f"vertices {i + 1} and {(i + 1) % n + 1} are the same point"
+    area2 = sum(_orientation(points[0], points[i], points[i + 1]) for i in range(1, n - 1))
+    scale = max(max(abs(p[0] - points[0][0]), abs(p[1] - points[0][1])) for p in points)
+    eps = POLYGON_TOLERANCE_M * max(scale, 1.0)  # m^2: a 1 cm sliver along the polygon
+    crossing = _crossing_edges(points, eps)
+    if crossing is not None:
+        return f"edges {crossing[0] + 1} and {crossing[1] + 1} cross: the polygon intersects itself"
+    if abs(area2) <= 2.0 * eps:
+        return "its vertices are collinear: it encloses no area"
+    if convex:
+        sign = 1.0 if area2 > 0 else -1.0
+        for i in range(n):
+            turn = _orientation(points[i - 1], points[i], points[(i + 1) % n])
+            if sign * turn < -eps:
+                return f"it is concave at vertex {i + 1}"
+    return None
+
+
+def _crossing_edges(points: Sequence[Sequence[float]], eps: float) -> tuple[int, int] | None:
+    """The first two non-adjacent edges that cross or touch, or None."""
+    n = len(points)
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue  # adjacent through the closing edge
+            if _segments_touch(points[i], points[(i + 1) % n], points[j], points[(j + 1) % n], eps):
+                return i, j
+    return None
+
+
+def segment_distance(
+    p: Sequence[float], q: Sequence[float], r: Sequence[float], s: Sequence[float]
+) -> float:
+    """The shortest distance between segments pq and rs (m; 0 when they cross)."""
+    if _segments_touch(p, q, r, s, 0.0):
+        return 0.0
+    return min(_point_segment(p, r, s), _point_segment(q, r, s), _point_segment(r, p, q),
+               _point_segment(s, p, q))  # fmt: skip
+
+
+def _point_segment(p: Sequence[float], a: Sequence[float], b: Sequence[float]) -> float:
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    t = (
+        0.0
+        if length2 == 0
+        else max(0.0, min(1.0, ((p[0] - a[0]) * dn + (p[1] - a[1]) * de) / length2))
+    )
+    return math.hypot(p[0] - a[0] - t * dn, p[1] - a[1] - t * de)

@@ -35,6 +35,10 @@ MAV_CMD_DO_CHANGE_SPEED = mavlink.MAV_CMD_DO_CHANGE_SPEED  # 178
 #: home) have been laid out: days of flight at survey speeds; `wpt run` and `wpt simulate`
 #: are stopped by a signal or --duration long before.
 MAX_FLOWN_STEPS = 10_000
+#: The walk's cost: at most this many items visited (flown, acted on or passed through). A
+#: loop for ever stops here as at MAX_FLOWN_STEPS; jumps with counts that need more are
+#: refused (a 65,000-item mission looped 10,000 times took 247 s to lay out).
+MAX_VISITED_ITEMS = 200_000
 
 
 @dataclass(frozen=True)
@@ -127,13 +131,22 @@ def flight_order(items: Sequence[Item]) -> list[int]:
 
     A DO_JUMP fires while its count lasts (each keeps its own for the whole mission, as PX4
     and ArduPilot count), then the mission goes on past it. The walk stops after RTL, at the
-    end, or after MAX_FLOWN_STEPS flown way-points. A loop that flies no way-point (jumps
-    that only reach each other) raises ValueError naming the item.
+    end, or after MAX_FLOWN_STEPS flown way-points (for ever: also after MAX_VISITED_ITEMS
+    items visited). A loop that flies no way-point (jumps that only reach each other), or
+    counted jumps that visit more than MAX_VISITED_ITEMS, raise ValueError.
     """
     counts: dict[int, int] = {}
     out: list[int] = []
-    i, flown, idle = 0, 0, 0
+    i, flown, idle, visited = 0, 0, 0, 0
     while i < len(items) and flown < MAX_FLOWN_STEPS:
+        visited += 1
+        if visited > MAX_VISITED_ITEMS:
+            if any(v < 0 for v in counts.values()):
+                break  # for ever: bounded, as by MAX_FLOWN_STEPS
+            raise ValueError(
+                f"the mission's DO_JUMPs lay out more than {MAX_VISITED_ITEMS:,} items: "
+                "lower their repeat counts or the items between them"
+            )
         it = items[i]
         if it.command == MAV_CMD_DO_JUMP:
             left = counts.setdefault(i, int(it.param2))

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
+from wpt_service.core.input_file import parse_json, read_bytes, read_text
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.complex_items import ComplexItemError, complex_item_simple_items
 
@@ -237,20 +238,7 @@ def _short(value: object) -> str:
 
 def _read_text(path: Path) -> str:
     """The file as text (UTF-8, a byte-order mark allowed), or MissionFileError."""
-    try:
-        size = path.stat().st_size
-        if size > MAX_FILE_BYTES:
-            raise MissionFileError(f"{path}: {size} bytes: too large for a mission file")
-        data = path.read_bytes()
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
-    try:
-        return data.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(
-            f"{path}: not a text file (byte {exc.start} is not UTF-8): expected a "
-            "QGroundControl .plan or a QGC WPL 110 file"
-        ) from None
+    return read_text(path, "a .plan or QGC WPL 110 file", MAX_FILE_BYTES, MissionFileError)
 
 
 def read_plan(path: str | Path) -> Mission:
@@ -274,14 +262,7 @@ def read_plan(path: str | Path) -> Mission:
 
 def _read_json(path: Path) -> object:
     """The file as a JSON document, or MissionFileError."""
-    text = _read_text(path)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise MissionFileError(f"{path}: line {exc.lineno}: not valid JSON: {exc.msg}") from None
-    except (ValueError, RecursionError) as exc:  # numbers of > 4300 digits, nesting too deep
-        what = "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
-        raise MissionFileError(f"{path}: not a usable JSON document: {what}") from None
+    return parse_json(_read_text(path), str(path), MissionFileError)
 
 
 def _plan_mission(data: object, path: Path) -> dict:
@@ -334,7 +315,7 @@ def _plan_items(mission: dict, path: Path) -> tuple[MissionItem, ...]:
             f"{path}: {len(simple)} items; a MAVLink mission holds at most {MAX_MISSION_ITEMS}"
         )
     items = [_plan_item(it, seq, where) for seq, (it, where) in enumerate(simple)]
-    jump_ids = {it.get("doJumpId"): seq for seq, (it, _) in enumerate(simple) if "doJumpId" in it}
+    jump_ids = _jump_ids(simple)
     for seq, it in enumerate(items):
         if it.command == MAV_CMD_DO_JUMP:
             target = jump_ids.get(int(it.param1))
@@ -344,6 +325,26 @@ def _plan_items(mission: dict, path: Path) -> tuple[MissionItem, ...]:
                 )
             items[seq] = replace(it, param1=float(target))
     return tuple(items)
+
+
+def _jump_ids(simple: list[tuple[dict, str]]) -> dict[int, int]:
+    """The items' doJumpIds -> their sequence numbers: whole numbers >= 1, each once."""
+    jump_ids: dict[int, int] = {}
+    for seq, (it, where) in enumerate(simple):
+        if not isinstance(it, dict) or "doJumpId" not in it:
+            continue
+        jid = it["doJumpId"]
+        if isinstance(jid, bool) or not isinstance(jid, int) or jid < 1:
+            raise MissionFileError(
+                f"{where}: doJumpId must be a whole number >= 1, not {_short(jid)}"
+            )
+        if jid in jump_ids:
+            raise MissionFileError(
+                f"{where}: doJumpId {jid} is also item {jump_ids[jid] + 1}'s: a DO_JUMP to it "
+                "would be ambiguous"
+            )
+        jump_ids[jid] = seq
+    return jump_ids
 
 
 def _plan_item(it: object, seq: int, where: str) -> MissionItem:
@@ -598,11 +599,9 @@ def write_wpl(mission: Mission, path: str | Path) -> None:
 def read_mission(path: str | Path) -> Mission:
     """Read a mission file by its kind: QGC WPL 110 (by header) or a QGroundControl .plan."""
     path = Path(path)
-    try:
-        with path.open("rb") as f:
-            head = f.read(len(WPL_HEADER) + 3)
-    except OSError as exc:
-        raise MissionFileError(f"{path}: cannot read: {exc.strerror or exc}") from exc
+    head = read_bytes(path, "a mission file", MAX_FILE_BYTES, MissionFileError)[
+        : len(WPL_HEADER) + 3
+    ]
     if head.removeprefix(b"\xef\xbb\xbf").startswith(WPL_HEADER.encode()):
         return read_wpl(path)
     return read_plan(path)

@@ -63,6 +63,9 @@ class AutopilotProfile:
     failsafe_mode: str | None = None
     #: the STATUSTEXT when setpoints stop, {lost} the timeout in s
     timeout_text: str = "no setpoint for {lost:.1f} s"
+    #: PARAM_SET/PARAM_VALUE carry integers bytewise (PX4) rather than cast (ArduPilot,
+    #: wpt): wire.param_encoding
+    param_bytewise: bool = False
 
     @property
     def settable_modes(self) -> frozenset[int]:

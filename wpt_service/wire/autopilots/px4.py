@@ -47,6 +47,7 @@ PROFILE = AutopilotProfile(
     name="px4",
     title="PX4",
     mav_autopilot=mavlink.MAV_AUTOPILOT_PX4,
+    param_bytewise=True,
     modes=MODES,
     control_mode="OFFBOARD",
     hold_mode="LOITER",
