@@ -30,6 +30,7 @@ from wpt_service.wire.missions import Mission, read_mission, waypoint_items, wri
 
 N_ITEMS = 500
 REPEATS = 5
+UPLOAD_WINDOW_S = 5.0  # s of 2000-item uploads back to back
 
 MAVSDK_SCRIPT = """
 import sys, time
@@ -108,26 +109,28 @@ def telemetry_during_upload(tmp: Path) -> None:
             time.sleep(2.0)  # the ground station is a client, its streams flowing
             link = open_link(sim.url)
             target = wait_heartbeat(link, 10)
-            rows = []
-            for _ in range(REPEATS):
+            transfers = []
+            t0 = time.monotonic()
+            while time.monotonic() - t0 < UPLOAD_WINDOW_S:  # uploads back to back
                 c = MissionClient(link.codec.system, link.codec.component, target)
-                t0 = time.monotonic()
+                t = time.monotonic()
                 run_mission_operation(link, c, c.upload(items, time.monotonic()))
-                t1 = time.monotonic()
-                time.sleep(t1 - t0)  # as long again without an upload
-                t2 = time.monotonic()
-                rows.append((t1 - t0, *(gcs.max_gap(k, t0, t1) for k in gcs.times),
-                             *(gcs.max_gap(k, t1, t2) for k in gcs.times)))  # fmt: skip
+                transfers.append(time.monotonic() - t)
+            t1 = time.monotonic()
             link.close()
+            time.sleep(t1 - t0)  # as long again without an upload
+            t2 = time.monotonic()
     finally:
         sim.stop()
-    med = [statistics.median(col) for col in zip(*rows, strict=True)]
-    print(f"a quiet ground station's telemetry while {n} items are uploaded, median of {REPEATS}")
+    print(
+        f"a quiet ground station's telemetry while {len(transfers)} uploads of {n} items run "
+        f"back to back ({statistics.median(transfers):.2f} s each, median)"
+    )
     print(f"{'window':<24} {'s':>6} {'ODOMETRY max gap ms':>20} {'HEARTBEAT max gap s':>20}")
-    print(f"{'during the upload':<24} {med[0]:>6.2f} {1e3 * med[1]:>20.1f} {med[2]:>20.2f}")
-    print(f"{'as long, no upload':<24} {med[0]:>6.2f} {1e3 * med[3]:>20.1f} {med[4]:>20.2f}")
-    print("(ODOMETRY's period is 20 ms at 50 Hz, HEARTBEAT's 1 s; a window shorter than 1 s may")
-    print(" hold no HEARTBEAT, so its gap is the window)")
+    for name, (a, b) in (("during the uploads", (t0, t1)), ("as long, no upload", (t1, t2))):
+        odo, hb = gcs.max_gap("ODOMETRY", a, b), gcs.max_gap("HEARTBEAT", a, b)
+        print(f"{name:<24} {b - a:>6.2f} {1e3 * odo:>20.1f} {hb:>20.2f}")
+    print("(ODOMETRY's period is 20 ms at 50 Hz, HEARTBEAT's 1 s)")
 
 
 def main() -> None:
