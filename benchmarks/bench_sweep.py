@@ -2,7 +2,11 @@
 +-20 % mismatch), flown by `wpt sweep` on local processes and on a Dask LocalCluster on
 loopback with as many workers: `python -m benchmarks sweep`. Each run flies the same first
 SCENARIOS scenarios into a fresh file; the figure is the whole command's wall time (spawning
-the workers and loading their kernels included)."""
+the workers and loading their kernels included).
+
+Then what a fresh Dask worker's first scenarios cost, one after another on one worker process
+(submit to result, timed by the client): with an empty numba cache (the worker compiles the
+kernels, once for the process) and with the cache that compile left (it loads them)."""
 
 from __future__ import annotations
 
@@ -27,6 +31,48 @@ def _sweep(out: Path, *extra: str) -> float:
     return time.perf_counter() - t0
 
 
+FIRST = 4  # scenarios flown one after another on one fresh worker
+
+
+def _first_on_fresh_worker(cache_dir: str) -> list[float]:
+    """Seconds per scenario, submit to result, for the first FIRST scenarios of the spec on
+    a fresh single-worker LocalCluster whose numba cache is `cache_dir`."""
+    from distributed import Client, LocalCluster
+
+    from wpt_service.analysis.scenario import run_scenario
+    from wpt_service.analysis.sweep_spec import read_spec
+
+    spec = read_spec(SPEC)
+    todo = spec.sample()[:FIRST]
+    before = os.environ.get("NUMBA_CACHE_DIR")
+    os.environ["NUMBA_CACHE_DIR"] = cache_dir  # the worker process inherits it
+    try:
+        cluster = LocalCluster(n_workers=1, threads_per_worker=1, host="127.0.0.1",
+                               dashboard_address=None)  # fmt: skip
+        with cluster, Client(cluster) as client:
+            times = []
+            for s in todo:
+                t0 = time.perf_counter()
+                client.submit(run_scenario, s, spec.common, pure=False).result()
+                times.append(time.perf_counter() - t0)
+    finally:
+        if before is None:
+            del os.environ["NUMBA_CACHE_DIR"]
+        else:
+            os.environ["NUMBA_CACHE_DIR"] = before
+    return times
+
+
+def fresh_workers() -> None:
+    with tempfile.TemporaryDirectory() as cache:
+        cold = _first_on_fresh_worker(cache)
+        warm = _first_on_fresh_worker(cache)
+    print(f"a fresh Dask worker's first {FIRST} scenarios, one after another, s each")
+    print(f"  {'numba cache':<28}" + "".join(f"{f'#{k + 1}':>8}" for k in range(FIRST)))
+    for name, times in (("empty (compiles)", cold), ("filled (loads)", warm)):
+        print(f"  {name:<28}" + "".join(f"{t:>8.2f}" for t in times))
+
+
 def main() -> None:
     from distributed import LocalCluster
 
@@ -40,3 +86,5 @@ def main() -> None:
             dask = _sweep(Path(tmp) / "dask.jsonl", "--dask", addr)
         print(f"  Dask LocalCluster: {dask:6.1f} s  {SCENARIOS / dask * 60:6.0f} scenarios/min")
     print(f"  (target >= 150/min locally; load average now {os.getloadavg()[0]:.1f})")
+    print()
+    fresh_workers()
