@@ -87,8 +87,23 @@ def summarize_sweep(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-def plot_sweep(path: Path, records: Sequence[dict[str, Any]], summary: dict[str, Any]) -> None:
-    """Success over the two parameters the failures follow most, and the metrics' spread."""
+#: the metrics drawn, with their axis labels (units)
+PLOTTED = (
+    ("mission_time_s", "mission time, s (complete flights)"),
+    ("max_cross_track_m", "max cross-track error, m"),
+    ("w_hat_force_error_n", "|w_hat - w| over the forces, N"),
+)
+MAX_FACTOR_PANELS = 8  # varied parameters drawn one panel each, those failures follow first
+
+
+def plot_sweep(
+    path: Path, records: Sequence[dict[str, Any]], summary: dict[str, Any], title: str = ""
+) -> None:
+    """A picture that reads on its own: the success rate in the title; success over the two
+    parameters the failures follow most; each metric's distribution with its p50 and p95;
+    and, one panel per varied parameter (those the failures follow first, then those the
+    max cross-track follows most), the max cross-track against its value with the failures
+    marked, so what each factor does shows without the summary."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -96,32 +111,82 @@ def plot_sweep(path: Path, records: Sequence[dict[str, Any]], summary: dict[str,
 
     ok = np.array([bool(r["result"]["complete"]) for r in records])
     cols = parameter_columns(records)
-    ranked = [d["parameter"] for d in summary["failure_drivers"]] + sorted(cols)
-    axes_keys = list(dict.fromkeys(k for k in ranked if k in cols))[:2]
-    fig, ax = plt.subplots(2, 2, figsize=(11, 8))
-    a = ax[0, 0]
-    if len(axes_keys) == 2:
-        x, y = cols[axes_keys[0]], cols[axes_keys[1]]
+    track = np.array([_num(r["result"].get("max_cross_track_m")) for r in records])
+    by_effect = sorted(cols, key=lambda k: -abs(_rank_correlation(cols[k], track)))
+    ranked = [d["parameter"] for d in summary["failure_drivers"]] + by_effect
+    factors = list(dict.fromkeys(k for k in ranked if k in cols))
+    panels = factors[:MAX_FACTOR_PANELS]
+    rows = 1 + (len(panels) + 3) // 4
+    fig, ax = plt.subplots(rows, 4, figsize=(16, 3.6 * rows), squeeze=False)
+    rate = f"{ok.sum()}/{len(ok)} complete ({ok.mean():.1%})" if len(ok) else "no records"
+    fig.suptitle(f"{title + ': ' if title else ''}{len(ok)} scenarios, {rate}", fontsize=13)
+    _success_panel(ax[0, 0], cols, factors[:2], ok)
+    for a, (metric, label) in zip(ax[0, 1:], PLOTTED, strict=True):
+        _distribution_panel(a, records, ok, metric, label)
+    for a, key in zip(ax[1:].flat, panels, strict=False):
+        x = cols[key]
+        a.scatter(x[ok], track[ok], s=10, c="tab:blue", label="complete")
+        top = np.nanmax(track) if np.isfinite(track).any() else 1.0
+        failed_y = np.where(np.isfinite(track[~ok]), track[~ok], top)
+        a.scatter(x[~ok], failed_y, s=28, c="tab:red", marker="x", label="failed")
+        a.set_xlabel(key)
+        a.set_ylabel("max cross-track, m")
+        rho = _rank_correlation(x, track)
+        a.set_title(f"by {key} (Spearman \u03c1 {rho:+.2f})", fontsize=9)
+    for a in list(ax[1:].flat)[len(panels) :]:
+        a.axis("off")
+    if len(factors) > len(panels):
+        rest = ", ".join(factors[len(panels) :])
+        fig.text(0.01, 0.005, f"also varied, not drawn: {rest}"[:250], fontsize=8)
+    fig.tight_layout(rect=(0, 0.01, 1, 0.97))
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def _rank_correlation(x: np.ndarray, y: np.ndarray) -> float:
+    """Spearman's rank correlation of x and y over the pairs where y is a number (0 when
+    fewer than three, or either is constant)."""
+    good = np.isfinite(y)
+    if good.sum() < 3:
+        return 0.0
+    rx, ry = (np.argsort(np.argsort(v[good])).astype(float) for v in (x, y))
+    if np.ptp(rx) == 0 or np.ptp(ry) == 0:
+        return 0.0
+    return float(np.corrcoef(rx, ry)[0, 1])
+
+
+def _num(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) else float("nan")
+
+
+def _success_panel(a: Any, cols: dict[str, np.ndarray], keys: list[str], ok: np.ndarray) -> None:
+    if len(keys) == 2:
+        x, y = cols[keys[0]], cols[keys[1]]
         a.scatter(x[ok], y[ok], s=12, c="tab:green", label="complete")
         a.scatter(x[~ok], y[~ok], s=24, c="tab:red", marker="x", label="failed")
-        a.set_xlabel(axes_keys[0])
-        a.set_ylabel(axes_keys[1])
+        a.set_xlabel(keys[0])
+        a.set_ylabel(keys[1])
         a.legend(loc="best", fontsize=8)
-    a.set_title(f"success {ok.sum()}/{len(ok)}")
-    for a, metric, label in (
-        (ax[0, 1], "mission_time_s", "mission time, s (complete)"),
-        (ax[1, 0], "max_cross_track_m", "max cross-track, m"),
-        (ax[1, 1], "w_hat_force_error_n", "|w_hat - w| forces, N"),
-    ):
-        vals = [
-            r["result"][metric]
-            for r, good in zip(records, ok)
-            if r["result"].get(metric) is not None and (good or metric != "mission_time_s")
-        ]
-        if vals:
-            a.hist(vals, bins=30, color="tab:blue")
-        a.set_xlabel(label)
+        a.set_title("success over the two parameters that matter most", fontsize=9)
+    else:
+        a.bar(["complete", "failed"], [ok.sum(), (~ok).sum()], color=["tab:green", "tab:red"])
         a.set_ylabel("scenarios")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+        a.set_title("success (fewer than two parameters vary)", fontsize=9)
+
+
+def _distribution_panel(
+    a: Any, records: Sequence[dict[str, Any]], ok: np.ndarray, metric: str, label: str
+) -> None:
+    vals = [
+        float(r["result"][metric])
+        for r, good in zip(records, ok, strict=True)
+        if isinstance(r["result"].get(metric), int | float) and (good or metric != "mission_time_s")
+    ]
+    if vals:
+        a.hist(vals, bins=30, color="tab:blue")
+        p50, p95 = np.percentile(vals, (50, 95))
+        a.axvline(p50, color="k", lw=1, label=f"p50 {p50:.3g}")
+        a.axvline(p95, color="k", lw=1, ls="--", label=f"p95 {p95:.3g}")
+        a.legend(loc="best", fontsize=8)
+    a.set_xlabel(label)
+    a.set_ylabel("scenarios")

@@ -30,6 +30,8 @@ scenarios already in --out are skipped; a file another spec wrote is refused). T
 summary (success rate, quantiles of mission time, cross-track, surge error,
 saturation and w_hat error, the failures and the parameters they follow) goes to
 --summary and a picture to --plot. Progress goes to standard error.
+`wpt sweep --summary OUT.jsonl` (no spec) summarises and draws a sweep's records again,
+flying nothing and changing nothing in OUT.jsonl.
 Exit status: 0 the sweep is complete (whatever its success rate); 1 a scenario raised
 an error; 2 a bad specification or argument (file, key and what is wrong); 130/143
 stopped (resume with the same command)."""
@@ -42,7 +44,13 @@ def add_sweep_parser(sub: Any, func: Callable[[argparse.Namespace], int]) -> Non
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("spec", type=Path, help="the scenario specification (TOML, docs/sweep.md)")
+    p.add_argument(
+        "spec",
+        type=Path,
+        nargs="?",
+        default=None,
+        help="the scenario specification (TOML, docs/sweep.md); omitted with --summary OUT.jsonl",
+    )
     p.add_argument(
         "-o",
         "--out",
@@ -55,8 +63,10 @@ def add_sweep_parser(sub: Any, func: Callable[[argparse.Namespace], int]) -> Non
         "--summary",
         type=Path,
         default=None,
-        metavar="FILE.json",
-        help="the summary (default: --out with .summary.json)",
+        metavar="FILE.json|OUT.jsonl",
+        help="the summary to write (default: --out with .summary.json); or, without a "
+        "spec, the records of a sweep (OUT.jsonl) to summarise and draw again, to "
+        "OUT.summary.json and OUT.sweep.png (or --plot), flying nothing",
     )
     p.add_argument(
         "--plot",
@@ -104,6 +114,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from wpt_service.analysis.scenario import preflight
     from wpt_service.analysis.sweep_spec import SpecError, read_spec
 
+    records_given = args.summary is not None and args.summary.suffix == ".jsonl"
+    if args.spec is None:
+        if not records_given:
+            raise BadInputError(
+                "give a specification to fly (wpt sweep SPEC.toml), or the records of one "
+                "flown to summarise again (wpt sweep --summary OUT.jsonl)"
+            )
+        return resummarise(args)
+    if records_given:
+        raise BadInputError(
+            f"--summary {args.summary}: records (.jsonl) are summarised without a spec "
+            "(wpt sweep --summary OUT.jsonl); with a spec, --summary is the FILE.json to write"
+        )
     try:
         spec = read_spec(args.spec)
         preflight(spec)
@@ -136,7 +159,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if len(records) < len(scenarios):
         print(f"wpt sweep: {len(records)} of {len(scenarios)} flown; run again to resume",
               file=sys.stderr)  # fmt: skip
-    return report(records, summary_path, plot_path) if not errors else 1
+    if errors:
+        return 1
+    return report(records, summary_path, plot_path, f"wpt sweep {args.spec}")
 
 
 def sweep_settings(
@@ -186,13 +211,38 @@ def sweep_settings(
 MAX_RECORD_BYTES = 64 * 1024
 
 
-def read_records(out: Path, scenarios: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+def resummarise(args: argparse.Namespace) -> int:
+    """`wpt sweep --summary OUT.jsonl`: the summary and the picture of records already
+    flown, read as strictly as a resume reads them (but against no spec), OUT untouched."""
+    given = (("--out", args.out), ("--dask", args.dask), ("--config", args.config),
+             ("--limit", args.limit))  # fmt: skip
+    flying = [flag for flag, value in given if value is not None]
+    if flying:
+        raise BadInputError(
+            f"{flying[0]} flies scenarios; --summary OUT.jsonl without a spec flies nothing"
+        )
+    records_path: Path = args.summary
+    problem = path_problem(records_path)
+    if problem is not None:
+        raise BadInputError(f"--summary {records_path}: {problem} (expected a sweep's records)")
+    summary_path = records_path.with_suffix(".summary.json")
+    plot_path = args.plot or records_path.with_suffix(".sweep.png")
+    check_output(summary_path, "the summary", (".json",), make_parents=False)
+    check_output(plot_path, "--plot", (".png", ".pdf", ".svg"), make_parents=False)
+    records = sorted(read_records(records_path, None).values(), key=lambda r: r["id"])
+    if not records:
+        raise BadInputError(f"{records_path}: no records: nothing to summarise")
+    return report(records, summary_path, plot_path, f"wpt sweep {records_path} (again)")
+
+
+def read_records(out: Path, scenarios: list[dict[str, Any]] | None) -> dict[int, dict[str, Any]]:
     """The records already in `out` by id (none if it does not exist), read strictly.
 
     A record is this sweep's when its id, seed, params and spec digest are those of the
     scenario with its id, and its result is whole (RESULT_KEYS, or a refused plant). A file
     with any other line is refused and left as it is; only then is a last line cut by a stop
-    (no newline) removed, to be flown again."""
+    (no newline) removed, to be flown again. With `scenarios` None (summarising again) the
+    records must share one digest, and nothing is removed: a cut last line is left out."""
     problem = path_problem(out)
     if problem == "no such file":
         return {}
@@ -212,32 +262,59 @@ def read_records(out: Path, scenarios: list[dict[str, Any]]) -> dict[int, dict[s
             rec = _record(raw, n, out, scenarios)
             if rec["id"] in records:
                 raise BadInputError(f"{out}: line {n}: scenario {rec['id']} is recorded twice")
+            if scenarios is None and records:
+                _same_digest(rec, next(iter(records.values())), f"{out}: line {n}")
             records[rec["id"]] = rec
     if cut_at is not None:
-        if not records:
-            raise BadInputError(
-                f"{out}: its only line is cut short, so nothing shows it is this sweep's "
-                "records: delete it to start again"
-            )
-        with out.open("rb+") as f:
-            f.truncate(cut_at)
+        _cut_line(out, cut_at, bool(records), remove=scenarios is not None)
     return records
 
 
-def _record(raw: bytes, n: int, out: Path, scenarios: list[dict[str, Any]]) -> dict[str, Any]:
-    """One line of a resume file as this sweep's record, or BadInputError naming the line."""
-    from wpt_service.analysis.scenario import RESULT_KEYS
+def _same_digest(rec: dict[str, Any], first: dict[str, Any], where: str) -> None:
+    if rec["spec"] != first["spec"]:
+        raise BadInputError(
+            f"{where}: written by another specification (digest {rec['spec']!r}, the first "
+            f"line's {first['spec']!r})"
+        )
+
+
+def _cut_line(out: Path, cut_at: int, any_records: bool, remove: bool) -> None:
+    """A last line cut short by a stop: removed to be flown again (`remove`, after every
+    other line proved the file this sweep's), or, when only summarising, left out."""
+    if not remove:
+        print(f"wpt sweep: {out}: its last line is cut short (a stopped sweep): left out",
+              file=sys.stderr)  # fmt: skip
+        return
+    if not any_records:
+        raise BadInputError(
+            f"{out}: its only line is cut short, so nothing shows it is this sweep's "
+            "records: delete it to start again"
+        )
+    with out.open("rb+") as f:
+        f.truncate(cut_at)
+
+
+def _record(
+    raw: bytes, n: int, out: Path, scenarios: list[dict[str, Any]] | None
+) -> dict[str, Any]:
+    """One line of a resume file as this sweep's record (or, with `scenarios` None, as any
+    sweep's), or BadInputError naming the line."""
 
     where = f"{out}: line {n}"
     if len(raw) > MAX_RECORD_BYTES:
         raise BadInputError(f"{where}: longer than {MAX_RECORD_BYTES} bytes: not a sweep record")
     try:
-        rec = parse_json(raw.decode("utf-8"), where, BadInputError)
+        rec = parse_json(raw.decode("utf-8"), where, BadInputError, lines=False)
     except UnicodeDecodeError:
         raise BadInputError(f"{where}: not UTF-8: not a sweep record") from None
     if not isinstance(rec, dict) or not {"id", "seed", "params", "spec", "result"} <= set(rec):
         raise BadInputError(f"{where}: not a sweep record (id, seed, params, spec, result)")
-    rid, digest = rec["id"], scenarios[0]["spec"] if scenarios else None
+    rid = rec["id"]
+    if scenarios is None:
+        if isinstance(rid, bool) or not isinstance(rid, int) or not 0 <= rid < 10**9:
+            raise BadInputError(f"{where}: id {rid!r} is not a scenario's (a whole number >= 0)")
+        return _whole_result(rec, where)
+    digest = scenarios[0]["spec"] if scenarios else None
     if rec["spec"] != digest:
         raise BadInputError(
             f"{out}: written by another specification or --config (digest {rec['spec']!r}, "
@@ -252,10 +329,19 @@ def _record(raw: bytes, n: int, out: Path, scenarios: list[dict[str, Any]]) -> d
         raise BadInputError(
             f"{where}: scenario {rid}'s seed or parameters differ from the specification's"
         )
+    return _whole_result(rec, where)
+
+
+def _whole_result(rec: dict[str, Any], where: str) -> dict[str, Any]:
+    """The record, if its result holds every key a flight's has (or is a refused plant)."""
+    from wpt_service.analysis.scenario import RESULT_KEYS
+
     result = rec["result"]
     refused = isinstance(result, dict) and set(result) == {"complete", "refused"}
     if not isinstance(result, dict) or not (refused or set(RESULT_KEYS) <= set(result)):
-        raise BadInputError(f"{where}: scenario {rid}'s result is incomplete")
+        raise BadInputError(f"{where}: scenario {rec['id']}'s result is incomplete")
+    if not isinstance(rec["params"], dict):
+        raise BadInputError(f"{where}: scenario {rec['id']}'s params are not a table")
     return rec
 
 
@@ -329,7 +415,9 @@ def fly_all(todo: list[dict], common: dict, out: Path, args: argparse.Namespace)
     return errors
 
 
-def report(records: list[dict[str, Any]], summary_path: Path, plot_path: Path) -> int:
+def report(
+    records: list[dict[str, Any]], summary_path: Path, plot_path: Path, title: str = ""
+) -> int:
     from wpt_service.analysis.sweep_summary import plot_sweep, summarize_sweep
 
     if not records:
@@ -337,7 +425,7 @@ def report(records: list[dict[str, Any]], summary_path: Path, plot_path: Path) -
         return 0
     summary = summarize_sweep(records)
     summary_path.write_text(json.dumps(summary, indent=2) + "\n")
-    plot_sweep(plot_path, records, summary)
+    plot_sweep(plot_path, records, summary, title)
     print(f"success {summary['complete']}/{summary['scenarios']} ({summary['success_rate']:.1%})")
     for metric, q in summary["quantiles"].items():
         if q is not None:

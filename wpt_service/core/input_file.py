@@ -118,12 +118,18 @@ def parse_toml(text: str, where: str, error: type[Exception] = InputFileError) -
     return doc
 
 
-def parse_json(text: str, where: str, error: type[Exception] = InputFileError) -> Any:
-    """JSON text as a checked document (check_document)."""
+def parse_json(
+    text: str, where: str, error: type[Exception] = InputFileError, lines: bool = True
+) -> Any:
+    """JSON text as a checked document (check_document). A syntax error names its line, or,
+    with `lines` False (the text is one line of a file, which `where` names), its column."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise error(f"{where}: line {exc.lineno}: not valid JSON: {exc.msg}") from None
+        if lines:
+            raise error(f"{where}: line {exc.lineno}: not valid JSON: {exc.msg}") from None
+        # one line of a file (a sweep record): `where` names it; the column says where in it
+        raise error(f"{where}: not valid JSON: {exc.msg} (column {exc.colno})") from None
     except RecursionError:
         raise error(f"{where}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     except ValueError as exc:
