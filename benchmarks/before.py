@@ -39,18 +39,20 @@ CLOSED_LOOP_RTF = {"nps-auv2": 328.0, "remus100": 282.0}
 CLOSED_LOOP_TARGET_RTF = 1000.0
 COMPILE_S = 16.0
 COMPILE_TARGET_S = 8.0
+#: the perturbed flight before issue #29 compiled it (one Python iteration per period)
+PERTURBED_BEFORE_COMMIT = "aa61b83"
 
 
 @cache
-def tree() -> Path | None:
-    """The package at BEFORE_COMMIT, extracted once; None without git or the commit."""
+def tree(commit: str = BEFORE_COMMIT) -> Path | None:
+    """The package at `commit`, extracted once; None without git or the commit."""
     base = ROOT / ".venv" / "bench-before"
-    target = base / BEFORE_COMMIT
+    target = base / commit
     if (target / "wpt_service").is_dir():
         return target
     try:
         archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", BEFORE_COMMIT, "wpt_service"],
+            ["git", "-C", str(ROOT), "archive", commit, "wpt_service"],
             capture_output=True,
             check=True,
             timeout=60,
@@ -67,24 +69,24 @@ def tree() -> Path | None:
     return target
 
 
-def env(cache_dir: str | None = None) -> dict[str, str] | None:
-    """The environment of a process that imports the package at BEFORE_COMMIT (its own numba
+def env(cache_dir: str | None = None, commit: str = BEFORE_COMMIT) -> dict[str, str] | None:
+    """The environment of a process that imports the package at `commit` (its own numba
     cache unless cache_dir is given); None when it cannot be made."""
-    old = tree()
+    old = tree(commit)
     if old is None:
         return None
     return dict(
         os.environ,
         PYTHONPATH=os.pathsep.join((str(old), str(ROOT))),
         PYTHONDONTWRITEBYTECODE="1",
-        NUMBA_CACHE_DIR=cache_dir or str(old.parent / f"{BEFORE_COMMIT}-cache"),
+        NUMBA_CACHE_DIR=cache_dir or str(old.parent / f"{commit}-cache"),
     )
 
 
-def measure(module: str, function: str, *args: object) -> Any:
-    """benchmarks.module.function(*args) run against the code at BEFORE_COMMIT (its result,
-    through JSON); None when that code cannot be had or the run fails."""
-    environment = env()
+def measure(module: str, function: str, *args: object, commit: str = BEFORE_COMMIT) -> Any:
+    """benchmarks.module.function(*args) run against the code at `commit` (BEFORE_COMMIT by
+    default; its result, through JSON); None when that code cannot be had or the run fails."""
+    environment = env(commit=commit)
     if environment is None:
         return None
     code = (

@@ -95,6 +95,21 @@ def honest_loop(estimate: bool) -> float:
     return res.wall_time_s / (res.sim_time_s / 0.02)
 
 
+def compiled_period() -> float:
+    """Wall seconds per control period of the same case-study flight with nothing perturbed,
+    on the compiled closed loop (run_closed_loop): what a perturbed period is measured
+    against (issue #29: <= 1.3x)."""
+    veh = load_vehicle("nps-auv2")
+    mission = read_plan(MISSIONS / "case_study.plan")
+    wps = mission_waypoints(mission)
+    home = to_ned(*mission.home, DEFAULT_ORIGIN)
+    start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    res = run_closed_loop(veh, veh, default_config(veh), wps, start,
+                          Environment((100.0,) * 3 + (0.0,) * 3), duration=900,
+                          clock=time.perf_counter)  # fmt: skip
+    return res.wall_time_s / (res.sim_time_s / 0.02)
+
+
 def main() -> None:
     print("controller: one autopilot step (LOS + law (32, 36-41) + allocation + anti-windup)")
     print(f"{'loop':<10} {'median us':>10} {'min us':>8} {'max us':>8} {'before us':>10}")
@@ -140,18 +155,42 @@ def main() -> None:
     )
     print()
     print("closed loop in the honest simulator (typical INS/DVL errors, latency 0.1 s), per period")
-    print(f"{'flown on':<16} {'median us':>10} {'min us':>8} {'max us':>8}")
+    print(f"{'flown on':<26} {'median us':>10} {'min us':>8} {'max us':>8} {'before us':>10}")
     runs: dict[str, list[float]] = {"raw navigation": [], "state estimate": []}
-    for _ in range(5):  # alternating, so that both see the same machine
+    old: dict[str, list[float]] = {"raw navigation": [], "state estimate": []}
+    plain: list[float] = []
+    for _ in range(5):  # alternating, so that all see the same machine
         for name in runs:
-            runs[name].append(honest_loop(name == "state estimate"))
+            estimate = name == "state estimate"
+            runs[name].append(honest_loop(estimate))
+            was = before.measure("bench_controller", "honest_loop", estimate,
+                                 commit=before.PERTURBED_BEFORE_COMMIT)  # fmt: skip
+            if was is not None:
+                old[name].append(was)
+        plain.append(compiled_period())
     for name, t in runs.items():
+        was = f"{statistics.median(old[name]) * 1e6:.1f}" if old[name] else "n/a"
         print(
-            f"{name:<16} {statistics.median(t) * 1e6:>10.1f} {min(t) * 1e6:>8.1f}"
-            f" {max(t) * 1e6:>8.1f}"
+            f"{name:<26} {statistics.median(t) * 1e6:>10.1f} {min(t) * 1e6:>8.1f}"
+            f" {max(t) * 1e6:>8.1f} {was:>10}"
         )
-    ratio = statistics.median(runs["state estimate"]) / statistics.median(runs["raw navigation"])
-    print(f"(5 runs each, alternating; the estimate costs {ratio:.2f}x; issue #28: <= 1.5x)")
+    print(
+        f"{'nothing perturbed':<26} {statistics.median(plain) * 1e6:>10.1f}"
+        f" {min(plain) * 1e6:>8.1f} {max(plain) * 1e6:>8.1f} {'':>10}"
+    )
+    med = {name: statistics.median(t) for name, t in runs.items()}
+    ratio = med["state estimate"] / med["raw navigation"]
+    over_plain = med["state estimate"] / statistics.median(plain)
+    print(f"(5 runs each, alternating; before = commit {before.PERTURBED_BEFORE_COMMIT}, the "
+          "per-period Python loop, in the same run)")  # fmt: skip
+    print(f"(the estimate costs {ratio:.2f}x the raw navigation, issue #28: <= 1.5x; a "
+          f"perturbed period on the estimate {over_plain:.2f}x "
+          "the unperturbed compiled one, issue #29: <= 1.3x)")  # fmt: skip
+    speedups = [
+        f"{name} {statistics.median(old[name]) / med[name]:.1f}x" for name in runs if old[name]
+    ]
+    if speedups:
+        print(f"(faster than before: {', '.join(speedups)})")
 
 
 if __name__ == "__main__":

@@ -23,12 +23,43 @@ SCENARIOS = 120
 WORKERS = os.cpu_count() or 1
 
 
-def _sweep(out: Path, *extra: str) -> float:
+def _sweep(out: Path, *extra: str, env: dict[str, str] | None = None) -> float:
     cmd = [sys.executable, "-m", "wpt_service.cli", "sweep", str(SPEC), "-o", str(out),
            "--limit", str(SCENARIOS), *extra]  # fmt: skip
     t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True, timeout=900)
+    # the code before runs from benchmarks/ so that its package, first on PYTHONPATH, is used
+    cwd = ROOT / "benchmarks" if env is not None else None
+    subprocess.run(cmd, check=True, capture_output=True, timeout=900, env=env, cwd=cwd)
     return time.perf_counter() - t0
+
+
+def side_by_side(tmp: Path) -> None:
+    """Today's `wpt sweep` and the one before the perturbed flight was compiled, alternating,
+    two runs each, local processes."""
+    from benchmarks import before
+
+    old_env = before.env(commit=before.PERTURBED_BEFORE_COMMIT)
+    # each code's kernels compiled (or loaded) into its cache before the clock
+    subprocess.run([sys.executable, "-m", "wpt_service.cli", "compile"], check=True,
+                   capture_output=True, timeout=900)  # fmt: skip
+    if old_env is not None:
+        subprocess.run([sys.executable, "-m", "wpt_service.cli", "compile"], check=True,
+                       capture_output=True, timeout=900, env=old_env,
+                       cwd=ROOT / "benchmarks")  # fmt: skip
+    now, was = [], []
+    for k in range(2):
+        now.append(_sweep(tmp / f"now{k}.jsonl", "--workers", str(WORKERS)))
+        if old_env is not None:
+            was.append(_sweep(tmp / f"was{k}.jsonl", "--workers", str(WORKERS), env=old_env))
+    rate = [SCENARIOS / t * 60 for t in now]
+    print(f"  local processes, now:    {' '.join(f'{t:6.1f} s' for t in now)}   "
+          f"{' '.join(f'{r:5.0f}/min' for r in rate)}")  # fmt: skip
+    if was:
+        old_rate = [SCENARIOS / t * 60 for t in was]
+        print(f"  before ({before.PERTURBED_BEFORE_COMMIT}, per-period loop): "
+              f"{' '.join(f'{t:6.1f} s' for t in was)}   "
+              f"{' '.join(f'{r:5.0f}/min' for r in old_rate)}")  # fmt: skip
+        print(f"  now / before: {sum(was) / sum(now):.2f}x (issue #29: >= 2x; >= 900/min quiet)")
 
 
 FIRST = 4  # scenarios flown one after another on one fresh worker
@@ -78,13 +109,12 @@ def main() -> None:
 
     print(f"wpt sweep, case study ({SPEC.name}), {SCENARIOS} scenarios, {WORKERS} workers")
     with tempfile.TemporaryDirectory() as tmp:
-        local = _sweep(Path(tmp) / "local.jsonl", "--workers", str(WORKERS))
-        print(f"  local processes: {local:6.1f} s  {SCENARIOS / local * 60:6.0f} scenarios/min")
+        side_by_side(Path(tmp))
         with LocalCluster(n_workers=WORKERS, threads_per_worker=1, host="127.0.0.1",
                           dashboard_address=None) as cluster:  # fmt: skip
             addr = cluster.scheduler_address
             dask = _sweep(Path(tmp) / "dask.jsonl", "--dask", addr)
         print(f"  Dask LocalCluster: {dask:6.1f} s  {SCENARIOS / dask * 60:6.0f} scenarios/min")
-    print(f"  (target >= 150/min locally; load average now {os.getloadavg()[0]:.1f})")
+    print(f"  (load average now {os.getloadavg()[0]:.1f})")
     print()
     fresh_workers()

@@ -14,6 +14,7 @@ from wpt_service.analysis.recording import summarize
 from wpt_service.core.closed_loop import run_closed_loop
 from wpt_service.core.controller import default_config
 from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
+from wpt_service.core.estimator import EstimatorConfig
 from wpt_service.core.model import load_vehicle
 from wpt_service.core.perturbed_loop import Perturbations, fly, run_perturbed
 from wpt_service.core.plant import Environment, PlantState
@@ -129,6 +130,60 @@ NOISY = Perturbations(
 )
 
 
+#: NOISY's case study (ENV, 400 s) on the state estimate and on the raw navigation, flown by
+#: the per-period Python loop before issue #29 compiled it (main at aa61b83): mission time and
+#: final w_hat (float.hex), and the trace arrays' (sum, max |x|). The compiled loop gives the
+#: same flight bit for bit on this install; compared to GOLDEN_REL, as above.
+GOLDEN_PERTURBED = {
+    True: (
+        "0x1.0919999999cf5p+8",
+        ("0x1.b28cc94921032p+6", "0x1.bf6fc9823a3fap+5", "0x1.a7bf549a75933p+7",
+         "0x1.9e02313a0aa3ep+4", "-0x1.93536aee5e580p+7", "0x1.35167928f0e04p+2"),
+        {"t": (1757082.8000001765, 265.10000000004885),
+         "eta": (2262784.1478130952, 154.95747932212882),
+         "nu": (24938.001615496676, 2.0710838548319197),
+         "command": (2369079.3947234917, 230.0), "actual": (2368325.5083995303, 229.99999999999994),
+         "u_d": (26512.0, 2.0), "index": (33982.0, 6.0),
+         "v2": (1542342.0767671498, 2595.619287326284),
+         "w_hat": (-400311.3186651714, 499.61111111111114), "saturated": (4244.0, 1.0),
+         "thrust_saturated": (3435.0, 1.0)},
+    ),
+    False: (
+        "0x1.0d147ae147dfdp+8",
+        ("0x1.57d3f822c7f85p+6", "-0x1.d576ad7bda5c8p+6", "0x1.91c7bec3e550ap+6",
+         "0x1.580918ea78b67p+0", "-0x1.d46f9a0444044p+6", "-0x1.1b8be51f4e67bp+5"),
+        {"t": (1810235.7000001862, 269.08000000004523),
+         "eta": (2378378.12547963, 157.64653156561494),
+         "nu": (25194.648673472075, 2.0109571556586476),
+         "command": (2394309.4337241114, 230.0), "actual": (2393548.3148806207, 229.99999999999994),
+         "u_d": (26910.0, 2.0), "index": (34613.0, 6.0),
+         "v2": (1915308.587404909, 2379.317981592592),
+         "w_hat": (-1557499.3905229415, 169.1926252570356), "saturated": (12827.0, 1.0),
+         "thrust_saturated": (3523.0, 1.0)},
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("estimate", [True, False], ids=["estimate", "raw"])
+def test_the_compiled_perturbed_flight_is_the_one_the_per_period_loop_flew(
+    case, estimate: bool
+) -> None:
+    veh, cfg, wps, start = case
+    res = run_perturbed(
+        veh, veh, cfg, wps, start, ENV, NOISY, duration=400.0,
+        estimator=EstimatorConfig(enabled=estimate),
+    )  # fmt: skip
+    time_hex, w_hat_hex, trace = GOLDEN_PERTURBED[estimate]
+    assert math.isclose(res.sim_time_s, float.fromhex(time_hex), rel_tol=GOLDEN_REL)
+    for got, want in zip(res.final_w_hat, w_hat_hex, strict=True):
+        assert math.isclose(got, float.fromhex(want), rel_tol=GOLDEN_REL), (got, want)
+    summary = trace_summary(res)
+    assert summary.keys() == trace.keys()
+    for name, (total, peak) in trace.items():
+        assert math.isclose(summary[name][0], total, rel_tol=GOLDEN_REL), (name, summary[name])
+        assert math.isclose(summary[name][1], peak, rel_tol=GOLDEN_REL), (name, summary[name])
+
+
 def test_a_seed_names_a_flight_and_another_seed_another(case) -> None:
     veh, cfg, wps, start = case
     a = digest(fly(veh, veh, cfg, wps, start, ENV, NOISY, duration=400.0))
@@ -225,7 +280,7 @@ def test_bad_magnitudes_are_refused_with_their_name() -> None:
         Perturbations(current=GaussMarkov((1.0,), 1.0))
 
 
-def test_an_unperturbed_flight_takes_the_compiled_loop_and_a_perturbed_one_the_per_period_loop(
+def test_an_unperturbed_flight_takes_the_one_kernel_loop_and_a_perturbed_one_the_block_loop(
     case, monkeypatch
 ) -> None:
     import wpt_service.core.perturbed_loop as pl
@@ -233,7 +288,7 @@ def test_an_unperturbed_flight_takes_the_compiled_loop_and_a_perturbed_one_the_p
     veh, cfg, wps, start = case
     calls: list[str] = []
     monkeypatch.setattr(pl, "run_closed_loop", lambda *a, **k: calls.append("compiled"))
-    monkeypatch.setattr(pl, "run_perturbed", lambda *a, **k: calls.append("per period"))
+    monkeypatch.setattr(pl, "run_perturbed", lambda *a, **k: calls.append("perturbed"))
     pl.fly(veh, veh, cfg, wps, start, ENV, Perturbations(seed=5), duration=1.0)
     pl.fly(veh, veh, cfg, wps, start, ENV, Perturbations(NavigationErrors(latency_s=0.02)))
-    assert calls == ["compiled", "per period"]
+    assert calls == ["compiled", "perturbed"]

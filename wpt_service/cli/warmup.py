@@ -56,6 +56,7 @@ def _kernel_modules() -> list[ModuleType]:
         guidance,
         kinematics,
         model,
+        perturbed_loop,
         plant,
     )
 
@@ -68,6 +69,7 @@ def _kernel_modules() -> list[ModuleType]:
         autopilot,
         environment_models,
         estimator,
+        perturbed_loop,
     ]
 
 
@@ -278,14 +280,26 @@ def _exercise_vehicle() -> None:
 def _exercise_offline() -> None:
     import numpy as np
 
+    from wpt_service.core.controller import default_config
     from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
-    from wpt_service.core.estimator import EST_SIZE, GAIN_SIZE, _estimate
+    from wpt_service.core.estimator import EST_SIZE, GAIN_SIZE, _estimate, initial_estimate
+    from wpt_service.core.guidance import Waypoint
     from wpt_service.core.model import load_vehicle
+    from wpt_service.core.perturbed_loop import Perturbations, run_perturbed
+    from wpt_service.core.plant import PlantState
+    from wpt_service.core.sensors import NavigationErrors
 
     GaussMarkovSource(GaussMarkov((1.0,), 1.0), 0.02, np.random.default_rng(0)).draw(2)
-    x, y, z3, z6 = np.zeros(EST_SIZE), np.zeros(12), np.zeros(3), np.zeros(6)  # as run_perturbed
+    x, y, z3, z6 = np.zeros(EST_SIZE), np.zeros(12), np.zeros(3), np.zeros(6)  # as the service
     y[6] = 1.0
-    _estimate(load_vehicle("nps-auv2").p, np.ones(GAIN_SIZE), x, y, 0.02, 0.02, z3, z6, True, 0.02)
+    veh = load_vehicle("nps-auv2")
+    _estimate(veh.p, np.ones(GAIN_SIZE), x, y, 0.02, 0.02, z3, z6, True, 0.02)
+    initial_estimate(y, 0.0)
+    # the perturbed flight's kernel (perturbed_loop._fly_block and its callees): 0.1 s of one
+    perturb = Perturbations(NavigationErrors(heading_noise_deg=0.1, latency_s=0.02), seed=0)
+    start = PlantState(nu=(1.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+    run_perturbed(veh, veh, default_config(veh), [Waypoint(50.0, 0.0, 2.0)], start,
+                  perturb=perturb, duration=0.1)  # fmt: skip
 
 
 #: s between the "still compiling" marks on a cold cache (10-30 s in all: a loaded machine

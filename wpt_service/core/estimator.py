@@ -165,10 +165,12 @@ class EstimatorConfig:
         return k
 
 
+@jit
 def initial_estimate(y: np.ndarray, t_sample: float) -> np.ndarray:
     """The estimate before the first period: the first measurement (the initial state)."""
     x = np.zeros(EST_SIZE)
-    x[0:12] = y
+    for i in range(12):
+        x[i] = y[i]
     x[EST_T_SAMPLE], x[EST_DEPTH] = t_sample, y[2]
     return x
 

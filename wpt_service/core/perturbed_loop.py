@@ -4,11 +4,14 @@ the controller sees (sensors.py), a current and a disturbance that vary in time
 `Perturbations.seed` (one stream per source: the latency, the navigation errors, the
 disturbance, the current), so a seed names a flight.
 
-Each control period calls the autopilot's kernel once (`_fly`, one period, no plant) on the
-state it sees, then the plant's (`plant._advance`) on the truth: the compiled kernels of
-`run_closed_loop`, driven from Python, period by period. With every perturbation off it flies
-the very flight of `run_closed_loop` (bit for bit: tests/test_perturbed_loop.py); `fly` sends
-such a flight to `run_closed_loop` itself, the compiled loop.
+The draws are made in Python, a block of CHUNK periods at a time (`_Draws`: numpy's
+generators, so the random stream is numpy's own). Each block is then flown by one compiled
+kernel (`_fly_block`): each period the measurement and what the controller sees (the newest
+measurement that has arrived, or the estimator's estimate), the autopilot's kernel (`_fly`,
+one period, no plant), then the plant's (`plant._advance`) on the truth. It flies the very
+flight the per-period Python loop it replaced flew (main at aa61b83, tests/test_perturbed_loop
+.py's GOLDEN_PERTURBED), about 3x faster. With every perturbation off it flies the very flight
+of `run_closed_loop` (bit for bit); `fly` sends such a flight to `run_closed_loop` itself.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from wpt_service.core.autopilot import (
     ST_COMMAND,
     ST_W_HAT,
     AutopilotState,
+    FlightParams,
+    _copy,
     _fly,
     flight_params,
     state_vector,
@@ -41,13 +46,22 @@ from wpt_service.core.closed_loop import (
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
 from wpt_service.core.estimator import (
+    EST_SIZE,
+    GAIN_SIZE,
     EstimatorConfig,
     _estimate,
-    estimator_entry,
     initial_estimate,
 )
 from wpt_service.core.guidance import Waypoint
-from wpt_service.core.model import STATE_OK, Vehicle, _implausible, state_problem, top_speed
+from wpt_service.core.kinematics import jit
+from wpt_service.core.model import (
+    STATE_OK,
+    Vehicle,
+    VehicleParams,
+    _implausible,
+    state_problem,
+    top_speed,
+)
 from wpt_service.core.plant import Environment, PlantState, _advance
 from wpt_service.core.sensors import (
     NavigationErrors,
@@ -162,9 +176,7 @@ def run_perturbed(
     clock = clock or (lambda: 0.0)
     est = estimator.for_navigation(perturb.navigation)
     estimating = est.active(perturb.navigation.delayed)
-    gains = est.gains(dt) if estimating else np.zeros(12)
-    # the estimator's compiled code for the types it is called with below (no dispatch)
-    step_estimate = estimator_entry(model, gains) if estimating else _estimate
+    gains = est.gains(dt) if estimating else np.zeros(GAIN_SIZE)
     fp = flight_params(model, cfg, truth)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
@@ -174,8 +186,11 @@ def run_perturbed(
     draws = _Draws(perturb, env, dt, periods)
     seen = np.empty((periods, 12))  # the measurement taken at each period (truth + errors)
     xm = np.empty(15)  # what the autopilot's kernel reads: the seen state, the last command
-    xe = np.empty(0)  # the estimate (estimator.EST_SIZE), from the first period on
-    _fly(fp, s, x, wps, 0, float(dt), 0, False)  # compile (or load) before the clock
+    xe = np.zeros(EST_SIZE)  # the estimate, from the first period on
+    # compile (or load) before the clock
+    _fly_block(fp, model.p, gains, s, x, xm, xe, wps, seen, draws.delays, np.zeros((0, 12)), False,
+               np.zeros((0, 9)), np.zeros((0, REC_SIZE)), 0, start.t, start.t, float(dt), top,
+               estimating, est.compensate_latency)  # fmt: skip
     trace, events = Trace(), []
     t, k, complete, diverged = start.t, 0, False, None
     wall0 = clock()
@@ -183,42 +198,18 @@ def run_perturbed(
         n = min(CHUNK, periods - k)
         errors, envs = draws.block(n)
         rec = np.zeros((n, REC_SIZE))
-        done = 0
-        for j in range(n):
-            seen[k] = x[0:12] if errors is None else x[0:12] + errors[j]
-            index = draws.delays[k]
-            if not estimating:
-                xm[0:12] = seen[index]
-            elif k == 0:  # the first measurement: the initial state, known
-                xe = initial_estimate(seen[index], start.t + index * dt)
-                xm[0:12] = xe[0:12]
-            else:
-                xe = step_estimate(
-                    model.p, gains, xe, seen[index], start.t + index * dt, t,
-                    s[ST_COMMAND : ST_COMMAND + 3], s[ST_W_HAT : ST_W_HAT + 6],
-                    est.compensate_latency, float(dt),
-                )  # fmt: skip
-                xm[0:12] = xe[0:12]
-            xm[12:15] = s[ST_COMMAND : ST_COMMAND + 3]
-            r = rec[j]
-            r[:] = _fly(fp, s, xm, wps, 0, float(dt), 1, False)[0]
-            r[REC_T] = t
-            r[REC_ETA : REC_ETA + 15] = x[0:15]  # the truth
-            done, s, k = j + 1, r, k + 1
-            if r[REC_COMPLETE]:
-                complete = True
-                break
-            cmd = (r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2])
-            eta, nu, x[12], x[13], x[14] = _advance(
-                truth.p, x, cmd, envs[j, 0:6], envs[j, 6:9], float(dt), 1
-            )
-            x[0:6], x[6:12] = eta, nu
-            t += dt
-            if _implausible(x, top) != STATE_OK:
-                r[REC_DIVERGED] = 1.0
-                diverged = (t, state_problem(tuple(eta), tuple(nu), top) or "")
-                break
+        noisy = errors is not None
+        done, t, s, xe = _fly_block(
+            fp, model.p, gains, s, x, xm, xe, wps, seen, draws.delays,
+            errors if errors is not None else np.zeros((n, 12)), noisy, envs, rec, k, start.t,
+            t, float(dt), top, estimating, est.compensate_latency,
+        )  # fmt: skip
+        k += done
         rec = rec[:done]
+        complete = bool(rec[-1, REC_COMPLETE])
+        if rec[-1, REC_DIVERGED]:
+            eta, nu = tuple(x[0:6].tolist()), tuple(x[6:12].tolist())
+            diverged = (t, state_problem(eta, nu, top) or "")
         trace.record_flight(rec, waypoints)
         events.extend(recorded_events(rec))
     return SimResult(
@@ -234,3 +225,107 @@ def run_perturbed(
         diverged_at=None if diverged is None else diverged[0],
         diverged_because="" if diverged is None else diverged[1],
     )
+
+
+@jit
+def _fly_block(
+    fp: FlightParams,
+    model: VehicleParams,
+    gains: np.ndarray,
+    s: np.ndarray,
+    x: np.ndarray,
+    xm: np.ndarray,
+    xe: np.ndarray,
+    wps: np.ndarray,
+    seen: np.ndarray,
+    delays: np.ndarray,
+    errors: np.ndarray,
+    noisy: bool,
+    envs: np.ndarray,
+    rec: np.ndarray,
+    k0: int,
+    t0: float,
+    t: float,
+    dt: float,
+    top: float,
+    estimating: bool,
+    compensate: bool,
+) -> tuple[int, float, np.ndarray, np.ndarray]:
+    """Kernel of run_perturbed: the next len(rec) control periods from period k0 (time t;
+    the flight started at t0). Each: the measurement of the truth x (+ the navigation errors
+    `errors` of the period, when `noisy`) into `seen`; the newest that has arrived
+    (`delays`: sensors.seen_indices) to the controller, or to the estimator (estimator.py
+    `_estimate`, the first period taking the measurement itself), whose estimate the
+    controller then sees; one period of the autopilot's kernel (autopilot._fly, no plant) on
+    it, its record row in `rec` with the truth; the plant step (plant._advance) on the truth
+    under the period's environment (envs: w (6) then the current (3)); the state checked
+    (model._implausible). x is advanced in place. Stops after the period that completes the
+    mission or whose step leaves an implausible state (REC_DIVERGED set). Returns (periods
+    flown, t, the autopilot's state (the last row), the estimate)."""
+    done = 0
+    for j in range(len(rec)):
+        k = k0 + j
+        xe = _what_the_controller_sees(model, gains, s, x, xm, xe, seen, delays, errors[j],
+                                       noisy, k, t0, t, dt, estimating, compensate)  # fmt: skip
+        r = rec[j]
+        _copy(r, _fly(fp, s, xm, wps, 0, dt, 1, False)[0])
+        r[REC_T] = t
+        for i in range(15):
+            r[REC_ETA + i] = x[i]  # the truth
+        done, s = j + 1, r
+        if r[REC_COMPLETE]:
+            break
+        cmd = (r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2])
+        eta, nu, x[12], x[13], x[14] = _advance(fp.truth, x, cmd, envs[j, 0:6], envs[j, 6:9], dt, 1)
+        for i in range(6):
+            x[i], x[6 + i] = eta[i], nu[i]
+        t += dt
+        if _implausible(x, top) != STATE_OK:
+            r[REC_DIVERGED] = 1.0
+            break
+    return done, t, s, xe
+
+
+@jit
+def _what_the_controller_sees(
+    model: VehicleParams,
+    gains: np.ndarray,
+    s: np.ndarray,
+    x: np.ndarray,
+    xm: np.ndarray,
+    xe: np.ndarray,
+    seen: np.ndarray,
+    delays: np.ndarray,
+    errors: np.ndarray,
+    noisy: bool,
+    k: int,
+    t0: float,
+    t: float,
+    dt: float,
+    estimating: bool,
+    compensate: bool,
+) -> np.ndarray:
+    """Period k of _fly_block before the autopilot: the measurement of the truth x (+ this
+    period's navigation errors when `noisy`) into seen[k]; into xm (the autopilot kernel's
+    x: the state it sees, then the last command from s) the newest measurement that has
+    arrived, or the estimate updated with it (estimator._estimate; the first period takes
+    the measurement itself, estimator.initial_estimate). Returns the estimate."""
+    for i in range(12):
+        seen[k, i] = x[i] + errors[i] if noisy else x[i]
+    index = delays[k]
+    t_sample = t0 + index * dt
+    y = seen[index]
+    if estimating:
+        if k == 0:  # the first measurement: the initial state, known
+            xe = initial_estimate(y, t_sample)
+        else:
+            xe = _estimate(model, gains, xe, y, t_sample, t, s[ST_COMMAND : ST_COMMAND + 3],
+                           s[ST_W_HAT : ST_W_HAT + 6], compensate, dt)  # fmt: skip
+        for i in range(12):
+            xm[i] = xe[i]
+    else:
+        for i in range(12):
+            xm[i] = y[i]
+    for i in range(3):
+        xm[12 + i] = s[ST_COMMAND + i]
+    return xe
