@@ -292,3 +292,16 @@ def test_an_unperturbed_flight_takes_the_one_kernel_loop_and_a_perturbed_one_the
     pl.fly(veh, veh, cfg, wps, start, ENV, Perturbations(seed=5), duration=1.0)
     pl.fly(veh, veh, cfg, wps, start, ENV, Perturbations(NavigationErrors(latency_s=0.02)))
     assert calls == ["compiled", "perturbed"]
+
+
+def test_a_flight_flown_without_a_trace_has_the_traces_samples_and_summary(case) -> None:
+    veh, cfg, wps, start = case
+    recorded = run_perturbed(veh, veh, cfg, wps, start, ENV, NOISY, duration=400.0)
+    bare = run_perturbed(veh, veh, cfg, wps, start, ENV, NOISY, duration=400.0, record=False)
+    assert not bare.trace.t and bare.unrecorded is not None
+    want, got = recorded.arrays(), bare.arrays()
+    assert want.keys() == got.keys()
+    for name in want:
+        assert got[name].dtype == want[name].dtype == np.float64, name
+        np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+    assert summarize(bare) == summarize(recorded)

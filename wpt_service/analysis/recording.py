@@ -30,7 +30,7 @@ def _cross_track(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def summarize(res: SimResult) -> dict:
     """The JSON summary of a run (see `wpt simulate --help`)."""
-    tr = res.trace.arrays()
+    tr = res.arrays()
     t, eta, nu, idx = tr["t"], tr["eta"], tr["nu"], tr["index"].astype(int)
     reached = {ev.reached: ev for ev in res.events}
     per_wp = []

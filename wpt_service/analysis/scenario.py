@@ -134,7 +134,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     res = fly(
         plant, model, cfg, waypoints, start_state(params, home), env,
         perturbations(params, scenario["seed"]), 1.0 / common["rate_hz"], common["duration_s"],
-        estimator=estimator,
+        estimator=estimator, record=False,
     )  # fmt: skip
     s = summarize(res)
     crosstrack = [leg["max_cross_track_m"] for leg in s["legs"] if leg["max_cross_track_m"]]

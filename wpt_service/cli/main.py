@@ -276,7 +276,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.plot:
         from wpt_service.analysis.plotting import plot_run
 
-        tr = res.trace.arrays()
+        tr = res.arrays()
         plot_run(
             args.plot,
             tr["t"],

@@ -125,6 +125,53 @@ def _row(
     )
 
 
+#: Trace's fields that are columns of the compiled loops' records (autopilot.REC_*): the
+#: first column and the width (0: a scalar); `index` and the saturation flags are derived
+RECORD_COLUMNS: dict[str, tuple[int, int]] = {
+    "t": (REC_T, 0),
+    "eta": (REC_ETA, 6),
+    "nu": (REC_NU, 6),
+    "command": (ST_COMMAND, 3),
+    "actual": (REC_NU + 6, 3),
+    "u_d": (REC_U_D, 0),
+    "v2": (REC_V2, 0),
+    "w_hat": (ST_W_HAT, 6),
+}
+
+
+def _index_and_saturation(rec: np.ndarray, done: int) -> tuple[np.ndarray, np.ndarray]:
+    """The way-point index of each period (`done`, the number of way-points, once complete)
+    and which actuators were saturated (rpm, rudder, dive: bool, n x 3)."""
+    index = np.where(rec[:, REC_COMPLETE] != 0.0, float(done), np.trunc(rec[:, ST_INDEX]))
+    return index, rec[:, REC_SAT : REC_SAT + 3] != 0.0
+
+
+class FlightArrays:
+    """Trace.arrays() of a flight, built from the compiled loops' record blocks directly, for
+    callers that judge a flight and draw nothing (a sweep): no per-sample Python objects, and
+    no decimation (every period kept, as a Trace keeps up to RECORD_CAPACITY of them)."""
+
+    def __init__(self, waypoints: Sequence[Waypoint]) -> None:
+        self.done = len(waypoints)
+        self.parts: dict[str, list[np.ndarray]] = {f.name: [] for f in fields(Trace)}
+
+    def record_flight(self, rec: np.ndarray) -> None:
+        for name, (col, n) in RECORD_COLUMNS.items():
+            self.parts[name].append(rec[:, col] if n == 0 else rec[:, col : col + n])
+        index, sat = _index_and_saturation(rec, self.done)
+        self.parts["index"].append(index)
+        self.parts["saturated"].append(sat.any(axis=1).astype(float))
+        self.parts["thrust_saturated"].append(sat[:, 0].astype(float))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        out = {}
+        for name, parts in self.parts.items():
+            width = RECORD_COLUMNS.get(name, (0, 0))[1]
+            empty = np.empty((0, width)) if width else np.empty(0)
+            out[name] = np.concatenate(parts) if parts else empty
+        return out
+
+
 @dataclass
 class Trace:
     """Per-control-period samples (bounded `Series`), turned into arrays by `arrays`; the one
@@ -157,22 +204,15 @@ class Trace:
 
     def record_flight(self, rec: np.ndarray, waypoints: Sequence[Waypoint]) -> None:
         """Control periods as _fly records them (autopilot.REC_*), as `record` would have."""
-        done = len(waypoints)
-        self.t.extend(rec[:, REC_T].tolist())
-        for series, col, n in (
-            (self.eta, REC_ETA, 6),
-            (self.nu, REC_NU, 6),
-            (self.command, ST_COMMAND, 3),
-            (self.actual, REC_NU + 6, 3),
-            (self.w_hat, ST_W_HAT, 6),
-        ):
-            series.extend(_rows_as_tuples(rec[:, col : col + n]))
-        self.u_d.extend(rec[:, REC_U_D].tolist())
-        index, complete = rec[:, ST_INDEX].tolist(), rec[:, REC_COMPLETE].tolist()
-        self.index.extend([done if c else int(i) for i, c in zip(index, complete, strict=True)])
-        self.v2.extend(rec[:, REC_V2].tolist())
-        sat = rec[:, REC_SAT : REC_SAT + 3] != 0.0
-        self.saturated.extend(sat.any(axis=1).tolist())
+        for name, (col, n) in RECORD_COLUMNS.items():
+            series = getattr(self, name)
+            if n == 0:
+                series.extend(rec[:, col].tolist())
+            else:
+                series.extend(_rows_as_tuples(rec[:, col : col + n]))
+        index, sat = _index_and_saturation(rec, len(waypoints))
+        self.index.extend([int(i) for i in index.tolist()])
+        self.saturated.extend(np.any(sat, axis=1).tolist())
         self.thrust_saturated.extend(sat[:, 0].tolist())
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -231,6 +271,12 @@ class SimResult:
     final_w_hat: tuple[float, ...]
     diverged_at: float | None = None  # vehicle time of the first implausible state, s
     diverged_because: str = ""
+    #: the flight's samples when it was flown without a Trace (record=False), else None
+    unrecorded: FlightArrays | None = None
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The flight's samples as arrays (Trace.arrays), however it was recorded."""
+        return self.unrecorded.arrays() if self.unrecorded is not None else self.trace.arrays()
 
 
 #: Control periods per call into the compiled loop: records of ~3.4 MB a call, whatever the

@@ -38,6 +38,7 @@ from wpt_service.core.autopilot import (
 )
 from wpt_service.core.closed_loop import (
     CHUNK,
+    FlightArrays,
     SimResult,
     Trace,
     recorded_events,
@@ -111,14 +112,16 @@ def fly(
     duration: float = 600.0,
     clock: Callable[[], float] | None = None,
     estimator: EstimatorConfig = EstimatorConfig(),
+    record: bool = True,
 ) -> SimResult:
     """The flight: the compiled loop (run_closed_loop) when nothing is perturbed, else
-    run_perturbed."""
+    run_perturbed (whose record=False keeps no Trace: SimResult.arrays only)."""
     if not perturb.active or not waypoints:
         return run_closed_loop(truth, model, cfg, waypoints, start, env, dt, duration, 1, clock)
     return run_perturbed(
-        truth, model, cfg, waypoints, start, env, perturb, dt, duration, clock, estimator
-    )
+        truth, model, cfg, waypoints, start, env, perturb, dt, duration, clock, estimator,
+        record,
+    )  # fmt: skip
 
 
 def estimator_summary(estimator: EstimatorConfig, perturb: Perturbations) -> str:
@@ -169,10 +172,13 @@ def run_perturbed(
     duration: float = 600.0,
     clock: Callable[[], float] | None = None,
     estimator: EstimatorConfig = EstimatorConfig(),
+    record: bool = True,
 ) -> SimResult:
     """Fly the way-points with the controller on the state it sees (module docstring), or on
     its estimate of it (estimator.py; its figures default to the navigation's, and it is not
-    run when the navigation is exact); the trace records the true state."""
+    run when the navigation is exact); the trace records the true state. With `record`
+    False no Trace is kept: the samples are SimResult.arrays() (closed_loop.FlightArrays),
+    the same values, built without a Python object per sample (for sweeps)."""
     clock = clock or (lambda: 0.0)
     est = estimator.for_navigation(perturb.navigation)
     estimating = est.active(perturb.navigation.delayed)
@@ -192,6 +198,7 @@ def run_perturbed(
                np.zeros((0, 9)), np.zeros((0, REC_SIZE)), 0, start.t, start.t, float(dt), top,
                estimating, est.compensate_latency)  # fmt: skip
     trace, events = Trace(), []
+    unrecorded = None if record else FlightArrays(waypoints)
     t, k, complete, diverged = start.t, 0, False, None
     wall0 = clock()
     while k < periods and not complete and diverged is None:
@@ -210,7 +217,10 @@ def run_perturbed(
         if rec[-1, REC_DIVERGED]:
             eta, nu = tuple(x[0:6].tolist()), tuple(x[6:12].tolist())
             diverged = (t, state_problem(eta, nu, top) or "")
-        trace.record_flight(rec, waypoints)
+        if unrecorded is None:
+            trace.record_flight(rec, waypoints)
+        else:
+            unrecorded.record_flight(rec)
         events.extend(recorded_events(rec))
     return SimResult(
         vehicle=truth.name,
@@ -224,6 +234,7 @@ def run_perturbed(
         final_w_hat=tuple(s[ST_W_HAT : ST_W_HAT + 6].tolist()),
         diverged_at=None if diverged is None else diverged[0],
         diverged_because="" if diverged is None else diverged[1],
+        unrecorded=unrecorded,
     )
 
 
