@@ -11,6 +11,7 @@ kernels, once for the process) and with the cache that compile left (it loads th
 from __future__ import annotations
 
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -63,6 +64,52 @@ def side_by_side(tmp: Path) -> None:
 
 
 FIRST = 4  # scenarios flown one after another on one fresh worker
+
+
+def scenario_cost(scale: float) -> tuple[float, float]:
+    """(wall s, mission s) of one case-study scenario flown as a sweep flies it (typical
+    INS/DVL errors, 0.1 s latency, on the estimate, no Trace) on the case study's way-points
+    with their north and east offsets from the start multiplied by `scale`."""
+    from dataclasses import replace
+
+    from wpt_service.core.controller import default_config
+    from wpt_service.core.model import load_vehicle
+    from wpt_service.core.perturbed_loop import Perturbations, fly
+    from wpt_service.core.plant import Environment, PlantState
+    from wpt_service.core.sensors import TYPICAL, NavigationErrors
+    from wpt_service.wire.geodesy import to_ned
+    from wpt_service.wire.missions import mission_waypoints, read_plan
+
+    veh = load_vehicle("nps-auv2")
+    mission = read_plan(ROOT / "missions" / "case_study.plan")
+    origin = mission.home[0:2]
+    n0, e0, _ = to_ned(*mission.home, origin)
+    wps = [replace(w, north=n0 + scale * (w.north - n0), east=e0 + scale * (w.east - e0))
+           for w in mission_waypoints(mission, origin)]  # fmt: skip
+    start = PlantState(eta=(n0, e0, 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    perturb = Perturbations(NavigationErrors(**TYPICAL, latency_s=0.1), seed=1)
+    env = Environment((100.0,) * 3 + (0.0,) * 3)
+    t0 = time.perf_counter()
+    res = fly(veh, veh, default_config(veh), wps, start, env, perturb, duration=3600.0,
+              record=False)  # fmt: skip
+    wall = time.perf_counter() - t0
+    assert res.complete, f"the x{scale} mission did not complete"
+    return wall, res.sim_time_s
+
+
+def longer_missions() -> None:
+    scenario_cost(1.0)  # kernels loaded before the clock
+    runs: dict[float, list[tuple[float, float]]] = {1.0: [], 4.0: []}
+    for _ in range(5):  # alternating
+        for scale in runs:
+            runs[scale].append(scenario_cost(scale))
+    print("one scenario as the mission grows (the case study's legs x1 and x4), median of 5")
+    base_wall = statistics.median(w for w, _ in runs[1.0])
+    base_sim = runs[1.0][0][1]
+    for scale, rows in runs.items():
+        wall, sim = statistics.median(w for w, _ in rows), rows[0][1]
+        ratios = f"{wall / base_wall:4.2f}x the wall for {sim / base_sim:4.2f}x the mission"
+        print(f"  legs x{scale:g}: mission {sim:7.1f} s, wall {wall:6.3f} s ({ratios})")
 
 
 def _first_on_fresh_worker(cache_dir: str) -> list[float]:
@@ -118,3 +165,5 @@ def main() -> None:
     print(f"  (load average now {os.getloadavg()[0]:.1f})")
     print()
     fresh_workers()
+    print()
+    longer_missions()

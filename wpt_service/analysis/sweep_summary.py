@@ -137,8 +137,11 @@ def plot_sweep(
         a.axis("off")
     if len(factors) > len(panels):
         rest = ", ".join(factors[len(panels) :])
-        fig.text(0.01, 0.005, f"also varied, not drawn: {rest}"[:250], fontsize=8)
-    fig.tight_layout(rect=(0, 0.01, 1, 0.97))
+        fig.text(0.01, 0.1 / (3.6 * rows), f"also varied, not drawn: {rest}"[:250], fontsize=8)
+    # fixed margins: tight_layout measured every label's extent, 1.2 of the plot's 1.8 s
+    height = 3.6 * rows  # inches: 0.9 above for the titles, 0.8 below for labels and notes
+    fig.subplots_adjust(left=0.05, right=0.985, bottom=0.8 / height, top=1 - 0.9 / height,
+                        wspace=0.28, hspace=0.5)  # fmt: skip
     fig.savefig(path, dpi=100)
     plt.close(fig)
 

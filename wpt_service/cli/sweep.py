@@ -151,9 +151,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     todo = [s for s in scenarios if s["id"] not in done][: args.limit]
     print(f"wpt sweep: {args.spec}: {len(scenarios)} scenarios ({spec.sampling}), "
           f"{len(done)} already in {out}, {len(todo)} to fly", file=sys.stderr)  # fmt: skip
-    from wpt_service.cli.warmup import warm_up
-
-    warm_up("all")  # the kernels' cache, fresh, before any worker loads it
+    prepare_kernels(args)
     errors = fly_all(todo, common, out, args)
     records = sorted(read_records(out, scenarios).values(), key=lambda r: r["id"])
     if len(records) < len(scenarios):
@@ -162,6 +160,25 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if errors:
         return 1
     return report(records, summary_path, plot_path, f"wpt sweep {args.spec}")
+
+
+def prepare_kernels(args: argparse.Namespace) -> None:
+    """The kernels' cache made fresh before any worker loads it: stale kernels forgotten,
+    and, when some kernel is not in the cache (or this process flies, --workers 1, or a Dask
+    cluster's workers may share this machine's cache), compiled or loaded here first. A warm
+    cache and local workers: nothing loaded here (each worker loads what it flies)."""
+    from wpt_service.cli.warmup import (
+        cache_dir,
+        cache_is_cold,
+        forget_stale_kernels,
+        sources_digest,
+        stderr_notifier,
+        warm_up,
+    )
+
+    forget_stale_kernels(cache_dir(), sources_digest())
+    if cache_is_cold() or args.workers == 1 or args.dask:
+        warm_up("all", stderr_notifier("wpt sweep"))
 
 
 def sweep_settings(
