@@ -1,12 +1,15 @@
 """Case-study scenarios per minute (`sweeps/case_study.toml`: noise, latency, varying sea,
-+-20 % mismatch), flown by `wpt sweep` on local processes and on a Dask LocalCluster on
-loopback with as many workers: `python -m benchmarks sweep`. Each run flies the same first
-SCENARIOS scenarios into a fresh file; the figure is the whole command's wall time (spawning
-the workers and loading their kernels included).
++-20 % mismatch), flown by `wpt sweep` on local processes, today's code and the code before
+the perturbed flight was compiled (benchmarks/before.py, PERTURBED_BEFORE_COMMIT) alternating,
+then on a Dask LocalCluster on loopback with as many workers: `python -m benchmarks sweep`.
+Each run flies the same first SCENARIOS scenarios into a fresh file; the figure is the whole
+command's wall time (spawning the workers, loading their kernels, the summary and the
+picture included).
 
 Then what a fresh Dask worker's first scenarios cost, one after another on one worker process
 (submit to result, timed by the client): with an empty numba cache (the worker compiles the
-kernels, once for the process) and with the cache that compile left (it loads them)."""
+kernels, once for the process) and with the cache that compile left (it loads them). Last,
+one scenario's cost as its mission grows: the case study's legs x1 and x4."""
 
 from __future__ import annotations
 
