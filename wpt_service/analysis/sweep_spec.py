@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import itertools
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -280,8 +279,3 @@ def _axis(key: str, v: Any, path: Path, sampling: str) -> Axis:
             raise SpecError(f"{where}: an empty list")
         return Axis(key, tuple(_value(key, x, path) for x in v))
     return Axis(key, (_value(key, v, path),))
-
-
-def canonical(scenario: dict[str, Any]) -> str:
-    """A scenario as one stable JSON text (for comparing)."""
-    return json.dumps(scenario, sort_keys=True)

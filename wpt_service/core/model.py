@@ -675,11 +675,6 @@ def damping_product(veh: Vehicle, nu: Sequence[float]) -> np.ndarray:
     return _damping(veh.p, _f64(nu))
 
 
-def restoring(veh: Vehicle, eta: Sequence[float]) -> np.ndarray:
-    """g(eta)."""
-    return _restoring(veh.p, _f64(eta))
-
-
 def n_vector(veh: Vehicle, eta: Sequence[float], nu: Sequence[float]) -> np.ndarray:
     """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta)."""
     return _n_vector(veh.p, _f64(eta), _f64(nu))

@@ -42,10 +42,6 @@ from wpt_service.core.model import (
     make_frozen,
 )
 
-#: Default origin of the simulated world (for geodetic conversions), at the surface.
-DEFAULT_ORIGIN_LAT_DEG = 63.4400  # deg N (issue 2)
-DEFAULT_ORIGIN_LON_DEG = 10.4000  # deg E (issue 2)
-
 
 @dataclass(frozen=True)
 class Environment:
@@ -75,13 +71,6 @@ class PlantState:
 
     def as_vector(self) -> np.ndarray:
         return np.array(tuple(self.eta) + tuple(self.nu) + (self.rpm, self.rudder, self.dive))
-
-    @classmethod
-    def from_vector(cls, t: float, x: Sequence[float]) -> PlantState:
-        xl = [float(v) for v in x]
-        return cls(
-            t=t, eta=tuple(xl[0:6]), nu=tuple(xl[6:12]), rpm=xl[12], rudder=xl[13], dive=xl[14]
-        )
 
 
 def saturate_command(veh: Vehicle, cmd: ActuatorCommand) -> ActuatorCommand:

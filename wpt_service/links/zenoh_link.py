@@ -600,9 +600,3 @@ class ZenohFleetWaiter:
         self._ticker.join(timeout=1.0)
         self._tick.undeclare()
         self._sub.undeclare()
-
-
-def vehicle_present(session: zenoh.Session, vehicle_id: str, timeout: float = 1.0) -> bool:
-    """Is a live vehicle process declared under this id?"""
-    replies = session.liveliness().get(vehicle_key(vehicle_id, "alive"), timeout=timeout)
-    return any(r.ok is not None for r in replies)

@@ -160,7 +160,6 @@ class ServiceBase:
         self.events: list = []  # GuidanceEvents, as wpt simulate records them
         self.rows = TraceRows()  # the flown samples, as wpt simulate records them (`trace`)
         self.sent_wall = Series()  # (vehicle time, wall time) per setpoint
-        self.last_result: StepResult | None = None
         self._cpu0 = 0.0  # process CPU time when the statistics began
         self._next_gcs_hb = 0.0  # when our next HEARTBEAT is due (wall clock)
         self._last_rx = 0.0  # when input last came (wall clock)

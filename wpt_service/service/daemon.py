@@ -145,7 +145,6 @@ class Service(SetupPhase):
             self.ended = f"diverged at t = {sample.t:.2f} s: the controller's output is not finite"
             return
         self.ap = res.state
-        self.last_result = res
         self._last_eta = sample.eta
         self.send_setpoint(res.command, msg_stamp(sample.t), res)
         sent = self.clock.now()

@@ -42,8 +42,6 @@ def vehicle_id_ok(vehicle_id: str) -> bool:
     return vehicle_id.isascii() and vehicle_id.replace("-", "").replace("_", "").isalnum()
 
 
-VEHICLE_SYSTEM = 1
-VEHICLE_COMPONENT = mavlink.MAV_COMP_ID_AUTOPILOT1  # 1
 GCS_SYSTEM = 240  # wpt's own system id: not QGroundControl's 255, not a vehicle's 1
 GCS_COMPONENT = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER  # 191
 
