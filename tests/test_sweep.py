@@ -265,3 +265,13 @@ def test_the_noise_only_sweep_varies_the_navigation_and_nothing_of_the_sea_or_th
         assert not {k for k in keys if k.split(".")[0] in ("plant_scale", "current_variation")}
         assert not {k for k in keys if k.startswith("disturbance_variation")}
         assert "current_mps" not in keys and s["params"]["navigation.position_noise_m"] == 0.5
+
+
+def test_a_vehicle_file_is_found_beside_the_spec_as_missions_are(tmp_path, monkeypatch) -> None:
+    spec_dir = tmp_path / "study"
+    spec_dir.mkdir()
+    spec = write_spec(spec_dir)
+    spec.write_text(spec.read_text().replace("seed = 5", 'seed = 5\nvehicle = "mine.toml"'))
+    monkeypatch.chdir(tmp_path)  # not the spec's directory
+    assert read_spec(spec).vehicle == str(spec_dir.resolve() / "mine.toml")
+    assert read_spec(spec).common["vehicle"] == str(spec_dir.resolve() / "mine.toml")

@@ -155,7 +155,10 @@ def read_spec(path: Path) -> Spec:
         if problem is not None:
             raise SpecError(f"{path}: [scenario] mission: {m}: {problem} (relative to the spec)")
     digest = hashlib.sha256(raw).hexdigest()[:16]
-    spec = Spec(path, s["sampling"], int(s.get("scenarios", 0)), s["seed"], s["vehicle"],
+    vehicle = s["vehicle"]
+    if vehicle.endswith(".toml") and not Path(vehicle).is_absolute():
+        vehicle = str(path.parent.resolve() / vehicle)  # a file: relative to the spec, as missions
+    spec = Spec(path, s["sampling"], int(s.get("scenarios", 0)), s["seed"], vehicle,
                 float(s["duration_s"]), float(s["rate_hz"]), axes, digest)  # fmt: skip
     count = math.prod(a.count for a in axes) if spec.sampling == "grid" else spec.scenarios
     if count > MAX_SCENARIOS:
