@@ -17,7 +17,6 @@ from wpt_service.wire.fence import (
     Fence,
     Polygon,
     RallyPoint,
-    check_mission_in_fence,
     fence_from_items,
     fence_items,
     fence_items_problem,
@@ -26,7 +25,13 @@ from wpt_service.wire.fence import (
     rally_items,
 )
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned
-from wpt_service.wire.missions import MissionFileError, MissionItem, read_plan, write_plan
+from wpt_service.wire.missions import (
+    MissionFileError,
+    MissionItem,
+    check_mission_in_fence,
+    read_plan,
+    write_plan,
+)
 
 O = DEFAULT_ORIGIN
 

@@ -152,3 +152,51 @@ def test_the_readme_layout_table_lists_every_module() -> None:
         if path.name not in ("__init__.py", "__main__.py") and f"`{path.name}`" not in layout
     ]
     assert missing == [], f"add these to the README's layout table: {missing}"
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the package's modules it imports (at any depth, in functions too)."""
+    mods = modules()
+    graph: dict[str, set[str]] = {}
+    for name, path in mods.items():
+        deps = set()
+        for imp in imports_of(path):
+            target = imp  # `from a.b import c`: a.b.c when c is a module, else a.b
+            while target and target not in mods:
+                target = target.rpartition(".")[0]
+            if target and target != name and not _under(name, target):
+                deps.add(target)
+        graph[name] = deps
+    return graph
+
+
+def _reachable(graph: dict[str, set[str]], start: str) -> set[str]:
+    seen: set[str] = set()
+    todo = list(graph.get(start, ()))
+    while todo:
+        v = todo.pop()
+        if v not in seen:
+            seen.add(v)
+            todo.extend(graph.get(v, ()))
+    return seen
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The groups of more than one module that import each other (each sorted)."""
+    reach = {v: _reachable(graph, v) for v in graph}
+    out, done = [], set()
+    for v in sorted(graph):
+        group = {v} | {w for w in reach[v] if v in reach.get(w, set())}
+        if v not in done and len(group) > 1:
+            out.append(sorted(group))
+        done |= group
+    return out
+
+
+def test_no_import_cycles_even_through_function_local_imports() -> None:
+    assert import_cycles(import_graph()) == []
+
+
+def test_the_cycle_finder_finds_a_cycle() -> None:
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert import_cycles(graph) == [["a", "b", "c"]]

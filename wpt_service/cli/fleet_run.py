@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, BinaryIO, TextIO
 
 from wpt_service.cli.args import BadInputError, check_output, wait_mode
 from wpt_service.cli.config import controller_config, resolve, service_settings
-from wpt_service.cli.main import (
+from wpt_service.cli.output import (
     EXIT_BAD_INPUT,
     EXIT_INTERNAL,
     EXIT_NO_VEHICLE,
@@ -93,8 +93,11 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     from wpt_service.service.connection import open_link
     from wpt_service.service.daemon import Service
     from wpt_service.service.settings import UNREAD_TELEMETRY
-    from wpt_service.wire.fence import check_mission_in_fence, mission_fence
-    from wpt_service.wire.missions import check_mission_for_vehicle
+    from wpt_service.wire.missions import (
+        check_mission_for_vehicle,
+        check_mission_in_fence,
+        mission_fence,
+    )
 
     conf = resolve(args)
     prepared = []

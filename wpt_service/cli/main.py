@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import json
 import math
 import os
 import signal
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO, TypeVar
 
@@ -40,6 +38,18 @@ from wpt_service.cli.config import (
     estimator_settings,
     resolve,
     service_settings,
+)
+from wpt_service.cli.output import (
+    EXIT_BAD_INPUT,
+    EXIT_INTERNAL,
+    EXIT_NO_VEHICLE,
+    EXIT_NOT_COMPLETE,
+    EXIT_OK,
+    EXIT_SAFETY,
+    EXIT_TRANSFER_FAILED,
+    json_on_stdout,
+    warm_up_kernels,
+    write_json,
 )
 from wpt_service.cli.perturbation_args import add_perturbation_args
 from wpt_service.cli.vehicle_check import add_vehicle_commands
@@ -75,14 +85,6 @@ __version__ = "0.1.0"
 # The math (numpy, numba) is imported inside the commands that fly: mission transfers
 # (`wpt upload` etc.) start in a fraction of the time without it.
 
-EXIT_OK = 0
-EXIT_NOT_COMPLETE = 1  # ran, but the mission did not complete (or diverged, or was lost)
-EXIT_BAD_INPUT = 2  # bad arguments, a malformed file or an unusable path: nothing run or sent
-EXIT_NO_VEHICLE = 3  # no heartbeat from a vehicle
-EXIT_TRANSFER_FAILED = 4  # the vehicle refused, or the link failed mid-transfer
-EXIT_SAFETY = 5  # wpt run: the flight was aborted by a breach of the fence or the maximum depth
-EXIT_INTERNAL = 70  # a bug (sysexits EX_SOFTWARE): one line, the traceback with WPT_DEBUG=1
-
 
 class StoppedBySignal(BaseException):
     """SIGINT or SIGTERM: the command stops, exit 128 + signal number."""
@@ -101,44 +103,6 @@ def plot_suffixes() -> tuple[str, ...]:
     from matplotlib.backend_bases import FigureCanvasBase
 
     return tuple(f".{k}" for k in sorted(FigureCanvasBase.get_supported_filetypes()))
-
-
-_json_stream = None  # the real standard output while --json - diverts the rest (below)
-
-
-@contextlib.contextmanager
-def json_on_stdout(json_path: Path | None) -> Iterator[None]:
-    """With --json -, standard output carries the JSON alone: every other line goes to
-    standard error meanwhile (write_json writes to the real standard output)."""
-    global _json_stream
-    if json_path is None or str(json_path) != "-":
-        yield
-        return
-    _json_stream = sys.stdout
-    try:
-        with contextlib.redirect_stdout(sys.stderr):
-            yield
-    finally:
-        _json_stream = None
-
-
-def write_json(path: Path, data: dict) -> None:
-    text = json.dumps(data, indent=2) + "\n"
-    if str(path) == "-":
-        stream = _json_stream or sys.stdout
-        stream.write(text)
-        stream.flush()
-        return
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    print(f"wrote {path}")
-
-
-def warm_up_kernels(prog: str, role: str) -> None:
-    """Compile (or load) the kernels before the process talks to anyone (wpt_service.cli.warmup)."""
-    from wpt_service.cli.warmup import stderr_notifier, warm_up
-
-    warm_up(role, stderr_notifier(prog))
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
@@ -218,7 +182,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # Earth is flown in a tangent plane that touches it
     origin = args.origin if args.origin is not None else (mission.home[0], mission.home[1])
     check_mission_for_vehicle(mission, veh, origin, args.mission)
-    from wpt_service.wire.fence import check_mission_in_fence, mission_fence
+    from wpt_service.wire.missions import check_mission_in_fence, mission_fence
 
     check_mission_in_fence(mission, mission_fence(mission), origin, args.mission)
     problem = start_speed_problem(args.u0, veh)
@@ -339,11 +303,10 @@ def cmd_upload(args: argparse.Namespace) -> int:
     from wpt_service.wire.fence import (
         MISSION_TYPE_FENCE,
         MISSION_TYPE_RALLY,
-        check_mission_in_fence,
         fence_items,
-        mission_fence,
         rally_items,
     )
+    from wpt_service.wire.missions import check_mission_in_fence, mission_fence
 
     mission = read_mission(args.file)
     fence = mission_fence(mission)
@@ -618,8 +581,11 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     (the caller closes both)."""
     from wpt_service.core.model import load_vehicle
     from wpt_service.service.connection import open_link
-    from wpt_service.wire.fence import check_mission_in_fence, mission_fence
-    from wpt_service.wire.missions import check_mission_for_vehicle
+    from wpt_service.wire.missions import (
+        check_mission_for_vehicle,
+        check_mission_in_fence,
+        mission_fence,
+    )
 
     check_output(args.json, "--json", (".json",))
     check_output(args.log, "--log", (".tlog",))

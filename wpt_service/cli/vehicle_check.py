@@ -171,7 +171,7 @@ def print_report(r: dict[str, Any]) -> None:
 
 def cmd_vehicle_check(args: argparse.Namespace) -> int:
     """Load and check a vehicle file; print its manoeuvres, limits and gains."""
-    from wpt_service.cli.main import write_json
+    from wpt_service.cli.output import write_json
 
     report = vehicle_report(args.vehicle, args.mission, args.speed)
     print_report(report)

@@ -32,15 +32,13 @@ from pathlib import Path
 
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.geodesy import latlon_problem, polygon_problem, range_problem, to_ned
-from wpt_service.wire.missions import (
+from wpt_service.wire.mission_items import (
     FLOAT32_MAX,
     GLOBAL_FRAMES,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    Mission,
     MissionFileError,
     MissionItem,
-    mission_waypoints,
 )
 
 MISSION_TYPE_FENCE = mavlink.MAV_MISSION_TYPE_FENCE
@@ -438,59 +436,7 @@ def read_rally(doc: object, path: Path) -> tuple[RallyPoint, ...]:
     return tuple(out)
 
 
-def plan_sections(mission: Mission) -> dict:
-    """The plan's geoFence and rallyPoints as QGroundControl writes them."""
-    fence = mission_fence(mission)
-    return {
-        "geoFence": {
-            "circles": [
-                {
-                    "circle": {"center": list(c.center), "radius": c.radius},
-                    "inclusion": c.inclusion,
-                    "version": 1,
-                }
-                for c in fence.circles
-            ],
-            "polygons": [
-                {"inclusion": p.inclusion, "polygon": [list(v) for v in p.vertices], "version": 1}
-                for p in fence.polygons
-            ],
-            "version": 2,
-        },
-        "rallyPoints": {
-            "points": [[p.lat, p.lon, p.alt] for p in mission.rally],
-            "version": 2,
-        },
-    }
-
-
 # --------------------------------------------------------------------------- the envelope
-
-
-def mission_fence(mission: Mission) -> Fence:
-    """The mission file's fence (an empty one when the file has none)."""
-    return mission.fence if mission.fence is not None else Fence()
-
-
-def check_mission_in_fence(
-    mission: Mission,
-    fence: Fence,
-    origin: Sequence[float] | None,
-    path: object,
-    what: str = "the plan's geoFence",
-) -> None:
-    """MissionFileError naming the first way-point outside the fence (the way-points, not the
-    legs between them: a leg may still cross an exclusion zone, which the flight enforces)."""
-    if fence.empty:
-        return
-    org = origin if origin is not None else mission.home[0:2]
-    local = fence.local(org)
-    for wp in mission_waypoints(mission, org):
-        problem = local.breach(wp.north, wp.east)
-        if problem is not None:
-            raise MissionFileError(
-                f"{path}: mission item {wp.seq + 1}: the way-point is {problem} of {what}"
-            )
 
 
 def fence_range_problem(item: MissionItem, origin: Sequence[float]) -> str | None:

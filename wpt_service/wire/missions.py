@@ -23,10 +23,19 @@ from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED
 from wpt_service.core.input_file import parse_json, read_bytes, read_text
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.complex_items import ComplexItemError, complex_item_simple_items
+from wpt_service.wire.fence import Fence, RallyPoint, read_geofence, read_rally
+from wpt_service.wire.mission_items import (
+    FLOAT32_MAX,
+    GLOBAL_FRAMES,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_MISSION,
+    MissionFileError,
+    MissionItem,
+)
 
 if TYPE_CHECKING:  # the model loads numba: not for reading files
     from wpt_service.core.model import Vehicle
-    from wpt_service.wire.fence import Fence, RallyPoint
 
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned, latlon_problem, range_problem, to_ned
 from wpt_service.wire.mission_commands import (
@@ -48,46 +57,11 @@ MAV_CMD_NAV_WAYPOINT = 16
 MAV_CMD_DO_CHANGE_SPEED = 178
 MAV_CMD_DO_JUMP = 177
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
-MAV_FRAME_GLOBAL = 0
-MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-MAV_FRAME_GLOBAL_INT = 5
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-MAV_FRAME_MISSION = 2
-GLOBAL_FRAMES = {
-    MAV_FRAME_GLOBAL,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT,
-    MAV_FRAME_GLOBAL_INT,
-    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
-}
 
 
 #: MISSION_COUNT.count is a uint16: no MAVLink mission holds more items (wpt-sim keeps 2000).
 MAX_MISSION_ITEMS = 65535
-#: Mission item parameters travel as float32 (MISSION_ITEM_INT param1-4, z).
-FLOAT32_MAX = 3.4028234663852886e38
 MAX_FILE_BYTES = 64 * 1024 * 1024  # a mission file larger than this is not a mission
-
-
-class MissionFileError(ValueError):
-    """A mission file that cannot be flown: the message names the file, item and problem."""
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    """One MAVLink mission item (the fields of MISSION_ITEM_INT, coordinates in degrees)."""
-
-    seq: int
-    frame: int
-    command: int
-    param1: float = 0.0
-    param2: float = 0.0
-    param3: float = 0.0
-    param4: float = 0.0
-    lat: float = 0.0  # deg
-    lon: float = 0.0  # deg
-    alt: float = 0.0  # m, relative to home: negative is depth
-    autocontinue: bool = True
-    current: bool = False
 
 
 @dataclass(frozen=True)
@@ -243,8 +217,6 @@ def _read_text(path: Path) -> str:
 
 def read_plan(path: str | Path) -> Mission:
     """Read a QGroundControl .plan file (fileType "Plan", version 1, mission version 2)."""
-    from wpt_service.wire.fence import read_geofence, read_rally
-
     path = Path(path)
     doc = _read_json(path)
     mission = _plan_mission(doc, path)
@@ -409,8 +381,6 @@ def _require_waypoint(items: Sequence[MissionItem], path: Path) -> None:
 
 def write_plan(mission: Mission, path: str | Path) -> None:
     """Write a QGroundControl .plan (the fields QGC itself writes for simple items)."""
-    from wpt_service.wire.fence import plan_sections
-
     items = []
     for i, it in enumerate(mission.items):
         items.append(
@@ -753,3 +723,58 @@ def check_mission_for_vehicle(
             problem = range_problem(n, e, "the way-point", origin)
             if problem is not None:
                 raise MissionFileError(f"{where}: {problem} (give --origin near the mission)")
+
+
+# --------------------------------------------------------------------------- with a fence
+
+
+def plan_sections(mission: Mission) -> dict:
+    """The plan's geoFence and rallyPoints as QGroundControl writes them."""
+    fence = mission_fence(mission)
+    return {
+        "geoFence": {
+            "circles": [
+                {
+                    "circle": {"center": list(c.center), "radius": c.radius},
+                    "inclusion": c.inclusion,
+                    "version": 1,
+                }
+                for c in fence.circles
+            ],
+            "polygons": [
+                {"inclusion": p.inclusion, "polygon": [list(v) for v in p.vertices], "version": 1}
+                for p in fence.polygons
+            ],
+            "version": 2,
+        },
+        "rallyPoints": {
+            "points": [[p.lat, p.lon, p.alt] for p in mission.rally],
+            "version": 2,
+        },
+    }
+
+
+def mission_fence(mission: Mission) -> Fence:
+    """The mission file's fence (an empty one when the file has none)."""
+    return mission.fence if mission.fence is not None else Fence()
+
+
+def check_mission_in_fence(
+    mission: Mission,
+    fence: Fence,
+    origin: Sequence[float] | None,
+    path: object,
+    what: str = "the plan's geoFence",
+) -> None:
+    """MissionFileError naming the first way-point outside the fence (the way-points, not the
+    legs between them: a leg may still cross an exclusion zone, which the flight enforces)."""
+    if fence.empty:
+        return
+    org = origin if origin is not None else mission.home[0:2]
+    local = fence.local(org)
+    for wp in mission_waypoints(mission, org):
+        problem = local.breach(wp.north, wp.east)
+        if problem is not None:
+            raise MissionFileError(
+                f"{path}: mission item {wp.seq + 1}: the way-point is {problem} of {what}"
+            )
