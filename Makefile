@@ -56,8 +56,8 @@ lock: $(STAMP)
 
 # numba's kernel cache, refilled when a kernel's source changes. numba checks only a kernel's
 # own file, so `wpt compile` (every warm-up) recompiles them all when any core source changed
-# (wpt_service/cli/warmup.py, forget_stale_kernels).
-$(KERNELS): $(STAMP) $(wildcard wpt_service/core/*.py) wpt_service/cli/warmup.py
+# (wpt_service/cmdline/warmup.py, forget_stale_kernels).
+$(KERNELS): $(STAMP) $(wildcard wpt_service/core/*.py) wpt_service/cmdline/warmup.py
 	$(BIN)/wpt compile
 	@touch $(KERNELS)
 

@@ -27,7 +27,7 @@ REPEATS = 5
 # One plant step and one autopilot step, timed in a process of their own after warm-up.
 _STEP_COST = """
 import statistics, time
-from wpt_service.cli.warmup import warm_up
+from wpt_service.cmdline.warmup import warm_up
 warm_up("all")
 from wpt_service.core.autopilot import AutopilotState, autopilot_step
 from wpt_service.core.controller import default_config

@@ -15,7 +15,7 @@ from pathlib import Path
 from sim_vehicle.server import serve
 from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
 from wpt_service.analysis.recording import percentile
-from wpt_service.cli.args import (
+from wpt_service.cmdline.args import (
     BadInputError,
     Parser,
     add_environment_args,
@@ -28,7 +28,7 @@ from wpt_service.cli.args import (
     start_speed_problem,
     wait_mode,
 )
-from wpt_service.cli.perturbation_args import add_perturbation_args, perturbations_from_args
+from wpt_service.cmdline.perturbation_args import add_perturbation_args, perturbations_from_args
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.plant import Environment, PlantState
@@ -387,7 +387,7 @@ def _main(args: argparse.Namespace) -> int:
         return 2
     # every kernel before binding and the first HEARTBEAT: a vehicle that compiles while it
     # serves leaves its socket unread for seconds (a client's setup then times out)
-    from wpt_service.cli.warmup import settle_heap, stderr_notifier, warm_up
+    from wpt_service.cmdline.warmup import settle_heap, stderr_notifier, warm_up
 
     warm_up("vehicle", stderr_notifier("wpt-sim"))
     settle_heap()
@@ -501,7 +501,7 @@ def _main_fleet(args: argparse.Namespace) -> int:
     except (ValueError, VehicleFileError, LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    from wpt_service.cli.warmup import settle_heap, stderr_notifier, warm_up
+    from wpt_service.cmdline.warmup import settle_heap, stderr_notifier, warm_up
 
     warm_up("vehicle", stderr_notifier("wpt-sim"))
     settle_heap()

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from wpt_service.cli.args import BadInputError
 from wpt_service.cli.config import SETTINGS, controller_config, resolve, show
 from wpt_service.cli.main import EXIT_BAD_INPUT, build_parser, main
+from wpt_service.cmdline.args import BadInputError
 from wpt_service.core.controller import PAPER_GAINS
 from wpt_service.core.model import load_vehicle
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan

@@ -2,8 +2,9 @@
 
 core (the math) <- wire (MAVLink contract, mission files, geodesy) <- links (UDP, Zenoh)
 <- service (wpt run) and analysis (summaries, tlogs, plots) <- cli. The simulator
-(sim_vehicle) builds on core, wire and links, never on the service or its command line; the
-service never imports the simulator.
+(sim_vehicle) builds on core, wire and links (and analysis' summaries), never on the service or
+the `wpt` commands: what both command lines share lives in cmdline, below both. The service
+never imports the simulator.
 """
 
 from __future__ import annotations
@@ -57,10 +58,16 @@ FORBIDDEN = {
         "wpt_service.cli",
         "sim_vehicle",
     ),
+    "wpt_service.cmdline": (
+        "wpt_service.service",
+        "wpt_service.analysis",
+        "wpt_service.cli",
+        "sim_vehicle",
+    ),
     "wpt_service.analysis": ("wpt_service.service", "wpt_service.cli", "sim_vehicle"),
     "wpt_service.service": ("wpt_service.cli", "sim_vehicle"),
     "wpt_service.cli": ("sim_vehicle",),
-    "sim_vehicle": ("wpt_service.service", "wpt_service.cli.main", "wpt_service.cli.demo"),
+    "sim_vehicle": ("wpt_service.service", "wpt_service.cli"),
 }
 
 
@@ -200,3 +207,19 @@ def test_no_import_cycles_even_through_function_local_imports() -> None:
 def test_the_cycle_finder_finds_a_cycle() -> None:
     graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
     assert import_cycles(graph) == [["a", "b", "c"]]
+
+
+def test_every_package_is_in_the_wheel() -> None:
+    """pyproject.toml lists the packages by name: a new one missing there works in a checkout
+    and is absent from an install (a container, a Dask worker)."""
+    import tomllib
+
+    listed = set(
+        tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    )
+    found = {
+        ".".join(p.parent.relative_to(ROOT).parts)
+        for pkg in PACKAGES
+        for p in (ROOT / pkg).rglob("__init__.py")
+    }
+    assert found - listed == set(), f"add to pyproject.toml's packages: {sorted(found - listed)}"

@@ -388,7 +388,7 @@ def test_an_empty_kernel_cache_is_no_race(tmp_path: Path) -> None:
 def test_warm_up_compiles_everything_a_flight_runs() -> None:
     """After warm_up, closed loops on both vehicles, both loop resolutions, with a current,
     compile nothing more: nothing is left to compile inside a control cycle."""
-    from wpt_service.cli.warmup import compiled_count, kernels, warm_up
+    from wpt_service.cmdline.warmup import compiled_count, kernels, warm_up
 
     warm_up("all")
     if not kernels():

@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 _CHECK = """
 import os
-from wpt_service.cli.warmup import kernels, warm_up
+from wpt_service.cmdline.warmup import kernels, warm_up
 warm_up("all")
 print(" ".join(k.py_func.__module__ + "." + k.py_func.__qualname__ for k in kernels()
                if not os.path.exists(k._cache._cache_file._index_path)))
@@ -58,7 +58,7 @@ def _fake_cache(directory: Path) -> list[Path]:
 def test_kernels_compiled_from_other_sources_are_forgotten(tmp_path: Path) -> None:
     """numba checks only a kernel's own file: a cache stamped with another digest of the core's
     sources loses this package's kernels (and only those), then carries the new stamp."""
-    from wpt_service.cli.warmup import SOURCES_STAMP, forget_stale_kernels, sources_digest
+    from wpt_service.cmdline.warmup import SOURCES_STAMP, forget_stale_kernels, sources_digest
 
     files = _fake_cache(tmp_path)
     (tmp_path / SOURCES_STAMP).write_text("an older digest\n")
@@ -69,7 +69,7 @@ def test_kernels_compiled_from_other_sources_are_forgotten(tmp_path: Path) -> No
 
 
 def test_kernels_compiled_from_these_sources_are_kept(tmp_path: Path) -> None:
-    from wpt_service.cli.warmup import SOURCES_STAMP, forget_stale_kernels, sources_digest
+    from wpt_service.cmdline.warmup import SOURCES_STAMP, forget_stale_kernels, sources_digest
 
     files = _fake_cache(tmp_path)
     digest = sources_digest()
@@ -82,7 +82,7 @@ def test_the_digest_follows_every_core_source(tmp_path: Path, monkeypatch) -> No
     """A change to any file of the core (not only a kernel's own) changes the digest."""
     import shutil
 
-    from wpt_service.cli import warmup
+    from wpt_service.cmdline import warmup
     from wpt_service.core import kinematics
 
     core = Path(kinematics.__file__).parent
@@ -96,7 +96,7 @@ def test_the_digest_follows_every_core_source(tmp_path: Path, monkeypatch) -> No
 
 
 def test_a_long_compilation_is_not_silence() -> None:
-    from wpt_service.cli.warmup import ticking
+    from wpt_service.cmdline.warmup import ticking
 
     said: list[str] = []
     with ticking(said.append, every_s=0.05):

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from wpt_service.cli.args import BadInputError, number, vehicle_choice
+from wpt_service.cmdline.args import BadInputError, number, vehicle_choice
 from wpt_service.core.input_file import read_toml
 from wpt_service.core.model_names import LOOP_RESOLUTIONS
 

@@ -14,7 +14,6 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO, TextIO
 
-from wpt_service.cli.args import BadInputError, check_output, wait_mode
 from wpt_service.cli.config import controller_config, resolve, service_settings
 from wpt_service.cli.output import (
     EXIT_BAD_INPUT,
@@ -27,7 +26,8 @@ from wpt_service.cli.output import (
     warm_up_kernels,
     write_json,
 )
-from wpt_service.cli.warmup import settle_heap
+from wpt_service.cmdline.args import BadInputError, check_output, wait_mode
+from wpt_service.cmdline.warmup import settle_heap
 from wpt_service.links.link import Waiter
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet

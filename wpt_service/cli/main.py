@@ -12,20 +12,6 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO, TypeVar
 
-from wpt_service.cli.args import (
-    BadInputError,
-    Parser,
-    add_environment_args,
-    add_vehicle_arg,
-    add_wait_arg,
-    check_output,
-    latlon,
-    number,
-    scales,
-    vehicle_choice,
-    wait_mode,
-    whole,
-)
 from wpt_service.cli.config import (
     add_config_commands,
     add_controller_args,
@@ -51,8 +37,22 @@ from wpt_service.cli.output import (
     warm_up_kernels,
     write_json,
 )
-from wpt_service.cli.perturbation_args import add_perturbation_args
 from wpt_service.cli.vehicle_check import add_vehicle_commands
+from wpt_service.cmdline.args import (
+    BadInputError,
+    Parser,
+    add_environment_args,
+    add_vehicle_arg,
+    add_wait_arg,
+    check_output,
+    latlon,
+    number,
+    scales,
+    vehicle_choice,
+    wait_mode,
+    whole,
+)
+from wpt_service.cmdline.perturbation_args import add_perturbation_args
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.wire.autopilots import PROFILES
@@ -107,7 +107,7 @@ def plot_suffixes() -> tuple[str, ...]:
 
 def cmd_compile(args: argparse.Namespace) -> int:
     """Compile every kernel into numba's cache now (make runs this after installing)."""
-    from wpt_service.cli.warmup import cache_is_cold, warm_up
+    from wpt_service.cmdline.warmup import cache_is_cold, warm_up
 
     cold = cache_is_cold()
     if cold:
@@ -156,12 +156,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_output(args.json, "--json", (".json",))
     check_output(args.plot, "--plot", plot_suffixes() if args.plot else ())
     conf = resolve(args)
-    from wpt_service.cli.perturbation_args import perturbation_summary, perturbations_from_args
+    from wpt_service.cmdline.perturbation_args import perturbation_summary, perturbations_from_args
 
     perturb = perturbations_from_args(args)
     mission = read_mission(args.mission)
     from wpt_service.analysis.recording import summarize
-    from wpt_service.cli.args import start_speed_problem
+    from wpt_service.cmdline.args import start_speed_problem
     from wpt_service.core.estimator import EstimatorConfig
     from wpt_service.core.model import load_vehicle, scaled_vehicle
     from wpt_service.core.perturbed_loop import estimator_summary, fly
@@ -599,7 +599,7 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     cfg = controller_config(conf, veh)
     key = load_signing_key(args.signing_key) if args.signing_key else None
     warm_up_kernels("wpt", "service")  # before the vehicle hears from us
-    from wpt_service.cli.warmup import settle_heap
+    from wpt_service.cmdline.warmup import settle_heap
 
     settle_heap()
     link = open_link(

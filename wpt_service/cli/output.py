@@ -52,7 +52,7 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def warm_up_kernels(prog: str, role: str) -> None:
-    """Compile (or load) the kernels before the process talks to anyone (wpt_service.cli.warmup)."""
-    from wpt_service.cli.warmup import stderr_notifier, warm_up
+    """Compile (or load) the kernels before the process talks to anyone (cmdline/warmup.py)."""
+    from wpt_service.cmdline.warmup import stderr_notifier, warm_up
 
     warm_up(role, stderr_notifier(prog))

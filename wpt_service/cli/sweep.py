@@ -17,7 +17,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-from wpt_service.cli.args import BadInputError, check_output, whole
+from wpt_service.cmdline.args import BadInputError, check_output, whole
 from wpt_service.core.input_file import parse_json, path_problem
 
 DESCRIPTION = """\
@@ -167,7 +167,7 @@ def prepare_kernels(args: argparse.Namespace) -> None:
     and, when some kernel is not in the cache (or this process flies, --workers 1, or a Dask
     cluster's workers may share this machine's cache), compiled or loaded here first. A warm
     cache and local workers: nothing loaded here (each worker loads what it flies)."""
-    from wpt_service.cli.warmup import (
+    from wpt_service.cmdline.warmup import (
         cache_dir,
         cache_is_cold,
         forget_stale_kernels,

@@ -47,7 +47,7 @@ def vehicle_report(vehicle: str, mission: Path | None, speed: float | None) -> d
     missions = _mission_waypoints(mission, veh) if mission else None
     cruise = speed or (missions[1] if missions else min(DEFAULT_SPEED_MPS, 0.8 * top))
     if cruise > top:
-        from wpt_service.cli.args import BadInputError
+        from wpt_service.cmdline.args import BadInputError
 
         raise BadInputError(f"--speed {cruise:g} m/s is above {veh.name}'s top speed {top:.2f} m/s")
     run = mv.acceleration_run(veh, top)
@@ -182,7 +182,7 @@ def cmd_vehicle_check(args: argparse.Namespace) -> int:
 
 def add_vehicle_commands(sub: Any) -> None:
     """`wpt vehicles` and `wpt vehicle check` on the command's subparsers."""
-    from wpt_service.cli.args import number, vehicle_choice
+    from wpt_service.cmdline.args import number, vehicle_choice
 
     p = sub.add_parser(
         "vehicles",

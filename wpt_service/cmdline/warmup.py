@@ -229,7 +229,7 @@ def _law_helper() -> subprocess.Popen[str] | None:
     the machine's second core); it prints how many kernels it compiled. None if it cannot be
     started (this process then compiles everything)."""
     code = (
-        "from wpt_service.cli.warmup import _exercise_law, compiled_count\n"
+        "from wpt_service.cmdline.warmup import _exercise_law, compiled_count\n"
         "_exercise_law()\n"
         "print(compiled_count())\n"
     )

@@ -7,7 +7,7 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from wpt_service.cli.args import BadInputError, floats, number, whole
+from wpt_service.cmdline.args import BadInputError, floats, number, whole
 
 if TYPE_CHECKING:  # the core (numba) is imported when a flight is built, not for --help
     from wpt_service.core.perturbed_loop import Perturbations
