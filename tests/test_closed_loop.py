@@ -219,3 +219,17 @@ def test_rows_keep_what_the_trace_keeps(capacity: int) -> None:
     for key in want:
         assert np.array_equal(built[key], want[key], equal_nan=True), key
     assert rows.trace().t.stride == trace.t.stride
+
+
+def test_record_offsets_derive_from_their_field_lists() -> None:
+    from wpt_service.core import autopilot as ap
+    from wpt_service.core.controller import LAW_SIZE
+    from wpt_service.core.layout import layout
+
+    assert layout((("a", 1), ("b", 3), ("c", 2)), start=4) == ({"a": 4, "b": 5, "c": 8}, 10)
+    with pytest.raises(ValueError, match="'a'"):
+        layout((("a", 1), ("a", 2)))
+    # the record row: the state first, the law's arrays, the LOS fields and the flag last
+    assert ap.REC_COMPLETE == ap.STATE_SIZE and ap.ST_COMMAND + 3 == ap.STATE_SIZE
+    assert ap.REC_LOS == ap.REC_LAW + LAW_SIZE and ap.REC_SIZE == ap.REC_DIVERGED + 1
+    assert ap.X_T == 15 and ap.X_SIZE == ap.X_ENV + 9

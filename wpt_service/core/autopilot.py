@@ -59,6 +59,7 @@ from wpt_service.core.guidance import (
     update_guidance,
 )
 from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, jit
+from wpt_service.core.layout import layout
 from wpt_service.core.model import (
     STATE_OK,
     ActuatorCommand,
@@ -313,27 +314,47 @@ def flight_params(
 
 
 # The autopilot's state as the kernel reads it (its first STATE_SIZE floats; the head of
-# every record row, so one period's record is the next period's state).
-ST_INDEX, ST_PSI_REFERENCE, ST_ANCHORED = 0, 1, 2
-ST_INT_U, ST_ALPHA234, ST_W_HAT = 3, 4, 7  # int u~, alpha_2..4 (3), w_hat (6)
-ST_COMMAND = 13  # the last command: rpm, rudder, dive (rad)
-STATE_SIZE = 16
+# every record row, so one period's record is the next period's state)
+_ST, STATE_SIZE = layout((
+    ("index", 1), ("psi_reference", 1), ("anchored", 1),
+    ("int_u", 1),  # int u~
+    ("alpha234", 3),  # alpha_2..4
+    ("w_hat", 6),
+    ("command", 3),  # the last command: rpm, rudder, dive (rad)
+))  # fmt: skip
+ST_INDEX, ST_PSI_REFERENCE, ST_ANCHORED = _ST["index"], _ST["psi_reference"], _ST["anchored"]
+ST_INT_U, ST_ALPHA234, ST_W_HAT = _ST["int_u"], _ST["alpha234"], _ST["w_hat"]
+ST_COMMAND = _ST["command"]
 # A record row (one per control period): the new state (above), then
-REC_COMPLETE, REC_REACHED, REC_E = 16, 17, 18  # reached: way-point index, -1: none; e (11), m
-REC_SAT = 19  # thrust, rudder, dive saturated (3)
-REC_T = 22  # the vehicle time of the state the period saw, s
-REC_ETA, REC_NU = 23, 29  # that state (6 + 6)
-REC_ACTUAL = 35  # the actuators' state then (3)
-REC_U_D = 38  # u_d of the active way-point
-REC_V2, REC_V2_DOT, REC_D_INT_U = 39, 40, 41  # V2 (nan once complete), V2_dot nominal, d/dt int u~
-REC_LAW = 42  # the law's arrays (pack_law, LAW_SIZE)
-REC_LOS = REC_LAW + LAW_SIZE  # the LosAngles fields (13)
-REC_DIVERGED = REC_LOS + 13  # 1: the plant step after this period left an implausible state
-REC_SIZE = REC_DIVERGED + 1
+_REC, REC_SIZE = layout((
+    ("complete", 1),
+    ("reached", 1),  # way-point index, -1: none
+    ("e", 1),  # (11), m
+    ("sat", 3),  # thrust, rudder, dive saturated
+    ("t", 1),  # the vehicle time of the state the period saw, s
+    ("eta", 6), ("nu", 6),  # that state
+    ("actual", 3),  # the actuators' state then
+    ("u_d", 1),  # u_d of the active way-point
+    ("v2", 1),  # V2 (nan once complete)
+    ("v2_dot", 1),  # V2_dot nominal
+    ("d_int_u", 1),  # d/dt int u~
+    ("law", LAW_SIZE),  # the law's arrays (pack_law)
+    ("los", 13),  # the LosAngles fields
+    ("diverged", 1),  # 1: the plant step after this period left an implausible state
+), start=STATE_SIZE)  # fmt: skip
+REC_COMPLETE, REC_REACHED, REC_E = _REC["complete"], _REC["reached"], _REC["e"]
+REC_SAT, REC_T, REC_ETA, REC_NU = _REC["sat"], _REC["t"], _REC["eta"], _REC["nu"]
+REC_ACTUAL, REC_U_D = _REC["actual"], _REC["u_d"]
+REC_V2, REC_V2_DOT, REC_D_INT_U = _REC["v2"], _REC["v2_dot"], _REC["d_int_u"]
+REC_LAW, REC_LOS, REC_DIVERGED = _REC["law"], _REC["los"], _REC["diverged"]
 # The plant's vector x of the closed loop: its state (15), then
-X_T, X_SUBSTEPS, X_TOP = 15, 16, 17  # vehicle time (s), RK4 substeps, top speed (m/s)
-X_ENV = 18  # w (6, N and N m, inertial), current (3, m/s NED)
-X_SIZE = 27
+_X, X_SIZE = layout((
+    ("t", 1),  # vehicle time, s
+    ("substeps", 1),  # RK4 substeps
+    ("top", 1),  # top speed, m/s
+    ("env", 9),  # w (6, N and N m, inertial), current (3, m/s NED)
+), start=15)  # fmt: skip
+X_T, X_SUBSTEPS, X_TOP, X_ENV = _X["t"], _X["substeps"], _X["top"], _X["env"]
 
 
 @jit
