@@ -254,3 +254,20 @@ def test_the_surface_way_point_lies_ahead_on_the_last_leg_within_the_pitch_limit
     (only,) = [Waypoint(0.0, 10.0, 0.5, acceptance_radius=3.0)]
     s = surface_waypoint([only], (0.0, 0.0), math.radians(30.0))
     assert (s.north, s.east) == pytest.approx((0.0, 22.0))
+
+
+def test_prepare_flight_is_the_one_plan_to_waypoints_conversion() -> None:
+    from wpt_service.wire.missions import prepare_flight, surface_waypoint
+
+    m = read_plan(MISSIONS / "case_study.plan")
+    plain = prepare_flight(m)
+    assert plain.origin == m.home[0:2] and plain.home == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    assert plain.waypoints == mission_waypoints(m, m.home[0:2])
+    wide = prepare_flight(m, acceptance_radius=9.0)
+    given = [it.param2 > 0 for it in m.items if it.command == 16]
+    assert [w.acceptance_radius == 9.0 for w in wide.waypoints] == [not g for g in given]
+    up = prepare_flight(m, end_of_mission="surface", theta_max=math.radians(20.0))
+    assert up.waypoints[:-1] == plain.waypoints
+    assert up.waypoints[-1] == surface_waypoint(plain.waypoints, plain.home, math.radians(20.0))
+    with pytest.raises(ValueError, match="end_of_mission"):
+        prepare_flight(m, end_of_mission="dive")

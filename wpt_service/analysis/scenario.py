@@ -23,8 +23,7 @@ from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.sensors import NavigationErrors
-from wpt_service.wire.geodesy import to_ned
-from wpt_service.wire.missions import MissionFileError, mission_waypoints, read_mission
+from wpt_service.wire.missions import MissionFileError, prepare_flight, read_mission
 
 
 @lru_cache(maxsize=8)
@@ -44,10 +43,8 @@ def _plant(name: str, scales: tuple[tuple[str, float], ...]) -> Vehicle:
 
 @lru_cache(maxsize=32)
 def _mission(path: str) -> tuple[list[Waypoint], tuple[float, float, float]]:
-    m = read_mission(path)
-    origin = (m.home[0], m.home[1])
-    north, east, down = to_ned(m.home[0], m.home[1], 0.0, origin)
-    return mission_waypoints(m, origin), (north, east, down)
+    flight = prepare_flight(read_mission(path))  # the defaults: 4 m spheres, then stop
+    return flight.waypoints, flight.home
 
 
 def preflight(spec: Spec) -> None:

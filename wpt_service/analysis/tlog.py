@@ -12,7 +12,7 @@ from wpt_service.core.input_file import path_problem
 from wpt_service.wire.codec import mavlink  # (also sets MAVLINK20 before mavutil)
 from wpt_service.wire.contract import InvalidSampleError, sample_from_odometry
 from wpt_service.wire.mission_protocol import item_from_msg
-from wpt_service.wire.missions import Mission, MissionItem, mission_waypoints
+from wpt_service.wire.missions import Mission, MissionItem, prepare_flight
 
 
 class TlogError(ValueError):
@@ -129,7 +129,9 @@ def plot_tlog(
         raise TlogError(f"{path}: no vehicle ODOMETRY in it: not a .tlog of a wpt run")
     wps = []
     if d["items"] and d["origin"] is not None:
-        wps = mission_waypoints(Mission(items=tuple(d["items"]), home=(0, 0, 0)), d["origin"])
+        wps = prepare_flight(
+            Mission(items=tuple(d["items"]), home=(0, 0, 0)), d["origin"]
+        ).waypoints
     if vehicle is None:
         vehicle = DEFAULT_VEHICLE
         note(

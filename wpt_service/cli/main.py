@@ -58,7 +58,6 @@ from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, load_signing_key
 from wpt_service.wire.fleet_file import FleetFileError
-from wpt_service.wire.geodesy import to_ned
 from wpt_service.wire.mission_commands import MAV_CMD_NAV_WAYPOINT, command_name
 from wpt_service.wire.mission_protocol import MissionTransferError
 from wpt_service.wire.missions import (
@@ -67,9 +66,7 @@ from wpt_service.wire.missions import (
     Mission,
     MissionFileError,
     MissionItem,
-    mission_waypoints,
     read_mission,
-    surface_waypoint,
     write_mission,
 )
 
@@ -167,7 +164,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from wpt_service.core.perturbed_loop import estimator_summary, fly
     from wpt_service.core.plant import Environment, PlantState
     from wpt_service.wire.geodesy import range_problem
-    from wpt_service.wire.missions import check_mission_for_vehicle
+    from wpt_service.wire.missions import check_mission_for_vehicle, prepare_flight
 
     veh = load_vehicle(args.vehicle)
     plant = load_vehicle(args.plant) if args.plant else veh
@@ -190,10 +187,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise BadInputError(problem)
     cfg = controller_config(conf, veh)
     estimator = EstimatorConfig(**estimator_settings(conf))
-    waypoints = mission_waypoints(mission, origin, conf["guidance.acceptance_radius_m"])
-    home = to_ned(mission.home[0], mission.home[1], 0.0, origin)
-    if waypoints and conf["guidance.end_of_mission"] == "surface":
-        waypoints.append(surface_waypoint(waypoints, home, cfg.theta_max))
+    flight = prepare_flight(mission, origin, conf["guidance.acceptance_radius_m"],
+                            conf["guidance.end_of_mission"], cfg.theta_max)  # fmt: skip
+    waypoints, home = flight.waypoints, flight.home
     problem = range_problem(home[0], home[1], "the plan's home", origin)
     if problem is not None:
         raise BadInputError(f"{args.mission}: {problem} (give --origin near the mission)")

@@ -116,15 +116,13 @@ def vehicle_report(vehicle: str, mission: Path | None, speed: float | None) -> d
 def _mission_waypoints(path: Path, veh: Any) -> tuple[list[Any], float, tuple[float, float]]:
     """The mission's way-points about its home, its cruise speed, and the start (home)."""
     from wpt_service.core.model import top_speed
-    from wpt_service.wire.geodesy import to_ned
-    from wpt_service.wire.missions import check_mission_for_vehicle, mission_waypoints, read_mission
+    from wpt_service.wire.missions import check_mission_for_vehicle, prepare_flight, read_mission
 
     mission = read_mission(path)
-    origin = (mission.home[0], mission.home[1])
-    check_mission_for_vehicle(mission, veh, origin, path)
-    home = to_ned(mission.home[0], mission.home[1], 0.0, origin)
+    flight = prepare_flight(mission)
+    check_mission_for_vehicle(mission, veh, flight.origin, path)
     cruise = min(mission.cruise_speed, top_speed(veh))
-    return mission_waypoints(mission, origin), cruise, (home[0], home[1])
+    return flight.waypoints, cruise, (flight.home[0], flight.home[1])
 
 
 def print_report(r: dict[str, Any]) -> None:

@@ -48,8 +48,7 @@ from wpt_service.wire.missions import (
     Mission,
     MissionItem,
     mission_problem,
-    mission_waypoints,
-    surface_waypoint,
+    prepare_flight,
 )
 
 log = logging.getLogger("wpt")
@@ -208,17 +207,17 @@ class SetupPhase(ServiceBase):
         problem = mission_problem(items)
         if problem is not None:  # a vehicle's own mission we cannot fly
             raise ServiceError(f"the vehicle's mission cannot be flown: {problem[1]}")
-        self.waypoints = mission_waypoints(
-            Mission(
-                items=tuple(items), home=(*origin, 0.0), cruise_speed=self.settings.cruise_speed
-            ),
-            origin,
-            self.settings.acceptance_radius,
+        # the vehicle's home is the frame's origin (a one-way-point mission surfaces heading
+        # on from it)
+        mission = Mission(
+            items=tuple(items), home=(*origin, 0.0), cruise_speed=self.settings.cruise_speed
         )
+        self.waypoints = prepare_flight(
+            mission, origin, self.settings.acceptance_radius, self.settings.end_of_mission,
+            self.cfg.theta_max,
+        ).waypoints  # fmt: skip
         if not self.waypoints:
             raise ServiceError("the mission has no way-points")
-        if self.settings.end_of_mission == "surface":  # a one-way-point mission heads on from home
-            self.waypoints.append(surface_waypoint(self.waypoints, (0.0, 0.0), self.cfg.theta_max))
 
     def _setup_fence(self, upload: bool = True) -> None:
         """The plan's fence and rally points to the vehicle (after the mission), or, when the

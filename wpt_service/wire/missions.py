@@ -19,7 +19,12 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from wpt_service.core.guidance import DEFAULT_ACCEPTANCE_RADIUS_M, DEFAULT_SPEED_MPS, Waypoint
+from wpt_service.core.guidance import (
+    DEFAULT_ACCEPTANCE_RADIUS_M,
+    DEFAULT_SPEED_MPS,
+    DEFAULT_THETA_MAX_RAD,
+    Waypoint,
+)
 from wpt_service.core.input_file import parse_json, read_bytes, read_text
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.complex_items import ComplexItemError, complex_item_simple_items
@@ -651,6 +656,39 @@ def surface_waypoint(
         speed=last.speed,
         seq=last.seq,
     )
+
+
+@dataclass(frozen=True)
+class PreparedFlight:
+    """What a flight of a mission follows, in the local frame about `origin` (lat, lon deg):
+    the way-points in the order flown (with the surface one last for end_of_mission
+    "surface") and the plan's home at the surface (north, east, down: m)."""
+
+    waypoints: list[Waypoint]
+    home: tuple[float, float, float]
+    origin: tuple[float, float]
+
+
+def prepare_flight(
+    mission: Mission,
+    origin: Sequence[float] | None = None,
+    acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M,
+    end_of_mission: str = "stop",
+    theta_max: float = DEFAULT_THETA_MAX_RAD,
+) -> PreparedFlight:
+    """Plan -> the flight: the one conversion `wpt simulate`, `wpt run`, `wpt sweep`, `wpt
+    vehicle check` and `wpt plot` share. The local frame is centred on the plan's home unless
+    `origin` is given; way-points whose item gives no radius get `acceptance_radius`; with
+    end_of_mission "surface" a last way-point at the surface (surface_waypoint, within the
+    LOS pitch limit theta_max, rad), a one-way-point mission heading on from home."""
+    if end_of_mission not in END_ACTIONS:
+        raise ValueError(f"end_of_mission must be one of {END_ACTIONS}, not {end_of_mission!r}")
+    org = (float(origin[0]), float(origin[1])) if origin is not None else mission.home[0:2]
+    waypoints = mission_waypoints(mission, org, acceptance_radius)
+    home = to_ned(mission.home[0], mission.home[1], 0.0, org)
+    if waypoints and end_of_mission == "surface":
+        waypoints.append(surface_waypoint(waypoints, home, theta_max))
+    return PreparedFlight(waypoints, (home[0], home[1], home[2]), (org[0], org[1]))
 
 
 def waypoint_items(
