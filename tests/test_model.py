@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from wpt_service.core import kinematics as kin
@@ -75,9 +75,12 @@ def test_euler_rate_inverse_is_the_inverse(phi: float, theta: float) -> None:
 
 
 @given(angle, pitch, angle)
+@example(1.25, 1.3999999999999997, -3.1415926535897927)  # found by CI: psi back as +pi
 def test_quaternion_round_trip(phi: float, theta: float, psi: float) -> None:
+    """The same angles back, on the circle: psi = -pi + 1 ulp may come back as +pi."""
     q = kin.quaternion_from_euler(phi, theta, psi)
-    assert np.allclose(kin.euler_from_quaternion(q), (phi, theta, psi), atol=1e-9)
+    diff = np.subtract(kin.euler_from_quaternion(q), (phi, theta, psi))
+    assert np.allclose((diff + math.pi) % (2 * math.pi) - math.pi, 0.0, atol=1e-9), diff
 
 
 @pytest.mark.parametrize("name", VEHICLE_NAMES)
