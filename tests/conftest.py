@@ -11,12 +11,30 @@ import sys
 import tempfile
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+@contextmanager
+def time_limit(seconds: int, what: str) -> Iterator[None]:
+    """The body ends within `seconds`: SIGALRM raises TimeoutError in the test's thread (a
+    read that blocks on a FIFO, or never ends on /dev/zero, fails the test instead)."""
+
+    def too_long(signum: int, frame: object) -> None:
+        raise TimeoutError(f"{what} took over {seconds} s")
+
+    previous = signal.signal(signal.SIGALRM, too_long)
+    signal.alarm(seconds)
+    try:
+        yield
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
 
 
 def free_udp_port() -> int:

@@ -15,7 +15,6 @@ import json
 import os
 import random
 import re
-import signal
 import tomllib
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -24,7 +23,7 @@ from typing import Any
 import pytest
 
 from sim_vehicle import cli as sim_cli
-from tests.conftest import ROOT
+from tests.conftest import ROOT, time_limit
 from wpt_service.analysis.scenario import preflight
 from wpt_service.analysis.sweep_spec import SpecError, read_spec
 from wpt_service.cli.main import main as wpt_main
@@ -43,16 +42,9 @@ DEEP = "[" * 600 + "]" * 600
 @pytest.fixture(autouse=True)
 def bounded() -> Iterator[None]:
     """Each case stops by itself: a read that blocks (a FIFO) or never ends (/dev/zero)
-    is interrupted after 20 s and fails the test."""
-
-    def alarm(signum: int, frame: object) -> None:
-        raise TimeoutError("the command did not finish within 20 s")
-
-    old = signal.signal(signal.SIGALRM, alarm)
-    signal.alarm(20)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, old)
+    fails the test after 20 s."""
+    with time_limit(20, "the command"):
+        yield
 
 
 def run(tool: str, argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.conftest import time_limit
 from wpt_service.analysis.sweep_spec import SpecError, read_spec
 from wpt_service.cli.main import main
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan
@@ -38,16 +39,9 @@ tau_s = 30.0
 
 @pytest.fixture(autouse=True)
 def bounded():
-    """Every test here ends within 120 s (SIGALRM raises in the test's thread)."""
-
-    def too_long(signum, frame):
-        raise TimeoutError("a sweep test took over 120 s")
-
-    previous = signal.signal(signal.SIGALRM, too_long)
-    signal.alarm(120)
-    yield
-    signal.alarm(0)
-    signal.signal(signal.SIGALRM, previous)
+    """Every test here ends within 120 s."""
+    with time_limit(120, "a sweep test"):
+        yield
 
 
 def write_spec(tmp_path: Path, sampling: str = "random", count: str = "scenarios = 6",

@@ -194,7 +194,7 @@ def run_perturbed(
     xm = np.empty(15)  # what the autopilot's kernel reads: the seen state, the last command
     xe = np.zeros(EST_SIZE)  # the estimate, from the first period on
     # compile (or load) before the clock
-    _fly_block(fp, model.p, gains, s, x, xm, xe, wps, seen, draws.delays, np.zeros((0, 12)), False,
+    _fly_block(fp, gains, s, x, xm, xe, wps, seen, draws.delays, np.zeros((0, 12)), False,
                np.zeros((0, 9)), np.zeros((0, REC_SIZE)), 0, start.t, start.t, float(dt), top,
                estimating, est.compensate_latency)  # fmt: skip
     trace, events = Trace(), []
@@ -207,7 +207,7 @@ def run_perturbed(
         rec = np.zeros((n, REC_SIZE))
         noisy = errors is not None
         done, t, s, xe = _fly_block(
-            fp, model.p, gains, s, x, xm, xe, wps, seen, draws.delays,
+            fp, gains, s, x, xm, xe, wps, seen, draws.delays,
             errors if errors is not None else np.zeros((n, 12)), noisy, envs, rec, k, start.t,
             t, float(dt), top, estimating, est.compensate_latency,
         )  # fmt: skip
@@ -241,7 +241,6 @@ def run_perturbed(
 @jit
 def _fly_block(
     fp: FlightParams,
-    model: VehicleParams,
     gains: np.ndarray,
     s: np.ndarray,
     x: np.ndarray,
@@ -276,7 +275,7 @@ def _fly_block(
     done = 0
     for j in range(len(rec)):
         k = k0 + j
-        xe = _what_the_controller_sees(model, gains, s, x, xm, xe, seen, delays, errors[j],
+        xe = _what_the_controller_sees(fp.model, gains, s, x, xm, xe, seen, delays, errors[j],
                                        noisy, k, t0, t, dt, estimating, compensate)  # fmt: skip
         r = rec[j]
         _copy(r, _fly(fp, s, xm, wps, 0, dt, 1, False)[0])
