@@ -50,9 +50,11 @@ def _mission(path: str) -> tuple[list[Waypoint], tuple[float, float, float]]:
 
 def preflight(spec: Spec) -> None:
     """Load what every scenario shares as a flight would, before any flies: the vehicle and
-    each mission (SpecError naming the specification, the key and the file's own error)."""
+    each mission (SpecError naming the specification, the key and the file's own error).
+    Loads no kernel (the vehicle's `p` is built when a flight first reads it), so a parent
+    whose workers fly starts them sooner."""
     try:
-        _vehicle(spec.vehicle)
+        load_vehicle(spec.vehicle)
     except (VehicleFileError, ValueError) as exc:
         raise SpecError(f"{spec.path}: [sweep] vehicle: {exc}") from None
     for m in spec.missions:

@@ -11,7 +11,7 @@ Vectors are float64 numpy arrays; scalars are floats.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar, cast
 
 import numba
@@ -124,6 +124,10 @@ if JIT_DISABLED:  # plain Python: numpy's product, not a Python double loop
         """a @ x for a 6x6 matrix and a 6-vector."""
         return a @ x
 
+    def mat6_vec_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+        """out[:] = a @ x for a 6x6 matrix and 6-vectors."""
+        out[:] = a @ x
+
     def mat6_row_vec(a: np.ndarray, i: int, x: np.ndarray) -> float:
         """(a @ x)[i] for a 6x6 matrix and a 6-vector."""
         return float(a[i] @ x)
@@ -131,15 +135,21 @@ if JIT_DISABLED:  # plain Python: numpy's product, not a Python double loop
 else:
 
     @jit
-    def mat6_vec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """a @ x for a 6x6 matrix and a 6-vector, written out: numba's `@` calls BLAS, ~0.2 us
-        a product against 0.05 us here (measured; the plant makes 16 per RK4 step)."""
-        out = np.empty(6)
+    def mat6_vec_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
+        """out[:] = a @ x for a 6x6 matrix and 6-vectors, written out: numba's `@` calls BLAS,
+        ~0.2 us a product against 0.05 us here (measured; the plant makes 16 per RK4 step).
+        out must not be x."""
         for i in range(6):
             s = 0.0
             for j in range(6):
                 s += a[i, j] * x[j]
             out[i] = s
+
+    @jit
+    def mat6_vec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+        """a @ x for a 6x6 matrix and a 6-vector (mat6_vec_into, in a new array)."""
+        out = np.empty(6)
+        mat6_vec_into(a, x, out)
         return out
 
     @jit
@@ -152,37 +162,50 @@ else:
         return s
 
 
+def eta_dot(eta: Sequence[float], nu: Sequence[float]) -> np.ndarray:
+    """Eq. (1): eta_dot = J(eta) nu (eta_dot_into, in a new array; for Python callers)."""
+    out = np.empty(6)
+    eta_dot_into(np.asarray(eta, dtype=np.float64), np.asarray(nu, dtype=np.float64), out)
+    return out
+
+
 @jit
-def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """Eq. (1): eta_dot = J(eta) nu with J = blockdiag(R(Theta), T(Theta)): p_dot = R nu_1,
-    (5)-(7), and the Euler-angle rates (8)-(10) as the paper writes them (one by one)."""
+def eta_dot_into(eta: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
+    """Eq. (1) into out (6): eta_dot = J(eta) nu with J = blockdiag(R(Theta), T(Theta)):
+    p_dot = R nu_1, (5)-(7), and the Euler-angle rates (8)-(10) as the paper writes them
+    (one by one). The plant's RK4 writes into its own workspace: each small array is a heap
+    allocation, ~30 ns."""
     R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, tt = math.cos(eta[4]), math.tan(eta[4])
     p, q, r = nu[3], nu[4], nu[5]
-    out = np.empty(6)
     for i in range(3):
         out[i] = R[i][0] * nu[0] + R[i][1] * nu[1] + R[i][2] * nu[2]
     out[3] = p + sf * tt * q + cf * tt * r  # (8)
     out[4] = cf * q - sf * r  # (9)
     out[5] = sf / ct * q + cf / ct * r  # (10)
-    return out
 
 
 @jit
 def j_inverse_apply(eta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """J^-1(eta) w: the body-frame image of an inertial generalized force, eq. (2):
-    (R^T w_1, T^-1 w_2) with T^-1 = euler_rate_matrix_inverse."""
+    """J^-1(eta) w, eq. (2) (j_inverse_apply_into, in a new array)."""
+    out = np.empty(6)
+    j_inverse_apply_into(eta, w, out)
+    return out
+
+
+@jit
+def j_inverse_apply_into(eta: np.ndarray, w: np.ndarray, out: np.ndarray) -> None:
+    """J^-1(eta) w into out (6): the body-frame image of an inertial generalized force,
+    eq. (2): (R^T w_1, T^-1 w_2) with T^-1 = euler_rate_matrix_inverse. out must not be w."""
     R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
-    out = np.empty(6)
     for i in range(3):
         out[i] = R[0][i] * w[0] + R[1][i] * w[1] + R[2][i] * w[2]
     out[3] = w[3] - st * w[5]
     out[4] = cf * w[4] + ct * sf * w[5]
     out[5] = -sf * w[4] + ct * cf * w[5]
-    return out
 
 
 @jit

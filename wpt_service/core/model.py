@@ -24,6 +24,7 @@ import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from types import SimpleNamespace
@@ -39,10 +40,15 @@ from wpt_service.core.kinematics import (
     j_inverse_apply,
     jit,
     mat6_row_vec,
-    mat6_vec,
+    mat6_vec_into,
     rotation_rows,
 )
-from wpt_service.core.model_names import DEFAULT_VEHICLE, VEHICLE_NAMES, VehicleFileError
+from wpt_service.core.model_names import (
+    DEFAULT_VEHICLE,
+    MAX_LOCAL_RANGE_M,
+    VEHICLE_NAMES,
+    VehicleFileError,
+)
 from wpt_service.core.vehicle_file import (
     VEHICLE_KEYS,
     Value,
@@ -111,6 +117,10 @@ class Section:
         return f"Section({self._name!r}, {self._values!r})"
 
 
+#: the [damping] lift coefficients (N s^2/m^2 ...) in the order vehicle_params takes them
+LIFT_KEYS = ("d_yv", "d_yr", "d_nv", "d_nr", "d_zw", "d_zq", "d_mw", "d_mq", "d_kp")
+
+
 @dataclass(frozen=True, eq=False)
 class Vehicle:
     """One parameter set of the model (2). Every key of the vehicle file is
@@ -126,7 +136,13 @@ class Vehicle:
     m: np.ndarray
     m_inv: np.ndarray
     table: VehicleTable  # the file's checked values, for scaled copies and `wpt vehicle check`
-    p: VehicleParams  # the same parameters by name, for the kernels (built by vehicle_params)
+    lift: tuple[float, ...]  # [damping] d_yv ... d_kp (LIFT_KEYS), for `p`
+
+    @cached_property
+    def p(self) -> VehicleParams:
+        """The same parameters by name, for the kernels (vehicle_params), built when first
+        read: a process that only checks a vehicle (`wpt sweep`'s parent) loads no kernel."""
+        return vehicle_params(self.sections, self.lift, self.m_rb, self.m_a, self.m, self.m_inv)
 
     def __getattr__(self, section: str) -> Section:
         sections = self.__dict__.get("sections")
@@ -278,8 +294,7 @@ def vehicle_from_table(t: VehicleTable, where: str) -> Vehicle:
     )
     m_total = m_rb + m_a
     _check_mass(m_total, where)
-    lift_keys = ("d_yv", "d_yr", "d_nv", "d_nr", "d_zw", "d_zq", "d_mw", "d_mq", "d_kp")
-    lift = tuple(t.number("damping", k) for k in lift_keys)
+    lift = tuple(t.number("damping", k) for k in LIFT_KEYS)
     d_linear = t.vector("damping", "linear")
     d_ls = t.vector("damping", "linear_low_speed")
     d_quad = t.vector("damping", "quadratic")
@@ -298,7 +313,7 @@ def vehicle_from_table(t: VehicleTable, where: str) -> Vehicle:
         m=m_total,
         m_inv=m_inv,
         table=t,
-        p=vehicle_params(sections, lift, m_rb, m_a, m_total, m_inv),
+        lift=lift,
     )
 
 
@@ -419,32 +434,62 @@ def _add_m2c(out: np.ndarray, m: np.ndarray, x: np.ndarray, translational: bool)
         out[5] += u * a1 - v * a0
 
 
+# The plant's derivative writes into arrays it is given (the `_into` kernels), a workspace
+# allocated once per RK4 step: each small array is a heap allocation, ~30 ns, and one
+# derivative made twelve. The allocating forms wrap them, the same sums in the same order.
+
+
 @jit
 def _coriolis(prm: VehicleParams, nu: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
-    """C(nu) nu of (2) = C_RB(nu) nu + C_A(nu_r) nu_r (N, N m); nu_r relative to the water."""
-    out = np.zeros(6)
+    """C(nu) nu of (2) (_coriolis_into, in a new array)."""
+    out = np.empty(6)
+    _coriolis_into(prm, nu, nu_r, out)
+    return out
+
+
+@jit
+def _coriolis_into(prm: VehicleParams, nu: np.ndarray, nu_r: np.ndarray, out: np.ndarray) -> None:
+    """C(nu) nu of (2) = C_RB(nu) nu + C_A(nu_r) nu_r into out (N, N m); nu_r relative to
+    the water."""
+    for i in range(6):
+        out[i] = 0.0
     _add_m2c(out, prm.M_RB, nu, True)
     _add_m2c(out, prm.M_A, nu_r, prm.coriolis_munk_moment)
-    return out
 
 
 @jit
 def _damping(prm: VehicleParams, nu: np.ndarray) -> np.ndarray:
-    """D(nu) nu of (2) (N, N m): (D_lin + D_ls exp(-k_U U)) nu + |u| D_lift nu + D_quad |nu| nu."""
-    u, v, w = nu[0], nu[1], nu[2]
-    fade = math.exp(-prm.damping_low_speed_decay * math.sqrt(u * u + v * v + w * w))
-    au = abs(u)
-    out = np.empty(6)  # element by element (numba compiles an array expression in ~0.1 s)
-    for i in range(6):
-        d_lin = (prm.damping_linear[i] + prm.damping_linear_low_speed[i] * fade) * nu[i]
-        lift = mat6_row_vec(prm.D_lift, i, nu)  # (D_lift nu)_i
-        out[i] = d_lin + au * lift + prm.damping_quadratic[i] * abs(nu[i]) * nu[i]
+    """D(nu) nu of (2) (_damping_into, in a new array)."""
+    out = np.empty(6)
+    _damping_into(prm, nu, out)
     return out
 
 
 @jit
+def _damping_into(prm: VehicleParams, nu: np.ndarray, out: np.ndarray) -> None:
+    """D(nu) nu of (2) into out (N, N m): (D_lin + D_ls exp(-k_U U)) nu + |u| D_lift nu
+    + D_quad |nu| nu."""
+    u, v, w = nu[0], nu[1], nu[2]
+    fade = math.exp(-prm.damping_low_speed_decay * math.sqrt(u * u + v * v + w * w))
+    au = abs(u)
+    for i in range(6):  # element by element (numba compiles an array expression in ~0.1 s)
+        d_lin = (prm.damping_linear[i] + prm.damping_linear_low_speed[i] * fade) * nu[i]
+        lift = mat6_row_vec(prm.D_lift, i, nu)  # (D_lift nu)_i
+        out[i] = d_lin + au * lift + prm.damping_quadratic[i] * abs(nu[i]) * nu[i]
+
+
+@jit
 def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
-    """g(eta) of (2), weight W and buoyancy B at r_g, r_b (Fossen 2021, eq. 4.6), N and N m."""
+    """g(eta) of (2) (_restoring_into, in a new array)."""
+    out = np.empty(6)
+    _restoring_into(prm, eta, out)
+    return out
+
+
+@jit
+def _restoring_into(prm: VehicleParams, eta: np.ndarray, out: np.ndarray) -> None:
+    """g(eta) of (2) into out, weight W and buoyancy B at r_g, r_b (Fossen 2021, eq. 4.6),
+    N and N m."""
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
     W, B, r_g, r_b = (
@@ -456,14 +501,12 @@ def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
     dx = r_g[0] * W - r_b[0] * B  # x_g W - x_b B, N m
     dy = r_g[1] * W - r_b[1] * B
     dz = r_g[2] * W - r_b[2] * B
-    out = np.empty(6)
     out[0] = (W - B) * st
     out[1] = -(W - B) * ct * sf
     out[2] = -(W - B) * ct * cf
     out[3] = -dy * ct * cf + dz * ct * sf
     out[4] = dz * st + dx * ct * cf
     out[5] = -dx * ct * sf - dy * st
-    return out
 
 
 @jit
@@ -475,28 +518,42 @@ def _n_vector(prm: VehicleParams, eta: np.ndarray, nu: np.ndarray) -> np.ndarray
     return n
 
 
+#: the floats of workspace _nu_dot_into and _nu_dot_in_current_into take
+NU_DOT_WORK = 42
+
+
 @jit
-def _nu_dot(
+def _nu_dot_into(
     prm: VehicleParams,
     eta: np.ndarray,
     nu: np.ndarray,
     tau: np.ndarray,
     w_b: np.ndarray,
     current_ned: np.ndarray,
-) -> np.ndarray:
-    """Eq. (2) solved for nu_dot = M^-1 (tau + w_b - N(eta, nu)); w_b = J^-1(eta) w.
+    out: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """Eq. (2) solved for nu_dot = M^-1 (tau + w_b - N(eta, nu)) into out; w_b = J^-1(eta) w;
+    work: NU_DOT_WORK floats.
 
     With a constant, irrotational current (m/s, NED; zeros for none) the hydrodynamic terms
     see the relative velocity nu_r = nu - nu_c (Fossen 2021, eq. 10.2). The current is not
     part of the paper's model: it is the simulator's unmodelled disturbance.
     """
     if current_ned[0] == 0.0 and current_ned[1] == 0.0 and current_ned[2] == 0.0:
-        f = np.empty(6)  # tau + w_b - N, element by element (as _n_vector)
-        n = _n_vector(prm, eta, nu)
+        # N = C nu + D nu + g (as _n_vector), then tau + w_b - N, element by element
+        n, d, g, f = work[0:6], work[6:12], work[12:18], work[18:24]
+        _coriolis_into(prm, nu, nu, n)
+        _damping_into(prm, nu, d)
+        _restoring_into(prm, eta, g)
+        for i in range(6):
+            n[i] = n[i] + d[i] + g[i]
         for i in range(6):
             f[i] = tau[i] + w_b[i] - n[i]
-        return mat6_vec(prm.Minv, f)
-    return _nu_dot_in_current(prm, eta, nu, tau, w_b, _current_in_body(eta, current_ned))
+        mat6_vec_into(prm.Minv, f, out)
+        return
+    v_c = _current_in_body(eta, current_ned)
+    _nu_dot_in_current_into(prm, eta, nu, tau, w_b, v_c, out, work)
 
 
 @jit
@@ -513,30 +570,37 @@ def _current_in_body(eta: np.ndarray, current_ned: np.ndarray) -> tuple[float, f
 
 
 @jit
-def _nu_dot_in_current(
+def _nu_dot_in_current_into(
     prm: VehicleParams,
     eta: np.ndarray,
     nu: np.ndarray,
     tau: np.ndarray,
     w_b: np.ndarray,
     v_c: tuple[float, float, float],
-) -> np.ndarray:
-    """_nu_dot with a current whose body-frame velocity is v_c (_current_in_body): the
+    out: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """_nu_dot_into with a current whose body-frame velocity is v_c (_current_in_body): the
     hydrodynamic terms on nu_r = nu - nu_c, plus M_A nu_c_dot (Fossen 2021, eq. 10.2)."""
-    f = np.empty(6)  # tau + w_b - N + M_A nu_c_dot, element by element (as _n_vector)
-    nu_r = nu.copy()  # nu - nu_c, nu_c = (R^T v_c, 0)
+    f, nu_r, nu_c_dot = work[0:6], work[6:12], work[12:18]
+    c, d, g, m_a = work[18:24], work[24:30], work[30:36], work[36:42]
+    for i in range(6):  # nu - nu_c, nu_c = (R^T v_c, 0)
+        nu_r[i] = nu[i]
     for i in range(3):
         nu_r[i] -= v_c[i]
     p, q, r = nu[3], nu[4], nu[5]
-    nu_c_dot = np.zeros(6)  # d/dt of the body-frame current: nu_c x omega
+    # d/dt of the body-frame current: nu_c x omega
     nu_c_dot[0] = v_c[1] * r - v_c[2] * q
     nu_c_dot[1] = v_c[2] * p - v_c[0] * r
     nu_c_dot[2] = v_c[0] * q - v_c[1] * p
-    c, d, g = _coriolis(prm, nu, nu_r), _damping(prm, nu_r), _restoring(prm, eta)
-    m_a = mat6_vec(prm.M_A, nu_c_dot)
-    for i in range(6):
+    nu_c_dot[3], nu_c_dot[4], nu_c_dot[5] = 0.0, 0.0, 0.0
+    _coriolis_into(prm, nu, nu_r, c)
+    _damping_into(prm, nu_r, d)
+    _restoring_into(prm, eta, g)
+    mat6_vec_into(prm.M_A, nu_c_dot, m_a)
+    for i in range(6):  # tau + w_b - N + M_A nu_c_dot, element by element (as _n_vector)
         f[i] = tau[i] + w_b[i] - (c[i] + d[i] + g[i]) + m_a[i]
-    return mat6_vec(prm.Minv, f)
+    mat6_vec_into(prm.Minv, f, out)
 
 
 @jit
@@ -578,16 +642,24 @@ def _actuator_wrench(
     """tau(n, delta_r, delta_s) of Sec. V as docs/paper.md reads it (N, N m):
     tau = (T(n, u), Y, Z, Q(n, u), -x_s Z, x_r Y), Y = Y_delta u^2 delta_r, Z = Z_delta u^2 delta_s
     (fin forces go as u^2; fins aft: x_r, x_s < 0)."""
+    tau = np.empty(6)
+    _actuator_wrench_into(prm, n_rpm, d_r, d_s, u, tau)
+    return tau
+
+
+@jit
+def _actuator_wrench_into(
+    prm: VehicleParams, n_rpm: float, d_r: float, d_s: float, u: float, tau: np.ndarray
+) -> None:
+    """_actuator_wrench into tau (6)."""
     Y = prm.rudder_force_coefficient * u * u * d_r
     Z = prm.dive_planes_force_coefficient * u * u * d_s
-    tau = np.empty(6)
     tau[0] = _thrust(prm, n_rpm, u)
     tau[1] = Y
     tau[2] = Z
     tau[3] = _torque(prm, n_rpm, u)
     tau[4] = -prm.dive_planes_x * Z
     tau[5] = prm.rudder_x * Y
-    return tau
 
 
 # --------------------------------------------------------------------------- public API
@@ -648,7 +720,9 @@ def nu_dot(
     """Eq. (2) solved for nu_dot, with w the constant inertial disturbance (N, N m)."""
     eta_a = _f64(eta)
     cur = _NO_CURRENT if current_ned is None else _f64(current_ned)
-    return _nu_dot(veh.p, eta_a, _f64(nu), _f64(tau), j_inverse_apply(eta_a, _f64(w)), cur)
+    out, work = np.empty(6), np.empty(NU_DOT_WORK)
+    _nu_dot_into(veh.p, eta_a, _f64(nu), _f64(tau), j_inverse_apply(eta_a, _f64(w)), cur, out, work)
+    return out
 
 
 def thrust(veh: Vehicle, n_rpm: float, u: float) -> float:
@@ -692,12 +766,6 @@ def top_speed(veh: Vehicle) -> float:
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if excess(mid) > 0.0 else (lo, mid)
     return 0.5 * (lo + hi)
-
-
-#: How far from its origin the local NED frame is used, m. The plant and the controller work
-#: in the origin's tangent plane; at 100 km it lies 0.8 km above the surface (d^2 / 2R) and
-#: distorts distances by ~0.01 %; beyond, the local frame stops being a fair picture.
-MAX_LOCAL_RANGE_M = 100e3
 
 
 #: A state is implausible (diverged, or corrupt telemetry) beyond these multiples of what the

@@ -1,4 +1,5 @@
-"""Names of the bundled choices, without numpy: the CLI parses its arguments with these."""
+"""Names of the bundled choices and the limits the CLI checks its arguments against, without
+numpy (importing this module loads no numerical library)."""
 
 VEHICLE_NAMES = ("nps-auv2", "remus100", "lauv")
 DEFAULT_VEHICLE = "nps-auv2"
@@ -10,3 +11,9 @@ class VehicleFileError(ValueError):
 
 #: The controller's algebraic-loop resolutions (see wpt_service.core.controller).
 LOOP_RESOLUTIONS = ("exact", "actuator")
+
+
+#: How far from its origin the local NED frame is used, m. The plant and the controller work
+#: in the origin's tangent plane; at 100 km it lies 0.8 km above the surface (d^2 / 2R) and
+#: distorts distances by ~0.01 %; beyond, the local frame stops being a fair picture.
+MAX_LOCAL_RANGE_M = 100e3

@@ -27,18 +27,19 @@ import numpy as np
 from wpt_service.core.kinematics import (
     clip,
     compiled_entry,
-    eta_dot,
-    j_inverse_apply,
+    eta_dot_into,
+    j_inverse_apply_into,
     jit,
 )
 from wpt_service.core.model import (
+    NU_DOT_WORK,
     ActuatorCommand,
     Vehicle,
     VehicleParams,
-    _actuator_wrench,
+    _actuator_wrench_into,
     _current_in_body,
-    _nu_dot,
-    _nu_dot_in_current,
+    _nu_dot_in_current_into,
+    _nu_dot_into,
     make_frozen,
 )
 
@@ -90,12 +91,34 @@ def _saturate(prm: VehicleParams, cmd: tuple[float, float, float]) -> np.ndarray
     return out
 
 
+#: the floats of workspace _derivative_into takes: tau, J^-1 w, then _nu_dot_into's
+DERIVATIVE_WORK = 12 + NU_DOT_WORK
+
+
 @jit
 def _derivative(
     prm: VehicleParams, x: np.ndarray, cmd: np.ndarray, w: np.ndarray, current: np.ndarray
 ) -> np.ndarray:
-    """Eq. (1), eq. (2) and the actuator dynamics (module docstring) of the 15 states x;
-    cmd = (rpm, rudder, dive), saturated; w the inertial disturbance (N, N m)."""
+    """Eq. (1), eq. (2) and the actuator dynamics of the 15 states x (_derivative_into, in
+    a new array)."""
+    x_dot = np.empty(15)
+    _derivative_into(prm, x, cmd, w, current, x_dot, np.empty(DERIVATIVE_WORK))
+    return x_dot
+
+
+@jit
+def _derivative_into(
+    prm: VehicleParams,
+    x: np.ndarray,
+    cmd: np.ndarray,
+    w: np.ndarray,
+    current: np.ndarray,
+    x_dot: np.ndarray,
+    work: np.ndarray,
+) -> None:
+    """Eq. (1), eq. (2) and the actuator dynamics (module docstring) of the 15 states x into
+    x_dot (15); cmd = (rpm, rudder, dive), saturated; w the inertial disturbance (N, N m);
+    work: DERIVATIVE_WORK floats (model.py: the `_into` kernels allocate nothing)."""
     eta, nu = x[0:6], x[6:12]
     n, delta_r, delta_s = x[12], x[13], x[14]
     u_flow = nu[0]  # the fins see the flow: relative surge if there is a current
@@ -103,21 +126,26 @@ def _derivative(
     v_c = _current_in_body(eta, current) if flowing else (0.0, 0.0, 0.0)
     if flowing:
         u_flow -= v_c[0]
-    tau = _actuator_wrench(prm, n, delta_r, delta_s, u_flow)  # Sec. V
-    eta_dot_ = eta_dot(eta, nu)  # (1)
-    w_b = j_inverse_apply(eta, w)
+    tau, w_b, rest = work[0:6], work[6:12], work[12:DERIVATIVE_WORK]
+    _actuator_wrench_into(prm, n, delta_r, delta_s, u_flow, tau)  # Sec. V
+    eta_dot_into(eta, nu, x_dot[0:6])  # (1)
+    j_inverse_apply_into(eta, w, w_b)
     if flowing:  # (2), the current's body-frame velocity computed once for both
-        nu_dot = _nu_dot_in_current(prm, eta, nu, tau, w_b, v_c)
+        _nu_dot_in_current_into(prm, eta, nu, tau, w_b, v_c, x_dot[6:12], rest)
     else:
-        nu_dot = _nu_dot(prm, eta, nu, tau, w_b, current)
-    x_dot = np.empty(15)
-    for i in range(6):
-        x_dot[i], x_dot[6 + i] = eta_dot_[i], nu_dot[i]
+        _nu_dot_into(prm, eta, nu, tau, w_b, current, x_dot[6:12], rest)
     x_dot[12] = (cmd[0] - n) / prm.propeller_time_constant  # first-order rpm response
     # servo lag + rate limit
     x_dot[13] = clip((cmd[1] - delta_r) / prm.rudder_time_constant, prm.rudder_max_rate)
     x_dot[14] = clip((cmd[2] - delta_s) / prm.dive_planes_time_constant, prm.dive_planes_max_rate)
-    return x_dot
+
+
+@jit
+def _copied(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """dst with src's first len(dst) values, element by element (no shape checks)."""
+    for i in range(len(dst)):
+        dst[i] = src[i]
+    return dst
 
 
 @jit
@@ -136,19 +164,23 @@ def _advance(
     u = _saturate(prm, cmd)
     h = dt / substeps
     half, sixth = 0.5 * h, h / 6.0
-    x = x.copy()  # the caller's x stays as it was
-    xt = np.empty(15)  # the stages' states, element by element (as model._n_vector)
+    # one allocation: the state (the caller's x stays as it was), the stages' state, the
+    # four slopes and the derivative's workspace (element by element, as model._n_vector)
+    buf = np.empty(90 + DERIVATIVE_WORK)
+    x, xt = _copied(x, buf[0:15]), buf[15:30]
+    k1, k2, k3, k4 = buf[30:45], buf[45:60], buf[60:75], buf[75:90]
+    work = buf[90 : 90 + DERIVATIVE_WORK]
     for _ in range(substeps):
-        k1 = _derivative(prm, x, u, w, current)
+        _derivative_into(prm, x, u, w, current, k1, work)
         for i in range(15):
             xt[i] = x[i] + half * k1[i]
-        k2 = _derivative(prm, xt, u, w, current)
+        _derivative_into(prm, xt, u, w, current, k2, work)
         for i in range(15):
             xt[i] = x[i] + half * k2[i]
-        k3 = _derivative(prm, xt, u, w, current)
+        _derivative_into(prm, xt, u, w, current, k3, work)
         for i in range(15):
             xt[i] = x[i] + h * k3[i]
-        k4 = _derivative(prm, xt, u, w, current)
+        _derivative_into(prm, xt, u, w, current, k4, work)
         for i in range(15):  # x + h/6 (k1 + 2 (k2 + k3) + k4)
             x[i] = x[i] + sixth * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i])
     return (

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
-from wpt_service.core.model import MAX_LOCAL_RANGE_M
+from wpt_service.core.model_names import MAX_LOCAL_RANGE_M
 
 
 def latlon_problem(lat: float, lon: float) -> str | None:
