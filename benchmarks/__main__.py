@@ -17,6 +17,7 @@ from benchmarks import (
     study_autopilots,
     study_corner,
     study_mismatch,
+    study_turns,
 )
 
 SUITES = {
@@ -30,6 +31,7 @@ SUITES = {
     "autopilots": study_autopilots.main,
     "adaptation": study_adaptation.main,
     "corner": study_corner.main,
+    "turns": study_turns.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
 }

@@ -244,7 +244,7 @@ def test_a_sweep_stopped_by_a_signal_exits_cleanly_and_resumes_to_the_same_recor
     assert records(stopped) == records(whole)
 
 
-@pytest.mark.parametrize("name", ["case_study", "stress", "noise_only"])
+@pytest.mark.parametrize("name", ["case_study", "stress", "noise_only", "no_current"])
 def test_every_shipped_sweep_reads_and_samples(name: str) -> None:
     spec = read_spec(Path(__file__).resolve().parent.parent / "sweeps" / f"{name}.toml")
     scenarios = spec.sample()
@@ -258,6 +258,15 @@ def test_the_noise_only_sweep_varies_the_navigation_and_nothing_of_the_sea_or_th
         assert not {k for k in keys if k.split(".")[0] in ("plant_scale", "current_variation")}
         assert not {k for k in keys if k.startswith("disturbance_variation")}
         assert "current_mps" not in keys and s["params"]["navigation.position_noise_m"] == 0.5
+
+
+def test_the_no_current_sweep_is_the_case_study_without_its_current() -> None:
+    sweeps = Path(__file__).resolve().parent.parent / "sweeps"
+    case, calm = read_spec(sweeps / "case_study.toml"), read_spec(sweeps / "no_current.toml")
+    assert (calm.seed, len(calm.sample()), calm.common) == (case.seed, 240, case.common)
+    case_keys = {k for s in case.sample() for k in s["params"]}
+    current = {k for k in case_keys if k.startswith(("current_mps", "current_variation"))}
+    assert current and {k for s in calm.sample() for k in s["params"]} == case_keys - current
 
 
 def test_a_vehicle_file_is_found_beside_the_spec_as_missions_are(tmp_path, monkeypatch) -> None:
