@@ -44,8 +44,9 @@ def _twin(job: tuple[dict[str, Any], dict[str, Any]]) -> dict[str, Any]:
     return run_scenario({**record, "params": params}, common)
 
 
-def _records(spec: Path, config: Path | None, suffix: str) -> Path:
-    """out/SPEC{suffix}.jsonl, flown now by `wpt sweep` (resumed if it is there)."""
+def sweep_records(spec: Path, config: Path | None, suffix: str) -> Path:
+    """out/SPEC{suffix}.jsonl, flown now by `wpt sweep` (resumed if it is there; its progress
+    on stderr, its summary left to the study's table)."""
     out = ROOT / "out" / f"{spec.stem}{suffix}.jsonl"
     out.parent.mkdir(exist_ok=True)
     extra = [] if config is None else ["--config", str(config)]
@@ -54,6 +55,7 @@ def _records(spec: Path, config: Path | None, suffix: str) -> Path:
         cwd=ROOT,
         check=True,
         timeout=1800,
+        stdout=subprocess.DEVNULL,
     )
     return out
 
@@ -107,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
         f"{'|w^-w| p50/p95 N':>17} {'saturated p50':>13} {'xtrack p95 m':>12} {'time p95 s':>10}"
     )
     for spec in specs:
-        paths = {name: _records(spec, cfg, suffix) for name, (cfg, suffix) in VARIANTS.items()}
+        paths = {name: sweep_records(spec, cfg, suffix) for name, (cfg, suffix) in VARIANTS.items()}
         twin = twins(spec, next(iter(paths.values())))
         _row("noise-free twin", study(f"{spec.stem} twins", twin, list(twin)))
         for name, path in paths.items():

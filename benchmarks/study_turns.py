@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.study_adaptation import _records
+from benchmarks.study_adaptation import sweep_records
 from tests.conftest import ROOT
 from wpt_service.analysis.scenario import _plant, _section
 from wpt_service.core.model import ActuatorCommand, Vehicle, load_vehicle
@@ -95,7 +95,7 @@ def main() -> None:
     )
     flown = {}
     for spec in SWEEPS:
-        c = columns(_records(spec, None, ""), rpm)
+        c = columns(sweep_records(spec, None, ""), rpm)
         flown[spec.stem] = c
         rho_c = _spearman(c["current_n"], c["xt"]) if np.ptp(c["current_n"]) else 0.0
         print(
