@@ -58,7 +58,7 @@ from wpt_service.core.guidance import (
     _switch,
     update_guidance,
 )
-from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, jit
+from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, copy_into, jit
 from wpt_service.core.layout import layout
 from wpt_service.core.model import (
     STATE_OK,
@@ -360,15 +360,6 @@ X_T, X_SUBSTEPS, X_TOP, X_ENV = _X["t"], _X["substeps"], _X["top"], _X["env"]
 
 
 @jit
-def _copy(dst: np.ndarray, src: np.ndarray) -> None:
-    """dst[:] = src for arrays of one length, element by element (a slice assignment compiles
-    numba's shape checks and their error messages, ~1 s of LLVM; views, not offsets, as the
-    arguments: numba compiles a kernel again for every constant int it is passed)."""
-    for i in range(len(dst)):
-        dst[i] = src[i]
-
-
-@jit
 def _switch_period(
     r: np.ndarray, state: np.ndarray, x: np.ndarray, wps: np.ndarray, first: int, t: float
 ) -> tuple[int, float, bool]:
@@ -384,9 +375,9 @@ def _switch_period(
         index0, state[ST_PSI_REFERENCE], anchored, wp, has_next, x[0:6]
     )
     r[REC_T], r[REC_REACHED], r[REC_E], r[REC_U_D] = t, reached, e, wps[index - first, 4]
-    _copy(r[REC_ETA : REC_ETA + 15], x[0:15])  # eta, nu, then the actuators' state (REC_ACTUAL)
+    copy_into(r[REC_ETA : REC_ETA + 15], x[0:15])  # eta, nu, then the actuators' state (REC_ACTUAL)
     if complete:
-        _copy(r[0:STATE_SIZE], state)
+        copy_into(r[0:STATE_SIZE], state)
         r[ST_INDEX], r[ST_PSI_REFERENCE], r[ST_ANCHORED] = index, psi_reference, 1.0
         r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2] = 0.0, 0.0, 0.0
         r[REC_COMPLETE], r[REC_V2], r[REC_LOS] = 1.0, math.nan, e
@@ -512,7 +503,7 @@ def _fly(
         command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard, shaping)
         controller = _anti_windup(cp, law, command[3], int_u, alpha234, w_hat, dt)
         _record_period(r, index, los, law, controller, command)
-        _copy(state, r[0:STATE_SIZE])
+        copy_into(state, r[0:STATE_SIZE])
         if not plant:
             continue
         # the plant over the period, the command held (plant.step), then its state checked

@@ -224,6 +224,15 @@ def j_inverse_transpose_apply(eta: np.ndarray, z: np.ndarray) -> np.ndarray:
 
 
 @jit
+def copy_into(dst: np.ndarray, src: np.ndarray) -> None:
+    """dst[:] = src[: len(dst)], element by element (a slice assignment compiles numba's shape
+    checks and their error messages, ~1 s of LLVM; views, not offsets, as the arguments:
+    numba compiles a kernel again for every constant int it is passed)."""
+    for i in range(len(dst)):
+        dst[i] = src[i]
+
+
+@jit
 def clip(x: float, lim: float) -> float:
     """x clipped to [-lim, lim] (Python's max/min: a NaN x gives lim)."""
     return max(-lim, min(lim, x))

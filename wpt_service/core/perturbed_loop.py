@@ -31,7 +31,6 @@ from wpt_service.core.autopilot import (
     ST_W_HAT,
     AutopilotState,
     FlightParams,
-    _copy,
     _fly,
     flight_params,
     state_vector,
@@ -54,7 +53,7 @@ from wpt_service.core.estimator import (
     _estimate,
     initial_estimate,
 )
-from wpt_service.core.kinematics import jit
+from wpt_service.core.kinematics import copy_into, jit
 from wpt_service.core.model import (
     STATE_OK,
     VehicleParams,
@@ -253,7 +252,7 @@ def _fly_block(
         xe = _what_the_controller_sees(fp.model, gains, s, x, xm, xe, seen, delays, errors[j],
                                        noisy, k, t0, t, dt, estimating, compensate)  # fmt: skip
         r = rec[j]
-        _copy(r, _fly(fp, s, xm, wps, 0, dt, 1, False)[0])
+        copy_into(r, _fly(fp, s, xm, wps, 0, dt, 1, False)[0])
         r[REC_T] = t
         for i in range(15):
             r[REC_ETA + i] = x[i]  # the truth

@@ -27,6 +27,7 @@ import numpy as np
 from wpt_service.core.kinematics import (
     clip,
     compiled_entry,
+    copy_into,
     eta_dot_into,
     j_inverse_apply_into,
     jit,
@@ -141,14 +142,6 @@ def _derivative_into(
 
 
 @jit
-def _copied(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
-    """dst with src's first len(dst) values, element by element (no shape checks)."""
-    for i in range(len(dst)):
-        dst[i] = src[i]
-    return dst
-
-
-@jit
 def _advance(
     prm: VehicleParams,
     x: np.ndarray,
@@ -167,7 +160,8 @@ def _advance(
     # one allocation: the state (the caller's x stays as it was), the stages' state, the
     # four slopes and the derivative's workspace (element by element, as model._n_vector)
     buf = np.empty(90 + DERIVATIVE_WORK)
-    x, xt = _copied(x, buf[0:15]), buf[15:30]
+    x_in, x, xt = x, buf[0:15], buf[15:30]
+    copy_into(x, x_in)
     k1, k2, k3, k4 = buf[30:45], buf[45:60], buf[60:75], buf[75:90]
     work = buf[90 : 90 + DERIVATIVE_WORK]
     for _ in range(substeps):
