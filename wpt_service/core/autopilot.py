@@ -40,6 +40,7 @@ from numba.experimental import structref
 
 from wpt_service.core.controller import (
     LAW_SIZE,
+    LAW_WORK,
     ControlLaw,
     ControllerConfig,
     ControllerParams,
@@ -477,6 +478,7 @@ def _fly(
     prm, cp = fp.model, fp.controller
     rec = np.zeros((periods, REC_SIZE))
     state = s[0:STATE_SIZE].copy()
+    law_work = np.empty(LAW_WORK)  # every period's law, packed into its record before the next
     done = 0
     for k in range(periods):
         r = rec[k]
@@ -498,7 +500,9 @@ def _fly(
         tau_actual = np.zeros(6)
         if not cp.exact:
             tau_actual = _actuator_wrench(prm, actual[0], actual[1], actual[2], u)
-        law = _control_law(prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual)
+        law = _control_law(
+            prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual, law_work
+        )
         shaping = fin_shaping(cp.command_filter_s, dt)
         command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard, shaping)
         controller = _anti_windup(cp, law, command[3], int_u, alpha234, w_hat, dt)

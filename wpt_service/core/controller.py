@@ -43,15 +43,16 @@ from wpt_service.core.guidance import (
 )
 from wpt_service.core.kinematics import (
     JIT_DISABLED,
-    j_inverse_apply,
-    j_inverse_transpose_apply,
+    copy_into,
+    j_inverse_apply_into,
+    j_inverse_transpose_apply_into,
     jit,
-    mat6_vec,
+    mat6_vec_into,
 )
 from wpt_service.core.model import (
     Vehicle,
     VehicleParams,
-    _n_vector,
+    _n_vector_into,
     _thrust,
     _torque,
     thrust,
@@ -297,6 +298,11 @@ LAW_ARRAYS = (
 _LAW_ENDS = np.cumsum([n for _, n in LAW_ARRAYS])
 _LAW_SLICES = tuple(slice(end - n, end) for (_, n), end in zip(LAW_ARRAYS, _LAW_ENDS))
 LAW_SIZE = int(_LAW_ENDS[-1])
+#: the floats of workspace _exact_resolution and _actuator_resolution take
+RESOLUTION_WORK = 60
+#: the floats of workspace _control_law takes: the law's arrays (LAW_SIZE), its intermediates
+#: (69), then the loop resolution's (RESOLUTION_WORK)
+LAW_WORK = LAW_SIZE + 69 + RESOLUTION_WORK
 
 
 def unpack_law(packed: np.ndarray, v2: float, v2_dot: float, d_int_u: float) -> ControlLaw:
@@ -321,8 +327,9 @@ def unpack_law(packed: np.ndarray, v2: float, v2_dot: float, d_int_u: float) -> 
 
 
 @jit
-def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """x with a x = b for a 3x3 a, by Cramer's rule (the one small joint solve per step)."""
+def _solve3(a: np.ndarray, b: np.ndarray) -> tuple[float, float, float]:
+    """x with a x = b for a 3x3 a, by Cramer's rule (the one small joint solve per step), as
+    three floats."""
     # cofactors c_ij of a
     c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
     c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
@@ -334,11 +341,11 @@ def _solve3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     c21 = a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]
     c22 = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
     det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
-    x = np.empty(3)
-    x[0] = (b[0] * c00 + b[1] * c10 + b[2] * c20) / det
-    x[1] = (b[0] * c01 + b[1] * c11 + b[2] * c21) / det
-    x[2] = (b[0] * c02 + b[1] * c12 + b[2] * c22) / det
-    return x
+    return (
+        (b[0] * c00 + b[1] * c10 + b[2] * c20) / det,
+        (b[0] * c01 + b[1] * c11 + b[2] * c21) / det,
+        (b[0] * c02 + b[1] * c12 + b[2] * c22) / det,
+    )
 
 
 @jit
@@ -369,42 +376,41 @@ def _exact_resolution(
     a0: np.ndarray,
     B: np.ndarray,
     kappa: float,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out: tuple[np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
+) -> None:
     """The "exact" loop resolution of _control_law (module docstring; docs/equations.md,
-    4.2): (tau, nu_dot, alpha_dot) of (36)-(39) from one 3x3 solve for tau_1,5,6, with
-    alpha_dot_1,5,6 = a0 + B nu1_dot (32) and M alpha_dot = tau - N + w_hat^b + s."""
+    4.2): (tau, nu_dot, alpha_dot) of (36)-(39) into `out` from one 3x3 solve for
+    tau_1,5,6, with alpha_dot_1,5,6 = a0 + B nu1_dot (32) and M alpha_dot = tau - N +
+    w_hat^b + s; work: RESOLUTION_WORK floats."""
     Minv, rows = prm.Minv, _ROWS_156
+    tau, nu_dot, alpha_dot = out
     # tau = E^T tau_156 with tau_2 = tau_6/x_r, tau_3 = -tau_5/x_s, tau_4 = kappa tau_1;
     # nu_dot = q0 + P^T tau_156 with P[j] = M^-1 E[j], q0 = M^-1 (w_hat^b - N)
-    E = np.zeros((3, 6))
+    E, P = work[0:18].reshape((3, 6)), work[18:36].reshape((3, 6))
+    for i in range(18):
+        work[i] = 0.0
     E[0, 0], E[0, 3] = 1.0, kappa
     E[1, 2], E[1, 4] = -1.0 / prm.dive_planes_x, 1.0
     E[2, 1], E[2, 5] = 1.0 / prm.rudder_x, 1.0
-    P = np.empty((3, 6))
     for j in range(3):
-        P_j = mat6_vec(Minv, E[j])
-        for i in range(6):
-            P[j, i] = P_j[i]
-    w_b_n = np.empty(6)  # vectors element by element (numba compiles each array expression)
-    for i in range(6):
+        mat6_vec_into(Minv, E[j], P[j])
+    w_b_n, q0 = work[36:42], work[42:48]
+    for i in range(6):  # vectors element by element (numba compiles each array expression)
         w_b_n[i] = w_b[i] - n[i]
-    q0 = mat6_vec(Minv, w_b_n)
+    mat6_vec_into(Minv, w_b_n, q0)
     # rows 1, 5, 6 of alpha_dot = nu_dot + M^-1 s must equal a0 + B nu1_dot
-    lhs = np.empty((3, 3))
-    rhs = np.empty(3)
+    lhs, rhs = work[48:57].reshape((3, 3)), work[57:60]
     for i in range(3):
         ri = rows[i]
         for j in range(3):
             lhs[i, j] = P[j, ri] - (B[i, 0] * P[j, 0] + B[i, 1] * P[j, 1] + B[i, 2] * P[j, 2])
         rhs[i] = a0[i] - Minv_s[ri] - q0[ri] + B[i, 0] * q0[0] + B[i, 1] * q0[1] + B[i, 2] * q0[2]
-    t156 = _solve3(lhs, rhs)
-    t1, t5, t6 = t156[0], t156[1], t156[2]
-    tau, nu_dot, alpha_dot = np.empty(6), np.empty(6), np.empty(6)
+    t1, t5, t6 = _solve3(lhs, rhs)
     for i in range(6):
         tau[i] = t1 * E[0, i] + t5 * E[1, i] + t6 * E[2, i]
         nu_dot[i] = q0[i] + t1 * P[0, i] + t5 * P[1, i] + t6 * P[2, i]
         alpha_dot[i] = nu_dot[i] + Minv_s[i]
-    return tau, nu_dot, alpha_dot
 
 
 @jit
@@ -418,23 +424,25 @@ def _actuator_resolution(
     a0: np.ndarray,
     B: np.ndarray,
     tau_actual: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    out: tuple[np.ndarray, np.ndarray, np.ndarray],
+    work: np.ndarray,
+) -> None:
     """The "actuator" loop resolution of _control_law (module docstring): tau_2..4 and nu_dot
-    (2) from the actuators' actual wrench, then (32), (39) and (36)-(38) explicitly; returns
-    (tau, nu_dot, alpha_dot)."""
+    (2) from the actuators' actual wrench, then (32), (39) and (36)-(38) explicitly, into
+    `out` = (tau, nu_dot, alpha_dot); work: RESOLUTION_WORK floats."""
     M, rows = prm.M, _ROWS_156
-    f = np.empty(6)  # vectors element by element (numba compiles each array expression)
+    tau, nu_dot, alpha_dot = out
+    f = work[0:6]  # vectors element by element (numba compiles each array expression)
     for i in range(6):
         f[i] = tau_actual[i] + w_b[i] - n[i]
-    nu_dot = mat6_vec(prm.Minv, f)  # (2)
-    alpha_dot = np.empty(6)
+    mat6_vec_into(prm.Minv, f, nu_dot)  # (2)
     for i in range(3):
         alpha_dot[rows[i]] = a0[i] + (
             B[i, 0] * nu_dot[0] + B[i, 1] * nu_dot[1] + B[i, 2] * nu_dot[2]
         )
     # (39), rows 2-4: M[1:4, 1:4] alpha_dot[1:4] = (-n + tau + w_hat^b + c z2)[1:4]
     #                 - M[1:4, (0, 4, 5)] alpha_dot[(0, 4, 5)]
-    rhs39 = np.empty(3)
+    rhs39, m234 = work[6:9], work[9:18].reshape((3, 3))
     for j in range(3):
         i = j + 1
         rhs39[j] = (
@@ -443,13 +451,30 @@ def _actuator_resolution(
             - M[i, 4] * alpha_dot[4]
             - M[i, 5] * alpha_dot[5]
         )
-    alpha_dot[1], alpha_dot[2], alpha_dot[3] = _solve3(M[1:4, 1:4].copy(), rhs39)
-    M_alpha_dot = mat6_vec(M, alpha_dot)
+    for i in range(3):  # M[1:4, 1:4]
+        for j in range(3):
+            m234[i, j] = M[1 + i, 1 + j]
+    alpha_dot[1], alpha_dot[2], alpha_dot[3] = _solve3(m234, rhs39)
+    M_alpha_dot = work[18:24]
+    mat6_vec_into(M, alpha_dot, M_alpha_dot)
     # (36)-(38): tau_i = n_i + e_i^T M alpha_dot - s_i - w_hat^b_i, i in 1, 5, 6
-    tau = tau_actual.copy()
+    copy_into(tau, tau_actual)
     for i in rows:
         tau[i] = n[i] + M_alpha_dot[i] - s[i] - w_b[i]
-    return tau, nu_dot, alpha_dot
+
+
+@jit
+def _update_law(
+    cp: ControllerParams, eta: np.ndarray, z2: np.ndarray, d_w_hat: np.ndarray, work: np.ndarray
+) -> None:
+    """(41) into d_w_hat: d/dt w_hat = Gamma J^-T(eta) z2 (zeros when cp.adapt is off);
+    work: 6 floats."""
+    for i in range(6):
+        d_w_hat[i] = 0.0
+    if cp.adapt:
+        j_inverse_transpose_apply_into(eta, z2, work)
+        for i in range(6):
+            d_w_hat[i] = cp.gamma[i] * work[i]
 
 
 @jit
@@ -465,35 +490,40 @@ def _control_law(
     u_d: float,
     kappa: float,
     tau_actual: np.ndarray,
+    work: np.ndarray,
 ) -> ControlLaw:
-    """Kernel of control_law: (17), (31)-(32), (36)-(39) and (41) at one state."""
+    """Kernel of control_law: (17), (31)-(32), (36)-(39) and (41) at one state. work:
+    LAW_WORK floats, which the law's arrays are views of (its first LAW_SIZE, as pack_law
+    lays them out) and its intermediates use: the autopilot's kernel passes one workspace
+    for every period and packs each period's law before the next."""
     M, Minv, k, c = prm.M, prm.Minv, cp.k, cp.c
+    # the law's arrays (LAW_ARRAYS' order), then the intermediates
+    tau, z1, z2, alpha = work[0:6], work[6:9], work[9:15], work[15:21]
+    alpha_dot, nu_dot, d_alpha234, d_w_hat = work[21:27], work[27:33], work[33:36], work[36:42]
+    a0, B, s, n = work[42:45], work[45:54].reshape((3, 3)), work[54:60], work[60:66]
+    w_b, Minv_s, j_z2, z1_sq = work[66:72], work[72:78], work[78:84], work[84:87]
+    z2_sq, m_z2, n_work = work[87:93], work[93:99], work[99:111]
+    resolution_work = work[111:LAW_WORK]
     phi, theta, psi = eta[3], eta[4], eta[5]
     u, p, q, r = nu[0], nu[3], nu[4], nu[5]
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(theta), math.sin(theta)
 
     # z1 = (int u~, theta~, psi~) (17) and its derivative from the Euler rates (8)-(10) of nu
-    z1 = np.empty(3)
     z1[0], z1[1], z1[2] = int_u, theta - los.theta_d, psi - los.psi_d
     phi_dot = p + sf * st / ct * q + cf * st / ct * r
     theta_dot = cf * q - sf * r
     psi_dot = (sf * q + cf * r) / ct
-    z1_dot = np.empty(3)
-    z1_dot[0] = u - u_d
-    z1_dot[1] = theta_dot - los.theta_d_dot
-    z1_dot[2] = psi_dot - los.psi_d_dot
+    z1_dot = (u - u_d, theta_dot - los.theta_d_dot, psi_dot - los.psi_d_dot)
 
     # (32): alpha_1,5,6 = A(phi, theta) b, b = (u_d, theta_d_dot, psi_d_dot) - K z1
     b0, b1, b2 = u_d - k[0] * z1[0], los.theta_d_dot - k[1] * z1[1], los.psi_d_dot - k[2] * z1[2]
     a22, a23, a32, a33 = cf, ct * sf, -sf, ct * cf
-    alpha = np.empty(6)
     alpha[0] = b0
     alpha[1], alpha[2], alpha[3] = alpha234[0], alpha234[1], alpha234[2]  # states of (39)
     alpha[4] = a22 * b1 + a23 * b2
     alpha[5] = a32 * b1 + a33 * b2
     # vectors element by element below (numba compiles each array expression, ~0.1 s apiece)
-    z2 = np.empty(6)
     for i in range(6):
         z2[i] = nu[i] - alpha[i]  # (31)
 
@@ -502,41 +532,38 @@ def _control_law(
     da32, da33 = -cf * phi_dot, -st * theta_dot * cf - ct * sf * phi_dot
     bd0 = -k[0] * z1_dot[0]  # u_d is piecewise constant
     bd1, bd2 = los.theta_dd0 - k[1] * z1_dot[1], los.psi_dd0 - k[2] * z1_dot[2]
-    a0 = np.empty(3)
     a0[0] = bd0
     a0[1] = da22 * b1 + da23 * b2 + a22 * bd1 + a23 * bd2
     a0[2] = da32 * b1 + da33 * b2 + a32 * bd1 + a33 * bd2
-    B = np.zeros((3, 3))
     for j in range(3):
+        B[0, j] = 0.0
         B[1, j] = a22 * los.g_theta[j] + a23 * los.g_psi[j]
         B[2, j] = a32 * los.g_theta[j] + a33 * los.g_psi[j]
 
     # s = C z2 + F^T z1: with it, (36)-(39) all read M alpha_dot = tau - N + w_hat^b + s
-    s = np.empty(6)
     for i in range(6):
         s[i] = c[i] * z2[i]
     s[0] += z1[0]
     s[4] += cf * z1[1] + sf / ct * z1[2]
     s[5] += -sf * z1[1] + cf / ct * z1[2]
-    n = _n_vector(prm, eta, nu)  # N(eta, nu) of (34)
-    w_b = j_inverse_apply(eta, w_hat)  # w_hat^b = J^-1(eta) w_hat, (41)
-    Minv_s = mat6_vec(Minv, s)
+    _n_vector_into(prm, eta, nu, n, n_work)  # N(eta, nu) of (34)
+    j_inverse_apply_into(eta, w_hat, w_b)  # w_hat^b = J^-1(eta) w_hat, (41)
+    mat6_vec_into(Minv, s, Minv_s)
 
+    out = (tau, nu_dot, alpha_dot)
     if cp.exact:  # docs/equations.md, 4.2
-        tau, nu_dot, alpha_dot = _exact_resolution(prm, n, w_b, Minv_s, a0, B, kappa)
+        _exact_resolution(prm, n, w_b, Minv_s, a0, B, kappa, out, resolution_work)
     else:
-        tau, nu_dot, alpha_dot = _actuator_resolution(prm, c, z2, s, n, w_b, a0, B, tau_actual)
+        _actuator_resolution(prm, c, z2, s, n, w_b, a0, B, tau_actual, out, resolution_work)
 
-    d_w_hat = np.zeros(6)
-    if cp.adapt:  # (41): d/dt w_hat = Gamma J^-T(eta) z2
-        j_z2 = j_inverse_transpose_apply(eta, z2)
-        for i in range(6):
-            d_w_hat[i] = cp.gamma[i] * j_z2[i]
-    z1_sq, z2_sq = np.empty(3), np.empty(6)  # z1 * z1, z2 * z2
-    for i in range(3):
+    _update_law(cp, eta, z2, d_w_hat, j_z2)
+    for i in range(3):  # z1 * z1, z2 * z2
         z1_sq[i] = z1[i] * z1[i]
     for i in range(6):
         z2_sq[i] = z2[i] * z2[i]
+    mat6_vec_into(M, z2, m_z2)
+    for i in range(3):  # (39)
+        d_alpha234[i] = alpha_dot[1 + i]
     return ControlLaw(
         tau,
         z1,
@@ -544,10 +571,10 @@ def _control_law(
         alpha,
         alpha_dot,
         nu_dot,
-        0.5 * (z1 @ z1) + 0.5 * (z2 @ mat6_vec(M, z2)),  # V2 of (34)
+        0.5 * (z1 @ z1) + 0.5 * (z2 @ m_z2),  # V2 of (34)
         float(-(k @ z1_sq) - (c @ z2_sq)),  # V2_dot nominal, (40): -z1^T K z1 - z2^T C z2
         z1_dot[0],  # d/dt int u~ = u - u_d
-        alpha_dot[1:4].copy(),  # (39)
+        d_alpha234,
         d_w_hat,
     )
 
@@ -618,4 +645,5 @@ def control_law(
         float(u_d),
         float(kappa),
         _ZERO6 if tau_actual is None else np.asarray(tau_actual, dtype=np.float64),
+        np.empty(LAW_WORK),  # its own: the law's arrays are views of it
     )

@@ -120,10 +120,6 @@ def mat3_apply(
 
 if JIT_DISABLED:  # plain Python: numpy's product, not a Python double loop
 
-    def mat6_vec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """a @ x for a 6x6 matrix and a 6-vector."""
-        return a @ x
-
     def mat6_vec_into(a: np.ndarray, x: np.ndarray, out: np.ndarray) -> None:
         """out[:] = a @ x for a 6x6 matrix and 6-vectors."""
         out[:] = a @ x
@@ -146,15 +142,8 @@ else:
             out[i] = s
 
     @jit
-    def mat6_vec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
-        """a @ x for a 6x6 matrix and a 6-vector (mat6_vec_into, in a new array)."""
-        out = np.empty(6)
-        mat6_vec_into(a, x, out)
-        return out
-
-    @jit
     def mat6_row_vec(a: np.ndarray, i: int, x: np.ndarray) -> float:
-        """mat6_vec(a, x)[i], the same sum in the same order, without the array (each small
+        """(a @ x)[i] as mat6_vec_into sums it, in the same order, without the array (each small
         array is a heap allocation, ~30 ns, measured)."""
         s = 0.0
         for j in range(6):
@@ -162,7 +151,7 @@ else:
         return s
 
 
-def eta_dot(eta: Sequence[float], nu: Sequence[float]) -> np.ndarray:
+def eta_dot(eta: Sequence[float] | np.ndarray, nu: Sequence[float] | np.ndarray) -> np.ndarray:
     """Eq. (1): eta_dot = J(eta) nu (eta_dot_into, in a new array; for Python callers)."""
     out = np.empty(6)
     eta_dot_into(np.asarray(eta, dtype=np.float64), np.asarray(nu, dtype=np.float64), out)
@@ -186,11 +175,12 @@ def eta_dot_into(eta: np.ndarray, nu: np.ndarray, out: np.ndarray) -> None:
     out[5] = sf / ct * q + cf / ct * r  # (10)
 
 
-@jit
-def j_inverse_apply(eta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """J^-1(eta) w, eq. (2) (j_inverse_apply_into, in a new array)."""
+def j_inverse_apply(
+    eta: Sequence[float] | np.ndarray, w: Sequence[float] | np.ndarray
+) -> np.ndarray:
+    """J^-1(eta) w, eq. (2) (j_inverse_apply_into, in a new array; for Python callers)."""
     out = np.empty(6)
-    j_inverse_apply_into(eta, w, out)
+    j_inverse_apply_into(np.asarray(eta, dtype=np.float64), np.asarray(w, dtype=np.float64), out)
     return out
 
 
@@ -209,18 +199,17 @@ def j_inverse_apply_into(eta: np.ndarray, w: np.ndarray, out: np.ndarray) -> Non
 
 
 @jit
-def j_inverse_transpose_apply(eta: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """J^-T(eta) z = (R z_1, T^-T z_2), used by the update law (41): d/dt w_hat = Gamma J^-T z2."""
+def j_inverse_transpose_apply_into(eta: np.ndarray, z: np.ndarray, out: np.ndarray) -> None:
+    """J^-T(eta) z = (R z_1, T^-T z_2) into out, used by the update law (41):
+    d/dt w_hat = Gamma J^-T z2. out must not be z."""
     R = rotation_rows(eta[3], eta[4], eta[5])
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
-    out = np.empty(6)
     for i in range(3):
         out[i] = R[i][0] * z[0] + R[i][1] * z[1] + R[i][2] * z[2]  # (R^T)^T = R
     out[3] = z[3]
     out[4] = cf * z[4] - sf * z[5]
     out[5] = -st * z[3] + ct * sf * z[4] + ct * cf * z[5]
-    return out
 
 
 @jit

@@ -434,12 +434,12 @@ def _add_m2c(out: np.ndarray, m: np.ndarray, x: np.ndarray, translational: bool)
         out[5] += u * a1 - v * a0
 
 
-# The plant's derivative writes into arrays it is given (the `_into` kernels), a workspace
-# allocated once per RK4 step: each small array is a heap allocation, ~30 ns, and one
-# derivative made twelve. The allocating forms wrap them, the same sums in the same order.
+# The kernels write into arrays they are given (the `_into` kernels): the plant's RK4 step
+# and the control law each allocate one workspace, since each small array is a heap
+# allocation, ~30 ns, and one derivative made twelve. The allocating forms (plain Python, for
+# the public functions below) wrap them: the same sums in the same order.
 
 
-@jit
 def _coriolis(prm: VehicleParams, nu: np.ndarray, nu_r: np.ndarray) -> np.ndarray:
     """C(nu) nu of (2) (_coriolis_into, in a new array)."""
     out = np.empty(6)
@@ -457,7 +457,6 @@ def _coriolis_into(prm: VehicleParams, nu: np.ndarray, nu_r: np.ndarray, out: np
     _add_m2c(out, prm.M_A, nu_r, prm.coriolis_munk_moment)
 
 
-@jit
 def _damping(prm: VehicleParams, nu: np.ndarray) -> np.ndarray:
     """D(nu) nu of (2) (_damping_into, in a new array)."""
     out = np.empty(6)
@@ -478,7 +477,6 @@ def _damping_into(prm: VehicleParams, nu: np.ndarray, out: np.ndarray) -> None:
         out[i] = d_lin + au * lift + prm.damping_quadratic[i] * abs(nu[i]) * nu[i]
 
 
-@jit
 def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
     """g(eta) of (2) (_restoring_into, in a new array)."""
     out = np.empty(6)
@@ -509,13 +507,25 @@ def _restoring_into(prm: VehicleParams, eta: np.ndarray, out: np.ndarray) -> Non
     out[5] = -dx * ct * sf - dy * st
 
 
-@jit
 def _n_vector(prm: VehicleParams, eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
-    """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39) (N, N m)."""
-    n, d, g = _coriolis(prm, nu, nu), _damping(prm, nu), _restoring(prm, eta)
+    """N(eta, nu) of (35)-(39) (_n_vector_into, in a new array)."""
+    n = np.empty(6)
+    _n_vector_into(prm, eta, nu, n, np.empty(12))
+    return n
+
+
+@jit
+def _n_vector_into(
+    prm: VehicleParams, eta: np.ndarray, nu: np.ndarray, n: np.ndarray, work: np.ndarray
+) -> None:
+    """N(eta, nu) = C(nu) nu + D(nu) nu + g(eta), the n_i of (35)-(39) (N, N m), into n;
+    work: 12 floats."""
+    d, g = work[0:6], work[6:12]
+    _coriolis_into(prm, nu, nu, n)
+    _damping_into(prm, nu, d)
+    _restoring_into(prm, eta, g)
     for i in range(6):  # element by element: numba compiles an array expression in ~0.1 s
         n[i] = n[i] + d[i] + g[i]
-    return n
 
 
 #: the floats of workspace _nu_dot_into and _nu_dot_in_current_into take
@@ -541,13 +551,9 @@ def _nu_dot_into(
     part of the paper's model: it is the simulator's unmodelled disturbance.
     """
     if current_ned[0] == 0.0 and current_ned[1] == 0.0 and current_ned[2] == 0.0:
-        # N = C nu + D nu + g (as _n_vector), then tau + w_b - N, element by element
-        n, d, g, f = work[0:6], work[6:12], work[12:18], work[18:24]
-        _coriolis_into(prm, nu, nu, n)
-        _damping_into(prm, nu, d)
-        _restoring_into(prm, eta, g)
-        for i in range(6):
-            n[i] = n[i] + d[i] + g[i]
+        # N = C nu + D nu + g, then tau + w_b - N, element by element
+        n, f = work[0:6], work[18:24]
+        _n_vector_into(prm, eta, nu, n, work[6:18])
         for i in range(6):
             f[i] = tau[i] + w_b[i] - n[i]
         mat6_vec_into(prm.Minv, f, out)
