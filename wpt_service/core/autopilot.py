@@ -66,7 +66,7 @@ from wpt_service.core.model import (
     ActuatorCommand,
     Vehicle,
     VehicleParams,
-    _actuator_wrench,
+    _actuator_wrench_into,
     _implausible,
     _rpm_for_thrust,
     make_frozen,
@@ -475,12 +475,42 @@ def _fly(
     plant the actuators' state is x's (loop "actuator"); with it the last command, as
     `autopilot_step` without `actual`.
     """
-    prm, cp = fp.model, fp.controller
     rec = np.zeros((periods, REC_SIZE))
-    state = s[0:STATE_SIZE].copy()
-    law_work = np.empty(LAW_WORK)  # every period's law, packed into its record before the next
+    done = _fly_into(fp, s, x, wps, first, dt, plant, rec, np.empty(FLY_WORK))
+    return rec[:done]
+
+
+#: the floats of workspace _fly_into takes: the autopilot's state, the law's workspace
+#: (controller.LAW_WORK) and the actuators' wrench
+FLY_WORK = STATE_SIZE + LAW_WORK + 6
+
+
+@jit
+def _fly_into(
+    fp: FlightParams,
+    s: np.ndarray,
+    x: np.ndarray,
+    wps: np.ndarray,
+    first: int,
+    dt: float,
+    plant: bool,
+    rec: np.ndarray,
+    work: np.ndarray,
+) -> int:
+    """_fly into rec (one row per period, len(rec) periods at most, zeros where a period
+    writes nothing), with work (FLY_WORK floats) for its intermediates; returns the periods
+    flown. The perturbed loop flies one period at a time straight into its own record."""
+    prm, cp = fp.model, fp.controller
+    state = work[0:STATE_SIZE]
+    copy_into(state, s)
+    # every period's law, packed into its record before the next; the actuators' wrench
+    # (loop "actuator"; unused by "exact")
+    law_work = work[STATE_SIZE : STATE_SIZE + LAW_WORK]
+    tau_actual = work[STATE_SIZE + LAW_WORK : FLY_WORK]
+    for i in range(6):
+        tau_actual[i] = 0.0
     done = 0
-    for k in range(periods):
+    for k in range(len(rec)):
         r = rec[k]
         done = k + 1
         t = x[X_T] if plant else 0.0
@@ -491,15 +521,12 @@ def _fly(
         previous = (state[ST_COMMAND], state[ST_COMMAND + 1], state[ST_COMMAND + 2])
         actual = previous if plant else (x[12], x[13], x[14])
         int_u, alpha234, w_hat = state[ST_INT_U], state[4:7], state[7:13]
-        target = wps[index - first]
-        los = _los(
-            np.array((target[0], target[1], target[2])), eta, nu, psi_reference, cp.theta_max
-        )
+        target = wps[index - first]  # (north, east, down, radius, speed)
+        los = _los(target[0:3], eta, nu, psi_reference, cp.theta_max)
         u_d, u = target[4], nu[0]
         kappa = _roll_per_thrust(prm, previous[0], u)
-        tau_actual = np.zeros(6)
         if not cp.exact:
-            tau_actual = _actuator_wrench(prm, actual[0], actual[1], actual[2], u)
+            _actuator_wrench_into(prm, actual[0], actual[1], actual[2], u, tau_actual)
         law = _control_law(
             prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual, law_work
         )
@@ -520,7 +547,7 @@ def _fly(
         if _implausible(x, x[X_TOP]) != STATE_OK:
             r[REC_DIVERGED] = 1.0
             break
-    return rec[:done]
+    return done
 
 
 def state_vector(state: AutopilotState) -> np.ndarray:

@@ -9,7 +9,7 @@ simulator"). The estimator here is what AUV stacks run between the two:
 
 - predict, every control period dt: x_hat <- x_hat + dt f(x_hat, command, w_hat), f the
   model's eq. (1)-(2) with the controller's model, its last command and its w_hat (plant.py's
-  _derivative; the actuators taken at the command);
+  _derivative_into; the actuators taken at the command);
 - correct, when a new measurement y has arrived: its pose is carried forward over its age d
   (the sample's time against the estimate's: latency) by the kinematics (1) at the
   estimate, eta_y + d J(eta_hat) nu_hat, its velocities taken as measured; then
@@ -56,7 +56,7 @@ import numpy as np
 
 from wpt_service.core.kinematics import clip, compiled_entry, jit, unwrap_near
 from wpt_service.core.model import Vehicle, VehicleParams
-from wpt_service.core.plant import _derivative
+from wpt_service.core.plant import DERIVATIVE_WORK, _derivative_into
 from wpt_service.core.sensors import NavigationErrors, white_sigmas
 
 #: The model's acceleration error the velocity channels allow for, m/s^2 (surge, sway, heave)
@@ -192,13 +192,16 @@ def _estimate(
     y the newest measurement of (eta, nu) that has arrived, taken at t_sample; command (rpm,
     rudder, dive) the last one sent; w_hat (6, inertial) the controller's. Returns the
     estimate at t (a new array)."""
-    x15 = np.empty(15)
+    # one allocation for the plant's state at the estimate, no current, its derivative and
+    # the derivative's workspace (plant._derivative_into)
+    buf = np.empty(33 + DERIVATIVE_WORK)
+    x15, zero, f = buf[0:15], buf[15:18], buf[18:33]
     for i in range(12):
         x15[i] = x[i]
     for i in range(3):
         x15[12 + i] = command[i]
-    zero = np.zeros(3)
-    f = _derivative(prm, x15, command, w_hat, zero)  # eq. (1)-(2) at the estimate
+        zero[i] = 0.0
+    _derivative_into(prm, x15, command, w_hat, zero, f, buf[33 : 33 + DERIVATIVE_WORK])  # (1)-(2)
     out = x.copy()
     for i in range(12):
         out[i] = x[i] + dt * f[i]

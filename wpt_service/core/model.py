@@ -641,7 +641,6 @@ def _rpm_for_thrust(prm: VehicleParams, t_des: float, u: float) -> float:
     return 60.0 * (-b + math.sqrt(b * b + 4.0 * prm.propeller_kt0 * t)) / (2.0 * prm.propeller_kt0)
 
 
-@jit
 def _actuator_wrench(
     prm: VehicleParams, n_rpm: float, d_r: float, d_s: float, u: float
 ) -> np.ndarray:

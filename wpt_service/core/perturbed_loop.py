@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from wpt_service.core.autopilot import (
+    FLY_WORK,
     REC_COMPLETE,
     REC_DIVERGED,
     REC_ETA,
@@ -31,7 +32,7 @@ from wpt_service.core.autopilot import (
     ST_W_HAT,
     AutopilotState,
     FlightParams,
-    _fly,
+    _fly_into,
     flight_params,
     state_vector,
 )
@@ -53,7 +54,7 @@ from wpt_service.core.estimator import (
     _estimate,
     initial_estimate,
 )
-from wpt_service.core.kinematics import copy_into, jit
+from wpt_service.core.kinematics import jit
 from wpt_service.core.model import (
     STATE_OK,
     VehicleParams,
@@ -240,19 +241,20 @@ def _fly_block(
     `errors` of the period, when `noisy`) into `seen`; the newest that has arrived
     (`delays`: sensors.seen_indices) to the controller, or to the estimator (estimator.py
     `_estimate`, the first period taking the measurement itself), whose estimate the
-    controller then sees; one period of the autopilot's kernel (autopilot._fly, no plant) on
+    controller then sees; one period of the autopilot's kernel (autopilot._fly_into, no plant) on
     it, its record row in `rec` with the truth; the plant step (plant._advance) on the truth
     under the period's environment (envs: w (6) then the current (3)); the state checked
     (model._implausible). x is advanced in place. Stops after the period that completes the
     mission or whose step leaves an implausible state (REC_DIVERGED set). Returns (periods
     flown, t, the autopilot's state (the last row), the estimate)."""
+    work = np.empty(FLY_WORK)  # the autopilot kernel's (autopilot._fly_into), every period
     done = 0
     for j in range(len(rec)):
         k = k0 + j
         xe = _what_the_controller_sees(fp.model, gains, s, x, xm, xe, seen, delays, errors[j],
                                        noisy, k, t0, t, dt, estimating, compensate)  # fmt: skip
-        r = rec[j]
-        copy_into(r, _fly(fp, s, xm, wps, 0, dt, 1, False)[0])
+        r = rec[j]  # zeros: _fly_into writes this period into it, with `work`
+        _fly_into(fp, s, xm, wps, 0, dt, False, rec[j : j + 1], work)
         r[REC_T] = t
         for i in range(15):
             r[REC_ETA + i] = x[i]  # the truth

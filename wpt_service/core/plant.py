@@ -96,7 +96,6 @@ def _saturate(prm: VehicleParams, cmd: tuple[float, float, float]) -> np.ndarray
 DERIVATIVE_WORK = 12 + NU_DOT_WORK
 
 
-@jit
 def _derivative(
     prm: VehicleParams, x: np.ndarray, cmd: np.ndarray, w: np.ndarray, current: np.ndarray
 ) -> np.ndarray:
