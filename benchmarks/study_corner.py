@@ -47,17 +47,22 @@ def sway_yaw_eigenvalues(veh: Vehicle) -> np.ndarray:
     return np.linalg.eigvals(jac)
 
 
-def full_rudder_turn_rate(veh: Vehicle) -> float:
-    """Steady yaw rate (deg/s) after 60 s with the rudder at its limit, at the rpm that holds
-    U straight (open loop)."""
-    rpm = 0.0
+def cruise_rpm(veh: Vehicle) -> float:
+    """The lowest rpm (of 200 between 100 and the maximum) that holds veh at U or faster after
+    10 s straight (open loop); 0 if none does."""
     for trial in np.linspace(100.0, veh.propeller.max_rpm, 200):
         s = PlantState(nu=(U, 0, 0, 0, 0, 0), rpm=float(trial))
         for _ in range(500):
             s = step(s, ActuatorCommand(rpm=float(trial)), 0.02, veh)
         if s.nu[0] >= U:
-            rpm = float(trial)
-            break
+            return float(trial)
+    return 0.0
+
+
+def full_rudder_turn_rate(veh: Vehicle) -> float:
+    """Steady yaw rate (deg/s) after 60 s with the rudder at its limit, at the rpm that holds
+    U straight (open loop)."""
+    rpm = cruise_rpm(veh)
     cmd = ActuatorCommand(rpm=rpm, rudder=veh.rudder.max_angle)
     s = PlantState(nu=(U, 0, 0, 0, 0, 0), rpm=rpm)
     for _ in range(3000):

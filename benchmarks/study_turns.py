@@ -24,27 +24,14 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks.study_adaptation import sweep_records
+from benchmarks.study_corner import U, cruise_rpm
 from tests.conftest import ROOT
-from wpt_service.analysis.scenario import _plant, _section
-from wpt_service.core.model import ActuatorCommand, Vehicle, load_vehicle
+from wpt_service.core.model import ActuatorCommand, Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.plant import PlantState, step
 
 SWEEPS = (ROOT / "sweeps" / "case_study.toml", ROOT / "sweeps" / "no_current.toml")
-U = 2.0  # m/s: the case study's cruise speed
 DT = 0.02  # s
 BINS_M = (0.0, 18.0, 22.0, 26.0, math.inf)  # turn radius bins of the second table, m
-
-
-def cruise_rpm(veh: Vehicle) -> float:
-    """The lowest rpm (of 200 between 100 and the maximum) that holds veh at U or faster
-    after 10 s straight (open loop)."""
-    for trial in np.linspace(100.0, veh.propeller.max_rpm, 200):
-        s = PlantState(nu=(U, 0, 0, 0, 0, 0), rpm=float(trial))
-        for _ in range(500):
-            s = step(s, ActuatorCommand(rpm=float(trial)), DT, veh)
-        if s.nu[0] >= U:
-            return float(trial)
-    return float(veh.propeller.max_rpm)
 
 
 def turn_radius(plant: Vehicle, rpm: float) -> float:
@@ -67,10 +54,11 @@ def columns(path: Path, rpm: float) -> dict[str, np.ndarray]:
     turn radius, the current's north component."""
     recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     recs.sort(key=lambda r: r["id"])
-    radius = []
+    nominal, radius = load_vehicle("nps-auv2"), []
     for r in recs:
-        scales = tuple(sorted(_section(r["params"], "plant_scale.").items()))
-        radius.append(turn_radius(_plant("nps-auv2", scales), rpm))
+        prefix = "plant_scale."
+        scales = {k[len(prefix) :]: v for k, v in r["params"].items() if k.startswith(prefix)}
+        radius.append(turn_radius(scaled_vehicle(nominal, scales) if scales else nominal, rpm))
     res = [r["result"] for r in recs]
     return {
         "complete": np.array([bool(x.get("complete")) for x in res]),

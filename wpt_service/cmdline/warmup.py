@@ -218,7 +218,9 @@ def _exercise_fly_callees() -> None:
     ap._switch_period(row, state, x, wps, 0, 0.0)
     law = unpack_law(np.zeros(LAW_SIZE), 0.0, 0.0, 0.0)
     command = ap._allocate(veh.p, law.tau, 1.0, (0.0, 0.0, 0.0), 0.02, 0.5, 1.0)
-    controller = ap._anti_windup(cp, law, command[3], 0.0, state[4:7], state[7:13], 0.02)
+    a, w = ap.ST_ALPHA234, ap.ST_W_HAT
+    alpha234, w_hat = state[a : a + 3], state[w : w + 6]
+    controller = ap._anti_windup(cp, law, command[3], 0.0, alpha234, w_hat, 0.02)
     ap._record_period(row, 0, los, law, controller, command)
     _implausible(x, 2.0)
 

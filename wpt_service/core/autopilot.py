@@ -108,11 +108,21 @@ class AutopilotState:
         f = kernel[0][0:ST_COMMAND].tolist()
         self.__dict__["guidance"] = make_frozen(
             GuidanceState,
-            {"index": int(f[ST_INDEX]), "psi_reference": f[1], "complete": False, "anchored": True},
+            {
+                "index": int(f[ST_INDEX]),
+                "psi_reference": f[ST_PSI_REFERENCE],
+                "complete": False,
+                "anchored": True,
+            },
         )
+        a, w = ST_ALPHA234, ST_W_HAT
         self.__dict__["controller"] = make_frozen(
             ControllerState,
-            {"int_u": f[3], "alpha234": (f[4], f[5], f[6]), "w_hat": tuple(f[7:13])},
+            {
+                "int_u": f[ST_INT_U],
+                "alpha234": (f[a], f[a + 1], f[a + 2]),
+                "w_hat": tuple(f[w : w + 6]),
+            },
         )
         return self.__dict__[name]
 
@@ -520,7 +530,8 @@ def _fly_into(
         eta, nu = x[0:6], x[6:12]
         previous = (state[ST_COMMAND], state[ST_COMMAND + 1], state[ST_COMMAND + 2])
         actual = previous if plant else (x[12], x[13], x[14])
-        int_u, alpha234, w_hat = state[ST_INT_U], state[4:7], state[7:13]
+        int_u = state[ST_INT_U]
+        alpha234, w_hat = state[ST_ALPHA234 : ST_ALPHA234 + 3], state[ST_W_HAT : ST_W_HAT + 6]
         target = wps[index - first]  # (north, east, down, radius, speed)
         los = _los(target[0:3], eta, nu, psi_reference, cp.theta_max)
         u_d, u = target[4], nu[0]

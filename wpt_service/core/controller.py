@@ -49,6 +49,7 @@ from wpt_service.core.kinematics import (
     jit,
     mat6_vec_into,
 )
+from wpt_service.core.layout import layout
 from wpt_service.core.model import (
     Vehicle,
     VehicleParams,
@@ -298,11 +299,21 @@ LAW_ARRAYS = (
 _LAW_ENDS = np.cumsum([n for _, n in LAW_ARRAYS])
 _LAW_SLICES = tuple(slice(end - n, end) for (_, n), end in zip(LAW_ARRAYS, _LAW_ENDS))
 LAW_SIZE = int(_LAW_ENDS[-1])
-#: the floats of workspace _exact_resolution and _actuator_resolution take
+#: the floats of workspace _exact_resolution takes (the larger; _actuator_resolution's 24)
 RESOLUTION_WORK = 60
-#: the floats of workspace _control_law takes: the law's arrays (LAW_SIZE), its intermediates
-#: (69), then the loop resolution's (RESOLUTION_WORK)
-LAW_WORK = LAW_SIZE + 69 + RESOLUTION_WORK
+# _control_law's workspace (layout.py): the law's arrays first, as pack_law lays them out
+# (LAW_ARRAYS), then its intermediates and the loop resolution's workspace
+_LW, LAW_WORK = layout((
+    *LAW_ARRAYS,
+    ("a0", 3), ("B", 9), ("s", 6), ("n", 6), ("w_b", 6), ("Minv_s", 6), ("j_z2", 6),
+    ("z1_sq", 3), ("z2_sq", 6), ("m_z2", 6), ("n_work", 12), ("resolution", RESOLUTION_WORK),
+))  # fmt: skip
+LW_TAU, LW_Z1, LW_Z2, LW_ALPHA = _LW["tau"], _LW["z1"], _LW["z2"], _LW["alpha"]
+LW_ALPHA_DOT, LW_NU_DOT = _LW["alpha_dot"], _LW["nu_dot"]
+LW_D_ALPHA234, LW_D_W_HAT = _LW["d_alpha234"], _LW["d_w_hat"]
+LW_A0, LW_B, LW_S, LW_N, LW_W_B = _LW["a0"], _LW["B"], _LW["s"], _LW["n"], _LW["w_b"]
+LW_MINV_S, LW_J_Z2, LW_Z1_SQ, LW_Z2_SQ = _LW["Minv_s"], _LW["j_z2"], _LW["z1_sq"], _LW["z2_sq"]
+LW_M_Z2, LW_N_WORK, LW_RESOLUTION = _LW["m_z2"], _LW["n_work"], _LW["resolution"]
 
 
 def unpack_law(packed: np.ndarray, v2: float, v2_dot: float, d_int_u: float) -> ControlLaw:
@@ -497,13 +508,17 @@ def _control_law(
     lays them out) and its intermediates use: the autopilot's kernel passes one workspace
     for every period and packs each period's law before the next."""
     M, Minv, k, c = prm.M, prm.Minv, cp.k, cp.c
-    # the law's arrays (LAW_ARRAYS' order), then the intermediates
-    tau, z1, z2, alpha = work[0:6], work[6:9], work[9:15], work[15:21]
-    alpha_dot, nu_dot, d_alpha234, d_w_hat = work[21:27], work[27:33], work[33:36], work[36:42]
-    a0, B, s, n = work[42:45], work[45:54].reshape((3, 3)), work[54:60], work[60:66]
-    w_b, Minv_s, j_z2, z1_sq = work[66:72], work[72:78], work[78:84], work[84:87]
-    z2_sq, m_z2, n_work = work[87:93], work[93:99], work[99:111]
-    resolution_work = work[111:LAW_WORK]
+    # the law's arrays, then the intermediates (LW_*)
+    tau, z1, z2 = work[LW_TAU : LW_TAU + 6], work[LW_Z1 : LW_Z1 + 3], work[LW_Z2 : LW_Z2 + 6]
+    alpha, alpha_dot = work[LW_ALPHA : LW_ALPHA + 6], work[LW_ALPHA_DOT : LW_ALPHA_DOT + 6]
+    nu_dot, d_w_hat = work[LW_NU_DOT : LW_NU_DOT + 6], work[LW_D_W_HAT : LW_D_W_HAT + 6]
+    d_alpha234 = work[LW_D_ALPHA234 : LW_D_ALPHA234 + 3]
+    a0, B = work[LW_A0 : LW_A0 + 3], work[LW_B : LW_B + 9].reshape((3, 3))
+    s, n, w_b = work[LW_S : LW_S + 6], work[LW_N : LW_N + 6], work[LW_W_B : LW_W_B + 6]
+    Minv_s, j_z2 = work[LW_MINV_S : LW_MINV_S + 6], work[LW_J_Z2 : LW_J_Z2 + 6]
+    z1_sq, z2_sq = work[LW_Z1_SQ : LW_Z1_SQ + 3], work[LW_Z2_SQ : LW_Z2_SQ + 6]
+    m_z2, n_work = work[LW_M_Z2 : LW_M_Z2 + 6], work[LW_N_WORK : LW_N_WORK + 12]
+    resolution_work = work[LW_RESOLUTION:LAW_WORK]
     phi, theta, psi = eta[3], eta[4], eta[5]
     u, p, q, r = nu[0], nu[3], nu[4], nu[5]
     cf, sf = math.cos(phi), math.sin(phi)

@@ -136,13 +136,13 @@ class Vehicle:
     m: np.ndarray
     m_inv: np.ndarray
     table: VehicleTable  # the file's checked values, for scaled copies and `wpt vehicle check`
-    lift: tuple[float, ...]  # [damping] d_yv ... d_kp (LIFT_KEYS), for `p`
 
     @cached_property
     def p(self) -> VehicleParams:
         """The same parameters by name, for the kernels (vehicle_params), built when first
         read: a process that only checks a vehicle (`wpt sweep`'s parent) loads no kernel."""
-        return vehicle_params(self.sections, self.lift, self.m_rb, self.m_a, self.m, self.m_inv)
+        lift = tuple(getattr(self.sections["damping"], k) for k in LIFT_KEYS)
+        return vehicle_params(self.sections, lift, self.m_rb, self.m_a, self.m, self.m_inv)
 
     def __getattr__(self, section: str) -> Section:
         sections = self.__dict__.get("sections")
@@ -313,7 +313,6 @@ def vehicle_from_table(t: VehicleTable, where: str) -> Vehicle:
         m=m_total,
         m_inv=m_inv,
         table=t,
-        lift=lift,
     )
 
 
@@ -475,13 +474,6 @@ def _damping_into(prm: VehicleParams, nu: np.ndarray, out: np.ndarray) -> None:
         d_lin = (prm.damping_linear[i] + prm.damping_linear_low_speed[i] * fade) * nu[i]
         lift = mat6_row_vec(prm.D_lift, i, nu)  # (D_lift nu)_i
         out[i] = d_lin + au * lift + prm.damping_quadratic[i] * abs(nu[i]) * nu[i]
-
-
-def _restoring(prm: VehicleParams, eta: np.ndarray) -> np.ndarray:
-    """g(eta) of (2) (_restoring_into, in a new array)."""
-    out = np.empty(6)
-    _restoring_into(prm, eta, out)
-    return out
 
 
 @jit
