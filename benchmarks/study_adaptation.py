@@ -2,10 +2,12 @@
 adaptation [SPEC.toml ...]`.
 
 Each sweep (by default sweeps/noise_only.toml and sweeps/case_study.toml) is flown, or
-resumed, twice: on the state estimate (the default, into out/SPEC.jsonl) and on the raw
+resumed, three times: on the state estimate (the default, into out/SPEC.jsonl), on the raw
 navigation (benchmarks/configs/raw_navigation.toml, into out/SPEC.raw.jsonl: the controller
-as it was before the estimator). Then for each scenario its noise-free twin is flown
-with the spec's own settings (vehicle, duration, rate, paths): the same seed, mismatch,
+as it was before the estimator), and on the estimate with the turns anticipated
+(benchmarks/configs/turn_anticipation.toml, into out/SPEC.turns.jsonl). Then for each
+scenario its noise-free twin is flown with the spec's own settings (vehicle, duration, rate,
+paths) and the variant's guidance: the same seed, mismatch,
 current and sea, with perfect navigation (no `navigation.*` parameter). What ŵ should have
 learned in a scenario is what its twin learned: with a current or a mismatched plant, ŵ
 rightly absorbs them as well as w. The table gives |ŵ - ŵ_twin| over the forces, and for
@@ -31,6 +33,7 @@ SWEEPS = (ROOT / "sweeps" / "noise_only.toml", ROOT / "sweeps" / "case_study.tom
 VARIANTS = {
     "raw navigation": (ROOT / "benchmarks" / "configs" / "raw_navigation.toml", ".raw"),
     "state estimate": (None, ""),
+    "turns anticipated": (ROOT / "benchmarks" / "configs" / "turn_anticipation.toml", ".turns"),
 }
 
 
@@ -60,12 +63,14 @@ def sweep_records(spec: Path, config: Path | None, suffix: str) -> Path:
     return out
 
 
-def twins(spec: Path, path: Path) -> list[dict[str, Any]]:
-    """The twin of each record in `path`, in id order (perfect navigation: no estimator runs,
-    so one set of twins serves every variant)."""
+def twins(spec: Path, path: Path, config: Path | None = None) -> list[dict[str, Any]]:
+    """The twin of each record in `path`, in id order, flown with `config`'s settings (as
+    `wpt sweep --config`; perfect navigation runs no estimator, so the variants that differ
+    only in the estimator share their twins)."""
     from wpt_service.analysis.sweep_spec import read_spec
+    from wpt_service.cli.sweep import sweep_settings
 
-    common = read_spec(spec).common
+    common, _ = sweep_settings(config, read_spec(spec).common, "")
     recs = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
     with get_context("spawn").Pool(2) as pool:
         return pool.map(_twin, [(r, common) for r in sorted(recs, key=lambda r: r["id"])])
@@ -105,20 +110,34 @@ def main(argv: list[str] | None = None) -> None:
     specs = [Path(a) for a in argv or []] or list(SWEEPS)
     print("adaptation under noisy navigation: each scenario against its noise-free twin")
     print(
-        f"{'records':<34} {'flown on':<15} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
+        f"{'records':<34} {'flown on':<17} {'complete':>9} {'|w^-w^twin| p50/p95 N':>22} "
         f"{'|w^-w| p50/p95 N':>17} {'saturated p50':>13} {'xtrack p95 m':>12} {'time p95 s':>10}"
     )
     for spec in specs:
-        paths = {name: sweep_records(spec, cfg, suffix) for name, (cfg, suffix) in VARIANTS.items()}
-        twin = twins(spec, next(iter(paths.values())))
-        _row("noise-free twin", study(f"{spec.stem} twins", twin, list(twin)))
-        for name, path in paths.items():
-            _row(name, study(path, twin))
+        flown: dict[str, list[dict[str, Any]]] = {}  # twins by their guidance settings
+        for name, (cfg, suffix) in VARIANTS.items():
+            path = sweep_records(spec, cfg, suffix)
+            key = _guidance(cfg)
+            if key not in flown:
+                flown[key] = twins(spec, path, cfg)
+                twin_name = f"{spec.stem}{suffix if key else ''} twins"
+                _row("noise-free twin", study(twin_name, flown[key], list(flown[key])))
+            _row(name, study(path, flown[key]))
+
+
+def _guidance(config: Path | None) -> str:
+    """The [guidance] settings of a variant's configuration, as text ("": none)."""
+    if config is None:
+        return ""
+    from wpt_service.cli.config import read_config_file
+
+    given = read_config_file(config)
+    return ", ".join(f"{k} = {v}" for k, v in sorted(given.items()) if k.startswith("guidance."))
 
 
 def _row(name: str, s: dict[str, Any]) -> None:
     print(
-        f"{Path(s['records']).name:<34} {name:<15} {s['complete']:>4}/{s['scenarios']:<4} "
+        f"{Path(s['records']).name:<34} {name:<17} {s['complete']:>4}/{s['scenarios']:<4} "
         f"{s['w_hat_vs_twin_n'][0]:>10.1f} /{s['w_hat_vs_twin_n'][1]:>8.1f}  "
         f"{s['w_hat_vs_w_n'][0]:>7.1f} /{s['w_hat_vs_w_n'][1]:>7.1f} "
         f"{s['saturated'][0]:>13.1%} {s['max_cross_track_m'][1]:>12.1f} "

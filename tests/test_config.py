@@ -164,3 +164,15 @@ def test_simulate_surfaces_at_the_end_when_configured(tmp_path: Path) -> None:
     assert main(["simulate", str(plan), "--config", str(f), "--json", str(out)]) == 0
     wps = json.loads(out.read_text())["waypoints"]
     assert len(wps) == 2 and wps[1]["ned_m"][2] == 0.0 and wps[1]["reached"]
+
+
+def test_the_turn_radius_reaches_wpt_run_and_a_negative_one_is_refused(tmp_path: Path) -> None:
+    from wpt_service.cli.config import service_settings
+
+    assert service_settings(conf_for(), 5.0, None).turn_radius == 0.0  # the paper's switching
+    f = write(tmp_path, "[guidance]\nturn_radius_m = 15.1\n")
+    assert service_settings(conf_for("--config", str(f)), 5.0, None).turn_radius == 15.1
+    bad = write(tmp_path, "[guidance]\nturn_radius_m = -1.0\n")
+    with pytest.raises(BadInputError, match=r"guidance\.turn_radius_m") as err:
+        conf_for("--config", str(bad))
+    assert str(bad) in str(err.value)

@@ -256,3 +256,17 @@ def test_a_ground_station_sees_every_way_point_reached_and_the_mission_complete(
     assert currents[-1] == (6, mavlink.MISSION_STATE_COMPLETE)
     # the vehicle keeps saying COMPLETE after the flight (HOLD, disarmed)
     assert vehicle.mission.mission_current().mission_state == mavlink.MISSION_STATE_COMPLETE
+
+
+def test_with_a_turn_radius_a_corner_is_reached_where_its_turn_begins() -> None:
+    """[guidance] turn_radius_m: the right-angle corner's sphere widened to where a 15.1 m
+    turn begins, the vehicle's mission as uploaded (param2 untouched)."""
+    w = world()
+    corner = waypoint_items([(60.0, 0.0, 2.0), (60.0, 60.0, 2.0)], DEFAULT_ORIGIN, speed=2.0)
+    svc = Service(w.link, VEH, default_config(VEH), corner, clock=w.clock,
+                  settings=ServiceSettings(turn_radius=15.1))  # fmt: skip
+    assert svc.run() is True
+    assert [wp.acceptance_radius for wp in svc.waypoints] == [pytest.approx(15.1), 4.0]
+    assert same_items(w.vehicle.mission.mission, corner)
+    assert len(svc.events) == 2
+    assert 10.0 < svc.events[0].distance <= 15.1 and svc.events[1].distance <= 4.0

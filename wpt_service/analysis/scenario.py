@@ -18,7 +18,11 @@ from wpt_service.core.closed_loop import FlightSpec
 from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
 from wpt_service.core.estimator import EstimatorConfig
-from wpt_service.core.guidance import Waypoint
+from wpt_service.core.guidance import (
+    DEFAULT_ACCEPTANCE_RADIUS_M,
+    DEFAULT_THETA_MAX_RAD,
+    Waypoint,
+)
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
@@ -43,8 +47,19 @@ def _plant(name: str, scales: tuple[tuple[str, float], ...]) -> Vehicle:
 
 
 @lru_cache(maxsize=32)
-def _mission(path: str) -> tuple[list[Waypoint], tuple[float, float, float]]:
-    flight = prepare_flight(read_mission(path))  # the defaults: 4 m spheres, then stop
+def _mission(
+    path: str, guidance: tuple[tuple[str, Any], ...] = (), theta_max: float = DEFAULT_THETA_MAX_RAD
+) -> tuple[list[Waypoint], tuple[float, float, float]]:
+    """The flight of a mission file, with the sweep's [guidance] overrides (cli.sweep's
+    GUIDANCE_KEYS; none: 4 m spheres, the paper's switching, then stop)."""
+    g = dict(guidance)
+    flight = prepare_flight(
+        read_mission(path),
+        acceptance_radius=g.get("acceptance_radius_m", DEFAULT_ACCEPTANCE_RADIUS_M),
+        end_of_mission=g.get("end_of_mission", "stop"),
+        theta_max=theta_max,
+        turn_radius=g.get("turn_radius_m", 0.0),
+    )
     return flight.waypoints, flight.home
 
 
@@ -123,7 +138,8 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     estimator = EstimatorConfig(**common.get("estimator", {}))
     scales = tuple(sorted(_section(params, "plant_scale.").items()))
     mission = str(Path(common["base"]) / params["mission"])
-    waypoints, home = _mission(mission)
+    guidance = tuple(sorted(common.get("guidance", {}).items()))
+    waypoints, home = _mission(mission, guidance, cfg.theta_max)
     w = tuple(params.get("disturbance_n", (0.0,) * 6))
     cur = params.get("current_mps")
     env = Environment(w, None if cur is None else tuple(cur))

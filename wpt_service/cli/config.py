@@ -220,6 +220,17 @@ SETTINGS: tuple[Setting, ...] = (
     ),
     Setting(
         "guidance",
+        "turn_radius_m",
+        "m",
+        0.0,
+        "number0",
+        "turn anticipation: each corner's sphere widened to R tan(dchi/2), where a turn of "
+        "this radius onto the next leg begins (wpt vehicle check gives the vehicle's turning "
+        "circle); 0: the paper's switching, on the sphere alone",
+        most=10000.0,
+    ),
+    Setting(
+        "guidance",
         "end_of_mission",
         "",
         "stop",
@@ -483,6 +494,7 @@ def service_settings(
         stale_after=conf["service.stale_telemetry_s"],
         acceptance_radius=conf["guidance.acceptance_radius_m"],
         end_of_mission=conf["guidance.end_of_mission"],
+        turn_radius=conf["guidance.turn_radius_m"],
         **extra,
     )
 

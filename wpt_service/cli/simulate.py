@@ -84,7 +84,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     cfg = controller_config(conf, veh)
     estimator = EstimatorConfig(**estimator_settings(conf))
     flight = prepare_flight(mission, origin, conf["guidance.acceptance_radius_m"],
-                            conf["guidance.end_of_mission"], cfg.theta_max)  # fmt: skip
+                            conf["guidance.end_of_mission"], cfg.theta_max,
+                            conf["guidance.turn_radius_m"])  # fmt: skip
     waypoints, home = flight.waypoints, flight.home
     problem = range_problem(home[0], home[1], "the plan's home", origin)
     if problem is not None:
@@ -116,7 +117,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["vehicle"] = veh.name
     summary["plant"] = plant.name
     against = "" if plant is veh else f" against the plant {plant.name}"
-    print(f"{args.mission}: {veh.name}{against}, {cfg.loop} loop, gains {cfg.gains.rule}")
+    turns = conf["guidance.turn_radius_m"]
+    anticipated = f", turns anticipated (R = {turns:g} m)" if turns > 0 else ""
+    print(f"{args.mission}: {veh.name}{against}, {cfg.loop} loop, gains {cfg.gains.rule}"
+          f"{anticipated}")  # fmt: skip
     if res.diverged_at is not None:
         print(
             f"wpt: diverged at t = {res.diverged_at:.2f} s ({res.diverged_because}); no summary",

@@ -97,8 +97,9 @@ def register(sub: Any) -> None:
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="the controller's and the estimator's settings for every scenario (the "
-        "[controller] and [estimator] sections of wpt's configuration: wpt config show); "
+        help="the controller's, the estimator's and the guidance's settings for every "
+        "scenario (the [controller], [estimator] and [guidance] sections of wpt's "
+        "configuration: wpt config show); "
         "the records remember it, so a resume with another configuration is refused",
     )
     p.add_argument(
@@ -182,12 +183,18 @@ def prepare_kernels(args: argparse.Namespace) -> None:
         warm_up("all", stderr_notifier("wpt sweep"))
 
 
+#: the sections of wpt's configuration a sweep's --config may set
+SWEEP_SECTIONS = ("controller", "estimator", "guidance")
+#: [guidance]'s keys, each a keyword of analysis.scenario's flight preparation
+GUIDANCE_KEYS = ("acceptance_radius_m", "end_of_mission", "turn_radius_m")
+
+
 def sweep_settings(
     config: Path | None, common: dict[str, Any], digest: str
 ) -> tuple[dict[str, Any], str]:
-    """The scenarios' shared settings with --config's [controller] and [estimator] (their
-    overrides of the defaults), and the records' digest: the spec's, with the settings'
-    own when a configuration changes anything."""
+    """The scenarios' shared settings with --config's [controller], [estimator] and
+    [guidance] (their overrides of the defaults), and the records' digest: the spec's, with
+    the settings' own when a configuration changes anything."""
     if config is None:
         return common, digest
     from dataclasses import fields
@@ -202,11 +209,12 @@ def sweep_settings(
     from wpt_service.core.model import load_vehicle
 
     given = read_config_file(config)
-    elsewhere = [k for k in given if k.split(".")[0] not in ("controller", "estimator")]
+    elsewhere = [k for k in given if k.split(".")[0] not in SWEEP_SECTIONS]
     if elsewhere:
         raise BadInputError(
-            f"{config}: {elsewhere[0]} does not apply to a sweep (only [controller] and "
-            "[estimator] do; the spec's [sweep] table sets the rate and the duration)"
+            f"{config}: {elsewhere[0]} does not apply to a sweep (only [controller], "
+            "[estimator] and [guidance] do; the spec's [sweep] table sets the rate and the "
+            "duration)"
         )
     conf = resolve(argparse.Namespace(config=config))
     veh = load_vehicle(common["vehicle"])
@@ -216,11 +224,19 @@ def sweep_settings(
         for f in fields(cfg)
         if getattr(cfg, f.name) != getattr(base, f.name)
     }
-    default = estimator_settings(resolve(argparse.Namespace()))
+    defaults = resolve(argparse.Namespace())
+    default = estimator_settings(defaults)
     estimator = {k: v for k, v in estimator_settings(conf).items() if default.get(k) != v}
-    if not controller and not estimator:
+    guidance = {
+        k: conf[f"guidance.{k}"]
+        for k in GUIDANCE_KEYS
+        if conf[f"guidance.{k}"] != defaults[f"guidance.{k}"]
+    }
+    if not controller and not estimator and not guidance:
         return common, digest
-    settings = {"controller": controller, "estimator": estimator}
+    settings: dict[str, Any] = {"controller": controller, "estimator": estimator}
+    if guidance:  # (absent otherwise: the digests of configurations without one unchanged)
+        settings["guidance"] = guidance
     key = hashlib.sha256(repr(sorted(settings.items())).encode()).hexdigest()[:8]
     return {**common, **settings}, f"{digest}+{key}"
 

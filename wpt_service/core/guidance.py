@@ -257,3 +257,50 @@ def update_guidance(
     )
     gs = GuidanceState(index, psi_reference, complete, True)
     return gs, None if reached < 0 else GuidanceEvent(reached=reached, t=t, distance=e)
+
+
+def turn_advance(
+    before: Sequence[float], at: Sequence[float], after: Sequence[float], turn_radius: float
+) -> float:
+    """How far before the way-point `at` a turn of radius `turn_radius` (m) from the leg
+    before -> at onto the leg at -> after begins, m: R tan(dchi / 2), dchi the horizontal
+    course change, where a circle of radius R touches both legs (the fillet of Beard & McLain,
+    *Small Unmanned Aircraft*, 2012, Sec. 11.2.2; a ship's "wheel-over" point). At most half
+    of either leg's horizontal length, so that the turn fits between its neighbours; 0 where
+    either leg has no horizontal length (a pure depth change) or the course goes straight on.
+    """
+    ax, ay = at[0] - before[0], at[1] - before[1]
+    bx, by = after[0] - at[0], after[1] - at[1]
+    la, lb = math.hypot(ax, ay), math.hypot(bx, by)
+    if turn_radius <= 0.0 or la < 1e-9 or lb < 1e-9:
+        return 0.0
+    dchi = abs(math.atan2(ax * by - ay * bx, ax * bx + ay * by))  # in [0, pi]
+    if dchi >= math.pi - 1e-9:  # a reversal: no circle touches both legs
+        return 0.5 * min(la, lb)
+    return min(turn_radius * math.tan(0.5 * dchi), 0.5 * la, 0.5 * lb)
+
+
+def anticipate_turns(
+    waypoints: Sequence[Waypoint], turn_radius: float, start: Sequence[float]
+) -> list[Waypoint]:
+    """Turn anticipation: each way-point's sphere of acceptance widened to the distance
+    (turn_advance) at which a turn of radius `turn_radius` (m) onto the next leg begins, so
+    the switch of update_guidance comes before the corner instead of after it. The paper
+    switches on the sphere alone (Sec. V); a vehicle whose turning radius is larger than its
+    sphere then turns after the way-point and overshoots the next leg by about that radius
+    less the sphere (docs/robustness.md). The first leg starts at `start` (north, east, m);
+    the last way-point has no next leg and keeps its sphere; no sphere shrinks. 0: the
+    paper's switching, the way-points returned as they are.
+    """
+    if not turn_radius > 0.0:
+        return list(waypoints)
+    out = []
+    for i, wp in enumerate(waypoints):
+        if i + 1 == len(waypoints):
+            out.append(wp)
+            break
+        before = start if i == 0 else waypoints[i - 1].position
+        advance = turn_advance(before, wp.position, waypoints[i + 1].position, turn_radius)
+        radius = max(wp.acceptance_radius, advance)
+        out.append(wp if radius == wp.acceptance_radius else replace(wp, acceptance_radius=radius))
+    return out

@@ -67,6 +67,8 @@ class ServiceSettings:
     stale_after: float = STALE_S  # s of wall clock without ODOMETRY: neutral setpoint
     acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M  # m, for items that give none
     end_of_mission: str = "stop"  # or "surface" first (missions.END_ACTIONS)
+    #: m, turn anticipation (guidance.anticipate_turns); 0: the paper's switching
+    turn_radius: float = 0.0
     #: u_d until a DO_CHANGE_SPEED: the mission file's cruise speed (a vehicle's mission does
     #: not carry one: flying the vehicle's own mission, the default)
     cruise_speed: float = DEFAULT_SPEED_MPS  # m/s

@@ -217,7 +217,7 @@ class SetupPhase(ServiceBase):
         )
         self.waypoints = prepare_flight(
             mission, origin, self.settings.acceptance_radius, self.settings.end_of_mission,
-            self.cfg.theta_max,
+            self.cfg.theta_max, self.settings.turn_radius,
         ).waypoints  # fmt: skip
         if not self.waypoints:
             raise ServiceError("the mission has no way-points")

@@ -24,6 +24,7 @@ from wpt_service.core.guidance import (
     DEFAULT_SPEED_MPS,
     DEFAULT_THETA_MAX_RAD,
     Waypoint,
+    anticipate_turns,
 )
 from wpt_service.core.input_file import parse_json, read_bytes, read_text
 from wpt_service.wire.codec import mavlink
@@ -630,12 +631,15 @@ def prepare_flight(
     acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M,
     end_of_mission: str = "stop",
     theta_max: float = DEFAULT_THETA_MAX_RAD,
+    turn_radius: float = 0.0,
 ) -> PreparedFlight:
     """Plan -> the flight: the one conversion `wpt simulate`, `wpt run`, `wpt sweep`, `wpt
     vehicle check` and `wpt plot` share. The local frame is centred on the plan's home unless
     `origin` is given; way-points whose item gives no radius get `acceptance_radius`; with
     end_of_mission "surface" a last way-point at the surface (surface_waypoint, within the
-    LOS pitch limit theta_max, rad), a one-way-point mission heading on from home."""
+    LOS pitch limit theta_max, rad), a one-way-point mission heading on from home. With a
+    turn_radius (m, > 0) each corner's sphere is widened to where a turn of that radius
+    begins (guidance.anticipate_turns, the first leg from home); 0: the paper's spheres."""
     if end_of_mission not in END_ACTIONS:
         raise ValueError(f"end_of_mission must be one of {END_ACTIONS}, not {end_of_mission!r}")
     org = (float(origin[0]), float(origin[1])) if origin is not None else mission.home[0:2]
@@ -643,6 +647,7 @@ def prepare_flight(
     home = to_ned(mission.home[0], mission.home[1], 0.0, org)
     if waypoints and end_of_mission == "surface":
         waypoints.append(surface_waypoint(waypoints, home, theta_max))
+    waypoints = anticipate_turns(waypoints, turn_radius, home)
     return PreparedFlight(waypoints, (home[0], home[1], home[2]), (org[0], org[1]))
 
 
