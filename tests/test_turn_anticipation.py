@@ -62,8 +62,9 @@ def test_the_last_way_point_keeps_its_sphere_and_no_sphere_shrinks() -> None:
     out = anticipate_turns(wps, 15.0, (0.0, 0.0, 0.0))
     # the first corner widened to R tan(45 deg); the second's own 30 m is already wider
     assert [w.acceptance_radius for w in out] == [pytest.approx(15.0), 30.0, 4.0]
-    assert out[1] is wps[1] and out[2] is wps[2]
-    assert (out[0].position, out[0].speed, out[0].seq) == (wps[0].position, 2.0, -1)
+    assert [(w.position, w.speed, w.seq) for w in out] == [(w.position, 2.0, -1) for w in wps]
+    # passing abeam reaches every way-point after the first, along the leg into it
+    assert [w.abeam for w in out] == [(0.0, 0.0), (0.0, 1.0), (-1.0, 0.0)]
 
 
 def test_the_first_leg_starts_at_the_start() -> None:
@@ -75,6 +76,23 @@ def test_the_first_leg_starts_at_the_start() -> None:
 def test_without_a_turn_radius_the_way_points_are_the_papers() -> None:
     wps = [Waypoint(100, 0, 5), Waypoint(100, 100, 5)]
     assert all(a is b for a, b in zip(anticipate_turns(wps, 0.0, (0, 0, 0)), wps, strict=True))
+
+
+def test_a_way_point_passed_abeam_is_reached_only_with_its_abeam_direction() -> None:
+    from wpt_service.core.guidance import GuidanceState, update_guidance
+
+    # 10 m north of the leg's end, 30 m to the side: outside the sphere, past the plane
+    eta = (110.0, 30.0, 5.0, 0.0, 0.0, 0.0)
+    plain = [Waypoint(100, 0, 5), Waypoint(200, 0, 5)]
+    _, event = update_guidance(GuidanceState(), plain, eta)
+    assert event is None
+    abeam = [Waypoint(100, 0, 5, abeam=(1.0, 0.0)), Waypoint(200, 0, 5)]
+    state, event = update_guidance(GuidanceState(), abeam, eta)
+    assert event is not None and event.reached == 0 and state.index == 1
+    assert event.distance == pytest.approx(math.hypot(10.0, 30.0))
+    # short of the plane: not yet
+    _, event = update_guidance(GuidanceState(), abeam, (90.0, 30.0, 5.0, 0.0, 0.0, 0.0))
+    assert event is None
 
 
 def test_prepare_flight_widens_the_corners_of_the_case_study_only_when_asked() -> None:
@@ -109,6 +127,19 @@ def test_the_case_study_with_its_turns_anticipated_still_learns_w_and_ends_soone
     # each corner way-point is reached (its event sent) at its widened sphere
     radii = [w["passing_distance_m"] for w in turns["waypoints"]]
     assert radii[2] > 10.0 and radii[-1] <= 4.0
+
+
+def test_an_early_switch_on_short_legs_reaches_the_next_way_point_abeam_not_circling() -> None:
+    """Two 25 m legs at a right angle from rest at 1.5 m/s: switched 12.5 m before the corner,
+    nps-auv2 overshoots while its yaw rate builds and would circle the last way-point outside
+    its 4 m sphere (docs/equations.md 4.11); passing abeam of it ends the mission."""
+    veh = load_vehicle("nps-auv2")
+    wps = anticipate_turns([Waypoint(25, 0, 2), Waypoint(25, 25, 2)], NPS_TURN_RADIUS_M, (0, 0, 0))
+    start = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+    spec = FlightSpec(veh, veh, default_config(veh), wps, start, Environment(), duration=200)
+    s = summarize(run_closed_loop(spec))
+    assert s["reached"] == 2 and s["sim_time_s"] < 60.0
+    assert s["waypoints"][1]["passing_distance_m"] > 4.0  # abeam, not in the sphere
 
 
 def test_a_sweep_config_may_set_the_turn_radius(tmp_path: Path) -> None:

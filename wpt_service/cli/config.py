@@ -225,8 +225,9 @@ SETTINGS: tuple[Setting, ...] = (
         0.0,
         "number0",
         "turn anticipation: each corner's sphere widened to R tan(dchi/2), where a turn of "
-        "this radius onto the next leg begins (wpt vehicle check gives the vehicle's turning "
-        "circle); 0: the paper's switching, on the sphere alone",
+        "this radius onto the next leg begins, and a way-point passed abeam reached (wpt "
+        "vehicle check gives the vehicle's turning circle); 0: the paper's switching, on the "
+        "sphere alone",
         most=10000.0,
     ),
     Setting(

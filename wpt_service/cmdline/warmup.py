@@ -204,7 +204,7 @@ def _exercise_fly_callees() -> None:
 
     from wpt_service.core import autopilot as ap
     from wpt_service.core.controller import LAW_SIZE, default_config, roll_per_thrust, unpack_law
-    from wpt_service.core.guidance import LosAngles
+    from wpt_service.core.guidance import LosAngles, Waypoint
     from wpt_service.core.model import _implausible, actuator_wrench, load_vehicle
 
     veh = load_vehicle("nps-auv2")
@@ -214,7 +214,7 @@ def _exercise_fly_callees() -> None:
     actuator_wrench(veh, 100.0, 0.0, 0.0, 1.0)
     row, state, x = np.zeros(ap.REC_SIZE), np.zeros(ap.STATE_SIZE), np.zeros(ap.X_SIZE)
     x[6] = 1.0
-    wps = np.array(((10.0, 0.0, 2.0, 2.0, 1.0),))
+    wps = np.array((Waypoint(10.0, 0.0, 2.0, 2.0, 1.0)._floats,))
     ap._switch_period(row, state, x, wps, 0, 0.0)
     law = unpack_law(np.zeros(LAW_SIZE), 0.0, 0.0, 0.0)
     command = ap._allocate(veh.p, law.tau, 1.0, (0.0, 0.0, 0.0), 0.02, 0.5, 1.0)

@@ -51,6 +51,7 @@ from wpt_service.core.controller import (
     unpack_law,
 )
 from wpt_service.core.guidance import (
+    WAYPOINT_FLOATS,
     GuidanceEvent,
     GuidanceState,
     LosAngles,
@@ -380,7 +381,8 @@ def _switch_period(
     kept). Returns (index, psi_reference, complete)."""
     index0 = int(state[ST_INDEX])
     i0 = index0 - first
-    wp = (wps[i0, 0], wps[i0, 1], wps[i0, 2], wps[i0, 3], wps[i0, 4])
+    row = wps[i0]
+    wp = (row[0], row[1], row[2], row[3], row[4], row[5], row[6])  # Waypoint._floats
     anchored, has_next = state[ST_ANCHORED] != 0.0, i0 + 1 < len(wps)
     index, psi_reference, complete, reached, e = _switch(
         index0, state[ST_PSI_REFERENCE], anchored, wp, has_next, x[0:6]
@@ -480,10 +482,10 @@ def _fly(
 
     s: the autopilot's state (ST_*), e.g. the previous period's record (the last record holds
     the state the flight ends in). x: (eta, nu, the actuators' state) (15); with `plant` the
-    plant's vector (X_*), which the flight advances in place. wps: the way-points (north,
-    east, down, acceptance radius, speed; Waypoint._floats) from index `first` on. Without the
-    plant the actuators' state is x's (loop "actuator"); with it the last command, as
-    `autopilot_step` without `actual`.
+    plant's vector (X_*), which the flight advances in place. wps: the way-points
+    (Waypoint._floats: north, east, down, acceptance radius, speed, abeam) from index `first`
+    on. Without the plant the actuators' state is x's (loop "actuator"); with it the last
+    command, as `autopilot_step` without `actual`.
     """
     rec = np.zeros((periods, REC_SIZE))
     done = _fly_into(fp, s, x, wps, first, dt, plant, rec, np.empty(FLY_WORK))
@@ -585,7 +587,8 @@ def _flight(veh: Vehicle, cfg: ControllerConfig) -> tuple[FlightParams, Any]:
     vehicle on the configuration (cfg._flights): autopilot_step calls the compiled code
     directly (kinematics.compiled_entry), without typing its arguments on every call."""
     fp = flight_params(veh, cfg)
-    example = (fp, np.zeros(STATE_SIZE), np.zeros(15), np.zeros((2, 5)), 0, 0.02, 1, False)
+    wps = np.zeros((2, WAYPOINT_FLOATS))
+    example = (fp, np.zeros(STATE_SIZE), np.zeros(15), wps, 0, 0.02, 1, False)
     return fp, compiled_entry(_fly, *example)
 
 

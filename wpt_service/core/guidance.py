@@ -35,6 +35,13 @@ DEFAULT_ACCEPTANCE_RADIUS_M = 4.0  # sphere of acceptance, paper Sec. V
 DEFAULT_SPEED_MPS = 2.0  # u_d, paper Sec. V
 
 
+#: a way-point as the kernels read it (Waypoint._floats): north, east, down, acceptance radius
+#: (m), speed (m/s), the abeam direction (north, east)
+WaypointFloats = tuple[float, float, float, float, float, float, float]
+#: the floats of WaypointFloats: the columns of the kernels' way-point arrays
+WAYPOINT_FLOATS = 7
+
+
 @dataclass(frozen=True)
 class Waypoint:
     """A way-point in local NED (m) with its sphere of acceptance and the surge speed toward it."""
@@ -45,20 +52,27 @@ class Waypoint:
     acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M
     speed: float = DEFAULT_SPEED_MPS  # u_d on the leg toward this way-point, m/s (> 0)
     seq: int = -1  # the mission item this way-point came from (-1: none)
+    #: the horizontal unit direction (north, east) of the leg into this way-point: passing
+    #: abeam of it (the plane through the way-point normal to this) also reaches it; (0, 0):
+    #: the sphere alone, as the paper (anticipate_turns sets it)
+    abeam: tuple[float, float] = (0.0, 0.0)
 
     @property
     def position(self) -> tuple[float, float, float]:
         return (self.north, self.east, self.down)
 
     @cached_property
-    def _floats(self) -> tuple[float, float, float, float, float]:
-        """(north, east, down, acceptance radius, speed) as floats, for the kernels (once)."""
+    def _floats(self) -> WaypointFloats:
+        """(north, east, down, acceptance radius, speed, abeam north, abeam east) as floats,
+        for the kernels (once)."""
         return (
             float(self.north),
             float(self.east),
             float(self.down),
             float(self.acceptance_radius),
             float(self.speed),
+            float(self.abeam[0]),
+            float(self.abeam[1]),
         )
 
     def _kernel_rows(self, following: Waypoint | None) -> np.ndarray:
@@ -215,12 +229,12 @@ def _switch(
     index: int,
     psi_reference: float,
     anchored: bool,
-    wp: tuple[float, float, float, float, float],
+    wp: WaypointFloats,
     has_next: bool,
     eta: np.ndarray,
 ) -> tuple[int, float, bool, int, float]:
-    """Kernel of update_guidance (docs/equations.md, 4.3 and 4.6); wp = (north, east, down,
-    acceptance radius, speed) of the active way-point, m and m/s (Waypoint._floats).
+    """Kernel of update_guidance (docs/equations.md, 4.3, 4.6 and 4.11); wp = the active
+    way-point's Waypoint._floats (north, east, down, acceptance radius, speed, abeam).
 
     Returns (index, psi_reference, complete, reached, e): reached is the index of the
     way-point just reached (-1: none), e (m) the distance (11) to the active one.
@@ -229,7 +243,9 @@ def _switch(
         psi_reference = eta[5]
     dx, dy, dz = wp[0] - eta[0], wp[1] - eta[1], wp[2] - eta[2]
     e = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if not e <= wp[3]:  # a NaN distance reaches nothing
+    # past the plane through the way-point normal to its leg (4.11; NaN: not past)
+    past = (wp[5] != 0.0 or wp[6] != 0.0) and -(dx * wp[5] + dy * wp[6]) >= 0.0
+    if not (e <= wp[3] or past):  # a NaN distance reaches nothing
         return index, psi_reference, False, -1, e
     if not has_next:
         return index, psi_reference, True, index, e
@@ -289,18 +305,28 @@ def anticipate_turns(
     switches on the sphere alone (Sec. V); a vehicle whose turning radius is larger than its
     sphere then turns after the way-point and overshoots the next leg by about that radius
     less the sphere (docs/robustness.md). The first leg starts at `start` (north, east, m);
-    the last way-point has no next leg and keeps its sphere; no sphere shrinks. 0: the
-    paper's switching, the way-points returned as they are.
+    the last way-point has no next leg and keeps its sphere; no sphere shrinks. Every
+    way-point after the first is also reached by passing abeam of it (Waypoint.abeam), so
+    that an early switch that leaves the next way-point inside the vehicle's turn does not
+    make it circle. 0: the paper's switching, the way-points returned as they are.
     """
     if not turn_radius > 0.0:
         return list(waypoints)
     out = []
     for i, wp in enumerate(waypoints):
-        if i + 1 == len(waypoints):
-            out.append(wp)
-            break
         before = start if i == 0 else waypoints[i - 1].position
-        advance = turn_advance(before, wp.position, waypoints[i + 1].position, turn_radius)
+        advance = 0.0
+        if i + 1 < len(waypoints):
+            advance = turn_advance(before, wp.position, waypoints[i + 1].position, turn_radius)
         radius = max(wp.acceptance_radius, advance)
-        out.append(wp if radius == wp.acceptance_radius else replace(wp, acceptance_radius=radius))
+        abeam = (0.0, 0.0) if i == 0 else _leg_direction(before, wp.position)
+        out.append(replace(wp, acceptance_radius=radius, abeam=abeam))
     return out
+
+
+def _leg_direction(before: Sequence[float], at: Sequence[float]) -> tuple[float, float]:
+    """The horizontal unit direction (north, east) from `before` to `at`; (0, 0) for a leg
+    with no horizontal length."""
+    dn, de = at[0] - before[0], at[1] - before[1]
+    length = math.hypot(dn, de)
+    return (dn / length, de / length) if length >= 1e-9 else (0.0, 0.0)
