@@ -90,6 +90,9 @@ def test_check_prints_manoeuvres_and_writes_json(tmp_path: Path, capsys) -> None
     report = json.loads(out.read_text())
     assert report["top_speed_mps"] == pytest.approx(top_speed(load_vehicle("remus100")))
     assert report["turning"][0]["diameter_m"] < report["turning"][1]["diameter_m"]
+    # the setting that anticipates its turns: half the full-rudder diameter
+    radius = report["turning"][0]["diameter_m"] / 2
+    assert f"[guidance] turn_radius_m = {radius:.1f}" in text
 
 
 def test_check_warns_of_a_tight_mission(tmp_path: Path, capsys) -> None:

@@ -137,13 +137,18 @@ def print_report(r: dict[str, Any]) -> None:
     )
     t90 = "not within 600 s" if r["t90_s"] is None else f"{r['t90_s']:.1f} s"
     print(f"  top speed {r['top_speed_mps']:.2f} m/s at full rpm; 90 % of it from rest in {t90}")
-    for t in r["turning"]:
+    for i, t in enumerate(r["turning"]):
         steady = "" if t["steady"] else " (not yet steady after 240 s)"
         dia = "no steady turn" if t["diameter_m"] is None else f"{t['diameter_m']:.1f} m"
         print(
             f"  turning diameter {dia} at {t['rudder_deg']:.0f} deg rudder, "
             f"{r['cruise_mps']:.2f} m/s approach (steady speed {t['speed_mps']:.2f} m/s){steady}"
         )
+        if i == 0 and t["diameter_m"] is not None:  # the full-rudder turn: the tightest
+            print(
+                f"    to anticipate its turns: [guidance] turn_radius_m = "
+                f"{t['diameter_m'] / 2:.1f} (docs/configuration.md)"
+            )
     d = r["dive"]
     when = (
         f"when the pitch reaches {d['pitch_deg']:.0f} deg (theta_max) after {d['t_s']:.1f} s"
