@@ -263,9 +263,11 @@ def test_with_a_turn_radius_a_corner_is_reached_where_its_turn_begins() -> None:
     turn begins, the vehicle's mission as uploaded (param2 untouched)."""
     w = world()
     corner = waypoint_items([(60.0, 0.0, 2.0), (60.0, 60.0, 2.0)], DEFAULT_ORIGIN, speed=2.0)
-    svc = Service(w.link, VEH, default_config(VEH), corner, clock=w.clock,
+    lines: list[str] = []
+    svc = Service(w.link, VEH, default_config(VEH), corner, clock=w.clock, out=lines.append,
                   settings=ServiceSettings(turn_radius=15.1))  # fmt: skip
     assert svc.run() is True
+    assert any(s.endswith("flying 2 way-points, turns anticipated (R = 15.1 m)") for s in lines)
     assert [wp.acceptance_radius for wp in svc.waypoints] == [pytest.approx(15.1), 4.0]
     assert same_items(w.vehicle.mission.mission, corner)
     assert len(svc.events) == 2

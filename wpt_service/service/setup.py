@@ -293,7 +293,9 @@ class SetupPhase(ServiceBase):
         # may be a DO_CHANGE_SPEED, passed through)
         flying = min(self.ap.guidance.index, len(self.waypoints) - 1)
         self._set_mission_current(self.waypoints[flying].seq + self.profile.seq_offset)
-        self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points")
+        turns = self.settings.turn_radius
+        anticipated = f", turns anticipated (R = {turns:g} m)" if turns > 0 else ""
+        self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points{anticipated}")
 
     def _prestream(self) -> None:
         """Setpoints before the control mode, for the profile's prestream_s of vehicle time
