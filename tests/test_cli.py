@@ -96,3 +96,35 @@ def test_wpt_sim_help_documents_its_interface() -> None:
 def test_wpt_sim_refuses_bad_arguments() -> None:
     r = run("sim_vehicle.cli", "--mavlink", "nonsense")
     assert r.returncode == 2 and "HOST:PORT" in r.stderr
+
+
+def test_a_reader_that_leaves_the_pipe_ends_wpt_quietly() -> None:
+    """`wpt simulate ... | head -1`: exit 141 (SIGPIPE), no error line on stderr."""
+    cmd = [sys.executable, "-m", "wpt_service.cli", "simulate", "missions/case_study.plan"]
+    with subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE) as p:
+        assert p.stdout is not None and p.stderr is not None
+        p.stdout.close()  # the reader leaves before anything is written
+        err = p.stderr.read().decode()
+        status = p.wait(timeout=120)
+    assert status == 141, err
+    assert "error" not in err and "Traceback" not in err
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_still_an_internal_error(monkeypatch, capsys) -> None:
+    from wpt_service.cli import main as cli_main
+
+    def broken(args: object) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setattr(cli_main, "build_parser", lambda: _parser_running(broken))
+    assert cli_main.main(["whatever"]) == cli_main.EXIT_INTERNAL
+    assert "internal error: BrokenPipeError" in capsys.readouterr().err
+
+
+def _parser_running(func):  # a parser whose one command runs func
+    import argparse
+
+    p = argparse.ArgumentParser()
+    p.add_argument("command")
+    p.set_defaults(func=func)
+    return p

@@ -142,6 +142,13 @@ def test_an_early_switch_on_short_legs_reaches_the_next_way_point_abeam_not_circ
     assert s["waypoints"][1]["passing_distance_m"] > 4.0  # abeam, not in the sphere
 
 
+def test_every_guidance_setting_is_a_keyword_of_the_sweeps_flights() -> None:
+    from wpt_service.analysis.scenario import FLIGHT_KEYWORDS
+    from wpt_service.cli.config import SETTINGS
+
+    assert {s.name for s in SETTINGS if s.section == "guidance"} == set(FLIGHT_KEYWORDS)
+
+
 def test_a_sweep_config_may_set_the_turn_radius(tmp_path: Path) -> None:
     from wpt_service.cli.sweep import sweep_settings
 
@@ -152,3 +159,10 @@ def test_a_sweep_config_may_set_the_turn_radius(tmp_path: Path) -> None:
     # the default written out changes nothing, so its records resume as the spec's own
     cfg.write_text("[guidance]\nturn_radius_m = 0.0\n")
     assert sweep_settings(cfg, {"vehicle": "nps-auv2"}, "abc") == ({"vehicle": "nps-auv2"}, "abc")
+    # and what it sets is what the scenario flies
+    from wpt_service.analysis.scenario import _mission
+
+    plan = str(MISSIONS / "case_study.plan")
+    wps, _ = _mission(plan, (("turn_radius_m", 15.1),))
+    assert wps[2].acceptance_radius == pytest.approx(15.1, rel=1e-3)
+    assert _mission(plan)[0][2].acceptance_radius == 4.0

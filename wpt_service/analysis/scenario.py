@@ -18,11 +18,7 @@ from wpt_service.core.closed_loop import FlightSpec
 from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
 from wpt_service.core.estimator import EstimatorConfig
-from wpt_service.core.guidance import (
-    DEFAULT_ACCEPTANCE_RADIUS_M,
-    DEFAULT_THETA_MAX_RAD,
-    Waypoint,
-)
+from wpt_service.core.guidance import DEFAULT_THETA_MAX_RAD, Waypoint
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
@@ -46,20 +42,22 @@ def _plant(name: str, scales: tuple[tuple[str, float], ...]) -> Vehicle:
     return scaled_vehicle(veh, dict(scales)) if scales else veh
 
 
+#: each [guidance] key of wpt's configuration (cli.config.SETTINGS) as prepare_flight's keyword
+FLIGHT_KEYWORDS = {
+    "acceptance_radius_m": "acceptance_radius",
+    "end_of_mission": "end_of_mission",
+    "turn_radius_m": "turn_radius",
+}
+
+
 @lru_cache(maxsize=32)
 def _mission(
     path: str, guidance: tuple[tuple[str, Any], ...] = (), theta_max: float = DEFAULT_THETA_MAX_RAD
 ) -> tuple[list[Waypoint], tuple[float, float, float]]:
-    """The flight of a mission file, with the sweep's [guidance] overrides (cli.sweep's
-    GUIDANCE_KEYS; none: 4 m spheres, the paper's switching, then stop)."""
-    g = dict(guidance)
-    flight = prepare_flight(
-        read_mission(path),
-        acceptance_radius=g.get("acceptance_radius_m", DEFAULT_ACCEPTANCE_RADIUS_M),
-        end_of_mission=g.get("end_of_mission", "stop"),
-        theta_max=theta_max,
-        turn_radius=g.get("turn_radius_m", 0.0),
-    )
+    """The flight of a mission file, with the sweep's [guidance] overrides (none:
+    prepare_flight's defaults, 4 m spheres, the paper's switching, then stop)."""
+    given = {FLIGHT_KEYWORDS[k]: v for k, v in guidance}
+    flight = prepare_flight(read_mission(path), theta_max=theta_max, **given)
     return flight.waypoints, flight.home
 
 

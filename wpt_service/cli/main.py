@@ -72,23 +72,50 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(sig, raise_interrupted)
     try:
         with json_on_stdout(getattr(args, "json", None)):
-            return int(args.func(args))
+            status = int(args.func(args))
+        sys.stdout.flush()  # here, not at the interpreter's exit: a closed pipe ends quietly
+        return status
     except StoppedBySignal as exc:
         print(f"wpt: stopped by {exc}", file=sys.stderr)
         return 128 + exc.signum
+    except BrokenPipeError as exc:
+        if not _stdout_gone():  # another pipe or socket: not the reader's doing
+            return _failed(exc)
+        # the reader of stdout left (`wpt simulate ... | head`): end quietly, as a Unix tool
+        # on SIGPIPE does, with nothing left for the interpreter to flush into the pipe
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + signal.SIGPIPE
     except Exception as exc:
-        status = exit_status_of(exc)
-        if status is not None:
-            print(f"wpt: {exc}", file=sys.stderr)
-            return status
-        if os.environ.get("WPT_DEBUG"):
-            raise
-        print(
-            f"wpt: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
-            "WPT_DEBUG=1 shows the traceback)",
-            file=sys.stderr,
-        )
-        return EXIT_INTERNAL
+        return _failed(exc)
+
+
+def _stdout_gone() -> bool:
+    """stdout is a pipe whose reader has closed it (poll reports an error on it)."""
+    import select
+
+    try:
+        p = select.poll()
+        p.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in p.poll(0))
+    except (OSError, ValueError, AttributeError):  # no poll, or stdout not a file
+        return False
+
+
+def _failed(exc: Exception) -> int:
+    """The exit status and the one line of an exception that ends a command (WPT_DEBUG:
+    the traceback instead of an internal error's line)."""
+    status = exit_status_of(exc)
+    if status is not None:
+        print(f"wpt: {exc}", file=sys.stderr)
+        return status
+    if os.environ.get("WPT_DEBUG"):
+        raise exc
+    print(
+        f"wpt: internal error: {type(exc).__name__}: {exc} (a bug: please report it; "
+        "WPT_DEBUG=1 shows the traceback)",
+        file=sys.stderr,
+    )
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

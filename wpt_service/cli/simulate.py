@@ -56,6 +56,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from wpt_service.cmdline.args import start_speed_problem
     from wpt_service.core.closed_loop import FlightSpec
     from wpt_service.core.estimator import EstimatorConfig
+    from wpt_service.core.guidance import anticipation_text
     from wpt_service.core.model import load_vehicle, scaled_vehicle
     from wpt_service.core.perturbed_loop import estimator_summary, fly
     from wpt_service.core.plant import Environment, PlantState
@@ -117,10 +118,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["vehicle"] = veh.name
     summary["plant"] = plant.name
     against = "" if plant is veh else f" against the plant {plant.name}"
-    turns = conf["guidance.turn_radius_m"]
-    anticipated = f", turns anticipated (R = {turns:g} m)" if turns > 0 else ""
-    print(f"{args.mission}: {veh.name}{against}, {cfg.loop} loop, gains {cfg.gains.rule}"
-          f"{anticipated}")  # fmt: skip
+    turns = anticipation_text(conf["guidance.turn_radius_m"])
+    print(f"{args.mission}: {veh.name}{against}, {cfg.loop} loop, gains {cfg.gains.rule}{turns}")
     if res.diverged_at is not None:
         print(
             f"wpt: diverged at t = {res.diverged_at:.2f} s ({res.diverged_because}); no summary",

@@ -185,8 +185,6 @@ def prepare_kernels(args: argparse.Namespace) -> None:
 
 #: the sections of wpt's configuration a sweep's --config may set
 SWEEP_SECTIONS = ("controller", "estimator", "guidance")
-#: [guidance]'s keys, each a keyword of analysis.scenario's flight preparation
-GUIDANCE_KEYS = ("acceptance_radius_m", "end_of_mission", "turn_radius_m")
 
 
 def sweep_settings(
@@ -200,6 +198,7 @@ def sweep_settings(
     from dataclasses import fields
 
     from wpt_service.cli.config import (
+        SETTINGS,
         controller_config,
         estimator_settings,
         read_config_file,
@@ -227,10 +226,11 @@ def sweep_settings(
     defaults = resolve(argparse.Namespace())
     default = estimator_settings(defaults)
     estimator = {k: v for k, v in estimator_settings(conf).items() if default.get(k) != v}
+    # [guidance]: each key a keyword of the scenarios' flight (analysis.scenario._mission)
     guidance = {
-        k: conf[f"guidance.{k}"]
-        for k in GUIDANCE_KEYS
-        if conf[f"guidance.{k}"] != defaults[f"guidance.{k}"]
+        s.name: conf[s.key]
+        for s in SETTINGS
+        if s.section == "guidance" and conf[s.key] != defaults[s.key]
     }
     if not controller and not estimator and not guidance:
         return common, digest

@@ -324,6 +324,12 @@ def anticipate_turns(
     return out
 
 
+def anticipation_text(turn_radius: float) -> str:
+    """What `wpt simulate` and `wpt run` append to their first line: ", turns anticipated
+    (R = ... m)", or "" for the paper's switching."""
+    return f", turns anticipated (R = {turn_radius:g} m)" if turn_radius > 0.0 else ""
+
+
 def _leg_direction(before: Sequence[float], at: Sequence[float]) -> tuple[float, float]:
     """The horizontal unit direction (north, east) from `before` to `at`; (0, 0) for a leg
     with no horizontal length."""

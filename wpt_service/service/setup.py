@@ -13,6 +13,7 @@ from typing import TypeVar
 
 from wpt_service.core.autopilot import NEUTRAL
 from wpt_service.core.controller import ControllerState
+from wpt_service.core.guidance import anticipation_text
 from wpt_service.service.base import ServiceBase, stamp_s, stamp_us
 from wpt_service.service.connection import find_vehicle
 from wpt_service.service.errors import (
@@ -293,9 +294,8 @@ class SetupPhase(ServiceBase):
         # may be a DO_CHANGE_SPEED, passed through)
         flying = min(self.ap.guidance.index, len(self.waypoints) - 1)
         self._set_mission_current(self.waypoints[flying].seq + self.profile.seq_offset)
-        turns = self.settings.turn_radius
-        anticipated = f", turns anticipated (R = {turns:g} m)" if turns > 0 else ""
-        self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points{anticipated}")
+        turns = anticipation_text(self.settings.turn_radius)
+        self.out(f"armed, {p.control_mode}: flying {len(self.waypoints)} way-points{turns}")
 
     def _prestream(self) -> None:
         """Setpoints before the control mode, for the profile's prestream_s of vehicle time
