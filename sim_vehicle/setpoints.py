@@ -18,7 +18,7 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-from sim_vehicle.inner_loops import (
+from wpt_service.core.inner_loops import (
     InnerGains,
     SpeedLoop,
     attitude_fins,

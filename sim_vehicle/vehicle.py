@@ -29,9 +29,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from sim_vehicle.inner_loops import InnerGains, inner_gains
 from sim_vehicle.setpoints import make_sink
 from wpt_service.core.environment_models import SeaState
+from wpt_service.core.inner_loops import InnerGains, inner_gains
 from wpt_service.core.kinematics import rotation
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.perturbed_loop import Perturbations

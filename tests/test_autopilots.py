@@ -12,10 +12,11 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from sim_vehicle.inner_loops import inner_gains
 from sim_vehicle.vehicle import SimVehicle
 from tests.simworld import SimWorld
 from wpt_service.core.controller import default_config
+from wpt_service.core.inner_loop_design import derived_gains
+from wpt_service.core.inner_loops import inner_gains
 from wpt_service.core.kinematics import quaternion_from_euler
 from wpt_service.core.model import load_vehicle, vehicle_from_dict, vehicle_path
 from wpt_service.core.model_names import VehicleFileError
@@ -270,10 +271,15 @@ def _turned_after(veh_data: dict, seconds: float) -> float:
 
 def test_the_inner_loops_take_their_gains_from_the_vehicle_file() -> None:
     data = tomllib.loads(vehicle_path("nps-auv2").read_text())
-    assert inner_gains(vehicle_from_dict(copy.deepcopy(data), "x.toml")).heading_p == 2.0
+    own = vehicle_from_dict(copy.deepcopy(data), "x.toml")
+    derived = inner_gains(own)
+    assert derived.heading_p == derived_gains(own).heading_p > 0
+    assert "heading_p" in derived.derived
     soft = copy.deepcopy(data)
     soft["inner_loops"] = {"heading_p": {"value": 0.2, "unit": "1/rad", "source": "test"}}
-    assert inner_gains(vehicle_from_dict(copy.deepcopy(soft), "x.toml")).heading_p == 0.2
+    given = inner_gains(vehicle_from_dict(copy.deepcopy(soft), "x.toml"))
+    assert given.heading_p == 0.2 and "heading_p" not in given.derived
+    assert given.pitch_p == derived.pitch_p  # the others still come from the model
     # the same 10 s of a 90 deg turn: a tenth of the heading gain turns it visibly less
     assert _turned_after(soft, 10.0) < 0.7 * _turned_after(data, 10.0)
 

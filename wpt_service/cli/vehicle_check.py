@@ -99,12 +99,14 @@ def vehicle_report(vehicle: str, mission: Path | None, speed: float | None) -> d
             "theta_max_deg": math.degrees(cfg.theta_max),
             "u_guard_mps": cfg.u_guard,
         },
+        "inner_loops": inner_loop_report(veh),
         "warnings": [],
     }
+    report["warnings"] += report["inner_loops"]["warnings"]
     if missions is not None and math.isfinite(turns[0].diameter):
         waypoints, _, start = missions
         warnings = mv.sphere_warnings(waypoints, start, 0.0, turns[0].diameter / 2.0)
-        report["warnings"] = [
+        report["warnings"] += [
             f"{mission}: way-point {w.index + 1} (mission item {w.seq + 1}): its {w.radius:g} m "
             f"sphere lies inside the {turns[0].diameter:.1f} m turning circle after a "
             f"{abs(w.turn_deg):.0f} deg turn {w.leg:.1f} m on; the vehicle must circle back "
@@ -112,6 +114,65 @@ def vehicle_report(vehicle: str, mission: Path | None, speed: float | None) -> d
             for w in warnings
         ]
     return report
+
+
+def inner_loop_report(veh: Any) -> dict[str, Any]:
+    """The inner loops' gains (the vehicle file's, or derived from the model) and, per profile
+    that closes them, their margins at the design speed (core/inner_loop_design.py)."""
+    from wpt_service.core import inner_loop_design as design
+    from wpt_service.core.inner_loops import DERIVED_KEYS, inner_gains
+    from wpt_service.wire.autopilots import PROFILES
+
+    gains = inner_gains(veh)
+    profiles, warnings = [], []
+    for profile in PROFILES.values():
+        if not profile.inner_loops:
+            continue
+        check = design.check_loops(veh, gains, profile.inner_loops)
+        profiles.append(
+            {
+                "profile": profile.name,
+                "loops": list(check.loops),
+                "margins": [
+                    {
+                        "loop": m.loop,
+                        "phase_deg": _finite_or_none(m.phase_deg),
+                        "gain_db": _finite_or_none(m.gain_db),
+                        "crossover_rad_s": _finite_or_none(m.crossover_rad_s),
+                    }
+                    for m in check.margins
+                ],
+                "slowest_pole_per_s": check.slowest_pole,
+                "stable": check.stable,
+            }
+        )
+        if not check.stable:
+            warnings.append(
+                f"inner loops ({profile.name}): unstable at {check.u0:.2f} m/s (a closed-loop "
+                f"pole at {check.slowest_pole:+.3g} 1/s): set [inner_loops] gains of your own"
+            )
+        for m in check.thin:
+            warnings.append(
+                f"inner loops ({profile.name}): the {m.loop} loop's margins are thin at "
+                f"{check.u0:.2f} m/s: phase {_db_or_deg(m.phase_deg, 'deg')}, gain "
+                f"{_db_or_deg(m.gain_db, 'dB')} (below {design.PM_THIN_DEG:g} deg or "
+                f"{design.GM_THIN_DB:g} dB)"
+            )
+    return {
+        "design_speed_mps": design.design_speed(veh),
+        "gains": {k: getattr(gains, k) for k in DERIVED_KEYS},
+        "derived": list(gains.derived),
+        "profiles": profiles,
+        "warnings": warnings,
+    }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+def _db_or_deg(x: float, unit: str) -> str:
+    return "infinite" if math.isinf(x) else f"{x:.0f} {unit}"
 
 
 def _mission_waypoints(path: Path, veh: Any) -> tuple[list[Any], float, tuple[float, float]]:
@@ -169,8 +230,44 @@ def print_report(r: dict[str, Any]) -> None:
     print(f"    C     = {', '.join(f'{x:.4g}' for x in g['c'])}")
     print(f"    Gamma = {', '.join(f'{x:.4g}' for x in g['gamma'])}")
     print(f"    theta_max {g['theta_max_deg']:.0f} deg, low-speed guard {g['u_guard_mps']:g} m/s")
+    _print_inner_loops(r["inner_loops"])
     for w in r["warnings"]:
         print(f"warning: {w}")
+
+
+def _print_inner_loops(il: dict[str, Any]) -> None:
+    g = il["gains"]
+    source = (
+        "derived from the model"
+        if len(il["derived"]) == len(g)
+        else "the vehicle file's"
+        if not il["derived"]
+        else f"the vehicle file's; derived: {', '.join(il['derived'])}"
+    )
+    print(
+        f"  inner loops of the guidance-level profiles ({source}; at {il['design_speed_mps']:.2f}"
+        " m/s):"
+    )
+    print(
+        f"    heading PD {g['heading_p']:.3g} /rad, {g['heading_d']:.3g} s; pitch PD "
+        f"{g['pitch_p']:.3g} /rad, {g['pitch_d']:.3g} s; speed PI {g['speed_p']:.3g} s/m, "
+        f"{g['speed_i']:.3g} /m"
+    )
+    for p in il["profiles"]:
+        loops = "; ".join(
+            f"{m['loop']} {_margin_text(m['phase_deg'], 'deg')} / "
+            f"{_margin_text(m['gain_db'], 'dB')}"
+            for m in p["margins"]
+        )
+        state = "stable" if p["stable"] else "UNSTABLE"
+        print(
+            f"    {p['profile']:<9} margins (phase / gain): {loops}; {state}, slowest pole "
+            f"{p['slowest_pole_per_s']:+.3g} 1/s"
+        )
+
+
+def _margin_text(x: float | None, unit: str) -> str:
+    return "inf" if x is None else f"{x:.0f} {unit}"
 
 
 def cmd_vehicle_check(args: argparse.Namespace) -> int:
@@ -209,7 +306,10 @@ def add_vehicle_commands(sub: Any) -> None:
         "docs/vehicle-files.md) and print what the model predicts, open loop: the top "
         "speed at full rpm and the time to 90 % of it from rest; the steady turning "
         "diameter at full and half rudder and the depth rate at full planes, from a straight "
-        "run at the cruise speed; the actuator limits; the gains the controller will use. "
+        "run at the cruise speed; the actuator limits; the gains the controller will use; "
+        "the gains of the inner loops that the px4 and ardupilot profiles close (the vehicle "
+        "file's [inner_loops], else derived from the model) and their phase and gain margins "
+        "at the design speed, with a warning where a margin is thin (docs/autopilots.md). "
         "With --mission, warns of way-points whose sphere of acceptance the vehicle cannot "
         "enter without circling back (horizontal geometry, tightest turn). Exit 2 when the "
         "file is invalid (the key and the failed check are named).",

@@ -186,7 +186,10 @@ def _advance(
 
 
 def plant_derivative(
-    t: float, x: Sequence[float], u: ActuatorCommand, params: tuple[Vehicle, Environment]
+    t: float,
+    x: Sequence[float] | np.ndarray,
+    u: ActuatorCommand,
+    params: tuple[Vehicle, Environment],
 ) -> np.ndarray:
     """f(t, x, u, params) of the plant: eq. (1), eq. (2) and the actuator dynamics.
 

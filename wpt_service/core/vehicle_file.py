@@ -140,17 +140,20 @@ def _fin_keys(section: str, what: str) -> tuple[Key, ...]:
     )
 
 
+#: The default of a gain that is derived from the vehicle's model when its file gives none
+#: (core/inner_loop_design.py): not a number, so that no arithmetic mistakes it for a value.
+DERIVED = math.nan
+
 #: The inner loops `wpt-sim --autopilot px4|ardupilot` closes for a guidance-level setpoint
-#: (sim_vehicle.inner_loops): not the model's, not the controller's, and every one optional.
-#: The defaults were chosen for this emulation and checked on nps-auv2 (a 90 deg turn at
-#: 1.5 m/s settles within 5 deg in 60 s; the speed loop holds 1.5 m/s within 0.15 m/s).
+#: (core/inner_loops.py): not the model's, not the controller's, and every one optional. The
+#: six gains default to DERIVED: core/inner_loop_design.py derives them from the model.
 _INNER_LOOP_KEYS: tuple[Key, ...] = (
     _k(
         "inner_loops",
         "heading_p",
         "1/rad",
         "rudder, as a fraction of its travel, per rad of heading error",
-        default=2.0,
+        default=DERIVED,
         sign=">0",
     ),
     _k(
@@ -158,7 +161,7 @@ _INNER_LOOP_KEYS: tuple[Key, ...] = (
         "heading_d",
         "s",
         "rudder fraction per rad/s of yaw rate (damping)",
-        default=4.0,
+        default=DERIVED,
         sign=">=0",
     ),
     _k(
@@ -166,7 +169,7 @@ _INNER_LOOP_KEYS: tuple[Key, ...] = (
         "pitch_p",
         "1/rad",
         "dive planes, as a fraction of their travel, per rad of pitch error",
-        default=2.0,
+        default=DERIVED,
         sign=">0",
     ),
     _k(
@@ -174,7 +177,7 @@ _INNER_LOOP_KEYS: tuple[Key, ...] = (
         "pitch_d",
         "s",
         "dive-plane fraction per rad/s of pitch rate (damping)",
-        default=4.0,
+        default=DERIVED,
         sign=">=0",
     ),
     _k(
@@ -182,7 +185,7 @@ _INNER_LOOP_KEYS: tuple[Key, ...] = (
         "speed_p",
         "s/m",
         "propeller, as a fraction of max rpm, per m/s of speed error",
-        default=0.5,
+        default=DERIVED,
         sign=">=0",
     ),
     _k(
@@ -190,7 +193,7 @@ _INNER_LOOP_KEYS: tuple[Key, ...] = (
         "speed_i",
         "1/m",
         "propeller fraction per m of integrated speed error",
-        default=0.05,
+        default=DERIVED,
         sign=">=0",
     ),
     _k(

@@ -42,6 +42,7 @@ PROFILE = AutopilotProfile(
     # vehicle stops where it is, still in GUIDED
     timeout_mode="GUIDED",
     setpoint=VELOCITY,
+    inner_loops=("heading", "pitch", "speed"),
     setpoint_timeout_s=3.0,
     prestream_s=0.0,
     state_streams=("ATTITUDE", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"),

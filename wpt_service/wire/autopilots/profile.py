@@ -66,6 +66,9 @@ class AutopilotProfile:
     #: PARAM_SET/PARAM_VALUE carry integers bytewise (PX4) rather than cast (ArduPilot,
     #: wpt): wire.param_encoding
     param_bytewise: bool = False
+    #: the loops the autopilot closes on the vehicle for a guidance-level setpoint (some of
+    #: core.inner_loop_design.LOOPS: "heading", "pitch", "speed"); none for actuator setpoints
+    inner_loops: tuple[str, ...] = ()
 
     @property
     def settable_modes(self) -> frozenset[int]:

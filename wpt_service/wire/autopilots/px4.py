@@ -55,6 +55,7 @@ PROFILE = AutopilotProfile(
     # UUV without RC can be in (docs/autopilots.md)
     timeout_mode="LOITER",
     setpoint=ATTITUDE,
+    inner_loops=("heading", "pitch"),
     setpoint_timeout_s=1.0,  # COM_OF_LOSS_T default
     prestream_s=1.0,
     state_streams=("ODOMETRY",),

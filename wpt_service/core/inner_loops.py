@@ -6,27 +6,34 @@
 ArduSub's guided velocity controller does: speed to the propeller (feed-forward and PI),
 heading and climb rate through the same attitude PD. Both are simpler than the firmware (no
 rate loop of its own, no feed-forward of the target's rates, no thrust curve), see
-docs/autopilots.md. The fins act through the vehicle's own sign: `fin_signs` reads it off the model.
+docs/autopilots.md. The fins act through the vehicle's own sign, and the gains not given in the
+vehicle file are derived from its model (`inner_gains`; core/inner_loop_design.py).
+`wpt-sim` (sim_vehicle/setpoints.py) and `wpt vehicle check` read them here.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+from wpt_service.core.inner_loop_design import derived_gains
+from wpt_service.core.inner_loop_design import fin_signs as model_fin_signs
 from wpt_service.core.kinematics import clip, wrap_pi
-from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
-from wpt_service.core.plant import Environment, PlantState, step
+from wpt_service.core.model import Vehicle, top_speed
+
+#: the [inner_loops] gains derived from the model where the vehicle file gives none
+DERIVED_KEYS = ("heading_p", "heading_d", "pitch_p", "pitch_d", "speed_p", "speed_i")
 
 
 @dataclass(frozen=True)
 class InnerGains:
     """Attitude PD (fin deflection, as a fraction of the fin's travel, per rad of error and
     per rad/s of rate) and the speed PI (propeller rpm, as a fraction of max rpm, per m/s and
-    per m of speed error). Per vehicle: its file's [inner_loops] section, every key optional
-    (`inner_gains`; units, defaults and where they were checked: vehicle_file's
-    _INNER_LOOP_KEYS, docs/vehicle-files.md). Chosen for this emulation, not taken from
-    either firmware: PX4's UUV_* and ArduSub's PSC_*/ATC_* gains act on thrusters, not on
-    these fins."""
+    per m of speed error). Per vehicle (`inner_gains`): its file's [inner_loops] values where it
+    gives them, the rest derived from its model (core/inner_loop_design.py; units and meaning:
+    vehicle_file's _INNER_LOOP_KEYS, docs/vehicle-files.md). Chosen for this emulation, not
+    taken from either firmware: PX4's UUV_* and ArduSub's PSC_*/ATC_* gains act on
+    thrusters, not on these fins."""
 
     heading_p: float  # 1/rad
     heading_d: float  # s
@@ -36,21 +43,24 @@ class InnerGains:
     speed_i: float  # 1/m
     speed_band: float  # m/s
     max_pitch_rad: float  # rad
+    #: the keys of DERIVED_KEYS that came from the model, not from the vehicle file
+    derived: tuple[str, ...] = ()
 
 
 def inner_gains(veh: Vehicle) -> InnerGains:
-    """The vehicle file's [inner_loops] gains (their defaults where the file gives none), in
-    SI units as the Vehicle holds them (max_pitch in rad)."""
+    """The vehicle file's [inner_loops] gains, and the model's (inner_loop_design.derived_gains)
+    for those it does not give, in SI units as the Vehicle holds them (max_pitch in rad)."""
     g = veh.inner_loops
+    given = {k: float(getattr(g, k)) for k in DERIVED_KEYS if math.isfinite(getattr(g, k))}
+    missing = tuple(k for k in DERIVED_KEYS if k not in given)
+    if missing:
+        model = derived_gains(veh)
+        given.update({k: float(getattr(model, k)) for k in missing})
     return InnerGains(
-        heading_p=float(g.heading_p),
-        heading_d=float(g.heading_d),
-        pitch_p=float(g.pitch_p),
-        pitch_d=float(g.pitch_d),
-        speed_p=float(g.speed_p),
-        speed_i=float(g.speed_i),
+        **given,
         speed_band=float(g.speed_band),
         max_pitch_rad=float(g.max_pitch),
+        derived=missing,
     )
 
 
@@ -64,20 +74,9 @@ class FinSigns:
 
 
 def fin_signs(veh: Vehicle) -> FinSigns:
-    """Read off the model: a short run at cruise with a small deflection of each fin."""
-    u0 = 0.5 * top_speed(veh)
-    start = PlantState(nu=(u0, 0, 0, 0, 0, 0))
-    rpm = 0.5 * veh.propeller.max_rpm
-
-    def rates(rudder: float, dive: float) -> tuple[float, float]:
-        s = start
-        for _ in range(10):
-            s = step(s, ActuatorCommand(rpm, rudder, dive), 0.02, veh, Environment())
-        return s.nu[5], s.nu[4]
-
-    r, _ = rates(0.05 * veh.rudder.max_angle, 0.0)
-    _, q = rates(0.0, 0.05 * veh.dive_planes.max_angle)
-    return FinSigns(rudder=1.0 if r > 0 else -1.0, dive=1.0 if q > 0 else -1.0)
+    """Read off the model (inner_loop_design.fin_signs: the linearised control derivatives)."""
+    rudder, dive = model_fin_signs(veh)
+    return FinSigns(rudder=rudder, dive=dive)
 
 
 def attitude_fins(
