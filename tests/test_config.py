@@ -155,9 +155,12 @@ def test_plant_scale_changes_the_plant_not_the_controllers_model(tmp_path: Path)
 
 
 def test_simulate_surfaces_at_the_end_when_configured(tmp_path: Path) -> None:
+    # a way-point the vehicle does not dive past: the surface one is then met from below (the
+    # sea has a surface: core/sea.py; a vehicle that overshot to 10 m at 40 m and climbed
+    # met the surface beyond the way-point and circled it)
     plan = tmp_path / "p.plan"
     write_plan(
-        Mission(items=waypoint_items([(40.0, 0.0, 8.0)], speed=1.5), home=(63.44, 10.4, 0.0)), plan
+        Mission(items=waypoint_items([(60.0, 0.0, 4.0)], speed=1.5), home=(63.44, 10.4, 0.0)), plan
     )
     f = write(tmp_path, '[guidance]\nend_of_mission = "surface"\n')
     out = tmp_path / "s.json"

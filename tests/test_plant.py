@@ -11,6 +11,7 @@ from scipy.optimize import brentq
 from wpt_service.core.model import load_vehicle, potential_energy
 from wpt_service.core.plant import ActuatorCommand, Environment, PlantState, step
 
+DEEP = (0.0, 0.0, 50.0, 0.0, 0.0, 0.0)  # m: clear of the surface (core/sea.py)
 NPS = load_vehicle("nps-auv2")
 REMUS = load_vehicle("remus100")
 DT = 0.02  # s, the 50 Hz control period
@@ -51,14 +52,18 @@ def test_energy_never_increases_without_thrust_or_disturbance(veh) -> None:
 )
 def test_steady_surge_speed_at_max_rpm(veh, rpm, expected, tol) -> None:
     # NPS: 230 rpm reaches ~3 m/s (issue 2, paper Sec. V); REMUS: 1525 rpm ~2.5 m/s (Prestero)
-    s = run(veh, PlantState(nu=(1.0, 0, 0, 0, 0, 0), rpm=rpm), ActuatorCommand(rpm=rpm), 200)
+    s = run(
+        veh, PlantState(eta=DEEP, nu=(1.0, 0, 0, 0, 0, 0), rpm=rpm), ActuatorCommand(rpm=rpm), 200
+    )
     assert s.nu[0] == pytest.approx(expected, abs=tol)
     # the propeller torque rolls the hull a little; straight running stays straight
     assert abs(s.nu[1]) < 0.01 and abs(s.nu[5]) < 0.01
 
 
 def turning_radius(veh, rpm: float, rudder_deg: float, seconds: float) -> tuple[float, float]:
-    s = run(veh, PlantState(nu=(2.0, 0, 0, 0, 0, 0), rpm=rpm), ActuatorCommand(rpm=rpm), 60)
+    s = run(
+        veh, PlantState(eta=DEEP, nu=(2.0, 0, 0, 0, 0, 0), rpm=rpm), ActuatorCommand(rpm=rpm), 60
+    )
     cmd = ActuatorCommand(rpm=rpm, rudder=math.radians(rudder_deg))
     s = run(veh, s, cmd, seconds)  # settle into the turn
     xs, ys = [], []
@@ -96,27 +101,33 @@ def test_constant_disturbance_gives_the_expected_steady_drift() -> None:
     dq, dls = NPS.damping.quadratic[0], NPS.damping.linear_low_speed[0]
     u_exp = brentq(lambda u: dq * u * u + dls * math.exp(-3 * u) * u - w, 0.01, 5)
     env = Environment(disturbance=(w, 0, 0, 0, 0, 0))
-    s = run(NPS, PlantState(), ActuatorCommand(), 400, env)
+    s = run(NPS, PlantState(eta=DEEP), ActuatorCommand(), 400, env)
     assert s.nu[0] == pytest.approx(u_exp, rel=0.01)
     assert abs(s.eta[1]) < 0.05 and abs(s.eta[5]) < 1e-3
     # and 100 N east with heading north: sway drift against the cross-flow drag
     dqv, dlsv = NPS.damping.quadratic[1], NPS.damping.linear_low_speed[1]
     v_exp = brentq(lambda v: dqv * v * v + dlsv * math.exp(-3 * v) * v - w, 0.01, 5)
-    s = run(NPS, PlantState(), ActuatorCommand(), 400, Environment(disturbance=(0, w, 0, 0, 0, 0)))
+    s = run(
+        NPS,
+        PlantState(eta=DEEP),
+        ActuatorCommand(),
+        400,
+        Environment(disturbance=(0, w, 0, 0, 0, 0)),
+    )
     assert s.nu[1] == pytest.approx(v_exp, rel=0.01)
 
 
 def test_current_carries_the_vehicle_along() -> None:
     # a vehicle at rest in a 0.5 m/s east current ends up drifting with it
     env = Environment(current_ned=(0.0, 0.5, 0.0))
-    s = run(NPS, PlantState(), ActuatorCommand(), 300, env)
+    s = run(NPS, PlantState(eta=DEEP), ActuatorCommand(), 300, env)
     v_east = (s.eta[1] - run(NPS, s, ActuatorCommand(), 10, env).eta[1]) / -10
     assert v_east == pytest.approx(0.5, abs=0.02)
 
 
 def test_actuators_respect_their_limits() -> None:
     cmd = ActuatorCommand(rpm=1e6, rudder=math.radians(90), dive=-math.radians(90))
-    s = PlantState(nu=(2.0, 0, 0, 0, 0, 0))
+    s = PlantState(eta=DEEP, nu=(2.0, 0, 0, 0, 0, 0))
     s1 = run(NPS, s, cmd, 1.0)
     # 10 deg/s: after 1 s the fins are at most 10 deg out
     assert math.degrees(s1.rudder) == pytest.approx(10.0, abs=0.05)

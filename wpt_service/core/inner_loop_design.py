@@ -6,7 +6,7 @@ attitude PD on the fins and, for ArduSub, a speed PI on the propeller (core/inne
 Their gains come from the model as the paper controller's gains come from the mass matrix:
 
 1. **Linearise** the plant (eq. (1)-(2) with the actuator dynamics, core/plant.py) about a
-   straight, level run at the design speed u0 with the rpm that holds it, by central
+   straight, level run at the design speed u0 with the rpm that holds it, in deep water, by central
    differences of `plant_derivative`: x_dot = A x + B u, 15 states, u = the three commands.
 2. **One axis at a time** (successive loop closure, Beard & McLain, *Small Unmanned Aircraft*,
    2012, Sec. 6.1), each a low-order model read off A and B:
@@ -42,6 +42,7 @@ from typing import Protocol
 import numpy as np
 
 from wpt_service.core.guidance import DEFAULT_SPEED_MPS
+from wpt_service.core.manoeuvres import TRIAL_DEPTH_M
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.plant import Environment, plant_derivative
 
@@ -61,7 +62,7 @@ LOOPS = ("heading", "pitch", "speed")
 #: the command each loop drives (ActuatorCommand's order: rpm, rudder, dive planes)
 _COMMAND = {"speed": 0, "heading": 1, "pitch": 2}
 #: states: eta (0-5), nu (6-11), rpm, rudder, dive (12-14), the speed integral (15)
-_THETA, _PSI, _U, _Q, _R, _RPM, _XI = 4, 5, 6, 10, 11, 12, 15
+_Z, _THETA, _PSI, _U, _Q, _R, _RPM, _XI = 2, 4, 5, 6, 10, 11, 12, 15
 _KEEP = tuple(range(3, 16))  # positions are pure integrators that no loop closes
 
 
@@ -86,7 +87,7 @@ def trim_rpm(veh: Vehicle, u0: float) -> float:
 
     def surge_accel(n: float) -> float:
         x = np.zeros(15)
-        x[_U], x[_RPM] = u0, n
+        x[_Z], x[_U], x[_RPM] = TRIAL_DEPTH_M, u0, n
         return float(plant_derivative(0.0, x, ActuatorCommand(n), (veh, Environment()))[_U])
 
     lo, hi = 0.0, float(veh.propeller.max_rpm)
@@ -100,7 +101,7 @@ def linearise(veh: Vehicle, u0: float) -> Linearisation:
     """A and B by central differences of plant_derivative about (u0, n0), level, fins neutral."""
     n0 = trim_rpm(veh, u0)
     x0 = np.zeros(15)
-    x0[_U], x0[_RPM] = u0, n0
+    x0[_Z], x0[_U], x0[_RPM] = TRIAL_DEPTH_M, u0, n0
     u_0 = np.array((n0, 0.0, 0.0))
     env = Environment()
 

@@ -21,6 +21,10 @@ from wpt_service.core.model import ActuatorCommand, Vehicle, damping_product, rp
 from wpt_service.core.plant import PlantState, step
 
 DT_S = 0.05  # s, step of the manoeuvres (the actuators' lags are >= 0.1 s)
+#: m, the depth the trials start at: deep water, clear of the surface (core/sea.py), as the
+#: model (2) is a submerged body's
+TRIAL_DEPTH_M = 50.0
+DEEP = (0.0, 0.0, TRIAL_DEPTH_M, 0.0, 0.0, 0.0)
 
 
 def steady_rpm(veh: Vehicle, speed: float) -> float:
@@ -40,7 +44,7 @@ class AccelerationRun:
 
 def acceleration_run(veh: Vehicle, steady: float, t_max: float = 600.0) -> AccelerationRun:
     """Full rpm from rest, fins neutral; t90 against the steady speed `steady`."""
-    s, full = PlantState(), ActuatorCommand(rpm=veh.propeller.max_rpm)
+    s, full = PlantState(eta=DEEP), ActuatorCommand(rpm=veh.propeller.max_rpm)
     t90 = None
     while s.t < t_max and t90 is None:
         s = step(s, full, DT_S, veh)
@@ -62,7 +66,7 @@ class TurningCircle:
 
 def _straight_run(veh: Vehicle, speed: float) -> PlantState:
     """A state in a steady straight run at `speed`, actuators at that rpm and neutral."""
-    return PlantState(nu=(speed, 0.0, 0.0, 0.0, 0.0, 0.0), rpm=steady_rpm(veh, speed))
+    return PlantState(eta=DEEP, nu=(speed, 0.0, 0.0, 0.0, 0.0, 0.0), rpm=steady_rpm(veh, speed))
 
 
 def turning_circle(

@@ -144,6 +144,11 @@ class Vehicle:
         lift = tuple(getattr(self.sections["damping"], k) for k in LIFT_KEYS)
         return vehicle_params(self.sections, lift, self.m_rb, self.m_a, self.m, self.m_inv)
 
+    @cached_property
+    def hull_height(self) -> float:
+        """m, where the hull meets the surface or the seabed (hull_height; core/sea.py)."""
+        return hull_height(self.sections)
+
     def __getattr__(self, section: str) -> Section:
         sections = self.__dict__.get("sections")
         if sections is not None and section in sections:
@@ -345,6 +350,9 @@ class VehicleParams(structref.StructRefProxy):
     D_lift                6x6: the [damping] lift coefficients d_yv ... d_kp in place, times
                           |u| (N s^2/m^2 ...): D_lift[1, 1] = d_yv, [1, 5] = d_yr,
                           [5, 1] = d_nv, [5, 5] = d_nr, [2, 2] = d_zw, ...
+    hull_height           m: the height of the hull where it meets the surface or the seabed
+                          (hull_height(): the cylinder of the hull's length that displaces its
+                          buoyancy)
     """
 
     if TYPE_CHECKING:  # numba's structref makes the fields (PARAM_FIELDS), by name
@@ -353,7 +361,7 @@ class VehicleParams(structref.StructRefProxy):
 
 
 #: the matrices the kernels read that no single key holds (VehicleParams' docstring)
-DERIVED_FIELDS = ("M", "Minv", "M_RB", "M_A", "D_lift")
+DERIVED_FIELDS = ("M", "Minv", "M_RB", "M_A", "D_lift", "hull_height")
 #: the fields of VehicleParams, in the constructor's order: the derived matrices, then every
 #: key of the vehicle file (vehicle_file.VEHICLE_KEYS)
 PARAM_FIELDS = DERIVED_FIELDS + tuple(k.param for k in VEHICLE_KEYS)
@@ -366,6 +374,16 @@ structref.define_boxing(VehicleParamsType, VehicleParams)
 def _new_vehicle_params(*values: Any) -> VehicleParams:
     """VehicleParams(*values) compiled once and cached (the proxy's own constructor is not)."""
     return VehicleParams(*values)
+
+
+def hull_height(sections: Mapping[str, Section]) -> float:
+    """The hull's height where it meets the surface or the seabed, m: the diameter of a cylinder
+    of the hull's length that displaces the vehicle's buoyancy, sqrt(4 V / (pi L)) with
+    V = B / (rho g) (the vehicle file gives no diameter; remus100: 0.155 m, its real hull
+    0.19 m; docs/equations.md, "The sea")."""
+    rb, env = sections["rigid_body"], sections["environment"]
+    volume = rb.buoyancy / (env.rho * env.g)
+    return math.sqrt(4.0 * volume / (math.pi * sections["hull"].length))
 
 
 def vehicle_params(
@@ -389,7 +407,12 @@ def vehicle_params(
         return np.array(x, dtype=np.float64, order="C")
 
     named: dict[str, Any] = dict(
-        M=mat(m), Minv=mat(m_inv), M_RB=mat(m_rb), M_A=mat(m_a), D_lift=lift
+        M=mat(m),
+        Minv=mat(m_inv),
+        M_RB=mat(m_rb),
+        M_A=mat(m_a),
+        D_lift=lift,
+        hull_height=hull_height(sections),
     )
     for key in VEHICLE_KEYS:
         value = getattr(sections[key.section], key.name)
@@ -480,14 +503,16 @@ def _damping_into(prm: VehicleParams, nu: np.ndarray, out: np.ndarray) -> None:
 def _restoring_into(prm: VehicleParams, eta: np.ndarray, out: np.ndarray) -> None:
     """g(eta) of (2) into out, weight W and buoyancy B at r_g, r_b (Fossen 2021, eq. 4.6),
     N and N m."""
+    _restoring_with_into(prm, eta, prm.rigid_body_buoyancy, out)
+
+
+@jit
+def _restoring_with_into(prm: VehicleParams, eta: np.ndarray, B: float, out: np.ndarray) -> None:
+    """g(eta) of (2) with the buoyancy B (N; less than the vehicle's own where its hull is out
+    of the water) into out."""
     cf, sf = math.cos(eta[3]), math.sin(eta[3])
     ct, st = math.cos(eta[4]), math.sin(eta[4])
-    W, B, r_g, r_b = (
-        prm.rigid_body_weight,
-        prm.rigid_body_buoyancy,
-        prm.rigid_body_r_g,
-        prm.rigid_body_r_b,
-    )
+    W, r_g, r_b = prm.rigid_body_weight, prm.rigid_body_r_g, prm.rigid_body_r_b
     dx = r_g[0] * W - r_b[0] * B  # x_g W - x_b B, N m
     dy = r_g[1] * W - r_b[1] * B
     dz = r_g[2] * W - r_b[2] * B

@@ -43,6 +43,7 @@ from wpt_service.core.model import (
     _nu_dot_into,
     make_frozen,
 )
+from wpt_service.core.sea import EMERGED_WORK, _emerged_nu_dot_into
 
 
 @dataclass(frozen=True)
@@ -92,8 +93,9 @@ def _saturate(prm: VehicleParams, cmd: tuple[float, float, float]) -> np.ndarray
     return out
 
 
-#: the floats of workspace _derivative_into takes: tau, J^-1 w, then _nu_dot_into's
-DERIVATIVE_WORK = 12 + NU_DOT_WORK
+#: the floats of workspace _derivative_into takes: tau, J^-1 w, then _nu_dot_into's (or the
+#: emerged hull's, sea._emerged_nu_dot_into, whichever is more)
+DERIVATIVE_WORK = 12 + max(NU_DOT_WORK, EMERGED_WORK)
 
 
 def _derivative(
@@ -130,7 +132,9 @@ def _derivative_into(
     _actuator_wrench_into(prm, n, delta_r, delta_s, u_flow, tau)  # Sec. V
     eta_dot_into(eta, nu, x_dot[0:6])  # (1)
     j_inverse_apply_into(eta, w, w_b)
-    if flowing:  # (2), the current's body-frame velocity computed once for both
+    if eta[2] < 0.0:  # the hull partly out of the water (sea.py); eq. (2) below it
+        _emerged_nu_dot_into(prm, eta, nu, n, delta_r, delta_s, u_flow, w_b, v_c, x_dot[6:12], rest)
+    elif flowing:  # (2), the current's body-frame velocity computed once for both
         _nu_dot_in_current_into(prm, eta, nu, tau, w_b, v_c, x_dot[6:12], rest)
     else:
         _nu_dot_into(prm, eta, nu, tau, w_b, current, x_dot[6:12], rest)
