@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -225,6 +225,8 @@ class SimVehicle:
         #: the geofence action's envelope: the uploaded fence and the vehicle file's max_depth
         self.envelope = Envelope(max_depth=veh.limits.max_depth)
         self.breach: str | None = None  # why the vehicle is outside its envelope now
+        #: (vehicle time, s; depth, m) where the hull touched the seabed (env.seabed)
+        self.grounded: tuple[float, float] | None = None
         self.breaches: list[dict[str, Any]] = []  # each breach that tripped the failsafe
         self.armed = False
         self.mode = profile.hold
@@ -365,11 +367,29 @@ class SimVehicle:
             out.append(self._setpoints_lost())
         if self.sea is not None:
             w, current = self.sea.next()
-            self.env = Environment(w, current)
+            self.env = Environment(w, current, self.env.seabed)
+        if self.grounded is not None:  # resting on the seabed: time goes on, nothing moves
+            self.state = replace(self.state, t=self.t + self.dt)
+            return out
         self.state = step(self.state, self.command(), self.dt, self.veh, self.env)
+        if self.state.eta[2] + self.veh.hull_height >= self.env.seabed:
+            out.append(self._grounded())
         if self.feed is not None:
             self.seen = self.feed.observe(self.state.eta, self.state.nu)
         return out + self._check_envelope()
+
+    def _grounded(self) -> Message:
+        """The hull touched the seabed (core/sea.py): the vehicle stops there, thrust zero, out
+        of control (the profile's failsafe or hold mode), and says so once."""
+        t, depth = self.t, float(self.state.eta[2])
+        self.grounded = (t, depth)
+        self.state = replace(self.state, nu=(0.0,) * 6, rpm=0.0)
+        p = self.profile
+        self.mode = p.modes[p.failsafe_mode or p.hold_mode]
+        self.controller = None
+        self.sink.stop()
+        text = f"grounded at t = {t:.1f} s, depth {depth:.1f} m"
+        return self.statustext(text, mavlink.MAV_SEVERITY_CRITICAL)
 
     def _setpoints_lost(self) -> Message:
         """No setpoint for FS_SETPOINT_T in the control mode, as the profile's autopilot
@@ -878,4 +898,7 @@ class SimVehicle:
             "fence_items": len(self.fence_server.mission),
             "rally_points": len(self.rally_server.mission),
             "breaches": list(self.breaches),
+            "grounded": None
+            if self.grounded is None
+            else {"t_s": self.grounded[0], "depth_m": self.grounded[1]},
         }

@@ -239,4 +239,4 @@ def test_record_offsets_derive_from_their_field_lists() -> None:
     # the record row: the state first, the law's arrays, the LOS fields and the flag last
     assert ap.REC_COMPLETE == ap.STATE_SIZE and ap.ST_COMMAND + 3 == ap.STATE_SIZE
     assert ap.REC_LOS == ap.REC_LAW + LAW_SIZE and ap.REC_SIZE == ap.REC_DIVERGED + 1
-    assert ap.X_T == 15 and ap.X_SIZE == ap.X_ENV + 9
+    assert ap.X_T == 15 and ap.X_SIZE == ap.X_ENV + 10 and ap.X_SEABED == ap.X_ENV + 9

@@ -5,16 +5,26 @@ sea however it is driven."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from sim_vehicle.vehicle import SimVehicle
+from wpt_service.cli.main import main
+from wpt_service.cli.output import EXIT_BAD_INPUT, EXIT_GROUNDED
+from wpt_service.core.closed_loop import FlightSpec, run_closed_loop, run_stepwise
+from wpt_service.core.controller import default_config
 from wpt_service.core.inner_loops import fin_signs
 from wpt_service.core.model import ActuatorCommand, load_vehicle
 from wpt_service.core.model_names import VEHICLE_NAMES
+from wpt_service.core.perturbed_loop import run_perturbed
 from wpt_service.core.plant import Environment, PlantState, plant_derivative, step
 from wpt_service.core.sea import submerged_fraction
+from wpt_service.wire.geodesy import to_ned
+from wpt_service.wire.missions import mission_waypoints, read_plan
 
 
 def test_the_submerged_fraction_of_a_circle_cut_by_the_waterline() -> None:
@@ -86,3 +96,70 @@ def test_a_positively_buoyant_vehicle_floats_at_the_surface_where_b_s_equals_w()
     assert -height < s.eta[2] < 0.0 and abs(s.nu[2]) < 1e-3
     w, b = veh.rigid_body.weight, veh.rigid_body.buoyancy
     assert submerged_fraction(s.eta[2], height) == pytest.approx(w / b, abs=1e-4)
+
+
+# --------------------------------------------------------------------------- the seabed
+
+CASE = Path(__file__).resolve().parent.parent / "missions" / "case_study.plan"
+
+
+def _case_spec(seabed: float):
+    veh = load_vehicle("nps-auv2")
+    m = read_plan(CASE)
+    origin = m.home[0:2]
+    home = to_ned(*m.home, origin)
+    start = PlantState(eta=(home[0], home[1], 0, 0, 0, 0), nu=(1.5, 0, 0, 0, 0, 0))
+    env = Environment((100.0, 100.0, 100.0, 0.0, 0.0, 0.0), seabed=seabed)
+    wps = tuple(mission_waypoints(m, origin))
+    return FlightSpec(veh, veh, default_config(veh), wps, start, env=env, duration=400.0)
+
+
+def test_every_loop_ends_the_flight_where_the_hull_touches_the_seabed() -> None:
+    """The case study dives to 30 m; a seabed at 31.3 m is 0.17 m under its 1.13 m hull there
+    and it overshoots: grounded, by name, at the same step in the compiled, per-step and
+    perturbed loops."""
+    spec = _case_spec(31.3)
+    res = run_closed_loop(spec)
+    assert res.grounded is not None and res.diverged_at is None and not res.complete
+    t, depth = res.grounded
+    assert 0.0 < t < 400.0
+    assert depth + spec.truth.hull_height >= 31.3 > depth
+    assert run_stepwise(spec).grounded == res.grounded
+    assert run_perturbed(spec).grounded == res.grounded
+    clear = run_closed_loop(_case_spec(40.0))  # deep enough: the flight as without a seabed
+    assert clear.complete and clear.grounded is None
+    assert clear.sim_time_s == run_closed_loop(_case_spec(math.inf)).sim_time_s
+
+
+def test_simulate_names_the_grounding_and_exits_6(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "g.json"
+    args = ["simulate", str(CASE), "--disturbance", "100,100,100,0,0,0", "--json", str(out)]
+    assert main([*args, "--seabed", "31.3"]) == EXIT_GROUNDED
+    assert "wpt: grounded at t = " in capsys.readouterr().err
+    grounded = json.loads(out.read_text())["grounded"]
+    assert grounded["depth_m"] > 30.0 and grounded["t_s"] > 0
+
+
+def test_a_way_point_at_the_seabed_is_refused_by_item_before_anything_flies(
+    tmp_path: Path, capsys
+) -> None:
+    out = tmp_path / "g.json"
+    assert main(["simulate", str(CASE), "--seabed", "25", "--json", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert "way-point 4 (mission item 5) at depth 30 m" in err and "--seabed" in err
+    assert not out.exists()
+
+
+def test_wpt_sim_stops_a_vehicle_on_the_seabed_and_says_so_once() -> None:
+    veh = load_vehicle("remus100")
+    start = PlantState(eta=(0.0, 0.0, 4.5, 0.0, 0.0, 0.0), nu=(0.0, 0.0, 0.5, 0.0, 0.0, 0.0))
+    sim = SimVehicle(veh, Environment(seabed=5.0), start=start)
+    texts = []
+    for _ in range(100):  # 2 s
+        texts += [m.text for m in sim.advance() if m.get_type() == "STATUSTEXT"]
+    assert sim.grounded is not None
+    assert [t for t in texts if t.startswith("grounded at t = ")] == texts and len(texts) == 1
+    resting = sim.state.eta
+    sim.advance()
+    assert sim.state.eta == resting and sim.state.nu == (0.0,) * 6
+    assert sim.status()["grounded"]["depth_m"] == pytest.approx(sim.grounded[1])

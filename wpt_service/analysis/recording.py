@@ -78,6 +78,9 @@ def summarize(res: SimResult) -> dict:
         "total": len(res.waypoints),
         "complete": res.complete,
         "diverged_at_s": None if res.diverged_at is None else round(res.diverged_at, 3),
+        "grounded": None
+        if res.grounded is None
+        else {"t_s": round(res.grounded[0], 3), "depth_m": round(res.grounded[1], 3)},
         "waypoints": per_wp,
         "legs": legs,
         "surge_rms_mps": rms(err),

@@ -18,6 +18,7 @@ EXIT_BAD_INPUT = 2  # bad arguments, a malformed file or an unusable path: nothi
 EXIT_NO_VEHICLE = 3  # no heartbeat from a vehicle
 EXIT_TRANSFER_FAILED = 4  # the vehicle refused, or the link failed mid-transfer
 EXIT_SAFETY = 5  # wpt run: the flight was aborted by a breach of the fence or the maximum depth
+EXIT_GROUNDED = 6  # wpt simulate: the hull touched the seabed (--seabed), and the flight ended
 EXIT_INTERNAL = 70  # a bug (sysexits EX_SOFTWARE): one line, the traceback with WPT_DEBUG=1
 
 #: How a flight ended (wpt_service.service.fleet's outcomes) -> `wpt run`'s exit status, for one

@@ -18,6 +18,7 @@ from wpt_service.cli.config import (
     resolve,
 )
 from wpt_service.cli.output import (
+    EXIT_GROUNDED,
     EXIT_NOT_COMPLETE,
     EXIT_OK,
     add_json_arg,
@@ -94,7 +95,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     rate = conf["service.rate_hz"]
     warm_up_kernels("wpt", "all")
     start = PlantState(eta=(home[0], home[1], 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
-    env = Environment(disturbance=args.disturbance, current_ned=args.current)
+    _check_seabed(args.mission, waypoints, plant, args.seabed)
+    env = Environment(disturbance=args.disturbance, current_ned=args.current, seabed=args.seabed)
     spec = FlightSpec(
         plant,  # the truth
         veh,  # the controller's model
@@ -131,6 +133,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print_summary(summary)
     if args.json:
         write_json(args.json, summary)
+    _say_grounded(res, args.seabed)
     if args.plot:
         from wpt_service.analysis.plotting import plot_run
 
@@ -146,7 +149,30 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             title=f"{args.mission} ({veh.name}{against}, w = {list(args.disturbance)})",
         )
         print(f"wrote {args.plot}")
+    if res.grounded is not None:
+        return EXIT_GROUNDED
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
+
+
+def _say_grounded(res: Any, seabed: float) -> None:
+    if res.grounded is not None:
+        t, depth = res.grounded
+        print(
+            f"wpt: grounded at t = {t:.2f} s, depth {depth:.2f} m (the seabed at {seabed:g} m); "
+            "the flight ended there",
+            file=sys.stderr,
+        )
+
+
+def _check_seabed(mission: Path, waypoints: Any, plant: Any, seabed: float) -> None:
+    """A way-point the hull cannot reach without touching the seabed is refused, by item."""
+    for i, wp in enumerate(waypoints):
+        if wp.down + plant.hull_height >= seabed:
+            raise BadInputError(
+                f"{mission}: way-point {i + 1} (mission item {wp.seq + 1}) at depth "
+                f"{wp.down:g} m: its {plant.hull_height:.2f} m hull would touch the seabed at "
+                f"{seabed:g} m (--seabed)"
+            )
 
 
 def register(sub: Any) -> None:
@@ -159,7 +185,9 @@ def register(sub: Any) -> None:
             "6-DOF plant in one process. The vehicle starts at the plan's home position "
             "at the surface, heading north. Prints a per-way-point table; exit status 0 when "
             "the mission completes, 1 when it does not within --duration or the state "
-            "diverges, 2 on bad input (checked before anything runs)."
+            "diverges, 2 on bad input (checked before anything runs; a way-point at or below "
+            "the --seabed among it), 6 when the hull touches the --seabed (the flight ends "
+            "there, and the summary's 'grounded' says when and at what depth)."
         ),
     )
     p.add_argument("mission", type=Path, help="mission file: QGroundControl .plan or QGC WPL 110")

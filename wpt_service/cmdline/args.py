@@ -180,6 +180,14 @@ def add_environment_args(p: argparse.ArgumentParser) -> None:
         metavar="N,E,D",
         help="constant current in m/s, NED (unmodelled by the controller; default none)",
     )
+    p.add_argument(
+        "--seabed",
+        type=number("--seabed", 0.0, lo_open=True),
+        default=math.inf,
+        metavar="DEPTH",
+        help="a seabed at this depth, m: the flight ends, by name, when the hull touches it "
+        "(docs/equations.md 4.12; default: none)",
+    )
 
 
 class BadInputError(ValueError):

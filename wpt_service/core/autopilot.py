@@ -68,7 +68,7 @@ from wpt_service.core.model import (
     Vehicle,
     VehicleParams,
     _actuator_wrench_into,
-    _implausible,
+    _flight_end,
     _rpm_for_thrust,
     make_frozen,
 )
@@ -354,7 +354,7 @@ _REC, REC_SIZE = layout((
     ("d_int_u", 1),  # d/dt int u~
     ("law", LAW_SIZE),  # the law's arrays (pack_law)
     ("los", 13),  # the LosAngles fields
-    ("diverged", 1),  # 1: the plant step after this period left an implausible state
+    ("diverged", 1),  # the plant step after this period ended the flight: model.STATE_* (0: no)
 ), start=STATE_SIZE)  # fmt: skip
 REC_COMPLETE, REC_REACHED, REC_E = _REC["complete"], _REC["reached"], _REC["e"]
 REC_SAT, REC_T, REC_ETA, REC_NU = _REC["sat"], _REC["t"], _REC["eta"], _REC["nu"]
@@ -367,8 +367,10 @@ _X, X_SIZE = layout((
     ("substeps", 1),  # RK4 substeps
     ("top", 1),  # top speed, m/s
     ("env", 9),  # w (6, N and N m, inertial), current (3, m/s NED)
+    ("seabed", 1),  # the seabed's depth, m (inf: none)
 ), start=15)  # fmt: skip
 X_T, X_SUBSTEPS, X_TOP, X_ENV = _X["t"], _X["substeps"], _X["top"], _X["env"]
+X_SEABED = _X["seabed"]
 
 
 @jit
@@ -477,8 +479,8 @@ def _fly(
     the way-point autopilot, each guidance switching, LOS (15)-(16), the law (32), (36)-(39),
     (41), allocation and anti-windup (module docstring); with `plant`, each followed by a plant
     step over dt (eq. (1)-(2), RK4 on fp.truth, plant._advance) and the check of the new state
-    (model._implausible). Returns one record row (REC_*) per period flown; stops after the
-    period that completes the mission or the step that makes the state implausible.
+    (model._flight_end: implausible, or grounded). Returns one record row (REC_*) per period
+    flown; stops after the period that completes the mission or the step that ends it.
 
     s: the autopilot's state (ST_*), e.g. the previous period's record (the last record holds
     the state the flight ends in). x: (eta, nu, the actuators' state) (15); with `plant` the
@@ -557,8 +559,9 @@ def _fly_into(
         for i in range(6):
             x[i], x[6 + i] = eta[i], nu[i]
         x[X_T] += dt
-        if _implausible(x, x[X_TOP]) != STATE_OK:
-            r[REC_DIVERGED] = 1.0
+        end = _flight_end(fp.truth, x, x[X_TOP], x[X_SEABED])
+        if end != STATE_OK:
+            r[REC_DIVERGED] = end
             break
     return done
 

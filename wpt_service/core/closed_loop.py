@@ -46,7 +46,7 @@ from wpt_service.core.autopilot import (
 )
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.guidance import GuidanceEvent, Waypoint
-from wpt_service.core.model import Vehicle, state_problem, top_speed
+from wpt_service.core.model import STATE_GROUNDED, Vehicle, state_problem, top_speed
 from wpt_service.core.plant import Environment, PlantState, step
 
 #: Samples a recorder keeps at most per series: 2**17 is 44 min at 50 Hz (~65 MB for a Trace).
@@ -300,6 +300,8 @@ class SimResult:
     final_w_hat: tuple[float, ...]
     diverged_at: float | None = None  # vehicle time of the first implausible state, s
     diverged_because: str = ""
+    #: (vehicle time, s; the depth of the body origin, m) when the hull touched the seabed
+    grounded: tuple[float, float] | None = None
     #: the flight's samples when it was flown without a Trace (record=False), else None
     unrecorded: FlightArrays | None = None
 
@@ -323,6 +325,7 @@ def flight_result(
     w_hat: Sequence[float],
     diverged: tuple[float, str] | None,
     unrecorded: FlightArrays | None = None,
+    grounded: tuple[float, float] | None = None,
 ) -> SimResult:
     """The result of flying `spec` until vehicle time `t_end` (every runner's)."""
     return SimResult(
@@ -338,7 +341,19 @@ def flight_result(
         diverged_at=None if diverged is None else diverged[0],
         diverged_because="" if diverged is None else diverged[1],
         unrecorded=unrecorded,
+        grounded=grounded,
     )
+
+
+def flight_end(
+    code: float, t: float, x: np.ndarray, top: float
+) -> tuple[tuple[float, str] | None, tuple[float, float] | None]:
+    """(diverged, grounded) of flight_result from a record's REC_DIVERGED (model.STATE_*) after
+    the plant step that ended the flight at vehicle time t in state x."""
+    if int(code) == STATE_GROUNDED:
+        return None, (t, float(x[2]))
+    eta, nu = tuple(x[0:6].tolist()), tuple(x[6:12].tolist())
+    return (t, state_problem(eta, nu, top) or ""), None
 
 
 def recorded_events(rec: np.ndarray) -> list[GuidanceEvent]:
@@ -363,10 +378,13 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
     s = state_vector(AutopilotState())
     plant = (*start.eta, *start.nu, start.rpm, start.rudder, start.dive)
     w, cur = spec.env._arrays
-    x = np.array((*plant, start.t, spec.substeps, top_speed(truth), *w, *cur), dtype=np.float64)
+    seabed = spec.env.seabed
+    x = np.array(
+        (*plant, start.t, spec.substeps, top_speed(truth), *w, *cur, seabed), dtype=np.float64
+    )
     trace = Trace()
     events: list[GuidanceEvent] = []
-    complete, diverged = False, None
+    complete, diverged, grounded = False, None, None
     dt = float(spec.dt)
     _fly(fp, s, x, wps, 0, dt, 0, True)  # compile (or load) the kernel before the clock
     wall0 = clock()
@@ -380,13 +398,20 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
         if s[REC_COMPLETE]:
             complete = True
             break
-        if s[REC_DIVERGED]:  # the plant (or the loop) blew up: not a result to report
-            eta, nu = tuple(x[0:6].tolist()), tuple(x[6:12].tolist())
-            diverged = (float(x[X_T]), state_problem(eta, nu, top_speed(truth)) or "")
+        if s[REC_DIVERGED]:  # blew up (not a result to report), or grounded
+            diverged, grounded = flight_end(s[REC_DIVERGED], float(x[X_T]), x, top_speed(truth))
             break
     w_hat = s[ST_W_HAT : ST_W_HAT + 6].tolist()
     return flight_result(
-        spec, trace, events, complete, float(x[X_T]), clock() - wall0, w_hat, diverged
+        spec,
+        trace,
+        events,
+        complete,
+        float(x[X_T]),
+        clock() - wall0,
+        w_hat,
+        diverged,
+        grounded=grounded,
     )
 
 
@@ -404,6 +429,7 @@ def run_stepwise(spec: FlightSpec, clock: Callable[[], float] | None = None) -> 
     events: list[GuidanceEvent] = []
     complete = False
     diverged: tuple[float, str] | None = None
+    grounded: tuple[float, float] | None = None
     top = top_speed(truth)
     if waypoints:  # compile (or load) the numba kernels before the clock starts
         autopilot_step(model, cfg, ap, waypoints, state.eta, state.nu, state.t, dt)
@@ -425,6 +451,17 @@ def run_stepwise(spec: FlightSpec, clock: Callable[[], float] | None = None) -> 
         if problem is not None:  # the plant (or the loop) blew up: not a result to report
             diverged = (state.t, problem)
             break
+        if state.eta[2] + truth.hull_height >= env.seabed:  # sea.grounded
+            grounded = (state.t, float(state.eta[2]))
+            break
     return flight_result(
-        spec, trace, events, complete, state.t, clock() - wall0, ap.controller.w_hat, diverged
+        spec,
+        trace,
+        events,
+        complete,
+        state.t,
+        clock() - wall0,
+        ap.controller.w_hat,
+        diverged,
+        grounded=grounded,
     )

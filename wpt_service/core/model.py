@@ -801,6 +801,8 @@ MAX_BODY_RATE_RAD_S = 12.0
 
 #: why a state is implausible, as _implausible reports it
 STATE_OK, STATE_NON_FINITE, STATE_SPEED, STATE_BODY_RATE, STATE_POSITION = 0, 1, 2, 3, 4
+#: not implausible but the end of a flight: the hull touched the seabed (core/sea.py)
+STATE_GROUNDED = 5
 
 
 @jit
@@ -818,6 +820,16 @@ def _implausible(x: np.ndarray, top: float) -> int:
     if math.hypot(x[0], x[1]) > 2 * MAX_LOCAL_RANGE_M or abs(x[2]) > 20e3:
         return STATE_POSITION
     return STATE_OK
+
+
+@jit
+def _flight_end(prm: VehicleParams, x: np.ndarray, top: float, seabed: float) -> int:
+    """Why a flight ends after a plant step (STATE_*, 0: it goes on): an implausible state
+    (_implausible), or the hull's bottom at the seabed, a depth in m (inf: none; sea.py)."""
+    code = _implausible(x, top)
+    if code == STATE_OK and x[2] + prm.hull_height >= seabed:
+        return STATE_GROUNDED
+    return code
 
 
 def state_problem(eta: Sequence[float], nu: Sequence[float], top: float) -> str | None:

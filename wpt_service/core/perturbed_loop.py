@@ -42,6 +42,7 @@ from wpt_service.core.closed_loop import (
     FlightSpec,
     SimResult,
     Trace,
+    flight_end,
     flight_result,
     recorded_events,
     run_closed_loop,
@@ -58,8 +59,7 @@ from wpt_service.core.kinematics import jit
 from wpt_service.core.model import (
     STATE_OK,
     VehicleParams,
-    _implausible,
-    state_problem,
+    _flight_end,
     top_speed,
 )
 from wpt_service.core.plant import Environment, _advance
@@ -172,7 +172,7 @@ def run_perturbed(
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
     x = np.array((*start.eta, *start.nu, start.rpm, start.rudder, start.dive), dtype=np.float64)
-    top = top_speed(truth)
+    top, seabed = top_speed(truth), spec.env.seabed
     periods = spec.periods
     draws = _Draws(perturb, spec.env, dt, periods)
     seen = np.empty((periods, 12))  # the measurement taken at each period (truth + errors)
@@ -181,12 +181,12 @@ def run_perturbed(
     # compile (or load) before the clock
     _fly_block(fp, gains, s, x, xm, xe, wps, seen, draws.delays, np.zeros((0, 12)), False,
                np.zeros((0, 9)), np.zeros((0, REC_SIZE)), 0, start.t, start.t, float(dt), top,
-               estimating, est.compensate_latency)  # fmt: skip
+               seabed, estimating, est.compensate_latency)  # fmt: skip
     trace, events = Trace(), []
     unrecorded = None if record else FlightArrays(waypoints)
-    t, k, complete, diverged = start.t, 0, False, None
+    t, k, complete, diverged, grounded = start.t, 0, False, None, None
     wall0 = clock()
-    while k < periods and not complete and diverged is None:
+    while k < periods and not complete and diverged is None and grounded is None:
         n = min(CHUNK, periods - k)
         errors, envs = draws.block(n)
         rec = np.zeros((n, REC_SIZE))
@@ -194,14 +194,13 @@ def run_perturbed(
         done, t, s, xe = _fly_block(
             fp, gains, s, x, xm, xe, wps, seen, draws.delays,
             errors if errors is not None else np.zeros((n, 12)), noisy, envs, rec, k, start.t,
-            t, float(dt), top, estimating, est.compensate_latency,
+            t, float(dt), top, seabed, estimating, est.compensate_latency,
         )  # fmt: skip
         k += done
         rec = rec[:done]
         complete = bool(rec[-1, REC_COMPLETE])
         if rec[-1, REC_DIVERGED]:
-            eta, nu = tuple(x[0:6].tolist()), tuple(x[6:12].tolist())
-            diverged = (t, state_problem(eta, nu, top) or "")
+            diverged, grounded = flight_end(rec[-1, REC_DIVERGED], t, x, top)
         if unrecorded is None:
             trace.record_flight(rec, waypoints)
         else:
@@ -209,7 +208,7 @@ def run_perturbed(
         events.extend(recorded_events(rec))
     w_hat = s[ST_W_HAT : ST_W_HAT + 6].tolist()
     return flight_result(
-        spec, trace, events, complete, t, clock() - wall0, w_hat, diverged, unrecorded
+        spec, trace, events, complete, t, clock() - wall0, w_hat, diverged, unrecorded, grounded
     )
 
 
@@ -233,6 +232,7 @@ def _fly_block(
     t: float,
     dt: float,
     top: float,
+    seabed: float,
     estimating: bool,
     compensate: bool,
 ) -> tuple[int, float, np.ndarray, np.ndarray]:
@@ -266,8 +266,9 @@ def _fly_block(
         for i in range(6):
             x[i], x[6 + i] = eta[i], nu[i]
         t += dt
-        if _implausible(x, top) != STATE_OK:
-            r[REC_DIVERGED] = 1.0
+        end = _flight_end(fp.truth, x, top, seabed)
+        if end != STATE_OK:
+            r[REC_DIVERGED] = end
             break
     return done, t, s, xe
 

@@ -48,10 +48,12 @@ from wpt_service.core.sea import EMERGED_WORK, _emerged_nu_dot_into
 
 @dataclass(frozen=True)
 class Environment:
-    """Constant inertial disturbance w (N, N m; eq. (2)) and an optional constant current."""
+    """Constant inertial disturbance w (N, N m; eq. (2)), an optional constant current, and the
+    seabed's depth (m; inf: no seabed), which the hull must not touch (core/sea.py)."""
 
     disturbance: tuple[float, ...] = (0.0,) * 6
     current_ned: tuple[float, float, float] | None = None
+    seabed: float = math.inf
 
     @cached_property
     def _arrays(self) -> tuple[np.ndarray, np.ndarray]:
