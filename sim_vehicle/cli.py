@@ -415,7 +415,7 @@ def _main(args: argparse.Namespace) -> int:
     start = PlantState(eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
     sim = SimVehicle(
         veh,
-        Environment(args.disturbance, args.current, args.seabed),
+        Environment(args.disturbance, args.current, args.seabed or math.inf),
         origin,
         args.rate,
         start=start,
@@ -512,7 +512,7 @@ def _main_fleet(args: argparse.Namespace) -> int:
             fleet,
             models,
             links.transport_for,
-            Environment(args.disturbance, args.current, args.seabed),
+            Environment(args.disturbance, args.current, args.seabed or math.inf),
             args.rate,
             args.u0,
             perturb,

@@ -163,3 +163,30 @@ def test_wpt_sim_stops_a_vehicle_on_the_seabed_and_says_so_once() -> None:
     sim.advance()
     assert sim.state.eta == resting and sim.state.nu == (0.0,) * 6
     assert sim.status()["grounded"]["depth_m"] == pytest.approx(sim.grounded[1])
+
+
+def test_the_configurations_seabed_reaches_simulate_and_the_flag_overrides_it(
+    tmp_path: Path, capsys
+) -> None:
+    conf = tmp_path / "sea.toml"
+    conf.write_text("[sea]\nseabed_m = 31.3\n")
+    args = ["simulate", str(CASE), "--disturbance", "100,100,100,0,0,0", "--config", str(conf)]
+    assert main(args) == EXIT_GROUNDED
+    assert main([*args, "--seabed", "40"]) == 0
+    capsys.readouterr()
+
+
+def test_a_sweep_scenario_on_a_seabed_is_recorded_grounded(tmp_path: Path, capsys) -> None:
+    spec = tmp_path / "sea.toml"
+    spec.write_text(
+        f'[sweep]\nsampling = "grid"\nduration_s = 400.0\n[scenario]\nmission = "{CASE}"\n'
+        "disturbance_n = [100.0, 100.0, 100.0, 0.0, 0.0, 0.0]\n"
+        "seabed_m = [31.3, 40.0]\n"
+    )
+    out = tmp_path / "records.jsonl"
+    main(["sweep", str(spec), "--workers", "1", "-o", str(out)])
+    records = [json.loads(line) for line in out.read_text().splitlines()]
+    by_bed = {r["params"]["seabed_m"]: r["result"] for r in records}
+    assert by_bed[31.3]["grounded_at_s"] > 0 and not by_bed[31.3]["complete"]
+    assert by_bed[40.0]["grounded_at_s"] is None and by_bed[40.0]["complete"]
+    assert "grounded" in capsys.readouterr().out

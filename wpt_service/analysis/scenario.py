@@ -114,6 +114,7 @@ def start_state(params: dict[str, Any], home: tuple[float, float, float]) -> Pla
 RESULT_KEYS = (
     "complete",
     "diverged_at_s",
+    "grounded_at_s",
     "reached",
     "total",
     "mission_time_s",
@@ -140,7 +141,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     waypoints, home = _mission(mission, guidance, cfg.theta_max)
     w = tuple(params.get("disturbance_n", (0.0,) * 6))
     cur = params.get("current_mps")
-    env = Environment(w, None if cur is None else tuple(cur))
+    env = Environment(w, None if cur is None else tuple(cur), params.get("seabed_m", math.inf))
     try:
         plant = _plant(common["vehicle"], scales)
     except ValueError as exc:  # a scaling the physics checks refuse: not flyable
@@ -156,6 +157,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     result = {
         "complete": res.complete,
         "diverged_at_s": s["diverged_at_s"],
+        "grounded_at_s": None if s["grounded"] is None else s["grounded"]["t_s"],
         "reached": s["reached"],
         "total": s["total"],
         "mission_time_s": s["sim_time_s"],

@@ -34,6 +34,7 @@ SCENARIO_KEYS: dict[str, tuple[int, str, float | None, float]] = {
     "mission": (-1, "path", None, 0.0),  # a .plan or WPL file, relative to the spec
     "disturbance_n": (6, "N, N m (inertial, constant part)", None, 1e6),
     "current_mps": (3, "m/s NED (constant part)", None, 10.0),
+    "seabed_m": (0, "m, the seabed's depth (none unless given; core/sea.py)", 0.0, 11e3),
     "start_offset_m": (3, "m NED from the plan's home (down >= 0)", None, 10e3),
     "start_heading_deg": (0, "deg from north", None, 360.0),
     "start_speed_mps": (0, "m/s, surge", 0.0, 10.0),

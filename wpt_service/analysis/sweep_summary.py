@@ -32,6 +32,8 @@ def failure_kind(result: dict[str, Any]) -> str:
         return "plant refused (scaling fails the physics checks)"
     if result.get("diverged_at_s") is not None:
         return "diverged"
+    if result.get("grounded_at_s") is not None:
+        return "grounded"
     return f"time out after way-point {result['reached']} of {result['total']}"
 
 

@@ -241,6 +241,18 @@ SETTINGS: tuple[Setting, ...] = (
         choices=("stop", "surface"),
     ),
     Setting(
+        "sea",
+        "seabed_m",
+        "m",
+        None,
+        "number",
+        "wpt simulate: the seabed's depth; the flight ends, by name, when the hull touches it "
+        "(docs/equations.md 4.12; unset: no seabed)",
+        "--seabed",
+        "seabed",
+        most=11000.0,
+    ),
+    Setting(
         "service",
         "rate_hz",
         "Hz",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -95,8 +96,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     rate = conf["service.rate_hz"]
     warm_up_kernels("wpt", "all")
     start = PlantState(eta=(home[0], home[1], 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
-    _check_seabed(args.mission, waypoints, plant, args.seabed)
-    env = Environment(disturbance=args.disturbance, current_ned=args.current, seabed=args.seabed)
+    seabed = conf["sea.seabed_m"] or math.inf
+    _check_seabed(args.mission, waypoints, plant, seabed)
+    env = Environment(disturbance=args.disturbance, current_ned=args.current, seabed=seabed)
     spec = FlightSpec(
         plant,  # the truth
         veh,  # the controller's model
@@ -133,7 +135,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print_summary(summary)
     if args.json:
         write_json(args.json, summary)
-    _say_grounded(res, args.seabed)
+    _say_grounded(res, seabed)
     if args.plot:
         from wpt_service.analysis.plotting import plot_run
 

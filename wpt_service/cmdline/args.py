@@ -182,11 +182,11 @@ def add_environment_args(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--seabed",
-        type=number("--seabed", 0.0, lo_open=True),
-        default=math.inf,
+        type=number("--seabed", 0.0, 11000.0, lo_open=True),
+        default=None,
         metavar="DEPTH",
         help="a seabed at this depth, m: the flight ends, by name, when the hull touches it "
-        "(docs/equations.md 4.12; default: none)",
+        "(docs/equations.md 4.12; default: none, or wpt simulate's [sea] seabed_m)",
     )
 
 
