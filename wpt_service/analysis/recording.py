@@ -81,6 +81,13 @@ def summarize(res: SimResult) -> dict:
         "grounded": None
         if res.grounded is None
         else {"t_s": round(res.grounded[0], 3), "depth_m": round(res.grounded[1], 3)},
+        "watch": None
+        if res.watched is None
+        else {
+            "outcome": res.watched.outcome,
+            "t_s": round(res.watched.t, 3),
+            "reason": res.watched_because,
+        },
         "waypoints": per_wp,
         "legs": legs,
         "surge_rms_mps": rms(err),

@@ -34,6 +34,8 @@ def failure_kind(result: dict[str, Any]) -> str:
         return "diverged"
     if result.get("grounded_at_s") is not None:
         return "grounded"
+    if result.get("watch"):
+        return str(result["watch"]["outcome"])
     return f"time out after way-point {result['reached']} of {result['total']}"
 
 

@@ -19,6 +19,9 @@ EXIT_NO_VEHICLE = 3  # no heartbeat from a vehicle
 EXIT_TRANSFER_FAILED = 4  # the vehicle refused, or the link failed mid-transfer
 EXIT_SAFETY = 5  # wpt run: the flight was aborted by a breach of the fence or the maximum depth
 EXIT_GROUNDED = 6  # wpt simulate: the hull touched the seabed (--seabed), and the flight ended
+#: the progress watch ended a flight that went nowhere (core/progress.py: no progress, above
+#: the surface, below the envelope)
+EXIT_NO_PROGRESS = 7
 EXIT_INTERNAL = 70  # a bug (sysexits EX_SOFTWARE): one line, the traceback with WPT_DEBUG=1
 
 #: How a flight ended (wpt_service.service.fleet's outcomes) -> `wpt run`'s exit status, for one
@@ -32,6 +35,7 @@ EXIT_OF_OUTCOME = {
     "no vehicle": EXIT_NO_VEHICLE,
     "refused": EXIT_TRANSFER_FAILED,
     "safety": EXIT_SAFETY,
+    "no progress": EXIT_NO_PROGRESS,
     "failed": EXIT_INTERNAL,
 }
 

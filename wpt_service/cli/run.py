@@ -56,6 +56,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from wpt_service.service.errors import (
         FlightEndedError,
         MissionRangeError,
+        NoProgressError,
         SafetyBreachError,
         ServiceError,
     )
@@ -74,7 +75,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     service, tlog = _start_service(args, Service)
     stopped_by = _stop_on_signals(service)
     ended: str | None = None
-    breach = False
+    breach = went_nowhere = False
     try:
         complete = service.run()
     except MissionRangeError as exc:
@@ -87,6 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     except FlightEndedError as exc:
         ended, complete = str(exc), False
         breach = isinstance(exc, SafetyBreachError)
+        went_nowhere = isinstance(exc, NoProgressError)
     except StoppedBySignal:
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # one clean shutdown, not two
         service.finish()
@@ -106,14 +108,25 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"completed: thrust zero, fins neutral, {service.profile.hold_mode}, disarmed",
             file=sys.stderr,
         )
-    return _run_status(complete, breach, stopped_by)
+    return _run_status(complete, breach, stopped_by, went_nowhere)
 
 
-def _run_status(complete: bool, breach: bool, stopped_by: list[int]) -> int:
+def _run_status(
+    complete: bool, breach: bool, stopped_by: list[int], went_nowhere: bool = False
+) -> int:
     """`wpt run`'s exit status once it flew (its --help lists them)."""
     if stopped_by:
         return 128 + stopped_by[0]  # 130 SIGINT, 143 SIGTERM: stopped, thrust left at zero
-    return EXIT_OF_OUTCOME["safety" if breach else "complete" if complete else "incomplete"]
+    outcome = (
+        "safety"
+        if breach
+        else "no progress"
+        if went_nowhere
+        else "complete"
+        if complete
+        else "incomplete"
+    )
+    return EXIT_OF_OUTCOME[outcome]
 
 
 def _run_fleet(args: argparse.Namespace) -> int:
@@ -276,7 +289,10 @@ def register(sub: Any) -> None:
             "flight (thrust zero, fins neutral, HOLD, a STATUSTEXT). Exit status: 0 mission "
             "complete; 1 stopped before completion (the vehicle was lost, or its state "
             "diverged); 2 bad input; 3 no vehicle; 4 the vehicle refused a setup step; 5 "
-            "aborted for safety (fence or maximum depth breached); 130/143 stopped by "
+            "aborted for safety (fence or maximum depth breached); 7 the flight went nowhere "
+            "(the progress watch: no closer to the active way-point for its leg's nominal "
+            "time and a turning circle, or above the surface, or below the max depth; a "
+            "STATUSTEXT says which, and the summary's 'watch'); 130/143 stopped by "
             "SIGINT/SIGTERM (thrust left at zero). SIGUSR1 restarts the loop's statistics "
             "(latency, overruns, CPU) from that moment."
         ),

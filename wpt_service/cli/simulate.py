@@ -20,6 +20,7 @@ from wpt_service.cli.config import (
 )
 from wpt_service.cli.output import (
     EXIT_GROUNDED,
+    EXIT_NO_PROGRESS,
     EXIT_NOT_COMPLETE,
     EXIT_OK,
     add_json_arg,
@@ -135,7 +136,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print_summary(summary)
     if args.json:
         write_json(args.json, summary)
-    _say_grounded(res, seabed)
+    _say_how_it_ended(res, seabed)
     if args.plot:
         from wpt_service.analysis.plotting import plot_run
 
@@ -151,12 +152,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             title=f"{args.mission} ({veh.name}{against}, w = {list(args.disturbance)})",
         )
         print(f"wrote {args.plot}")
+    return _exit_status(res)
+
+
+def _exit_status(res: Any) -> int:
+    """The flight's exit status (the command's --help lists them)."""
     if res.grounded is not None:
         return EXIT_GROUNDED
+    if res.watched is not None:
+        return EXIT_NO_PROGRESS
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
 
 
-def _say_grounded(res: Any, seabed: float) -> None:
+def _say_how_it_ended(res: Any, seabed: float) -> None:
+    if res.watched is not None:
+        print(f"wpt: {res.watched_because}; the flight ended there", file=sys.stderr)
     if res.grounded is not None:
         t, depth = res.grounded
         print(
@@ -189,7 +199,11 @@ def register(sub: Any) -> None:
             "the mission completes, 1 when it does not within --duration or the state "
             "diverges, 2 on bad input (checked before anything runs; a way-point at or below "
             "the --seabed among it), 6 when the hull touches the --seabed (the flight ends "
-            "there, and the summary's 'grounded' says when and at what depth)."
+            "there, and the summary's 'grounded' says when and at what depth), 7 when the "
+            "progress watch ends a flight that goes nowhere: no closer to the active way-point "
+            "for its leg's nominal time and a turning circle, or above the surface, or below "
+            "the vehicle's max depth (the summary's 'watch' says which; docs/equations.md "
+            "4.13)."
         ),
     )
     p.add_argument("mission", type=Path, help="mission file: QGroundControl .plan or QGC WPL 110")

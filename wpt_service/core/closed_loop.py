@@ -48,6 +48,7 @@ from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.guidance import GuidanceEvent, Waypoint
 from wpt_service.core.model import STATE_GROUNDED, Vehicle, state_problem, top_speed
 from wpt_service.core.plant import Environment, PlantState, step
+from wpt_service.core.progress import ProgressWatch, Verdict, progress_rule, turning_radius
 
 #: Samples a recorder keeps at most per series: 2**17 is 44 min at 50 Hz (~65 MB for a Trace).
 #: A longer flight is kept decimated (see `Series`), so a long-running service stays bounded.
@@ -277,9 +278,18 @@ class FlightSpec:
     dt: float = 0.02
     duration: float = 600.0
     substeps: int = 1
+    #: end a flight that goes nowhere (core/progress.py); False: fly the whole duration
+    watch: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "waypoints", tuple(self.waypoints))
+
+    def progress_watch(self) -> ProgressWatch | None:
+        """The flight's progress watch (on the controller's model, as the service's), or None."""
+        if not self.watch or not self.waypoints:
+            return None
+        rule = progress_rule(self.model, self.waypoints, self.start.eta, turning_radius(self.model))
+        return ProgressWatch(rule)
 
     @property
     def periods(self) -> int:
@@ -302,6 +312,9 @@ class SimResult:
     diverged_because: str = ""
     #: (vehicle time, s; the depth of the body origin, m) when the hull touched the seabed
     grounded: tuple[float, float] | None = None
+    #: why the progress watch ended the flight (core/progress.py), and its line
+    watched: Verdict | None = None
+    watched_because: str = ""
     #: the flight's samples when it was flown without a Trace (record=False), else None
     unrecorded: FlightArrays | None = None
 
@@ -326,6 +339,7 @@ def flight_result(
     diverged: tuple[float, str] | None,
     unrecorded: FlightArrays | None = None,
     grounded: tuple[float, float] | None = None,
+    watch: ProgressWatch | None = None,
 ) -> SimResult:
     """The result of flying `spec` until vehicle time `t_end` (every runner's)."""
     return SimResult(
@@ -342,7 +356,22 @@ def flight_result(
         diverged_because="" if diverged is None else diverged[1],
         unrecorded=unrecorded,
         grounded=grounded,
+        watched=None if watch is None else watch.verdict,
+        watched_because=""
+        if watch is None or watch.verdict is None
+        else watch.verdict.text(watch.rule),
     )
+
+
+def watched_block(watch: ProgressWatch | None, rec: np.ndarray) -> np.ndarray:
+    """A block of period records (REC_*) through the watch: cut after the period at which it
+    ends the flight (watch.verdict then says why)."""
+    if watch is None or len(rec) == 0:
+        return rec
+    row = watch.observe(
+        rec[:, REC_T], np.trunc(rec[:, ST_INDEX]), rec[:, REC_E], rec[:, REC_ETA + 2]
+    )
+    return rec if row is None else rec[: row + 1]
 
 
 def flight_end(
@@ -387,14 +416,20 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
     complete, diverged, grounded = False, None, None
     dt = float(spec.dt)
     _fly(fp, s, x, wps, 0, dt, 0, True)  # compile (or load) the kernel before the clock
+    watch = spec.progress_watch()
+    t_end = math.nan
     wall0 = clock()
     left = spec.periods
     while left > 0:
         rec = _fly(fp, s, x, wps, 0, dt, min(CHUNK, left), True)
         left -= len(rec)
+        rec = watched_block(watch, rec)
         trace.record_flight(rec, waypoints)
         events.extend(recorded_events(rec))
         s = rec[-1]  # the state the chunk ends in
+        if watch is not None and watch.verdict is not None:  # the flight went nowhere
+            t_end = watch.verdict.t
+            break
         if s[REC_COMPLETE]:
             complete = True
             break
@@ -402,16 +437,18 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
             diverged, grounded = flight_end(s[REC_DIVERGED], float(x[X_T]), x, top_speed(truth))
             break
     w_hat = s[ST_W_HAT : ST_W_HAT + 6].tolist()
+    t_end = float(x[X_T]) if math.isnan(t_end) else t_end
     return flight_result(
         spec,
         trace,
         events,
         complete,
-        float(x[X_T]),
+        t_end,
         clock() - wall0,
         w_hat,
         diverged,
         grounded=grounded,
+        watch=watch,
     )
 
 
@@ -431,6 +468,7 @@ def run_stepwise(spec: FlightSpec, clock: Callable[[], float] | None = None) -> 
     diverged: tuple[float, str] | None = None
     grounded: tuple[float, float] | None = None
     top = top_speed(truth)
+    watch = spec.progress_watch()
     if waypoints:  # compile (or load) the numba kernels before the clock starts
         autopilot_step(model, cfg, ap, waypoints, state.eta, state.nu, state.t, dt)
         step(state, NEUTRAL, dt, truth, env)
@@ -445,6 +483,8 @@ def run_stepwise(spec: FlightSpec, clock: Callable[[], float] | None = None) -> 
         )
         if res.complete:
             complete = True
+            break
+        if watch is not None and _watched_step(watch, state, res, waypoints):
             break
         state = step(state, res.command, dt, truth, env, substeps=spec.substeps)
         problem = state_problem(state.eta, state.nu, top)
@@ -464,4 +504,16 @@ def run_stepwise(spec: FlightSpec, clock: Callable[[], float] | None = None) -> 
         ap.controller.w_hat,
         diverged,
         grounded=grounded,
+        watch=watch,
     )
+
+
+def _watched_step(
+    watch: ProgressWatch, state: PlantState, res: Any, waypoints: Sequence[Waypoint]
+) -> bool:
+    """One period through the watch (its distance to the active way-point, as REC_E): has it
+    ended the flight?"""
+    i = res.state.guidance.index
+    e = math.dist(waypoints[i].position, state.eta[0:3]) if i < len(waypoints) else math.nan
+    one = np.array
+    return watch.observe(one([state.t]), one([i]), one([e]), one([state.eta[2]])) is not None

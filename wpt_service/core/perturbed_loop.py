@@ -46,6 +46,7 @@ from wpt_service.core.closed_loop import (
     flight_result,
     recorded_events,
     run_closed_loop,
+    watched_block,
 )
 from wpt_service.core.environment_models import GaussMarkov, GaussMarkovSource
 from wpt_service.core.estimator import (
@@ -185,6 +186,7 @@ def run_perturbed(
     trace, events = Trace(), []
     unrecorded = None if record else FlightArrays(waypoints)
     t, k, complete, diverged, grounded = start.t, 0, False, None, None
+    watch = spec.progress_watch()
     wall0 = clock()
     while k < periods and not complete and diverged is None and grounded is None:
         n = min(CHUNK, periods - k)
@@ -197,7 +199,7 @@ def run_perturbed(
             t, float(dt), top, seabed, estimating, est.compensate_latency,
         )  # fmt: skip
         k += done
-        rec = rec[:done]
+        rec = watched_block(watch, rec[:done])
         complete = bool(rec[-1, REC_COMPLETE])
         if rec[-1, REC_DIVERGED]:
             diverged, grounded = flight_end(rec[-1, REC_DIVERGED], t, x, top)
@@ -206,9 +208,22 @@ def run_perturbed(
         else:
             unrecorded.record_flight(rec)
         events.extend(recorded_events(rec))
+        if watch is not None and watch.verdict is not None:  # the flight went nowhere
+            t, s = watch.verdict.t, rec[-1]
+            break
     w_hat = s[ST_W_HAT : ST_W_HAT + 6].tolist()
     return flight_result(
-        spec, trace, events, complete, t, clock() - wall0, w_hat, diverged, unrecorded, grounded
+        spec,
+        trace,
+        events,
+        complete,
+        t,
+        clock() - wall0,
+        w_hat,
+        diverged,
+        unrecorded,
+        grounded,
+        watch,
     )
 
 

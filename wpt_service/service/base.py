@@ -17,6 +17,7 @@ from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.estimator import EstimatorState
 from wpt_service.core.guidance import Waypoint
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
+from wpt_service.core.progress import ProgressWatch, Verdict
 from wpt_service.links.link import SYSTEM_CLOCK, Clock, Link
 from wpt_service.service.connection import run_exchange
 from wpt_service.service.errors import (
@@ -127,6 +128,10 @@ class ServiceBase:
         self.breach: str | None = None  # why the flight was aborted for safety
         self.handed_over = False  # armed and in OFFBOARD by us: finish() must undo it
         self.ended: str | None = None  # why the flight ended early (lost, diverged)
+        #: the progress watch (core/progress.py), built at the first control cycle from the
+        #: vehicle's position then; its verdict when it ended the flight
+        self.progress: ProgressWatch | None = None
+        self.watched: Verdict | None = None
         self._last_frame_wall = self.clock.now()  # any frame from the vehicle
         self._stale_logged = 0.0  # the silence last reported, s
         self._invalid_since: float | None = None  # wall time implausible samples began

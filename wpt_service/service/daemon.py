@@ -36,15 +36,19 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
 from wpt_service.core.closed_loop import SimResult, Trace
 from wpt_service.core.estimator import estimate
 from wpt_service.core.model import state_problem
+from wpt_service.core.progress import ProgressWatch, progress_rule, turning_radius
 from wpt_service.links.link import SPIN_S
 from wpt_service.service.base import msg_stamp, stamp_s
 from wpt_service.service.errors import (
     FlightEndedError,
+    NoProgressError,
     SafetyBreachError,
     ServiceError,
 )
@@ -102,6 +106,28 @@ class Service(SetupPhase):
             )
         )
 
+    def _watch_progress(self, sample: VehicleSample, res: StepResult) -> None:
+        """The progress watch (core/progress.py) on this control cycle: a flight that goes
+        nowhere ends with a neutral setpoint and a STATUSTEXT (finish(): HOLD, disarmed)."""
+        if self.progress is None:
+            rule = progress_rule(self.veh, self.waypoints, sample.eta, turning_radius(self.veh))
+            self.progress = ProgressWatch(rule)
+        i = res.state.guidance.index
+        e = math.dist(self.waypoints[i].position, sample.eta[0:3])
+        one = np.array
+        if self.progress.observe(one([sample.t]), one([i]), one([e]), one([sample.eta[2]])) is None:
+            return
+        verdict = self.progress.verdict
+        assert verdict is not None
+        self.watched = verdict
+        self.ended = verdict.text(self.progress.rule)
+        self.send_setpoint(NEUTRAL, msg_stamp(sample.t))
+        self.link.send(
+            mavlink.MAVLink_statustext_message(
+                mavlink.MAV_SEVERITY_CRITICAL, verdict.statustext().encode()
+            )
+        )
+
     def _estimated(self, sample: VehicleSample) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(eta, nu) the controller flies on: the sample, or the estimator's state after it
         (settings.estimator; core/estimator.py)."""
@@ -156,6 +182,7 @@ class Service(SetupPhase):
         if res.complete:
             self.complete = True
             return
+        self._watch_progress(sample, res)
         if sample.t >= self._next_debug and res.law is not None and res.los is not None:
             self._next_debug = sample.t + DEBUG_PERIOD_S
             self._debug(sample, res)
@@ -297,7 +324,14 @@ class Service(SetupPhase):
             self.finish()
             self._enter(Phase.DONE)
         if self.ended is not None and not self.complete:
-            raise (SafetyBreachError if self.breach else FlightEndedError)(self.ended)
+            error = (
+                SafetyBreachError
+                if self.breach
+                else NoProgressError
+                if self.watched
+                else FlightEndedError
+            )
+            raise error(self.ended)
         return self.complete
 
     def fly(self) -> None:
@@ -416,6 +450,8 @@ class Service(SetupPhase):
                 # the same span in wall time: first to last control cycle (not setup, not end)
                 wall_time_s=self.sent_wall[-1][1] - self.sent_wall[0][1],
                 final_w_hat=self.ap.controller.w_hat,
+                watched=self.watched,
+                watched_because=(self.ended or "") if self.watched else "",
             )
             out = summarize(res)
             if self.profile.setpoint != ACTUATORS:

@@ -23,5 +23,10 @@ class FlightEndedError(RuntimeError):
     """The flight ended without completing: the vehicle was lost or its state diverged."""
 
 
+class NoProgressError(FlightEndedError):
+    """The progress watch ended a flight that went nowhere (core/progress.py): no closer to the
+    active way-point for its patience, above the surface, or below the depth envelope."""
+
+
 class SafetyBreachError(FlightEndedError):
     """The flight was aborted: the vehicle left the fence or went below the maximum depth."""

@@ -27,6 +27,7 @@ from wpt_service.service.daemon import Service
 from wpt_service.service.errors import (
     FlightEndedError,
     MissionRangeError,
+    NoProgressError,
     SafetyBreachError,
     ServiceError,
     ServiceStoppedError,
@@ -43,6 +44,7 @@ BAD_MISSION = "bad mission"  # beyond the vehicle's local frame: nothing uploade
 NO_VEHICLE = "no vehicle"
 REFUSED = "refused"  # a setup step failed or the transfer failed
 SAFETY = "safety"  # aborted: fence or maximum depth breached
+NO_PROGRESS = "no progress"  # the progress watch ended a flight that went nowhere
 STOPPED = "stopped"  # stopped during setup (SIGINT/SIGTERM)
 FAILED = "failed"  # an internal error (a bug): its message is kept
 
@@ -62,7 +64,14 @@ def fly(service: Service, flight: Callable[[Service], None] | None = None) -> Ou
         complete = service.run(flight) if flight is not None else service.run()
         return Outcome(COMPLETE if complete else INCOMPLETE)
     except FlightEndedError as exc:
-        return Outcome(SAFETY if isinstance(exc, SafetyBreachError) else INCOMPLETE, str(exc))
+        status = (
+            SAFETY
+            if isinstance(exc, SafetyBreachError)
+            else NO_PROGRESS
+            if isinstance(exc, NoProgressError)
+            else INCOMPLETE
+        )
+        return Outcome(status, str(exc))
     except MissionRangeError as exc:
         return Outcome(BAD_MISSION, str(exc))
     except ServiceStoppedError as exc:
