@@ -16,6 +16,7 @@ from benchmarks import (
     study_adaptation,
     study_autopilots,
     study_corner,
+    study_matrix,
     study_mismatch,
     study_turns,
 )
@@ -32,6 +33,7 @@ SUITES = {
     "adaptation": study_adaptation.main,
     "corner": study_corner.main,
     "turns": study_turns.main,
+    "matrix": study_matrix.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
 }
