@@ -16,6 +16,8 @@ from pathlib import Path
 from typing import Any
 
 from tests.conftest import ROOT, run_wpt, start_sim
+from wpt_service.core.manoeuvres import turning_radius
+from wpt_service.core.model import load_vehicle
 from wpt_service.wire.missions import read_mission
 
 MISSIONS = ROOT / "missions"
@@ -45,9 +47,9 @@ def cells() -> list[Cell]:
     return out + [Cell(TORPEDO, p, CASE) for p in PROFILES]
 
 
-def fly_cell(cell: Cell, vehicle_arg: str) -> dict[str, Any]:
+def fly_cell(cell: Cell, vehicle_arg: str, config: Path | None = None) -> dict[str, Any]:
     """One flight, as a user flies it: wpt run's --json summary (or none), its exit status
-    and its last lines."""
+    and its last lines; `config`: wpt run's --config."""
     home = read_mission(cell.mission).home
     args = ["--autopilot", cell.profile, "--vehicle", vehicle_arg, "--lockstep", "--u0", "1.0"]
     args += ["--start", f"{home[0]!r},{home[1]!r}", "--origin", f"{home[0]!r},{home[1]!r}"]
@@ -55,9 +57,10 @@ def fly_cell(cell: Cell, vehicle_arg: str) -> dict[str, Any]:
     try:
         with tempfile.TemporaryDirectory() as tmp:
             out = Path(tmp) / "run.json"
+            extra = [] if config is None else ["--config", str(config)]
             r = run_wpt(
                 "run", "--connect", sim.url, "--vehicle", vehicle_arg, "--mission",
-                str(cell.mission), "--json", str(out), timeout=600.0,
+                str(cell.mission), "--json", str(out), *extra, timeout=600.0,
             )  # fmt: skip
             summary = json.loads(out.read_text()) if out.exists() else {}
     finally:
@@ -67,13 +70,25 @@ def fly_cell(cell: Cell, vehicle_arg: str) -> dict[str, Any]:
     return summary
 
 
-def fly_matrix(torpedo: Path, workers: int = 3) -> dict[Cell, dict[str, Any]]:
+def fly_matrix(
+    torpedo: Path, workers: int = 3, turns: Path | None = None
+) -> dict[Cell, dict[str, Any]]:
     """Every cell, `workers` flights at a time (a lockstep flight waits on its peer more than
-    it computes: three share two cores)."""
+    it computes: three share two cores). With `turns` (a folder), each vehicle anticipates
+    its turns with R its own full-rudder turning radius ([guidance] turn_radius_m, a
+    configuration file per vehicle written there, a folder of its own: not the torpedo's)."""
     todo = cells()
+    configs: dict[str, Path] = {}
+    if turns is not None:
+        for vehicle in dict.fromkeys(c.vehicle for c in todo):
+            veh = load_vehicle(torpedo if vehicle == TORPEDO else vehicle)
+            f = turns / f"{vehicle}.toml"
+            f.write_text(f"[guidance]\nturn_radius_m = {turning_radius(veh):.3f}\n")
+            configs[vehicle] = f
 
     def fly(cell: Cell) -> dict[str, Any]:
-        return fly_cell(cell, str(torpedo) if cell.vehicle == TORPEDO else cell.vehicle)
+        vehicle = str(torpedo) if cell.vehicle == TORPEDO else cell.vehicle
+        return fly_cell(cell, vehicle, configs.get(cell.vehicle))
 
     with ThreadPoolExecutor(max_workers=workers) as pool:
         return dict(zip(todo, pool.map(fly, todo), strict=True))
@@ -210,19 +225,34 @@ def write_torpedo(path: Path) -> Path:
 def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         torpedo = write_torpedo(Path(tmp) / "torpedo.toml")
-        results = fly_matrix(torpedo)
+        paper = fly_matrix(torpedo)
+        (Path(tmp) / "turns").mkdir()
+        anticipated = fly_matrix(torpedo, turns=Path(tmp) / "turns")
+        radii = {
+            v: turning_radius(load_vehicle(torpedo if v == TORPEDO else v))
+            for v in dict.fromkeys(c.vehicle for c in paper)
+        }
     print("Every vehicle through every profile: wpt-sim --autopilot P --lockstep, wpt run (UDP)")
+    print("paper: the paper's switching; turns: [guidance] turn_radius_m = the vehicle's own")
+    print("full-rudder turning radius (" + ", ".join(f"{v} {r:.1f} m" for v, r in radii.items()))
     print(
         f"{'vehicle':10} {'mission':18} {'profile':10} {'reached':>7} {'time s':>7} "
-        f"{'max xtrack m':>12} {'surge rms m/s':>13}"
+        f"{'max xtrack m':>12} {'surge rms m/s':>13} | {'turns: time s':>13} {'max xtrack m':>12}"
     )
-    for cell, s in results.items():
+    for cell, s in paper.items():
         head = f"{cell.vehicle:10} {cell.mission.name:18} {cell.profile:10}"
         if "legs" not in s:
             print(f"{head} refused (exit {s['exit']}): {' '.join(s['stderr'])[:80]}")
             continue
         rms = s["surge_rms_mps"]
+        t = anticipated[cell]
+        turned = (
+            f"{t['sim_time_s']:13.1f} {max_cross_track(t) or 0.0:12.2f}"
+            if t.get("reached") == t.get("total") and "legs" in t
+            else f"{'incomplete':>13} (exit {t['exit']})"
+        )
         print(
             f"{head} {s['reached']}/{s['total']:<5} {s['sim_time_s']:7.1f} "
-            f"{max_cross_track(s) or 0.0:12.2f} {'-' if rms is None else f'{rms:.4f}':>13}"
+            f"{max_cross_track(s) or 0.0:12.2f} {'-' if rms is None else f'{rms:.4f}':>13} | "
+            f"{turned}"
         )

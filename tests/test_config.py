@@ -179,3 +179,22 @@ def test_the_turn_radius_reaches_wpt_run_and_a_negative_one_is_refused(tmp_path:
     with pytest.raises(BadInputError, match=r"guidance\.turn_radius_m") as err:
         conf_for("--config", str(bad))
     assert str(bad) in str(err.value)
+
+
+def test_turn_radius_auto_is_the_vehicles_own_turning_radius(tmp_path: Path) -> None:
+    from wpt_service.cli.config import service_settings
+    from wpt_service.core.manoeuvres import turning_radius
+    from wpt_service.core.model import load_vehicle
+
+    f = write(tmp_path, '[guidance]\nturn_radius_m = "auto"\n')
+    conf = conf_for("--config", str(f))
+    remus = load_vehicle("remus100")
+    assert service_settings(conf, 5.0, None, veh=remus).turn_radius == turning_radius(remus)
+    assert 5.0 < turning_radius(remus) < 7.0  # half the 12 m diameter wpt vehicle check prints
+    with pytest.raises(BadInputError, match="needs the vehicle"):
+        service_settings(conf, 5.0, None)
+    bad = write(tmp_path, '[guidance]\nturn_radius_m = "wide"\n')
+    with pytest.raises(
+        BadInputError, match=r'guidance\.turn_radius_m: expected a number \(m\) or "auto"'
+    ):
+        conf_for("--config", str(bad))

@@ -18,6 +18,7 @@ from tests.simworld import SimWorld
 from wpt_service.cli.main import main
 from wpt_service.core import inner_loop_design as design
 from wpt_service.core.inner_loops import fin_signs, inner_gains
+from wpt_service.core.manoeuvres import design_speed
 from wpt_service.core.model import load_vehicle, vehicle_from_dict, vehicle_path
 from wpt_service.core.model_names import VEHICLE_NAMES
 from wpt_service.core.plant import Environment, PlantState
@@ -76,9 +77,9 @@ def test_every_bundled_vehicles_derived_loops_are_stable_with_margin(name, profi
 
 
 def test_the_design_speed_is_the_papers_or_below_a_slow_vehicles_top_speed() -> None:
-    assert design.design_speed(load_vehicle("nps-auv2")) == 2.0
+    assert design_speed(load_vehicle("nps-auv2")) == 2.0
     lauv = load_vehicle("lauv")
-    assert design.design_speed(lauv) < 2.0
+    assert design_speed(lauv) < 2.0
 
 
 def _px4_world(veh) -> SimWorld:

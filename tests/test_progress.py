@@ -21,6 +21,7 @@ from wpt_service.core import progress as pg
 from wpt_service.core.closed_loop import FlightSpec, run_closed_loop, run_stepwise
 from wpt_service.core.controller import default_config
 from wpt_service.core.guidance import Waypoint
+from wpt_service.core.manoeuvres import turning_radius
 from wpt_service.core.model import load_vehicle, vehicle_from_dict, vehicle_path
 from wpt_service.core.perturbed_loop import run_perturbed
 from wpt_service.core.plant import Environment, PlantState
@@ -113,7 +114,7 @@ def test_every_offline_loop_ends_a_flight_that_goes_nowhere_at_the_same_period()
     res = run_closed_loop(spec)
     assert res.watched is not None and res.watched.outcome == "no progress"
     assert not res.complete and not res.events
-    patience = pg.progress_rule(NPS, spec.waypoints, spec.start.eta, pg.turning_radius(NPS))
+    patience = pg.progress_rule(NPS, spec.waypoints, spec.start.eta, turning_radius(NPS))
     # its first leg's patience after the last metre it gained (~3 s in), not 900 s
     assert res.sim_time_s <= patience.patience_s[0] + 10.0
     assert run_stepwise(spec).watched == res.watched

@@ -19,6 +19,7 @@ from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
 from wpt_service.core.estimator import EstimatorConfig
 from wpt_service.core.guidance import DEFAULT_THETA_MAX_RAD, Waypoint
+from wpt_service.core.manoeuvres import resolve_turn_radius
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
@@ -52,11 +53,17 @@ FLIGHT_KEYWORDS = {
 
 @lru_cache(maxsize=32)
 def _mission(
-    path: str, guidance: tuple[tuple[str, Any], ...] = (), theta_max: float = DEFAULT_THETA_MAX_RAD
+    path: str,
+    guidance: tuple[tuple[str, Any], ...] = (),
+    theta_max: float = DEFAULT_THETA_MAX_RAD,
+    veh: Vehicle | None = None,
 ) -> tuple[list[Waypoint], tuple[float, float, float]]:
     """The flight of a mission file, with the sweep's [guidance] overrides (none:
-    prepare_flight's defaults, 4 m spheres, the paper's switching, then stop)."""
+    prepare_flight's defaults, 4 m spheres, the paper's switching, then stop; a turn radius
+    "auto" is `veh`'s own, manoeuvres.resolve_turn_radius)."""
     given = {FLIGHT_KEYWORDS[k]: v for k, v in guidance}
+    if "turn_radius" in given and veh is not None:
+        given["turn_radius"] = resolve_turn_radius(given["turn_radius"], veh)
     flight = prepare_flight(read_mission(path), theta_max=theta_max, **given)
     return flight.waypoints, flight.home
 
@@ -139,7 +146,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     scales = tuple(sorted(_section(params, "plant_scale.").items()))
     mission = str(Path(common["base"]) / params["mission"])
     guidance = tuple(sorted(common.get("guidance", {}).items()))
-    waypoints, home = _mission(mission, guidance, cfg.theta_max)
+    waypoints, home = _mission(mission, guidance, cfg.theta_max, model)
     w = tuple(params.get("disturbance_n", (0.0,) * 6))
     cur = params.get("current_mps")
     env = Environment(w, None if cur is None else tuple(cur), params.get("seabed_m", math.inf))

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from wpt_service.cmdline.args import BadInputError, number, vehicle_choice
 from wpt_service.core.input_file import read_toml
-from wpt_service.core.model_names import LOOP_RESOLUTIONS
+from wpt_service.core.model_names import LOOP_RESOLUTIONS, TURN_RADIUS_AUTO
 
 if TYPE_CHECKING:
     from wpt_service.core.controller import ControllerConfig
@@ -30,7 +30,8 @@ GAIN_RULES = ("scaled", "paper", "explicit")
 
 @dataclass(frozen=True)
 class Setting:
-    """One configuration key. kind: "number" (> 0), "number0" (>= 0), "choice", "bool",
+    """One configuration key. kind: "number" (> 0), "number0" (>= 0), "number0_auto" (>= 0, or
+    the string "auto"), "choice", "bool",
     "list3", "list3_0" (each >= 0), "list6"; flag: the command-line flag that overrides it
     (dest in args); most: the largest value a number (each of a list's) may take, the same
     for the file and the flag; least: the smallest, where "> 0" is not enough."""
@@ -223,11 +224,11 @@ SETTINGS: tuple[Setting, ...] = (
         "turn_radius_m",
         "m",
         0.0,
-        "number0",
+        "number0_auto",
         "turn anticipation: each corner's sphere widened to R tan(dchi/2), where a turn of "
         "this radius onto the next leg begins, and a way-point passed abeam reached (wpt "
-        "vehicle check gives the vehicle's turning circle); 0: the paper's switching, on the "
-        "sphere alone",
+        "vehicle check gives the vehicle's turning circle); \"auto\": the vehicle's own "
+        "full-rudder turning radius; 0: the paper's switching, on the sphere alone",
         most=10000.0,
     ),
     Setting(
@@ -311,18 +312,32 @@ class ServiceConfig:
         return self.values[key]
 
 
-def _checked(s: Setting, value: Any, where: str) -> Any:
-    at = f"{where}: {s.key}"
+def _not_a_number(s: Setting, value: Any, at: str) -> bool:
+    """A choice, a boolean or "auto" checked (True: `value` stands as it is); False for the
+    numeric kinds."""
     if s.kind == "choice":
         if value not in s.choices:
             raise BadInputError(f"{at}: expected one of {', '.join(s.choices)}, not {value!r}")
-        return value
+        return True
     if s.kind == "bool":
         if not isinstance(value, bool):
             raise BadInputError(f"{at}: expected true or false, not {value!r}")
+        return True
+    if s.kind == "number0_auto" and isinstance(value, str):
+        if value != TURN_RADIUS_AUTO:
+            raise BadInputError(
+                f'{at}: expected a number ({s.unit}) or "{TURN_RADIUS_AUTO}", not {value!r}'
+            )
+        return True
+    return False
+
+
+def _checked(s: Setting, value: Any, where: str) -> Any:
+    at = f"{where}: {s.key}"
+    if _not_a_number(s, value, at):
         return value
-    n = {"number": 0, "number0": 0, "list3": 3, "list3_0": 3, "list6": 6}[s.kind]
-    zero_ok = s.kind in ("number0", "list3_0")
+    n = {"number": 0, "number0": 0, "number0_auto": 0, "list3": 3, "list3_0": 3, "list6": 6}[s.kind]
+    zero_ok = s.kind in ("number0", "number0_auto", "list3_0")
     items = value if isinstance(value, list) else [value]
     if (n == 0) == isinstance(value, list) or (n and len(items) != n):
         want = "a number" if n == 0 else f"a list of {n} numbers"
@@ -488,6 +503,7 @@ def service_settings(
     heartbeat_timeout: float,
     cruise_speed: float | None,
     autopilot: str | None = None,
+    veh: Vehicle | None = None,
 ) -> ServiceSettings:
     """wpt run's settings: the configuration's, the heartbeat wait (--timeout), the mission
     file's cruise speed (None: the default, for a vehicle's own mission) and --autopilot
@@ -507,9 +523,21 @@ def service_settings(
         stale_after=conf["service.stale_telemetry_s"],
         acceptance_radius=conf["guidance.acceptance_radius_m"],
         end_of_mission=conf["guidance.end_of_mission"],
-        turn_radius=conf["guidance.turn_radius_m"],
+        turn_radius=_turn_radius(conf, veh),
         **extra,
     )
+
+
+def _turn_radius(conf: ServiceConfig, veh: Vehicle | None) -> float:
+    """[guidance] turn_radius_m in m: "auto" is the vehicle's own turning radius."""
+    value = conf["guidance.turn_radius_m"]
+    if value != TURN_RADIUS_AUTO:
+        return float(value)
+    if veh is None:
+        raise BadInputError('guidance.turn_radius_m = "auto" needs the vehicle (--vehicle)')
+    from wpt_service.core.manoeuvres import resolve_turn_radius
+
+    return resolve_turn_radius(value, veh)
 
 
 def service_estimator(conf: ServiceConfig) -> EstimatorConfig | None:

@@ -134,7 +134,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
             veh,
             cfg,
             m.items,
-            service_settings(conf, args.timeout, m.cruise_speed),
+            service_settings(conf, args.timeout, m.cruise_speed, veh=veh),
             fence=m.fence,
             rally=m.rally,
             out=out,

@@ -220,7 +220,7 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
         cfg,
         mission.items if mission else None,
         service_settings(
-            conf, args.timeout, mission.cruise_speed if mission else None, args.autopilot
+            conf, args.timeout, mission.cruise_speed if mission else None, args.autopilot, veh
         ),
         fence=mission.fence if mission else None,
         rally=mission.rally if mission else (),

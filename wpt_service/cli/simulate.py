@@ -60,6 +60,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from wpt_service.core.closed_loop import FlightSpec
     from wpt_service.core.estimator import EstimatorConfig
     from wpt_service.core.guidance import anticipation_text
+    from wpt_service.core.manoeuvres import resolve_turn_radius
     from wpt_service.core.model import load_vehicle, scaled_vehicle
     from wpt_service.core.perturbed_loop import estimator_summary, fly
     from wpt_service.core.plant import Environment, PlantState
@@ -87,9 +88,10 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise BadInputError(problem)
     cfg = controller_config(conf, veh)
     estimator = EstimatorConfig(**estimator_settings(conf))
+    turn_radius = resolve_turn_radius(conf["guidance.turn_radius_m"], veh)
     flight = prepare_flight(mission, origin, conf["guidance.acceptance_radius_m"],
                             conf["guidance.end_of_mission"], cfg.theta_max,
-                            conf["guidance.turn_radius_m"])  # fmt: skip
+                            turn_radius)  # fmt: skip
     waypoints, home = flight.waypoints, flight.home
     problem = range_problem(home[0], home[1], "the plan's home", origin)
     if problem is not None:
@@ -123,7 +125,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary["vehicle"] = veh.name
     summary["plant"] = plant.name
     against = "" if plant is veh else f" against the plant {plant.name}"
-    turns = anticipation_text(conf["guidance.turn_radius_m"])
+    turns = anticipation_text(turn_radius)
     print(f"{args.mission}: {veh.name}{against}, {cfg.loop} loop, gains {cfg.gains.rule}{turns}")
     if res.diverged_at is not None:
         print(

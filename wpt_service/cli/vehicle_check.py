@@ -121,6 +121,7 @@ def inner_loop_report(veh: Any) -> dict[str, Any]:
     that closes them, their margins at the design speed (core/inner_loop_design.py)."""
     from wpt_service.core import inner_loop_design as design
     from wpt_service.core.inner_loops import DERIVED_KEYS, inner_gains
+    from wpt_service.core.manoeuvres import design_speed as check_speed
     from wpt_service.wire.autopilots import PROFILES
 
     gains = inner_gains(veh)
@@ -159,7 +160,7 @@ def inner_loop_report(veh: Any) -> dict[str, Any]:
                 f"{design.GM_THIN_DB:g} dB)"
             )
     return {
-        "design_speed_mps": design.design_speed(veh),
+        "design_speed_mps": check_speed(veh),
         "gains": {k: getattr(gains, k) for k in DERIVED_KEYS},
         "derived": list(gains.derived),
         "profiles": profiles,

@@ -46,9 +46,10 @@ from wpt_service.core.autopilot import (
 )
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.guidance import GuidanceEvent, Waypoint
+from wpt_service.core.manoeuvres import turning_radius
 from wpt_service.core.model import STATE_GROUNDED, Vehicle, state_problem, top_speed
 from wpt_service.core.plant import Environment, PlantState, step
-from wpt_service.core.progress import ProgressWatch, Verdict, progress_rule, turning_radius
+from wpt_service.core.progress import ProgressWatch, Verdict, progress_rule
 
 #: Samples a recorder keeps at most per series: 2**17 is 44 min at 50 Hz (~65 MB for a Trace).
 #: A longer flight is kept decimated (see `Series`), so a long-running service stays bounded.

@@ -41,9 +41,8 @@ from typing import Protocol
 
 import numpy as np
 
-from wpt_service.core.guidance import DEFAULT_SPEED_MPS
-from wpt_service.core.manoeuvres import TRIAL_DEPTH_M
-from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
+from wpt_service.core.manoeuvres import TRIAL_DEPTH_M, design_speed
+from wpt_service.core.model import ActuatorCommand, Vehicle
 from wpt_service.core.plant import Environment, plant_derivative
 
 #: Design choices (Beard & McLain 2012, Sec. 6.1, choose them per loop)
@@ -64,12 +63,6 @@ _COMMAND = {"speed": 0, "heading": 1, "pitch": 2}
 #: states: eta (0-5), nu (6-11), rpm, rudder, dive (12-14), the speed integral (15)
 _Z, _THETA, _PSI, _U, _Q, _R, _RPM, _XI = 2, 4, 5, 6, 10, 11, 12, 15
 _KEEP = tuple(range(3, 16))  # positions are pure integrators that no loop closes
-
-
-def design_speed(veh: Vehicle) -> float:
-    """The cruise the gains are derived at, m/s: the paper's u_d (2 m/s), or 80 % of a slower
-    vehicle's top speed."""
-    return min(DEFAULT_SPEED_MPS, 0.8 * top_speed(veh))
 
 
 @dataclass(frozen=True)

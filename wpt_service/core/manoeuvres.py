@@ -9,15 +9,23 @@ circle at full and half rudder, the dive at full planes. Pure: no clock, no I/O.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from wpt_service.core.guidance import Waypoint
+from wpt_service.core.guidance import DEFAULT_SPEED_MPS, Waypoint
 from wpt_service.core.kinematics import euler_rate_matrix, rotation
-from wpt_service.core.model import ActuatorCommand, Vehicle, damping_product, rpm_for_thrust
+from wpt_service.core.model import (
+    ActuatorCommand,
+    Vehicle,
+    damping_product,
+    rpm_for_thrust,
+    top_speed,
+)
+from wpt_service.core.model_names import TURN_RADIUS_AUTO
 from wpt_service.core.plant import PlantState, step
 
 DT_S = 0.05  # s, step of the manoeuvres (the actuators' lags are >= 0.1 s)
@@ -25,6 +33,12 @@ DT_S = 0.05  # s, step of the manoeuvres (the actuators' lags are >= 0.1 s)
 #: model (2) is a submerged body's
 TRIAL_DEPTH_M = 50.0
 DEEP = (0.0, 0.0, TRIAL_DEPTH_M, 0.0, 0.0, 0.0)
+
+
+def design_speed(veh: Vehicle) -> float:
+    """The cruise the inner loops' gains are derived at and the turning radius is measured at,
+    m/s: the paper's u_d (2 m/s), or 80 % of a slower vehicle's top speed."""
+    return min(DEFAULT_SPEED_MPS, 0.8 * top_speed(veh))
 
 
 def steady_rpm(veh: Vehicle, speed: float) -> float:
@@ -191,3 +205,18 @@ def sphere_warnings(
             heading = bearing
         x, y = wp.north, wp.east
     return out
+
+
+@functools.cache  # per frozen Vehicle (hashed by identity), as model.top_speed
+def turning_radius(veh: Vehicle) -> float:
+    """The full-rudder steady turning radius at the design speed (the paper's 2 m/s, or 80 % of
+    a slower vehicle's top speed), m: half the diameter `wpt vehicle check` prints; a vehicle
+    with no steady turn: ten hull lengths."""
+    d = turning_circle(veh, design_speed(veh), 1.0).diameter
+    return d / 2.0 if math.isfinite(d) else 10.0 * veh.hull.length
+
+
+def resolve_turn_radius(value: float | str, veh: Vehicle) -> float:
+    """A [guidance] turn_radius_m as prepare_flight takes it: a number as it is, "auto" the
+    vehicle's own turning radius (turning_radius)."""
+    return turning_radius(veh) if value == TURN_RADIUS_AUTO else float(value)

@@ -17,3 +17,7 @@ LOOP_RESOLUTIONS = ("exact", "actuator")
 #: in the origin's tangent plane; at 100 km it lies 0.8 km above the surface (d^2 / 2R) and
 #: distorts distances by ~0.01 %; beyond, the local frame stops being a fair picture.
 MAX_LOCAL_RANGE_M = 100e3
+
+#: [guidance] turn_radius_m = "auto": anticipate the turns with the vehicle's own full-rudder
+#: turning radius (core/manoeuvres.py, resolve_turn_radius)
+TURN_RADIUS_AUTO = "auto"

@@ -21,7 +21,6 @@ service's), carrying its state across blocks: the same rule, one kernel, for eve
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -29,9 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wpt_service.core.guidance import Waypoint
-from wpt_service.core.inner_loop_design import design_speed
 from wpt_service.core.kinematics import jit
-from wpt_service.core.manoeuvres import turning_circle
 from wpt_service.core.model import Vehicle
 
 PROGRESS_TOL_M = 1.0  # m, what counts as getting closer (more than the navigation's noise)
@@ -102,7 +99,7 @@ def progress_rule(
     veh: Vehicle, waypoints: Sequence[Waypoint], start: Sequence[float], turn_radius_m: float
 ) -> ProgressRule:
     """The watch's rule for a mission flown from `start` (north, east, down), with the vehicle's
-    full-rudder turning radius (m; manoeuvres.turning_circle, `turning_radius`)."""
+    full-rudder turning radius (m; manoeuvres.turning_radius)."""
     legs, turns, patience = [], [], []
     prev = np.asarray(start[0:3], dtype=float)
     for wp in waypoints:
@@ -118,14 +115,6 @@ def progress_rule(
     return ProgressRule(
         tuple(patience), tuple(legs), tuple(turns), above, float(veh.limits.max_depth)
     )
-
-
-@functools.cache  # per frozen Vehicle (hashed by identity), as model.top_speed
-def turning_radius(veh: Vehicle) -> float:
-    """The full-rudder steady turning radius at the design speed, m (the manoeuvre `wpt vehicle
-    check` prints; a vehicle with no steady turn: ten hull lengths)."""
-    d = turning_circle(veh, design_speed(veh), 1.0).diameter
-    return d / 2.0 if math.isfinite(d) else 10.0 * veh.hull.length
 
 
 class ProgressWatch:

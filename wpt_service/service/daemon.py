@@ -42,8 +42,9 @@ from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
 from wpt_service.core.closed_loop import SimResult, Trace
 from wpt_service.core.estimator import estimate
+from wpt_service.core.manoeuvres import turning_radius
 from wpt_service.core.model import state_problem
-from wpt_service.core.progress import ProgressWatch, progress_rule, turning_radius
+from wpt_service.core.progress import ProgressWatch, progress_rule
 from wpt_service.links.link import SPIN_S
 from wpt_service.service.base import msg_stamp, stamp_s
 from wpt_service.service.errors import (
