@@ -16,6 +16,7 @@ from wpt_service.core.closed_loop import Series, TraceRows
 from wpt_service.core.controller import ControllerConfig
 from wpt_service.core.estimator import EstimatorState
 from wpt_service.core.guidance import Waypoint
+from wpt_service.core.manoeuvres import turning_radius
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.progress import ProgressWatch, Verdict
 from wpt_service.links.link import SYSTEM_CLOCK, Clock, Link
@@ -132,6 +133,10 @@ class ServiceBase:
         #: vehicle's position then; its verdict when it ended the flight
         self.progress: ProgressWatch | None = None
         self.watched: Verdict | None = None
+        #: the vehicle's turning radius for the watch's patience, m: a 240 s manoeuvre on the
+        #: model (tens of ms to 0.6 s), flown here and not in the first control cycle, where it
+        #: stalled the loop (and a burst of datagrams overflowed the socket meanwhile)
+        self.turn_radius_m = turning_radius(veh)
         self._last_frame_wall = self.clock.now()  # any frame from the vehicle
         self._stale_logged = 0.0  # the silence last reported, s
         self._invalid_since: float | None = None  # wall time implausible samples began

@@ -42,7 +42,6 @@ from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
 from wpt_service.core.closed_loop import SimResult, Trace
 from wpt_service.core.estimator import estimate
-from wpt_service.core.manoeuvres import turning_radius
 from wpt_service.core.model import state_problem
 from wpt_service.core.progress import ProgressWatch, progress_rule
 from wpt_service.links.link import SPIN_S
@@ -111,7 +110,7 @@ class Service(SetupPhase):
         """The progress watch (core/progress.py) on this control cycle: a flight that goes
         nowhere ends with a neutral setpoint and a STATUSTEXT (finish(): HOLD, disarmed)."""
         if self.progress is None:
-            rule = progress_rule(self.veh, self.waypoints, sample.eta, turning_radius(self.veh))
+            rule = progress_rule(self.veh, self.waypoints, sample.eta, self.turn_radius_m)
             self.progress = ProgressWatch(rule)
         i = res.state.guidance.index
         e = math.dist(self.waypoints[i].position, sample.eta[0:3])
