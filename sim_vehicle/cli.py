@@ -13,8 +13,9 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from sim_vehicle.params import SETPOINT_TIMEOUT_S
 from sim_vehicle.server import serve
-from sim_vehicle.vehicle import SETPOINT_TIMEOUT_S, SimVehicle
+from sim_vehicle.vehicle import SimVehicle
 from wpt_service.analysis.recording import percentile
 from wpt_service.cmdline.args import (
     BadInputError,

@@ -1,145 +1,64 @@
 """The simulated vehicle's MAVLink behaviour, with no sockets and no clock of its own.
 
-`SimVehicle` owns the plant, the mission server, the mode and the telemetry schedule. The
-caller (see `sim_vehicle.server`) feeds it messages and the time and sends what it returns.
+`SimVehicle` owns the plant and, through its interface profile (`wpt_service.wire.autopilots`:
+`wpt`, `px4`, `ardupilot`), its identity, modes and the setpoint it takes. The caller (see
+`sim_vehicle.server`) feeds it messages and the time and sends what it returns. Its parts:
 
-Identity: system 1, component 1 (MAV_COMP_ID_AUTOPILOT1), MAV_TYPE_SUBMARINE,
-MAV_AUTOPILOT_GENERIC. Modes (HEARTBEAT custom_mode, set with MAV_CMD_DO_SET_MODE and
-MAV_MODE_FLAG_CUSTOM_MODE_ENABLED):
+- `sim_vehicle.vehicle`: the plant step, the failsafes (setpoint loss, geofence breach, the
+  seabed) and messages in;
+- `sim_vehicle.commands`: COMMAND_LONG/_INT (arming, modes and the hand-over, the current
+  item, message requests and intervals);
+- `sim_vehicle.setpoints`: what a setpoint does (the actuators for wpt, through the inner
+  loops for px4 and ardupilot);
+- `sim_vehicle.stores`: the mission, fence and rally servers, each item checked against this
+  vehicle;
+- `sim_vehicle.streams`: the telemetry schedule (the defaults and each requester's
+  SET_MESSAGE_INTERVAL);
+- `sim_vehicle.params`: the tunables (FS_SETPOINT_T, SR_*) and the parameter protocol;
+- `sim_vehicle.telemetry`: the messages built from the state (HEARTBEAT, SYS_STATUS, the
+  state streams).
 
-| custom_mode | name | meaning |
-|---|---|---|
-| 64 | HOLD | thrust zero, fins neutral (the start-up mode) |
-| 65 | OFFBOARD | actuator setpoints from SET_ACTUATOR_CONTROL_TARGET are honoured when armed |
-| 66 | FAILSAFE | no valid setpoint for SETPOINT_TIMEOUT_S: thrust zero, fins neutral; leave it
-  only by a fresh hand-over (DO_SET_MODE to OFFBOARD) |
+Identity: system 1, component 1 (MAV_COMP_ID_AUTOPILOT1), MAV_TYPE_SUBMARINE, the profile's
+MAV_AUTOPILOT. Modes (HEARTBEAT custom_mode, set with MAV_CMD_DO_SET_MODE) are the profile's:
+a hold mode (thrust zero, fins neutral; the start-up mode), a control mode in which the
+profile's setpoints are honoured when armed (wpt and PX4 OFFBOARD, ArduSub GUIDED), and what
+the vehicle does when setpoints stop for FS_SETPOINT_T (wpt: FAILSAFE, left only by a fresh
+hand-over; PX4: Hold; ArduSub: stops in GUIDED). docs/autopilots.md has the table.
 
-Actuator setpoints: SET_ACTUATOR_CONTROL_TARGET, group_mlx 0, controls normalised to [-1, 1]:
-controls[0] = propeller rpm / max rpm, controls[1] = rudder / max angle, controls[2] =
-dive planes / max angle. The actual actuator state is published the same way in
+The `wpt` profile's setpoint is SET_ACTUATOR_CONTROL_TARGET, group_mlx 0, controls normalised
+to [-1, 1]: controls[0] = propeller rpm / max rpm, controls[1] = rudder / max angle,
+controls[2] = dive planes / max angle. The actual actuator state is published the same way in
 ACTUATOR_CONTROL_TARGET. The vehicle clips whatever it is sent to its own limits.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
+from sim_vehicle import telemetry
+from sim_vehicle.commands import STREAM_GAP_S, CommandHandling, sender_of
+from sim_vehicle.params import STREAM_PARAMS, ParamTable
 from sim_vehicle.setpoints import make_sink
+from sim_vehicle.stores import PlanStores
+from sim_vehicle.streams import StreamSchedule
 from wpt_service.core.environment_models import SeaState
 from wpt_service.core.inner_loops import InnerGains, inner_gains
-from wpt_service.core.kinematics import rotation
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState, step
 from wpt_service.core.sensors import NavigationFeed
-from wpt_service.wire import param_encoding
 from wpt_service.wire.autopilots import PROFILES, AutopilotProfile
 from wpt_service.wire.autopilots.profile import ACTUATORS
 from wpt_service.wire.codec import Message, mavlink
-from wpt_service.wire.contract import (
-    VEHICLE_SENSORS,
-    VEHICLE_SENSORS_HEALTH,
-    controls_from_command,
-    odometry_message,
-)
-from wpt_service.wire.fence import (
-    MISSION_TYPE_FENCE,
-    MISSION_TYPE_RALLY,
-    Envelope,
-    Fence,
-    fence_from_items,
-    fence_item_problem,
-    fence_items_problem,
-    fence_range_problem,
-    rally_item_problem,
-    rally_items_problem,
-)
-from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned, range_problem, to_ned
-from wpt_service.wire.mission_commands import FLOWN_TO, Item, VehicleEnvelope, vehicle_problem
+from wpt_service.wire.fence import Envelope, Fence
+from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned
 from wpt_service.wire.mission_protocol import MissionServer
-from wpt_service.wire.missions import MissionItem, item_problem
-
-SETPOINT_TIMEOUT_S = 1.0  # s of vehicle time, as PX4's offboard loss timeout COM_OF_LOSS_T
-#: a pause longer than this (vehicle s) ends a run of setpoints (PX4's pre-OFFBOARD stream)
-STREAM_GAP_S = 0.5
-FIRMWARE_VERSION = (0 << 24) | (1 << 16) | (0 << 8) | 255  # 0.1.0 release
-
-#: Default telemetry intervals in seconds of vehicle time (ODOMETRY follows --rate).
-DEFAULT_INTERVALS = {
-    "ATTITUDE": 0.1,
-    "LOCAL_POSITION_NED": 0.1,
-    "GLOBAL_POSITION_INT": 0.2,
-    "ACTUATOR_CONTROL_TARGET": 0.1,
-    "SYS_STATUS": 1.0,
-    "MISSION_CURRENT": 1.0,
-    "HOME_POSITION": 5.0,
-    "GPS_GLOBAL_ORIGIN": 5.0,
-}
-#: Each stream's phase, in steps: stream k is first due k steps after it starts (modulo its
-#: interval), so that the 10 Hz streams of a 50 Hz vehicle fall on different steps rather
-#: than all on one. Sent together (ATTITUDE, LOCAL_POSITION_NED, ACTUATOR_CONTROL_TARGET and
-#: GLOBAL_POSITION_INT, whose geodesy costs ~0.2 ms), they made every fifth step of a fleet's
-#: vehicle ~0.4 ms longer and the vehicles after it late: at 32 vehicles in one `wpt-sim
-#: --fleet`, the services' state-to-setpoint p99 was 4.3-4.9 ms with one phase, 2.0-2.5 ms
-#: with these (benchmarks/bench_fleet.py).
-STREAM_PHASES = {"ODOMETRY": 0, **{name: k for k, name in enumerate(DEFAULT_INTERVALS, 1)}}
-MSG_IDS = {
-    name: getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
-    for name in [*DEFAULT_INTERVALS, "ODOMETRY", "HEARTBEAT", "AUTOPILOT_VERSION"]
-}
-MSG_NAMES = {v: k for k, v in MSG_IDS.items()}
-
-
-#: Stream-rate parameters: name -> (stream, maximum rate in Hz); 0 Hz switches it off
-STREAM_PARAMS = {
-    "SR_ATTITUDE": ("ATTITUDE", 100.0),
-    "SR_LOCAL_POS": ("LOCAL_POSITION_NED", 100.0),
-    "SR_GLOBAL_POS": ("GLOBAL_POSITION_INT", 100.0),
-    "SR_ACTUATORS": ("ACTUATOR_CONTROL_TARGET", 100.0),
-    "SR_SYS_STATUS": ("SYS_STATUS", 10.0),
-}
-#: The vehicle's tunables (PARAM_* protocol): name -> (default, min, max, meaning). Float32.
-PARAMS = {
-    "FS_SETPOINT_T": (SETPOINT_TIMEOUT_S, 0.2, 10.0, "s without a setpoint in OFFBOARD: FAILSAFE"),
-    **{
-        name: (1 / DEFAULT_INTERVALS[stream], 0.0, hi, f"Hz, {stream} (0: off)")
-        for name, (stream, hi) in STREAM_PARAMS.items()
-    },
-}
-
-
-def _param_name(raw: object) -> str:
-    text = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
-    return text.split("\0")[0]
-
-
-MIN_INTERVAL_US = 1e3  # SET_MESSAGE_INTERVAL: at most 1 kHz ...
-MAX_INTERVAL_US = 3.6e9  # ... and at least once an hour; anything else is DENIED
-REQUEST_TIMEOUT_S = 10.0  # s of vehicle time: a silent requester's stream rates lapse
-MAX_REQUESTERS = 64  # senders remembered for their stream requests (a silent one's place freed)
-_ACCEPTED, _DENIED = mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED
-#: A command handler: (vehicle, COMMAND_LONG/_INT, param1, param2) -> the messages to send
-_CommandHandler = Callable[["SimVehicle", Message, float | None, float | None], list[Message]]
-
-
-def _sender(msg: Message) -> tuple[int, int]:
-    return (msg.get_srcSystem(), msg.get_srcComponent())
-
-
-def _finite(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
-
-
-def _whole(x: float | None, lo: int, hi: int) -> int | None:
-    """A command parameter that must be a whole number in [lo, hi]; None if it is not."""
-    if x is None or x != int(x) or not lo <= x <= hi:
-        return None
-    return int(x)
+from wpt_service.wire.missions import MissionItem
 
 
 @dataclass
@@ -159,8 +78,8 @@ class VehicleCounters:
     commands: dict[int, int] = field(default_factory=dict)
 
 
-class SimVehicle:
-    """Plant + mission server + modes + telemetry, driven by the caller's clock."""
+class SimVehicle(CommandHandling):
+    """Plant + plans + modes + telemetry, driven by the caller's clock."""
 
     def __init__(
         self,
@@ -198,32 +117,10 @@ class SimVehicle:
         self.seen: np.ndarray | None = None
         if self.feed is not None:
             self.seen = self.feed.observe(self.state.eta, self.state.nu)
-        self.mission = MissionServer(system, component, validate=self._item_problem)
         self.top_speed = top_speed(veh)
+        #: the mission, the fence and the rally points: stored and swapped each its own
+        self.plans = PlanStores(system, component, veh, origin, self.top_speed, env.seabed)
         self.mission.on_change = self._mission_changed
-        # the fence and the rally points: stored and swapped like the mission, each its own
-        self.fence_server = MissionServer(
-            system,
-            component,
-            validate=self._fence_item_problem,
-            mission_type=MISSION_TYPE_FENCE,
-            validate_all=fence_items_problem,
-            name="fence",
-        )
-        self.rally_server = MissionServer(
-            system,
-            component,
-            validate=self._rally_item_problem,
-            mission_type=MISSION_TYPE_RALLY,
-            validate_all=rally_items_problem,
-            name="rally points",
-        )
-        self.mission.add_type(self.fence_server)
-        self.mission.add_type(self.rally_server)
-        self.fence_server.on_change = self._fence_changed
-        self.fence = Fence()
-        #: the geofence action's envelope: the uploaded fence and the vehicle file's max_depth
-        self.envelope = Envelope(max_depth=veh.limits.max_depth)
         self.breach: str | None = None  # why the vehicle is outside its envelope now
         #: (vehicle time, s; depth, m) where the hull touched the seabed (env.seabed)
         self.grounded: tuple[float, float] | None = None
@@ -233,30 +130,47 @@ class SimVehicle:
         self.setpoint_time = -math.inf
         self.setpoint_stamp = -1  # the stamp of the state the last setpoint answers
         self._stream_since = -math.inf  # vehicle time the current run of setpoints began
-        # ODOMETRY first: in lockstep the controller starts on it while the rest is encoded
-        # the default schedule (--rate, the SR_* parameters), for streams nobody asked about
-        self.intervals: dict[str, float] = {"ODOMETRY": self.dt, **DEFAULT_INTERVALS}
-        if "ODOMETRY" not in profile.state_streams:  # ArduPilot sends none
-            del self.intervals["ODOMETRY"]
-        # SET_MESSAGE_INTERVAL per stream and per requester (system, component); None: off
-        self.requests: dict[str, dict[tuple[int, int], float | None]] = {}
-        self._heard: dict[tuple[int, int], float] = {}  # vehicle time each sender last spoke
-        self._next_due: dict[str, float] = {}
-        self._effective: dict[str, float] = dict(self.intervals)
-        self._next_lapse = math.inf  # vehicle time the earliest wish can lapse
-        self._below_default = False  # a stream slower than its default (see _reschedule)
+        self.streams = StreamSchedule(
+            self.dt, lambda: self.state.t, odometry="ODOMETRY" in profile.state_streams
+        )
         self.counters = VehicleCounters()
-        self.params: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
+        self.params = ParamTable(profile.param_bytewise, self._apply_param, self._param_refused)
         self.params["FS_SETPOINT_T"] = profile.setpoint_timeout_s
         self.controller: tuple[int, int] | None = None  # who holds OFFBOARD control
         self._pending: list[Message] = []  # event messages to send with the next telemetry
         self._last_current = 0
 
-    # ------------------------------------------------------------------ helpers
+    # ------------------------------------------------------------------ the parts' state
     @property
-    def t(self) -> float:
-        return self.state.t
+    def mission(self) -> MissionServer:
+        return self.plans.mission
 
+    @property
+    def fence_server(self) -> MissionServer:
+        return self.plans.fence_server
+
+    @property
+    def rally_server(self) -> MissionServer:
+        return self.plans.rally_server
+
+    @property
+    def fence(self) -> Fence:
+        return self.plans.fence
+
+    @property
+    def envelope(self) -> Envelope:
+        return self.plans.envelope
+
+    @property
+    def intervals(self) -> dict[str, float]:
+        """The default schedule (--rate, the SR_* parameters), s per stream."""
+        return self.streams.intervals
+
+    def stream_intervals(self) -> dict[str, float]:
+        """The interval each stream is sent at now, s (StreamSchedule.stream_intervals)."""
+        return self.streams.stream_intervals()
+
+    # ------------------------------------------------------------------ helpers
     @property
     def stamp(self) -> int:
         """time_usec of the current state, as published in ODOMETRY."""
@@ -277,70 +191,9 @@ class SimVehicle:
         return self.setpoint_stamp == self.answer_stamp
 
     @property
-    def flying(self) -> bool:
-        """Armed and in the profile's control mode: setpoints drive the actuators."""
-        return self.armed and self.mode == self.profile.control
-
-    @property
     def setpoint(self) -> ActuatorCommand:
         """What the held setpoint asks of the actuators now (thrust zero when none)."""
         return self.sink.command(self.state, 0.0)
-
-    def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
-        return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
-
-    def _item_problem(self, item: MissionItem) -> tuple[int, str] | None:
-        """The file readers' rules, then this vehicle's own: a speed it can reach, way-points
-        inside its local frame."""
-        problem = item_problem(item)
-        if problem is not None:
-            return problem
-        return vehicle_problem(item, self._envelope())
-
-    def _envelope(self) -> VehicleEnvelope:
-        """What this vehicle allows of a mission (each command's own check, as the file
-        readers make it): its top speed, its depth rating, its local frame about the origin."""
-
-        def out_of_range(item: Item) -> str | None:
-            n, e, _ = to_ned(item.lat, item.lon, item.alt, self.origin)
-            return range_problem(n, e, "way-point", self.origin)  # a STATUSTEXT: 50 characters
-
-        return VehicleEnvelope(
-            self.top_speed, self.veh.limits.max_depth, self.veh.name, out_of_range
-        )
-
-    def _fence_item_problem(self, item: MissionItem) -> tuple[int, str] | None:
-        problem = fence_item_problem(item)
-        if problem is None and (text := fence_range_problem(item, self.origin)) is not None:
-            return mavlink.MAV_MISSION_INVALID_PARAM5_X, text
-        return problem
-
-    def _rally_item_problem(self, item: MissionItem) -> tuple[int, str] | None:
-        problem = rally_item_problem(item)
-        if problem is None and (text := fence_range_problem(item, self.origin)) is not None:
-            return mavlink.MAV_MISSION_INVALID_PARAM5_X, text
-        return problem
-
-    def _fence_changed(self) -> None:
-        self.fence = fence_from_items(self.fence_server.mission)  # validated on upload
-        self.envelope = Envelope(self.fence.local(self.origin), self.veh.limits.max_depth)
-
-    def _check_envelope(self) -> list[Message]:
-        """The geofence action, as an autopilot's: a breach in OFFBOARD (outside the fence, or
-        deeper than the vehicle file's max_depth) switches to FAILSAFE (thrust zero, fins
-        neutral, control free), with a STATUSTEXT; it is recorded for the report."""
-        n, e, d = self.state.eta[0:3]
-        self.breach = self.envelope.breach(n, e, d)
-        if self.breach is None or not self.flying:
-            return []
-        p = self.profile
-        self.mode = p.modes[p.failsafe_mode or p.hold_mode]
-        self.controller = None
-        self.sink.stop()
-        self.breaches.append(
-            {"t": self.t, "what": self.breach, "ned_m": [float(n), float(e), float(d)]}
-        )
-        return [self.statustext(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)]
 
     def _mission_changed(self) -> None:
         held = self.mission.mission
@@ -378,16 +231,34 @@ class SimVehicle:
             self.seen = self.feed.observe(self.state.eta, self.state.nu)
         return out + self._check_envelope()
 
+    def _out_of_control(self) -> None:
+        """To the profile's failsafe (or hold) mode: thrust zero, fins neutral, control free."""
+        p = self.profile
+        self.mode = p.modes[p.failsafe_mode or p.hold_mode]
+        self.controller = None
+        self.sink.stop()
+
+    def _check_envelope(self) -> list[Message]:
+        """The geofence action, as an autopilot's: a breach in OFFBOARD (outside the fence, or
+        deeper than the vehicle file's max_depth) switches to FAILSAFE (thrust zero, fins
+        neutral, control free), with a STATUSTEXT; it is recorded for the report."""
+        n, e, d = self.state.eta[0:3]
+        self.breach = self.envelope.breach(n, e, d)
+        if self.breach is None or not self.flying:
+            return []
+        self._out_of_control()
+        self.breaches.append(
+            {"t": self.t, "what": self.breach, "ned_m": [float(n), float(e), float(d)]}
+        )
+        return [self.statustext(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)]
+
     def _grounded(self) -> Message:
         """The hull touched the seabed (core/sea.py): the vehicle stops there, thrust zero, out
         of control (the profile's failsafe or hold mode), and says so once."""
         t, depth = self.t, float(self.state.eta[2])
         self.grounded = (t, depth)
         self.state = replace(self.state, nu=(0.0,) * 6, rpm=0.0)
-        p = self.profile
-        self.mode = p.modes[p.failsafe_mode or p.hold_mode]
-        self.controller = None
-        self.sink.stop()
+        self._out_of_control()
         text = f"grounded at t = {t:.1f} s, depth {depth:.1f} m"
         return self.statustext(text, mavlink.MAV_SEVERITY_CRITICAL)
 
@@ -412,7 +283,8 @@ class SimVehicle:
         """A message from a peer; `now` is the vehicle time (s), `wall` the clock the mission
         protocol's timeouts run on (a ground station's clock: real time; default `now`)."""
         kind = msg.get_type()
-        self._note_sender(_sender(msg), now)
+        if not self.streams.note_sender(sender_of(msg), now):
+            self.counters.requesters_refused += 1
         if kind.startswith("MISSION_"):
             out = self.mission.handle(msg, now if wall is None else wall)
             out += self._drain_mission_events()
@@ -422,59 +294,17 @@ class SimVehicle:
         if kind == self.profile.setpoint:
             self._on_setpoint(msg)
         if kind.startswith("PARAM_"):
-            return self._on_param(msg)
-        return []
-
-    # ------------------------------------------------------------------ parameters
-    def _param_value(self, name: str) -> Message:
-        index = list(PARAMS).index(name)
-        return mavlink.MAVLink_param_value_message(
-            name.encode(),
-            float(self.params[name]),
-            mavlink.MAV_PARAM_TYPE_REAL32,
-            len(PARAMS),
-            index,
-        )
-
-    def _on_param(self, msg: Message) -> list[Message]:
-        """The parameter protocol (PARAM_REQUEST_LIST / _READ / _SET) over the vehicle's
-        tunables (PARAMS); a SET out of range or of an unknown name is answered with the
-        value that stands, as the protocol has no error message."""
-        if getattr(msg, "target_system", 0) not in (0, self.system):
-            return []
-        kind = msg.get_type()
-        if kind == "PARAM_REQUEST_LIST":
-            return [self._param_value(name) for name in PARAMS]
-        name = _param_name(msg.param_id)
-        if kind == "PARAM_REQUEST_READ":
-            if msg.param_index >= 0:
-                if msg.param_index >= len(PARAMS):
-                    return []
-                name = list(PARAMS)[msg.param_index]
-            return [self._param_value(name)] if name in PARAMS else []
-        if kind == "PARAM_SET" and name in PARAMS:
-            _, lo, hi, _ = PARAMS[name]
-            # the value as its param_type says, in this autopilot's encoding (an integer
-            # type sets the REAL32 parameter to that integer)
-            v = param_encoding.decode(msg.param_value, msg.param_type, self.profile.param_bytewise)
-            if v is not None and math.isfinite(v) and lo <= v <= hi:
-                self.params[name] = v
-                self._apply_param(name)
-            else:
-                self.counters.params_refused += 1
-            return [self._param_value(name)]
+            if getattr(msg, "target_system", 0) not in (0, self.system):
+                return []
+            return self.params.handle(msg)
         return []
 
     def _apply_param(self, name: str) -> None:
-        if name not in STREAM_PARAMS:
-            return
-        stream = STREAM_PARAMS[name][0]
-        hz = self.params[name]
-        if hz == 0:
-            self.intervals.pop(stream, None)
-        else:
-            self.intervals[stream] = 1.0 / hz
-        self._reschedule()
+        if name in STREAM_PARAMS:
+            self.streams.set_default(STREAM_PARAMS[name][0], self.params[name])
+
+    def _param_refused(self) -> None:
+        self.counters.params_refused += 1
 
     def tick(self, wall: float) -> list[Message]:
         """Time-driven protocol work on the protocol clock (see `handle`): the mission
@@ -495,7 +325,7 @@ class SimVehicle:
         if msg.target_system not in (0, self.system):
             self.counters.setpoints_ignored += 1
             return
-        if self.controller is not None and _sender(msg) != self.controller:
+        if self.controller is not None and sender_of(msg) != self.controller:
             self.counters.setpoints_foreign += 1  # OFFBOARD belongs to another controller
             return
         # PX4 takes setpoints in any mode (a stream must flow before OFFBOARD is accepted);
@@ -510,270 +340,12 @@ class SimVehicle:
         self.setpoint_stamp = int(stamp)
         self.counters.setpoints += 1
 
-    def _ack(self, msg: Message, result: int) -> Message:
-        if result != mavlink.MAV_RESULT_ACCEPTED:
-            self.counters.commands_denied += 1
-        return mavlink.MAVLink_command_ack_message(
-            msg.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
-        )
-
-    def _on_command(self, msg: Message) -> list[Message]:
-        """Every command addressed to us gets a COMMAND_ACK; parameters are checked before
-        use (non-finite or out of range: MAV_RESULT_DENIED, the spec's answer to invalid
-        parameters of a supported command)."""
-        if msg.target_system not in (0, self.system):
-            return []
-        cmd = msg.command
-        self.counters.commands[cmd] = self.counters.commands.get(cmd, 0) + 1
-        # COMMAND_INT carries param5/6 as integers x, y: only params 1-4 are used here
-        p1, p2 = _finite(msg.param1), _finite(msg.param2)
-        handler = self._COMMANDS.get(cmd)
-        if handler is None:
-            return [self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)]
-        return handler(self, msg, p1, p2)
-
-    # Command handlers: (msg, param1, param2 or None where not finite) -> ACK first, then any
-    # answer or event
-    def _cmd_request_message(
-        self, msg: Message, p1: float | None, p2: float | None
-    ) -> list[Message]:
-        msg_id = _whole(p1, 0, 2**24 - 1)
-        m = None if msg_id is None else self.message_by_id(msg_id)
-        if m is None:
-            return [self._ack(msg, _DENIED)]
-        return [self._ack(msg, _ACCEPTED), m]
-
-    def _cmd_autopilot_capabilities(
-        self, msg: Message, p1: float | None, p2: float | None
-    ) -> list[Message]:
-        return [self._ack(msg, _ACCEPTED), self.autopilot_version()]
-
-    def _cmd_set_message_interval(
-        self, msg: Message, p1: float | None, p2: float | None
-    ) -> list[Message]:
-        msg_id = _whole(p1, 0, 2**24 - 1)
-        name = None if msg_id is None else MSG_NAMES.get(msg_id)
-        if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION") or p2 is None:
-            return [self._ack(msg, _DENIED)]
-        if _sender(msg) not in self._heard:  # MAX_REQUESTERS live clients already
-            return [self._ack(msg, mavlink.MAV_RESULT_TEMPORARILY_REJECTED)]
-        # spec: -1 disables, 0 restores the default, else the interval in us; each requester's
-        # wish is its own (see `stream_intervals`)
-        wishes = self.requests.setdefault(name, {})
-        if p2 == -1:
-            wishes[_sender(msg)] = None
-        elif p2 == 0:
-            wishes.pop(_sender(msg), None)
-        elif MIN_INTERVAL_US <= p2 <= MAX_INTERVAL_US:
-            wishes[_sender(msg)] = p2 * 1e-6
-        else:
-            return [self._ack(msg, _DENIED)]
-        self._reschedule()
-        return [self._ack(msg, _ACCEPTED)]
-
-    def _note_sender(self, sender: tuple[int, int], now: float) -> None:
-        if sender not in self._heard and len(self._heard) >= MAX_REQUESTERS:
-            # only a sender silent past REQUEST_TIMEOUT_S makes room: a live client, however
-            # quiet, keeps its place (and its wishes) whatever the number of newcomers
-            for s in [s for s in self._heard if not self._live(s)]:
-                del self._heard[s]
-            if len(self._heard) >= MAX_REQUESTERS:
-                self.counters.requesters_refused += 1
-                return  # not remembered: its stream wishes do not count
-        back = not self._live(sender)
-        self._heard[sender] = now
-        if back and self._below_default:  # a client (again): the default schedule is its wish
-            self._reschedule()
-
-    def stream_intervals(self) -> dict[str, float]:
-        """The interval each stream is sent at, s. One link serves every client (one socket,
-        or Zenoh's shared keys), so a stream carries the fastest rate any live client wants:
-        a client asking for less cannot slow another's stream (wpt run's ODOMETRY stays at
-        its rate whatever a ground station asks), and a live client that asked nothing about
-        a stream wants its default schedule. A client is live while heard within
-        REQUEST_TIMEOUT_S (its wishes lapse after); with no live wish the default holds; when
-        every live client wished a stream "off", it stops (a fleet's `wpt run` declines the
-        telemetry it never reads: a ground station watching the same vehicle still gets it)."""
-        out: dict[str, float] = {}
-        clients = [s for s in self._heard if self._live(s)]
-        for name in {**self.intervals, **self.requests}:
-            wishes = self.requests.get(name, {})
-            live = [v for s, v in wishes.items() if self._live(s)]
-            default = self.intervals.get(name)
-            if default is not None and (not live or any(c not in wishes for c in clients)):
-                live.append(default)  # nobody asked, or someone live did not: the default
-            on = [v for v in live if v is not None]
-            if on:
-                out[name] = min(on)
-        # ODOMETRY first: in lockstep the controller starts on it while the rest is encoded
-        return dict(sorted(out.items(), key=lambda kv: kv[0] != "ODOMETRY"))
-
-    def _live(self, sender: tuple[int, int]) -> bool:
-        """Heard within REQUEST_TIMEOUT_S (vehicle time): its stream wishes stand."""
-        return self.t - self._heard.get(sender, -math.inf) <= REQUEST_TIMEOUT_S
-
-    def _reschedule(self) -> None:
-        """Forget lapsed wishes, settle every stream's interval, and note when the earliest
-        remaining wish can lapse (a sender heard later only moves that later)."""
-        for name, wishes in self.requests.items():
-            self.requests[name] = {s: v for s, v in wishes.items() if self._live(s)}
-        # every client's lapse counts: a silent one's default wish goes with it
-        senders = [s for s in self._heard if self._live(s)] if self.requests else []
-        self._next_lapse = min(
-            (self._heard.get(s, -math.inf) + REQUEST_TIMEOUT_S for s in senders), default=math.inf
-        )
-        effective = self.stream_intervals()
-        # some stream slower than its default (or off): a new client would change that
-        self._below_default = any(
-            effective.get(name, math.inf) > v + 1e-12 for name, v in self.intervals.items()
-        )
-        for name in set(effective) | set(self._effective):
-            if effective.get(name) != self._effective.get(name):
-                self._next_due.pop(name, None)
-        self._effective = effective
-
-    def _cmd_arm_disarm(self, msg: Message, p1: float | None, p2: float | None) -> list[Message]:
-        if p1 is None:
-            return [self._ack(msg, _DENIED)]
-        arm = p1 > 0.5  # arming in FAILSAFE is allowed: control needs a hand-over
-        if arm and self._held_by_other(msg):
-            return [self._ack(msg, _DENIED), self._held_text()]
-        self.armed = arm
-        if not arm:  # anyone may stop the vehicle
-            self.sink.stop()
-            self.controller = None
-        return [self._ack(msg, _ACCEPTED), self.statustext("armed" if arm else "disarmed")]
-
-    def _requested_mode(self, msg: Message, p1: float | None, p2: float | None) -> int | None:
-        """DO_SET_MODE's custom mode, as the profile's firmware reads param2 and param3
-        (AutopilotProfile.requested_mode); None unless it is a mode that may be asked for."""
-        flags, custom = _whole(p1, 0, 255), _whole(p2, 0, 2**32 - 1)
-        if flags is None or custom is None or not flags & mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
-            return None
-        return self.profile.requested_mode(custom, _whole(_finite(msg.param3), 0, 255))
-
-    def _cmd_set_mode(self, msg: Message, p1: float | None, p2: float | None) -> list[Message]:
-        custom = self._requested_mode(msg, p1, p2)
-        if custom is None:
-            return [self._ack(msg, _DENIED)]
-        control = self.profile.control
-        if custom == control and self._held_by_other(msg):
-            return [self._ack(msg, _DENIED), self._held_text()]
-        if custom == control and self.profile.prestream_s > 0 and not self._stream_ready(msg):
-            # PX4: OFFBOARD only once setpoints have flowed for about a second
-            return [
-                self._ack(msg, _DENIED),
-                self.statustext(
-                    f"{self.profile.control_mode} needs {self.profile.prestream_s:g} s of "
-                    "setpoints first",
-                    mavlink.MAV_SEVERITY_WARNING,
-                ),
-            ]
-        self.mode = custom
-        if custom == control:
-            if self.profile.prestream_s == 0:  # the hand-over starts the watchdog
-                self.setpoint_time = self.t
-            self.controller = _sender(msg)  # one controller at a time: this one
-        else:  # any other mode: thrust zero, fins neutral, control free again
-            self.sink.stop()
-            self.controller = None
-        name = self.profile.mode_name(custom)
-        return [self._ack(msg, _ACCEPTED), self.statustext(f"mode {name}")]
-
-    def _stream_ready(self, msg: Message) -> bool:
-        """Setpoints flowing now, for at least the profile's prestream_s."""
-        fresh = self.t - self.setpoint_time <= STREAM_GAP_S
-        return fresh and self.t - self._stream_since >= self.profile.prestream_s - 1e-9
-
-    def _cmd_set_mission_current(
-        self, msg: Message, p1: float | None, p2: float | None
-    ) -> list[Message]:
-        seq = _whole(p1, 0, 65535)
-        if seq is not None and seq == len(self.mission.mission):
-            # one past the last item: the controller reached the last way-point (the `wpt`
-            # interface; MAVLink's spec refuses an out-of-range seq, and so does this vehicle)
-            done = self.mission.complete()
-        else:
-            done = seq is not None and self.mission.set_current(seq)
-        if not done:
-            return [self._ack(msg, _DENIED)]
-        return [self._ack(msg, _ACCEPTED), *self._current_changed()]
-
-    #: the supported commands; any other is answered MAV_RESULT_UNSUPPORTED
-    _COMMANDS: ClassVar[dict[int, _CommandHandler]] = {
-        mavlink.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
-        mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_autopilot_capabilities,
-        mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: _cmd_set_message_interval,
-        mavlink.MAV_CMD_COMPONENT_ARM_DISARM: _cmd_arm_disarm,
-        mavlink.MAV_CMD_DO_SET_MODE: _cmd_set_mode,
-        mavlink.MAV_CMD_DO_SET_MISSION_CURRENT: _cmd_set_mission_current,
-    }
-
-    def _held_by_other(self, msg: Message) -> bool:
-        """OFFBOARD control is held (armed, in OFFBOARD) by another (system, component)."""
-        return self.controller is not None and self.flying and _sender(msg) != self.controller
-
-    def _held_text(self) -> Message:
-        sysid, comp = self.controller or (0, 0)
-        return self.statustext(f"OFFBOARD held by {sysid}:{comp}", mavlink.MAV_SEVERITY_WARNING)
-
-    def _current_changed(self) -> list[Message]:
-        """MISSION_ITEM_REACHED for the item left when it is one that is flown to (a way-point
-        or the leg home), as PX4 reports only position items; then MISSION_CURRENT. The
-        controller moves the current item on as it reaches way-points, backwards too after a
-        DO_JUMP; items passed through are never "reached"."""
-        out = []
-        new, old = self.mission.current, self._last_current
-        items = self.mission.mission
-        home = self.profile.home_at_item0 and old == 0  # ArduPilot's item 0: never flown to
-        if new != old and old < len(items) and items[old].command in FLOWN_TO and not home:
-            out.append(mavlink.MAVLink_mission_item_reached_message(old))
-        self._last_current = new
-        out.append(self.mission.mission_current())
-        return out
-
     # ------------------------------------------------------------------ messages out
     def heartbeat(self) -> Message:
-        base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-        if self.armed:
-            base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
-        failsafe = self.profile.failsafe_mode
-        if failsafe is not None and self.mode == self.profile.modes[failsafe]:
-            status = mavlink.MAV_STATE_CRITICAL
-        elif self.armed:
-            status = mavlink.MAV_STATE_ACTIVE
-        else:
-            status = mavlink.MAV_STATE_STANDBY
-        return mavlink.MAVLink_heartbeat_message(
-            mavlink.MAV_TYPE_SUBMARINE, self.profile.mav_autopilot, base, self.mode, status, 3
-        )
-
-    def autopilot_version(self) -> Message:
-        caps = (
-            mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_INT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2
-            | mavlink.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
-            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
-            | mavlink.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
-            | param_encoding.capability(self.profile.param_bytewise)
-        )
-        return mavlink.MAVLink_autopilot_version_message(
-            caps,
-            FIRMWARE_VERSION,
-            0,
-            0,
-            0,
-            self.profile.interface_tag or b"\0" * 8,
-            b"\0" * 8,
-            b"\0" * 8,
-            0,
-            0,
-            1,
-        )
+        return telemetry.heartbeat(self.profile, self.armed, self.mode)
 
     def message_by_id(self, msg_id: int) -> Message | None:
-        name = MSG_NAMES.get(msg_id)
+        name = telemetry.MSG_NAMES.get(msg_id)
         if name == "AUTOPILOT_VERSION":
             return self.autopilot_version()
         if name == "HEARTBEAT":
@@ -787,105 +359,37 @@ class SimVehicle:
         n, e, d = self.state.eta[0:3] if self.seen is None else self.seen[0:3].tolist()
         return from_ned(n, e, d, self.origin)
 
-    def _sys_status(self) -> Message:
-        """Sensors present, enabled, healthy; the geofence present and enabled when a fence is
-        held, healthy unless breached; battery not modelled (-1)."""
-        s, health = VEHICLE_SENSORS, VEHICLE_SENSORS_HEALTH
-        fence_bit = mavlink.MAV_SYS_STATUS_GEOFENCE
-        if not self.fence.empty:
-            s |= fence_bit
-        if self.breach is not None:
-            health &= ~fence_bit
-        return mavlink.MAVLink_sys_status_message(s, s, health, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0)
-
     def telemetry_message(self, name: str) -> Message | None:
+        """Stream `name` now: the state streams report the navigation solution (the truth
+        unless the honest simulator is on) and the actuators' actual state."""
+        if name == "SYS_STATUS":
+            return telemetry.sys_status(not self.fence.empty, self.breach is not None)
+        if name == "MISSION_CURRENT":
+            return self.mission.mission_current()
         s = self.state
-        # the navigation solution (the truth unless the honest simulator is on)
         eta, nu = (
             (s.eta, s.nu)
             if self.seen is None
             else (tuple(self.seen[0:6].tolist()), tuple(self.seen[6:12].tolist()))
         )
-        x, y, z, phi, theta, psi = eta
-        u, v, w, p, q, r = nu
-        t_us = self.stamp
-        if name == "ODOMETRY":  # every step: nothing built that it does not carry
-            return odometry_message(t_us, eta, nu, self._twist_frame)
-        t_ms = round(s.t * 1e3) & 0xFFFFFFFF
-        vel = (
-            rotation(phi, theta, psi) @ (u, v, w)
-            if name in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT")
+        actual = (
+            ActuatorCommand(rpm=s.rpm, rudder=s.rudder, dive=s.dive)
+            if name == "ACTUATOR_CONTROL_TARGET"
             else None
         )
-        if name == "ATTITUDE":
-            psi_w = math.atan2(math.sin(psi), math.cos(psi))
-            return mavlink.MAVLink_attitude_message(t_ms, phi, theta, psi_w, p, q, r)
-        if name == "LOCAL_POSITION_NED":
-            assert vel is not None
-            return mavlink.MAVLink_local_position_ned_message(t_ms, x, y, z, *vel)
-        if name == "GLOBAL_POSITION_INT":
-            assert vel is not None
-            lat, lon, alt = self.geodetic()
-            hdg = round(math.degrees(psi) * 100) % 36000
-            return mavlink.MAVLink_global_position_int_message(
-                t_ms,
-                round(lat * 1e7),
-                round(lon * 1e7),
-                round(alt * 1000),
-                round(-z * 1000),
-                round(vel[0] * 100),
-                round(vel[1] * 100),
-                round(vel[2] * 100),
-                hdg,
-            )
-        if name == "ACTUATOR_CONTROL_TARGET":
-            actual = ActuatorCommand(rpm=s.rpm, rudder=s.rudder, dive=s.dive)
-            controls = controls_from_command(self.veh, actual)
-            return mavlink.MAVLink_actuator_control_target_message(t_us, 0, controls)
-        if name == "SYS_STATUS":
-            return self._sys_status()
-        if name == "MISSION_CURRENT":
-            return self.mission.mission_current()
-        if name == "HOME_POSITION":
-            return mavlink.MAVLink_home_position_message(
-                round(self.origin[0] * 1e7),
-                round(self.origin[1] * 1e7),
-                0,
-                0.0,
-                0.0,
-                0.0,
-                [1.0, 0.0, 0.0, 0.0],
-                0.0,
-                0.0,
-                0.0,
-                t_us,
-            )
-        if name == "GPS_GLOBAL_ORIGIN":
-            return mavlink.MAVLink_gps_global_origin_message(
-                round(self.origin[0] * 1e7), round(self.origin[1] * 1e7), 0, t_us
-            )
-        return None
+        return telemetry.state_message(
+            name, s.t, eta, nu, actual, self.veh, self.origin, self._twist_frame
+        )
 
     def due_telemetry(self) -> Iterator[Message]:
-        """Telemetry whose interval has elapsed (vehicle time; each stream at its phase,
-        STREAM_PHASES), then pending events; built one at a time, so that the caller sends
-        ODOMETRY (first in `intervals`) before the rest is built (GLOBAL_POSITION_INT's
-        geodesy alone costs ~0.2 ms: built first, it made the state 0.9 ms late at the p99
-        in real time)."""
-        t = self.t
-        if t > self._next_lapse:
-            self._reschedule()  # a requester fell silent: its wishes lapse
-        for name, interval in list(self._effective.items()):
-            due = self._next_due.get(name)
-            if due is None:  # the stream (re)starts: at its phase (STREAM_PHASES)
-                due = self._next_due[name] = t + (STREAM_PHASES.get(name, 0) * self.dt) % interval
-            if t + 1e-9 >= due:
-                # keep the phase: no drift, no burst after a pause
-                nxt = due + interval
-                self._next_due[name] = nxt if nxt > t else t + interval
-                m = self.telemetry_message(name)
-                if m is not None:
-                    yield m
+        """Telemetry whose interval has elapsed (vehicle time; each stream at its phase),
+        then pending events; built one at a time, so that the caller sends ODOMETRY (first
+        in the schedule) before the rest is built (GLOBAL_POSITION_INT's geodesy alone costs
+        ~0.2 ms: built first, it made the state 0.9 ms late at the p99 in real time)."""
+        for name in self.streams.due():
+            m = self.telemetry_message(name)
+            if m is not None:
+                yield m
         yield from self._drain_mission_events()
 
     def status(self) -> dict[str, Any]:

@@ -279,7 +279,7 @@ def test_a_mid_flight_clear_by_a_stranger_ends_the_flight_safely(tmp_path) -> No
 
 
 def test_the_parameter_protocol_lists_reads_and_sets_the_tunables() -> None:
-    from sim_vehicle.vehicle import PARAMS
+    from sim_vehicle.params import PARAMS
 
     sim = SimVehicle(load_vehicle("nps-auv2"))
     listed = sim.handle(mavlink.MAVLink_param_request_list_message(1, 1), sim.t)
@@ -405,7 +405,7 @@ def test_a_lone_requester_gets_its_rate_even_below_the_default_and_0_restores_it
 
 
 def test_a_stream_declined_by_one_client_still_reaches_a_client_that_asked_nothing() -> None:
-    from sim_vehicle.vehicle import REQUEST_TIMEOUT_S
+    from sim_vehicle.streams import REQUEST_TIMEOUT_S
 
     sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     wpt, ground_station = (240, 191), (255, 190)
@@ -426,8 +426,8 @@ def test_a_stream_declined_by_one_client_still_reaches_a_client_that_asked_nothi
 def test_a_flood_of_new_senders_settles_the_streams_once_not_per_sender(monkeypatch) -> None:
     sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     settled = []
-    real = sim._reschedule
-    monkeypatch.setattr(sim, "_reschedule", lambda: (settled.append(1), real())[1])
+    real = sim.streams.reschedule
+    monkeypatch.setattr(sim.streams, "reschedule", lambda: (settled.append(1), real())[1])
     hb = mavlink.MAVLink_heartbeat_message(mavlink.MAV_TYPE_GCS, 8, 0, 0, 0, 3)
     for k in range(200):  # nothing declined: a new client changes nothing
         sim.handle(_from((100 + k % 100, 1 + k // 100), hb), sim.t)
@@ -435,8 +435,8 @@ def test_a_flood_of_new_senders_settles_the_streams_once_not_per_sender(monkeypa
     sim2 = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     _ask(sim2, (240, 191), mavlink.MAVLINK_MSG_ID_ATTITUDE, -1)  # declined by its lone client
     settled2 = []
-    real2 = sim2._reschedule
-    monkeypatch.setattr(sim2, "_reschedule", lambda: (settled2.append(1), real2())[1])
+    real2 = sim2.streams.reschedule
+    monkeypatch.setattr(sim2.streams, "reschedule", lambda: (settled2.append(1), real2())[1])
     for k in range(200):
         sim2.handle(_from((100 + k % 100, 1 + k // 100), hb), sim2.t)
     assert len(settled2) == 1  # the first new client brings the default back; no more after
@@ -462,7 +462,7 @@ def test_the_default_streams_fall_on_different_steps_at_their_rates() -> None:
 
 
 def test_a_silent_requesters_rate_lapses() -> None:
-    from sim_vehicle.vehicle import REQUEST_TIMEOUT_S
+    from sim_vehicle.streams import REQUEST_TIMEOUT_S
 
     sim = SimVehicle(load_vehicle("nps-auv2"), rate=50.0)
     _ask(sim, (42, 7), mavlink.MAVLINK_MSG_ID_ODOMETRY, -1)  # off, then it goes away

@@ -189,7 +189,7 @@ def test_a_quiet_ground_station_keeps_its_telemetry_among_more_senders_than_the_
 def test_a_full_requester_table_keeps_its_live_clients_and_refuses_newcomers() -> None:
     """MAX_REQUESTERS live clients: a newcomer's SET_MESSAGE_INTERVAL is TEMPORARILY_REJECTED
     and does not count; the quiet client that was there first keeps its default stream."""
-    from sim_vehicle.vehicle import MAX_REQUESTERS
+    from sim_vehicle.streams import MAX_REQUESTERS
 
     sim = SimVehicle(VEH)
     quiet = mavlink.MAVLink(None, srcSystem=255, srcComponent=190)

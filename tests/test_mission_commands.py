@@ -176,8 +176,8 @@ def test_a_way_point_below_the_depth_rating_is_refused_by_the_file_check_and_the
     with pytest.raises(MissionFileError, match=r"mission item 2: depth .* depth rating"):
         check_mission_for_vehicle(mission, veh, (63.44, 10.4), "deep.plan")
     sim = SimVehicle(veh, origin=(63.44, 10.4))
-    assert sim._item_problem(deep[0]) is None
-    code, text = sim._item_problem(deep[1])  # type: ignore[misc]
+    assert sim.plans.item_problem(deep[0]) is None
+    code, text = sim.plans.item_problem(deep[1])  # type: ignore[misc]
     assert code == mavlink.MAV_MISSION_INVALID_PARAM7 and "depth rating" in text
 
 
@@ -189,3 +189,24 @@ def test_a_speed_above_the_top_speed_is_refused_with_the_vehicle_named() -> None
         "DO_CHANGE_SPEED 3 m/s is above boat's top speed 2.50 m/s",
     )
     assert vehicle_problem(MissionItem(seq=0, command=SPEED, frame=2, param2=2.0), env) is None
+
+
+def test_a_way_point_the_hull_would_touch_the_seabed_at_is_refused_by_the_vehicle() -> None:
+    """wpt-sim --seabed refuses an upload whose way-point the hull cannot reach clear of the
+    bed, as `wpt simulate --seabed` refuses the file (its hull's height counted)."""
+    from sim_vehicle.vehicle import SimVehicle
+    from wpt_service.core.model import load_vehicle
+    from wpt_service.core.plant import Environment
+
+    veh = load_vehicle("nps-auv2")
+    sim = SimVehicle(veh, Environment(seabed=40.0), origin=(63.44, 10.4))
+
+    def at(depth: float) -> MissionItem:
+        return MissionItem(seq=1, command=WP, frame=3, lat=63.4401, lon=10.4, alt=-depth)
+
+    clear = 40.0 - veh.hull_height - 0.1
+    assert sim.plans.item_problem(at(clear)) is None
+    code, text = sim.plans.item_problem(at(clear + 0.2))  # type: ignore[misc]
+    assert code == mavlink.MAV_MISSION_INVALID_PARAM7 and "seabed at 40 m" in text
+    assert len(f"mission item 12 rejected: {text}") <= 50  # the reason fits a STATUSTEXT
+    assert SimVehicle(veh, origin=(63.44, 10.4)).plans.item_problem(at(clear + 0.2)) is None

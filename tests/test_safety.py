@@ -94,7 +94,7 @@ def test_the_service_enforces_the_vehicles_own_fence_when_the_plan_has_none() ->
     w = world(Environment(current_ned=CROSS_CURRENT))
     v = w.vehicle
     v.fence_server.mission = fence_items(CORRIDOR)  # a fence someone uploaded earlier
-    v._fence_changed()
+    v.plans.fence_changed()
     svc = service(w)  # no fence given: it downloads the vehicle's
     with pytest.raises(SafetyBreachError, match="outside inclusion polygon 1"):
         svc.run()
@@ -105,7 +105,7 @@ def test_a_mission_whose_way_point_is_outside_the_vehicles_fence_is_not_flown() 
     w = world()
     v = w.vehicle
     v.fence_server.mission = fence_items(Fence(circles=(Circle(False, ll(50, 5), 6.0),)))
-    v._fence_changed()
+    v.plans.fence_changed()
     with pytest.raises(
         ServiceError, match=r"mission item 3: .*: inside exclusion circle 1; not flown"
     ):
@@ -141,7 +141,7 @@ def test_the_vehicles_geofence_action_fails_safe_on_a_breach_in_offboard() -> No
     geofence health bit cleared."""
     v = SimVehicle(VEH, env=Environment(current_ned=CROSS_CURRENT))
     v.fence_server.mission = fence_items(CORRIDOR)
-    v._fence_changed()
+    v.plans.fence_changed()
     g = Ground(v)
     g.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
     g.command(mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, MODE_OFFBOARD)
@@ -167,7 +167,7 @@ def test_the_vehicles_geofence_action_fails_safe_on_a_breach_in_offboard() -> No
 def test_the_vehicle_takes_no_action_outside_offboard() -> None:
     v = SimVehicle(VEH, env=Environment(current_ned=(0.0, 2.0, 0.0)))
     v.fence_server.mission = fence_items(CORRIDOR)
-    v._fence_changed()
+    v.plans.fence_changed()
     for _ in range(50 * 20):  # 20 s adrift in HOLD: 40 m east, out of the corridor
         v.advance()
     assert v.breach == "outside inclusion polygon 1"

@@ -92,14 +92,17 @@ class Flown(Enum):
 
 @dataclass(frozen=True)
 class VehicleEnvelope:
-    """What a vehicle allows of a mission: its top speed (m/s), its depth rating (m) and a
+    """What a vehicle allows of a mission: its top speed (m/s), its depth rating (m), a
     range check of a way-point (`range_problem(item)`: text or None; None when the local
-    frame is not known yet)."""
+    frame is not known yet) and, where the sea has one, the seabed's depth (m) with the
+    hull's height (m): a way-point the hull would touch the seabed at is refused."""
 
     top_speed: float
     max_depth: float
     name: str
     range_problem: Callable[[Item], str | None] | None = None
+    seabed: float = math.inf
+    hull_height: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -151,6 +154,9 @@ def _waypoint_on_vehicle(item: Item, env: VehicleEnvelope) -> Problem:
             f"depth {-item.alt:g} m is below {env.name}'s depth rating {env.max_depth:g} m "
             "([limits] max_depth of its vehicle file)"
         )
+    if -item.alt + env.hull_height >= env.seabed:
+        # short: "mission item N rejected: " and this fit a STATUSTEXT's 50 characters
+        return mavlink.MAV_MISSION_INVALID_PARAM7, f"hull hits seabed at {env.seabed:g} m"
     if env.range_problem is not None and (text := env.range_problem(item)) is not None:
         return mavlink.MAV_MISSION_INVALID_PARAM5_X, text
     return None
