@@ -7,6 +7,7 @@ import sys
 from benchmarks import (
     bench_controller,
     bench_fleet,
+    bench_helms,
     bench_plant,
     bench_run,
     bench_startup,
@@ -25,6 +26,7 @@ SUITES = {
     "startup": bench_startup.main,
     "plant": bench_plant.main,
     "controller": bench_controller.main,
+    "helms": bench_helms.main,
     "upload": bench_upload.main,
     "run": bench_run.main,
     "zenoh": bench_zenoh.main,

@@ -14,6 +14,7 @@ import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, ClassVar
 
+from sim_vehicle.counters import VehicleCounters
 from sim_vehicle.streams import StreamSchedule
 from sim_vehicle.telemetry import MSG_NAMES, autopilot_version
 from wpt_service.core.plant import PlantState
@@ -24,7 +25,6 @@ from wpt_service.wire.mission_commands import FLOWN_TO
 if TYPE_CHECKING:
     from sim_vehicle.setpoints import SetpointSink
     from sim_vehicle.stores import PlanStores
-    from sim_vehicle.vehicle import VehicleCounters
 
 #: a pause longer than this (vehicle s) ends a run of setpoints (PX4's pre-OFFBOARD stream)
 STREAM_GAP_S = 0.5

@@ -18,16 +18,11 @@ from __future__ import annotations
 import math
 from typing import Protocol
 
-from wpt_service.core.inner_loops import (
-    InnerGains,
-    SpeedLoop,
-    attitude_fins,
-    fin_signs,
-    speed_rpm,
-)
+import numpy as np
+
+from wpt_service.core.inner_loops import InnerGains, _attitude_fins, _speed_rpm, helm_vector
 from wpt_service.core.kinematics import clip, euler_from_quaternion
 from wpt_service.core.model import ActuatorCommand, Vehicle
-from wpt_service.core.plant import PlantState
 from wpt_service.wire.autopilots.profile import ACTUATORS, ATTITUDE, VELOCITY, AutopilotProfile
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import command_from_controls
@@ -46,7 +41,10 @@ class SetpointSink(Protocol):
         """Hold this setpoint; False if it is unusable (non-finite, a frame not taken)."""
         ...
 
-    def command(self, state: PlantState, dt: float) -> ActuatorCommand: ...
+    def command(self, eta: np.ndarray, nu: np.ndarray, dt: float) -> ActuatorCommand:
+        """The actuators' command now, the vehicle's own navigation saying it is at (eta,
+        nu); dt: the time since the last call (0: no integration)."""
+        ...
 
     def stop(self) -> None: ...
 
@@ -63,7 +61,7 @@ class ActuatorSink:
         self.held = command_from_controls(self.veh, c)
         return True
 
-    def command(self, state: PlantState, dt: float) -> ActuatorCommand:
+    def command(self, eta: np.ndarray, nu: np.ndarray, dt: float) -> ActuatorCommand:
         return self.held
 
     def stop(self) -> None:
@@ -75,7 +73,8 @@ class AttitudeSink:
     PX4's actuator outputs are)."""
 
     def __init__(self, veh: Vehicle, gains: InnerGains) -> None:
-        self.veh, self.gains, self.signs = veh, gains, fin_signs(veh)
+        self.veh, self.gains = veh, gains
+        self.helm = helm_vector(veh, gains)  # the loops' kernels read it (core/inner_loops)
         self.target: tuple[float, float, float] | None = None  # (theta, psi, thrust)
 
     def take(self, msg: Message) -> bool:
@@ -91,13 +90,11 @@ class AttitudeSink:
         self.target = (theta, psi, clip(thrust, 1.0))
         return True
 
-    def command(self, state: PlantState, dt: float) -> ActuatorCommand:
+    def command(self, eta: np.ndarray, nu: np.ndarray, dt: float) -> ActuatorCommand:
         if self.target is None:
             return ActuatorCommand()
         theta, psi, thrust = self.target
-        rudder, dive = attitude_fins(
-            self.veh, self.gains, self.signs, state.eta, state.nu, theta, psi
-        )
+        rudder, dive, _, _ = _attitude_fins(self.helm, eta, nu, theta, psi)
         return ActuatorCommand(thrust * self.veh.propeller.max_rpm, rudder, dive)
 
     def stop(self) -> None:
@@ -109,9 +106,10 @@ class VelocitySink:
     from yaw (or the velocity's course when yaw is ignored), climb rate as pitch."""
 
     def __init__(self, veh: Vehicle, gains: InnerGains) -> None:
-        self.veh, self.gains, self.signs = veh, gains, fin_signs(veh)
+        self.veh, self.gains = veh, gains
+        self.helm = helm_vector(veh, gains)  # the loops' kernels read it (core/inner_loops)
         self.target: tuple[float, float, float] | None = None  # (speed, theta, psi)
-        self.loop = SpeedLoop()
+        self.integral = 0.0  # the speed PI's, m
 
     def take(self, msg: Message) -> bool:
         if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED or msg.type_mask & _IGNORE_VELOCITY:
@@ -127,24 +125,22 @@ class VelocitySink:
         self.target = (speed, theta, psi)
         return True
 
-    def command(self, state: PlantState, dt: float) -> ActuatorCommand:
+    def command(self, eta: np.ndarray, nu: np.ndarray, dt: float) -> ActuatorCommand:
         if self.target is None:
             return ActuatorCommand()
         speed, theta, psi = self.target
         if speed > 0.0:
-            rpm, self.loop = speed_rpm(self.veh, self.gains, self.loop, state.nu[0], speed, dt)
+            rpm, self.integral, _ = _speed_rpm(self.helm, self.integral, nu[0], speed, dt)
         else:  # stopped: no thrust (a finned vehicle does not brake on its propeller)
             rpm = 0.0
-        rudder, dive = attitude_fins(
-            self.veh, self.gains, self.signs, state.eta, state.nu, theta, psi
-        )
+        rudder, dive, _, _ = _attitude_fins(self.helm, eta, nu, theta, psi)
         return ActuatorCommand(rpm, rudder, dive)
 
     def stop(self) -> None:
         if self.target is not None:  # hold heading and pitch, no thrust
             _, theta, psi = self.target
             self.target = (0.0, theta, psi)
-        self.loop = SpeedLoop()
+        self.integral = 0.0
 
 
 def make_sink(profile: AutopilotProfile, veh: Vehicle, gains: InnerGains) -> SetpointSink:

@@ -35,13 +35,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
 from sim_vehicle import telemetry
 from sim_vehicle.commands import STREAM_GAP_S, CommandHandling, sender_of
+from sim_vehicle.counters import VehicleCounters
 from sim_vehicle.params import STREAM_PARAMS, ParamTable
 from sim_vehicle.setpoints import make_sink
 from sim_vehicle.stores import PlanStores
@@ -59,23 +60,6 @@ from wpt_service.wire.fence import Envelope, Fence
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned
 from wpt_service.wire.mission_protocol import MissionServer
 from wpt_service.wire.missions import MissionItem
-
-
-@dataclass
-class VehicleCounters:
-    setpoints: int = 0
-    setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
-    handler_errors: int = 0  # messages whose handling raised (logged and dropped)
-    commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
-    replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
-    requesters_refused: int = 0  # senders not remembered: MAX_REQUESTERS live ones already
-    backlog_dropped: int = 0  # received in a burst beyond server.MAX_BACKLOG: not answered
-    params_refused: int = 0  # PARAM_SET out of range
-    setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
-    # wall seconds from publishing a state to receiving the setpoint that answers it
-    answer_latency: list[float] = field(default_factory=list)
-    unanswered: int = 0  # states not answered before the next step (once answers flow)
-    commands: dict[int, int] = field(default_factory=dict)
 
 
 class SimVehicle(CommandHandling):
@@ -193,7 +177,7 @@ class SimVehicle(CommandHandling):
     @property
     def setpoint(self) -> ActuatorCommand:
         """What the held setpoint asks of the actuators now (thrust zero when none)."""
-        return self.sink.command(self.state, 0.0)
+        return self.sink.command(*self._navigation(), 0.0)
 
     def _mission_changed(self) -> None:
         held = self.mission.mission
@@ -209,8 +193,16 @@ class SimVehicle(CommandHandling):
     def command(self) -> ActuatorCommand:
         """What the actuators are asked for now (the mode decides)."""
         if self.flying:
-            return self.sink.command(self.state, self.dt)
+            return self.sink.command(*self._navigation(), self.dt)
         return ActuatorCommand()
+
+    def _navigation(self) -> tuple[np.ndarray, np.ndarray]:
+        """(eta, nu) as the vehicle's own navigation has them, which its inner loops fly on
+        (sim_vehicle/setpoints.py): the navigation solution the honest simulator reports, or
+        the truth."""
+        if self.seen is not None:
+            return self.seen[0:6], self.seen[6:12]
+        return np.asarray(self.state.eta), np.asarray(self.state.nu)
 
     # ------------------------------------------------------------------ physics
     def advance(self) -> list[Message]:

@@ -244,7 +244,9 @@ def test_a_sweep_stopped_by_a_signal_exits_cleanly_and_resumes_to_the_same_recor
     assert records(stopped) == records(whole)
 
 
-@pytest.mark.parametrize("name", ["case_study", "stress", "noise_only", "no_current"])
+@pytest.mark.parametrize(
+    "name", ["case_study", "stress", "noise_only", "no_current", "helms_nps", "helms_remus"]
+)
 def test_every_shipped_sweep_reads_and_samples(name: str) -> None:
     spec = read_spec(Path(__file__).resolve().parent.parent / "sweeps" / f"{name}.toml")
     scenarios = spec.sample()

@@ -103,3 +103,47 @@ def summarize(res: SimResult) -> dict:
         "sim_time_s": round(res.sim_time_s, 3),
         "wall_time_s": round(res.wall_time_s, 3),
     }
+
+
+#: a leg's samples in its last half (by time) are its steady part, when it has this many
+STEADY_MIN_SAMPLES = 10
+
+
+def effort(res: SimResult, max_rpm: float, rudder_max: float, dive_max: float) -> dict:
+    """The actuators' effort over the flight, from their actual state (what the vehicle did,
+    whoever commanded it): thrust, the integral of |n| / n_max dt (s); fins, the integral of
+    |d delta_r/dt| / delta_r,max + |d delta_s/dt| / delta_s,max dt (the fins' travel in
+    full deflections)."""
+    tr = res.arrays()
+    t, actual = tr["t"], tr["actual"]
+    if t.size < 2:
+        return {"effort_thrust_s": 0.0, "effort_fins": 0.0}
+    dt = np.diff(t)
+    thrust = float(np.sum(np.abs(actual[:-1, 0]) / max_rpm * dt))
+    fins = float(
+        np.sum(np.abs(np.diff(actual[:, 1]))) / rudder_max
+        + np.sum(np.abs(np.diff(actual[:, 2]))) / dive_max
+    )
+    return {"effort_thrust_s": round(thrust, 3), "effort_fins": round(fins, 4)}
+
+
+def steady_cross_track(res: SimResult) -> float | None:
+    """The disturbance-rejection figure: the median over the legs of each leg's mean cross-
+    track (m) over the last half (in time) of its samples, legs with STEADY_MIN_SAMPLES or
+    more there (None if none has): what remains of the error once a constant current or
+    disturbance has been learnt or fought."""
+    tr = res.arrays()
+    t, eta, idx = tr["t"], tr["eta"], tr["index"].astype(int)
+    prev = np.array(res.start[0:3])
+    means = []
+    for i, wp in enumerate(res.waypoints):
+        target = np.array(wp.position)
+        mask = idx == i
+        if mask.sum() >= 2 * STEADY_MIN_SAMPLES:
+            ts = t[mask]
+            late = ts >= 0.5 * (ts[0] + ts[-1])
+            xt = _cross_track(eta[mask][late, 0:3], prev, target)
+            if xt.size >= STEADY_MIN_SAMPLES:
+                means.append(float(xt.mean()))
+        prev = target
+    return round(float(np.median(means)), 4) if means else None

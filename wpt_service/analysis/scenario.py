@@ -12,8 +12,8 @@ from typing import Any
 
 import numpy as np
 
-from wpt_service.analysis.recording import summarize
-from wpt_service.analysis.sweep_spec import Spec, SpecError
+from wpt_service.analysis.recording import effort, steady_cross_track, summarize
+from wpt_service.analysis.sweep_spec import Spec, SpecError, vehicle_path
 from wpt_service.core.closed_loop import FlightSpec
 from wpt_service.core.controller import ControllerConfig, default_config
 from wpt_service.core.environment_models import GaussMarkov
@@ -25,7 +25,12 @@ from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.perturbed_loop import Perturbations, fly
 from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.sensors import NavigationErrors
-from wpt_service.wire.missions import MissionFileError, prepare_flight, read_mission
+from wpt_service.wire.missions import (
+    MissionFileError,
+    check_mission_for_vehicle,
+    prepare_flight,
+    read_mission,
+)
 
 
 @lru_cache(maxsize=8)
@@ -68,15 +73,29 @@ def _mission(
     return flight.waypoints, flight.home
 
 
+@lru_cache(maxsize=64)
+def _refusal(path: str, vehicle: str) -> str | None:
+    """Why `vehicle` cannot fly the mission file (its envelope: top speed, depth rating,
+    wire.missions.check_mission_for_vehicle), or None: such a scenario is refused, by name."""
+    mission = read_mission(path)
+    try:
+        check_mission_for_vehicle(mission, _vehicle(vehicle)[0], None, Path(path).name)
+    except MissionFileError as exc:
+        return str(exc)
+    return None
+
+
 def preflight(spec: Spec) -> None:
-    """Load what every scenario shares as a flight would, before any flies: the vehicle and
+    """Load what every scenario shares as a flight would, before any flies: the vehicles and
     each mission (SpecError naming the specification, the key and the file's own error).
     Loads no kernel (the vehicle's `p` is built when a flight first reads it), so a parent
     whose workers fly starts them sooner."""
-    try:
-        load_vehicle(spec.vehicle)
-    except (VehicleFileError, ValueError) as exc:
-        raise SpecError(f"{spec.path}: [sweep] vehicle: {exc}") from None
+    where = "[scenario] vehicle" if dict(spec.arms).get("vehicle") else "[sweep] vehicle"
+    for name in spec.vehicles:
+        try:
+            load_vehicle(name)
+        except (VehicleFileError, ValueError) as exc:
+            raise SpecError(f"{spec.path}: {where}: {exc}") from None
     for m in spec.missions:
         try:
             _mission(str(spec.path.parent / m))
@@ -132,6 +151,9 @@ RESULT_KEYS = (
     "saturation_fraction",
     "w_hat",
     "w_hat_force_error_n",
+    "effort_thrust_s",
+    "effort_fins",
+    "steady_cross_track_m",
     "wall_s",
 )
 
@@ -141,27 +163,35 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     t0 = time.perf_counter()
     params = scenario["params"]
     overrides = tuple(sorted(common.get("controller", {}).items()))
-    model, cfg = _vehicle(common["vehicle"], overrides)
+    vehicle = vehicle_path(params.get("vehicle", common["vehicle"]), common["base"])
+    helm = params.get("controller", "paper")  # an arm (sweep_spec.ARM_KEYS), or the paper's
+    model, cfg = _vehicle(vehicle, overrides)
     estimator = EstimatorConfig(**common.get("estimator", {}))
     scales = tuple(sorted(_section(params, "plant_scale.").items()))
     mission = str(Path(common["base"]) / params["mission"])
+    refused = _refusal(mission, vehicle)
+    if refused is not None:  # the vehicle's envelope refuses the mission: not flown
+        return {**scenario, "result": {"complete": False, "refused": refused}}
     guidance = tuple(sorted(common.get("guidance", {}).items()))
     waypoints, home = _mission(mission, guidance, cfg.theta_max, model)
     w = tuple(params.get("disturbance_n", (0.0,) * 6))
     cur = params.get("current_mps")
     env = Environment(w, None if cur is None else tuple(cur), params.get("seabed_m", math.inf))
     try:
-        plant = _plant(common["vehicle"], scales)
+        plant = _plant(vehicle, scales)
     except ValueError as exc:  # a scaling the physics checks refuse: not flyable
         return {**scenario, "result": {"complete": False, "refused": str(exc)}}
     spec = FlightSpec(
         plant, model, cfg, tuple(waypoints), start_state(params, home), env,
-        1.0 / common["rate_hz"], common["duration_s"],
+        1.0 / common["rate_hz"], common["duration_s"], helm=helm,
     )  # fmt: skip
     res = fly(spec, perturbations(params, scenario["seed"]), estimator, record=False)
     s = summarize(res)
     crosstrack = [leg["max_cross_track_m"] for leg in s["legs"] if leg["max_cross_track_m"]]
+    # the adaptation's figures are the paper's controller's: the other helms learn nothing
+    paper = helm == "paper"
     w_err = float(np.linalg.norm(np.subtract(res.final_w_hat[0:3], w[0:3])))
+    work = effort(res, plant.propeller.max_rpm, plant.rudder.max_angle, plant.dive_planes.max_angle)
     result = {
         "complete": res.complete,
         "diverged_at_s": s["diverged_at_s"],
@@ -174,8 +204,10 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
         "surge_rms_mps": s["surge_rms_mps"],
         "surge_rms_all_mps": s["surge_rms_all_mps"],
         "saturation_fraction": s["saturation_fraction"],
-        "w_hat": s["w_hat"],
-        "w_hat_force_error_n": round(w_err, 3),
+        "w_hat": s["w_hat"] if paper else None,
+        "w_hat_force_error_n": round(w_err, 3) if paper else None,
+        **work,
+        "steady_cross_track_m": steady_cross_track(res),
         "wall_s": round(time.perf_counter() - t0, 3),
     }
     assert tuple(result) == RESULT_KEYS

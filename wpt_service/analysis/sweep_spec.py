@@ -4,6 +4,11 @@ a grid or at random (seeded) into scenarios, each a JSON-able dict that names on
 Every key of [scenario] (and its sub-tables) takes a value (fixed), a list of values (a grid
 axis; at random, one drawn with equal chances) or a table {min, max} (at random, uniform, per
 component for a vector; on a grid `steps` evenly spaced values from min to max).
+
+Two keys are arms, not draws: `controller` (core/helms.py: paper, px4, ardupilot, pid) and
+`vehicle` (bundled names or vehicle files). Every draw is flown by every arm (their product)
+with the same seed and the same parameters, so that the arms' results are paired: scenario
+id = draw x arms + arm, and the arms of one draw share its seed.
 """
 
 from __future__ import annotations
@@ -51,6 +56,11 @@ SCENARIO_KEYS: dict[str, tuple[int, str, float | None, float]] = {
     "disturbance_variation.sigma_n": (6, "N, N m", 0.0, 1e6),
     "disturbance_variation.tau_s": (0, "s", 0.0, 1e6),
     "disturbance_variation.bound_n": (6, "N, N m", 0.0, 1e6),
+}
+#: [scenario] keys that are arms (module docstring): name -> what a value is
+ARM_KEYS = {
+    "controller": "a helm (core/helms.py: paper, px4, ardupilot, pid)",
+    "vehicle": "a bundled vehicle's name or a vehicle file (relative to the spec)",
 }
 #: [sweep] duration_s and rate_hz: the bounds of wpt simulate's --duration and --rate
 MAX_DURATION_S = 1e6
@@ -116,9 +126,17 @@ class Spec:
     rate_hz: float
     axes: tuple[Axis, ...] = field(default_factory=tuple)
     digest: str = ""
+    #: the arms (ARM_KEYS given in [scenario]): key -> its values, in the spec's order
+    arms: tuple[tuple[str, tuple[str, ...]], ...] = ()
+
+    def arm_combinations(self) -> list[dict[str, str]]:
+        """Each arm's values by key (one empty arm when the spec names none)."""
+        keys = [k for k, _ in self.arms]
+        return [dict(zip(keys, c)) for c in itertools.product(*(v for _, v in self.arms))]
 
     def sample(self) -> list[dict[str, Any]]:
-        """The scenarios (id, seed of its flight, params by key), in id order."""
+        """The scenarios (id, seed of its flight, params by key), in id order: each draw of
+        the axes flown by every arm, with the draw's seed (module docstring)."""
         if self.sampling == "grid":
             combos = itertools.product(*(a.grid() for a in self.axes))
             params = [dict(zip([a.key for a in self.axes], c)) for c in combos]
@@ -126,10 +144,25 @@ class Spec:
             rng = np.random.default_rng(self.seed)
             params = [{a.key: a.draw(rng) for a in self.axes} for _ in range(self.scenarios)]
         flight_seeds = np.random.SeedSequence(self.seed).generate_state(len(params), np.uint64)
+        arms = self.arm_combinations()
         return [
-            {"id": i, "seed": int(flight_seeds[i]) >> 1, "params": p, "spec": self.digest}
+            {
+                "id": i * len(arms) + a,
+                "seed": int(flight_seeds[i]) >> 1,
+                "params": {**p, **arm},
+                "spec": self.digest,
+            }
             for i, p in enumerate(params)
+            for a, arm in enumerate(arms)
         ]
+
+    @property
+    def vehicles(self) -> tuple[str, ...]:
+        """The vehicles the scenarios fly: the arms' or [sweep] vehicle."""
+        given = dict(self.arms).get("vehicle")
+        if given is None:
+            return (self.vehicle,)
+        return tuple(vehicle_path(v, self.path.parent) for v in given)
 
     @property
     def missions(self) -> tuple[str, ...]:
@@ -148,6 +181,7 @@ def read_spec(path: Path) -> Spec:
     raw, doc = _load(path)
     s = _sweep_settings(doc, path)
     flat = _flatten(_table(doc.get("scenario", {}), path, "[scenario]"), path)
+    arms = tuple((k, _arm(k, flat.pop(k), path)) for k in ARM_KEYS if k in flat)
     if "mission" not in flat:
         raise SpecError(f"{path}: [scenario] mission: required (a .plan or WPL file, or a list)")
     axes = tuple(_axis(k, flat[k], path, s["sampling"]) for k in sorted(flat))
@@ -160,8 +194,9 @@ def read_spec(path: Path) -> Spec:
     if vehicle.endswith(".toml") and not Path(vehicle).is_absolute():
         vehicle = str(path.parent.resolve() / vehicle)  # a file: relative to the spec, as missions
     spec = Spec(path, s["sampling"], int(s.get("scenarios", 0)), s["seed"], vehicle,
-                float(s["duration_s"]), float(s["rate_hz"]), axes, digest)  # fmt: skip
+                float(s["duration_s"]), float(s["rate_hz"]), axes, digest, arms)  # fmt: skip
     count = math.prod(a.count for a in axes) if spec.sampling == "grid" else spec.scenarios
+    count *= math.prod(len(v) for _, v in arms)
     if count > MAX_SCENARIOS:
         raise SpecError(f"{path}: {count} scenarios: at most {MAX_SCENARIOS:,} per sweep")
     return spec
@@ -223,9 +258,35 @@ def _flatten(t: dict[str, Any], path: Path) -> dict[str, Any]:
         else:
             out[k] = v
     for k in out:
-        if k not in SCENARIO_KEYS:
+        if k not in SCENARIO_KEYS and k not in ARM_KEYS:
             raise SpecError(f"{path}: [scenario] {k}: unknown key (docs/sweep.md lists them)")
     return out
+
+
+def _arm(key: str, v: Any, path: Path) -> tuple[str, ...]:
+    """An arm's values (ARM_KEYS): a string or a list of distinct strings (a vehicle file is
+    kept as given, relative to the spec, as the missions are: `vehicle_path`)."""
+    from wpt_service.core.helms import HELMS
+
+    where = f"{path}: [scenario] {key}"
+    values = v if isinstance(v, list) else [v]
+    if not values or not all(isinstance(x, str) and x for x in values):
+        raise SpecError(f"{where}: expected {ARM_KEYS[key]}, or a list of them; got {v!r}")
+    if len(set(values)) != len(values):
+        raise SpecError(f"{where}: {v!r} names one twice")
+    if key == "controller":
+        for x in values:
+            if x not in HELMS:
+                raise SpecError(f"{where}: unknown controller {x!r} (known: {', '.join(HELMS)})")
+    return tuple(values)
+
+
+def vehicle_path(name: str, base: str | Path) -> str:
+    """A vehicle arm's value as load_vehicle takes it: a file relative to the spec's folder
+    `base`, or a bundled vehicle's name."""
+    if name.endswith(".toml") and not Path(name).is_absolute():
+        return str(Path(base).resolve() / name)
+    return name
 
 
 def _number(v: Any) -> bool:

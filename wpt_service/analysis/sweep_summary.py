@@ -29,7 +29,9 @@ def quantiles(values: Sequence[float]) -> dict[str, float] | None:
 
 def failure_kind(result: dict[str, Any]) -> str:
     if result.get("refused"):
-        return "plant refused (scaling fails the physics checks)"
+        return (
+            "refused (a plant scaling the physics checks refuse, or a mission beyond the vehicle)"
+        )
     if result.get("diverged_at_s") is not None:
         return "diverged"
     if result.get("grounded_at_s") is not None:

@@ -31,7 +31,10 @@ summary (success rate, quantiles of mission time, cross-track, surge error,
 saturation and w_hat error, the failures and the parameters they follow) goes to
 --summary and a picture to --plot. Progress goes to standard error.
 `wpt sweep --summary OUT.jsonl` (no spec) summarises and draws a sweep's records again,
-flying nothing and changing nothing in OUT.jsonl.
+flying nothing and changing nothing in OUT.jsonl. A spec whose [scenario] names arms
+(controller = ["paper", "px4", "ardupilot", "pid"], vehicle = [...]) flies every draw
+with every arm; --compare then sets the arms side by side, with each one's paired
+difference from the paper's controller (OUT.compare.md, .json and .png).
 Exit status: 0 the sweep is complete (whatever its success rate); 1 a scenario raised
 an error; 2 a bad specification or argument (file, key and what is wrong); 130/143
 stopped (resume with the same command)."""
@@ -109,13 +112,19 @@ def register(sub: Any) -> None:
         metavar="N",
         help="fly at most N scenarios not yet in --out, then stop (resume later)",
     )
+    p.add_argument(
+        "--compare",
+        action="store_true",
+        help="set the spec's arms ([scenario] controller and vehicle) side by side: per "
+        "vehicle and controller the completed flights, cross-track, mission time, effort "
+        "and saturation, and each arm's paired difference from the paper's controller "
+        "(median, 95 %% bootstrap interval, Wilcoxon p); to OUT.compare.md, "
+        "OUT.compare.json and OUT.compare.png (docs/sweep.md)",
+    )
     p.set_defaults(func=cmd_sweep)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from wpt_service.analysis.scenario import preflight
-    from wpt_service.analysis.sweep_spec import SpecError, read_spec
-
     records_given = args.summary is not None and args.summary.suffix == ".jsonl"
     if args.spec is None:
         if not records_given:
@@ -129,11 +138,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             f"--summary {args.summary}: records (.jsonl) are summarised without a spec "
             "(wpt sweep --summary OUT.jsonl); with a spec, --summary is the FILE.json to write"
         )
-    try:
-        spec = read_spec(args.spec)
-        preflight(spec)
-    except SpecError as exc:
-        raise BadInputError(str(exc)) from None
+    spec = _read_spec(args)
     out = args.out or Path("out") / f"{args.spec.stem}.jsonl"
     summary_path = args.summary or out.with_suffix(".summary.json")
     # not out/SPEC.png: `make demo` draws the case study's flight there
@@ -161,7 +166,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               file=sys.stderr)  # fmt: skip
     if errors:
         return 1
-    return report(records, summary_path, plot_path, f"wpt sweep {args.spec}")
+    code = report(records, summary_path, plot_path, f"wpt sweep {args.spec}")
+    if args.compare and records:
+        report_comparison(records, out, spec.vehicle)
+    return code
+
+
+def _read_spec(args: argparse.Namespace) -> Any:
+    """The specification, read and checked, its vehicles and missions loaded (BadInputError:
+    file, key and what is wrong); with --compare it must name controllers to compare."""
+    from wpt_service.analysis.scenario import preflight
+    from wpt_service.analysis.sweep_spec import SpecError, read_spec
+
+    try:
+        spec = read_spec(args.spec)
+        preflight(spec)
+    except SpecError as exc:
+        raise BadInputError(str(exc)) from None
+    if args.compare and "controller" not in dict(spec.arms):
+        raise BadInputError(
+            f"--compare: {args.spec} names no controllers to compare: give [scenario] "
+            'controller = ["paper", "px4", "ardupilot", "pid"] (or some of them)'
+        )
+    return spec
 
 
 def prepare_kernels(args: argparse.Namespace) -> None:
@@ -266,7 +293,27 @@ def resummarise(args: argparse.Namespace) -> int:
     records = sorted(read_records(records_path, None).values(), key=lambda r: r["id"])
     if not records:
         raise BadInputError(f"{records_path}: no records: nothing to summarise")
-    return report(records, summary_path, plot_path, f"wpt sweep {records_path} (again)")
+    code = report(records, summary_path, plot_path, f"wpt sweep {records_path} (again)")
+    if args.compare:
+        report_comparison(records, records_path, "the spec's vehicle")
+    return code
+
+
+def report_comparison(records: list[dict[str, Any]], out: Path, vehicle: str) -> None:
+    """--compare: the arms side by side (analysis/comparison.py), printed and written beside
+    the records: OUT.compare.md, OUT.compare.json, OUT.compare.png."""
+    from wpt_service.analysis.comparison import compare, comparison_table, plot_comparison
+
+    paths = {k: out.with_suffix(f".compare.{k}") for k in ("md", "json", "png")}
+    for path in paths.values():
+        check_output(path, "--compare", (path.suffix,), make_parents=False)
+    comp = compare(records, vehicle)
+    table = comparison_table(comp)
+    paths["md"].write_text(table + "\n")
+    paths["json"].write_text(json.dumps(comp, indent=2) + "\n")
+    plot_comparison(paths["png"], records, comp, vehicle)
+    print(table)
+    print(f"wrote {paths['md']}, {paths['json']} and {paths['png']}")
 
 
 def read_records(out: Path, scenarios: list[dict[str, Any]] | None) -> dict[int, dict[str, Any]]:

@@ -60,7 +60,24 @@ from wpt_service.core.guidance import (
     _switch,
     update_guidance,
 )
-from wpt_service.core.kinematics import JIT_DISABLED, clip, compiled_entry, copy_into, jit
+from wpt_service.core.helms import HELM_ARDUPILOT, HELM_PID, HELM_PX4, helm_row
+from wpt_service.core.inner_loops import (
+    H_KIND,
+    H_MAX_PITCH,
+    H_MAX_RPM,
+    _attitude_fins,
+    _depth_pitch,
+    _heading_pid,
+    _speed_rpm,
+)
+from wpt_service.core.kinematics import (
+    JIT_DISABLED,
+    clip,
+    compiled_entry,
+    copy_into,
+    jit,
+    wrap_pi,
+)
 from wpt_service.core.layout import layout
 from wpt_service.core.model import (
     STATE_OK,
@@ -296,35 +313,40 @@ class FlightParamsType(nbtypes.StructRef):
 class FlightParams(structref.StructRefProxy):
     """What the autopilot's kernel reads, one pointer: `model` (the vehicle the controller
     assumes), `controller` (its configuration), `truth` (the plant's vehicle, in the offline
-    closed loop; the model when only the autopilot runs)."""
+    closed loop; the model when only the autopilot runs), `helm` (the helm that flies: the
+    paper's controller or another, core/helms.py; its row of core/inner_loops.py's helm
+    vector)."""
 
     if TYPE_CHECKING:  # the fields, as numba's structref makes them (for the type checker)
         model: VehicleParams
         controller: ControllerParams
         truth: VehicleParams
+        helm: np.ndarray
 
 
-FLIGHT_PARAM_FIELDS = ("model", "controller", "truth")
+FLIGHT_PARAM_FIELDS = ("model", "controller", "truth", "helm")
 structref.define_constructor(FlightParams, FlightParamsType, FLIGHT_PARAM_FIELDS)
 structref.define_boxing(FlightParamsType, FlightParams)
 
 
 @jit
 def _new_flight_params(
-    model: VehicleParams, controller: ControllerParams, truth: VehicleParams
+    model: VehicleParams, controller: ControllerParams, truth: VehicleParams, helm: np.ndarray
 ) -> FlightParams:
-    """FlightParams(model, controller, truth) compiled once and cached."""
-    return FlightParams(model, controller, truth)
+    """FlightParams(model, controller, truth, helm) compiled once and cached."""
+    return FlightParams(model, controller, truth, helm)
 
 
 def flight_params(
-    model: Vehicle, cfg: ControllerConfig, truth: Vehicle | None = None
+    model: Vehicle, cfg: ControllerConfig, truth: Vehicle | None = None, helm: str = "paper"
 ) -> FlightParams:
-    """The kernel's parameters for `model` flown with `cfg` (and a plant on `truth`)."""
+    """The kernel's parameters for `model` flown with `cfg` (and a plant on `truth`) by the
+    helm named `helm` (core/helms.py: the paper's controller by default)."""
     plant = model if truth is None else truth
+    row = helm_row(helm, model, plant)
     if JIT_DISABLED:  # the kernels run as Python: any object with these names
-        return SimpleNamespace(model=model.p, controller=cfg._params, truth=plant.p)  # type: ignore[return-value]  # duck-typed: the same names
-    return _new_flight_params(model.p, cfg._params, plant.p)
+        return SimpleNamespace(model=model.p, controller=cfg._params, truth=plant.p, helm=row)  # type: ignore[return-value]  # duck-typed: the same names
+    return _new_flight_params(model.p, cfg._params, plant.p, row)
 
 
 # The autopilot's state as the kernel reads it (its first STATE_SIZE floats; the head of
@@ -334,11 +356,13 @@ _ST, STATE_SIZE = layout((
     ("int_u", 1),  # int u~
     ("alpha234", 3),  # alpha_2..4
     ("w_hat", 6),
-    ("command", 3),  # the last command: rpm, rudder, dive (rad)
+    ("helm", 3),  # the helm's integrals (core/helms.py): speed (m), heading (rad s), depth (m s)
+    ("own", 3),  # px4's helm: the paper controller's own last command (it never sees the fins)
+    ("command", 3),  # the last command to the actuators: rpm, rudder, dive (rad)
 ))  # fmt: skip
 ST_INDEX, ST_PSI_REFERENCE, ST_ANCHORED = _ST["index"], _ST["psi_reference"], _ST["anchored"]
 ST_INT_U, ST_ALPHA234, ST_W_HAT = _ST["int_u"], _ST["alpha234"], _ST["w_hat"]
-ST_COMMAND = _ST["command"]
+ST_COMMAND, ST_HELM, ST_OWN = _ST["command"], _ST["helm"], _ST["own"]
 # A record row (one per control period): the new state (above), then
 _REC, REC_SIZE = layout((
     ("complete", 1),
@@ -465,6 +489,122 @@ def _record_period(
 
 
 @jit
+def _paper_period(
+    fp: FlightParams,
+    kind: int,
+    r: np.ndarray,
+    state: np.ndarray,
+    x: np.ndarray,
+    index: int,
+    los: LosAngles,
+    target: np.ndarray,
+    plant: bool,
+    dt: float,
+    work: np.ndarray,
+) -> None:
+    """One period of the paper's controller into the record r: the law (32), (36)-(39), (41)
+    at the LOS angles, allocation and anti-windup (module docstring); for px4's helm on its
+    own last command (ST_OWN), as the service flies it, then PX4's fins (_px4_fins). work:
+    _fly_into's (the law's workspace, then the actuators' wrench)."""
+    prm, cp = fp.model, fp.controller
+    law_work = work[STATE_SIZE : STATE_SIZE + LAW_WORK]
+    tau_actual = work[STATE_SIZE + LAW_WORK : FLY_WORK]
+    eta, nu = x[0:6], x[6:12]
+    own = ST_OWN if kind == HELM_PX4 else ST_COMMAND
+    previous = (state[own], state[own + 1], state[own + 2])
+    actual = previous if plant or kind == HELM_PX4 else (x[12], x[13], x[14])
+    int_u = state[ST_INT_U]
+    alpha234, w_hat = state[ST_ALPHA234 : ST_ALPHA234 + 3], state[ST_W_HAT : ST_W_HAT + 6]
+    u_d, u = target[4], nu[0]
+    kappa = _roll_per_thrust(prm, previous[0], u)
+    if not cp.exact:
+        _actuator_wrench_into(prm, actual[0], actual[1], actual[2], u, tau_actual)
+    law = _control_law(
+        prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual, law_work
+    )
+    shaping = fin_shaping(cp.command_filter_s, dt)
+    command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard, shaping)
+    controller = _anti_windup(cp, law, command[3], int_u, alpha234, w_hat, dt)
+    _record_period(r, index, los, law, controller, command)
+    for i in range(3):
+        r[ST_HELM + i] = state[ST_HELM + i]
+        r[ST_OWN + i] = r[ST_COMMAND + i]
+    if kind == HELM_PX4:
+        _px4_fins(fp.helm, prm, r, eta, nu, los)
+
+
+@jit
+def _px4_fins(
+    h: np.ndarray,
+    prm: VehicleParams,
+    r: np.ndarray,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    los: LosAngles,
+) -> None:
+    """px4's helm after the paper's period (its command in r's ST_OWN): what PX4 makes of the
+    setpoint the service sends (service/base.py setpoint_message; sim_vehicle/setpoints.py
+    AttitudeSink): the thrust rpm / max rpm of the controller's model, clipped to [-1, 1], times
+    the vehicle's max rpm; the fins from the attitude PD toward the LOS angles. The command
+    to the actuators, and its saturation (the PD's and the thrust's clipping), go in r."""
+    thrust = clip(r[ST_OWN] / prm.propeller_max_rpm, 1.0)
+    rudder, dive, sat_r, sat_s = _attitude_fins(h, eta, nu, los.theta_d, los.psi_d)
+    r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2] = thrust * h[H_MAX_RPM], rudder, dive
+    r[REC_SAT] = 1.0 if abs(r[ST_OWN] / prm.propeller_max_rpm) > 1.0 else 0.0
+    r[REC_SAT + 1] = 1.0 if sat_r else 0.0
+    r[REC_SAT + 2] = 1.0 if sat_s else 0.0
+
+
+@jit
+def _helm_period(
+    h: np.ndarray,
+    kind: int,
+    r: np.ndarray,
+    state: np.ndarray,
+    index: int,
+    los: LosAngles,
+    target: np.ndarray,
+    eta: np.ndarray,
+    nu: np.ndarray,
+    dt: float,
+) -> None:
+    """One period of a helm without the paper's law into the record r (the paper's states
+    kept, V2 nan): ardupilot's, what ArduSub makes of the service's velocity setpoint (the
+    leg's speed through the speed PI, the LOS pitch clipped to max_pitch and the LOS heading
+    through the attitude PD; sim_vehicle/setpoints.py VelocitySink), or the PID helm's (the
+    LOS heading through the heading PID, the active way-point's depth through the depth PI to
+    a pitch command and the pitch PD, the leg's speed through the speed PI; core/helms.py)."""
+    copy_into(r[0:STATE_SIZE], state)
+    u_d = target[4]
+    i_speed, i_heading, i_depth = state[ST_HELM], state[ST_HELM + 1], state[ST_HELM + 2]
+    rpm, sat_n = 0.0, False
+    if u_d > 0.0:
+        rpm, i_speed, sat_n = _speed_rpm(h, i_speed, nu[0], u_d, dt)
+    if kind == HELM_ARDUPILOT:
+        theta_c = clip(los.theta_d, h[H_MAX_PITCH])
+        rudder, dive, sat_r, sat_s = _attitude_fins(h, eta, nu, theta_c, los.psi_d)
+    else:
+        theta_c, i_depth = _depth_pitch(h, i_depth, eta[2], target[2], dt)
+        _, dive, _, sat_s = _attitude_fins(h, eta, nu, theta_c, los.psi_d)
+        e_psi = wrap_pi(los.psi_d - eta[5])
+        rudder, i_heading, sat_r = _heading_pid(h, i_heading, e_psi, nu[5], dt)
+    r[ST_INDEX], r[ST_PSI_REFERENCE], r[ST_ANCHORED] = index, los.psi_d, 1.0
+    r[ST_HELM], r[ST_HELM + 1], r[ST_HELM + 2] = i_speed, i_heading, i_depth
+    r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2] = rpm, rudder, dive
+    for i in range(3):
+        r[ST_OWN + i] = r[ST_COMMAND + i]
+    r[REC_SAT] = 1.0 if sat_n else 0.0
+    r[REC_SAT + 1] = 1.0 if sat_r else 0.0
+    r[REC_SAT + 2] = 1.0 if sat_s else 0.0
+    r[REC_V2], r[REC_V2_DOT], r[REC_D_INT_U] = math.nan, math.nan, 0.0
+    r[REC_LOS], r[REC_LOS + 1], r[REC_LOS + 2] = los.e, los.theta_d, los.psi_d
+    r[REC_LOS + 3], r[REC_LOS + 4] = los.theta_d_dot, los.psi_d_dot
+    r[REC_LOS + 5], r[REC_LOS + 6] = los.theta_dd0, los.psi_dd0
+    for i in range(3):
+        r[REC_LOS + 7 + i], r[REC_LOS + 10 + i] = los.g_theta[i], los.g_psi[i]
+
+
+@jit
 def _fly(
     fp: FlightParams,
     s: np.ndarray,
@@ -514,12 +654,11 @@ def _fly_into(
     """_fly into rec (one row per period, len(rec) periods at most, zeros where a period
     writes nothing), with work (FLY_WORK floats) for its intermediates; returns the periods
     flown. The perturbed loop flies one period at a time straight into its own record."""
-    prm, cp = fp.model, fp.controller
+    cp = fp.controller
     state = work[0:STATE_SIZE]
     copy_into(state, s)
     # every period's law, packed into its record before the next; the actuators' wrench
     # (loop "actuator"; unused by "exact")
-    law_work = work[STATE_SIZE : STATE_SIZE + LAW_WORK]
     tau_actual = work[STATE_SIZE + LAW_WORK : FLY_WORK]
     for i in range(6):
         tau_actual[i] = 0.0
@@ -532,28 +671,18 @@ def _fly_into(
         if complete:
             break
         eta, nu = x[0:6], x[6:12]
-        previous = (state[ST_COMMAND], state[ST_COMMAND + 1], state[ST_COMMAND + 2])
-        actual = previous if plant else (x[12], x[13], x[14])
-        int_u = state[ST_INT_U]
-        alpha234, w_hat = state[ST_ALPHA234 : ST_ALPHA234 + 3], state[ST_W_HAT : ST_W_HAT + 6]
         target = wps[index - first]  # (north, east, down, radius, speed)
         los = _los(target[0:3], eta, nu, psi_reference, cp.theta_max)
-        u_d, u = target[4], nu[0]
-        kappa = _roll_per_thrust(prm, previous[0], u)
-        if not cp.exact:
-            _actuator_wrench_into(prm, actual[0], actual[1], actual[2], u, tau_actual)
-        law = _control_law(
-            prm, cp, int_u, alpha234, w_hat, eta, nu, los, u_d, kappa, tau_actual, law_work
-        )
-        shaping = fin_shaping(cp.command_filter_s, dt)
-        command = _allocate(prm, law.tau, u, previous, dt, cp.u_guard, shaping)
-        controller = _anti_windup(cp, law, command[3], int_u, alpha234, w_hat, dt)
-        _record_period(r, index, los, law, controller, command)
+        kind = int(fp.helm[H_KIND])
+        if kind in (HELM_ARDUPILOT, HELM_PID):  # no paper law: the helm alone
+            _helm_period(fp.helm, kind, r, state, index, los, target, eta, nu, dt)
+        else:
+            _paper_period(fp, kind, r, state, x, index, los, target, plant, dt, work)
         copy_into(state, r[0:STATE_SIZE])
         if not plant:
             continue
         # the plant over the period, the command held (plant.step), then its state checked
-        cmd = (command[0], command[1], command[2])
+        cmd = (r[ST_COMMAND], r[ST_COMMAND + 1], r[ST_COMMAND + 2])
         w, cur, substeps = x[X_ENV : X_ENV + 6], x[X_ENV + 6 : X_ENV + 9], int(x[X_SUBSTEPS])
         eta, nu, x[12], x[13], x[14] = _advance(fp.truth, x[0:15], cmd, w, cur, dt, substeps)
         for i in range(6):
@@ -577,6 +706,12 @@ def state_vector(state: AutopilotState) -> np.ndarray:
             cs.int_u,
             *cs.alpha234,
             *cs.w_hat,
+            0.0,  # the helm's integrals
+            0.0,
+            0.0,
+            c.rpm,  # own: the paper's helm flies its own command
+            c.rudder,
+            c.dive,
             c.rpm,
             c.rudder,
             c.dive,

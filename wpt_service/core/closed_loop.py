@@ -281,6 +281,9 @@ class FlightSpec:
     substeps: int = 1
     #: end a flight that goes nowhere (core/progress.py); False: fly the whole duration
     watch: bool = True
+    #: who flies it (core/helms.py): the paper's controller, or LOS over an autopilot's inner
+    #: loops, or the PID helm
+    helm: str = "paper"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "waypoints", tuple(self.waypoints))
@@ -403,7 +406,7 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
         return run_stepwise(spec, clock)
     clock = clock or (lambda: 0.0)
     truth, start, waypoints = spec.truth, spec.start, spec.waypoints
-    fp = flight_params(spec.model, spec.cfg, truth)
+    fp = flight_params(spec.model, spec.cfg, truth, spec.helm)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
     plant = (*start.eta, *start.nu, start.rpm, start.rudder, start.dive)

@@ -342,3 +342,55 @@ def derived_gains(veh: Vehicle) -> LoopGains:
             wn[loop] *= _LOWER
         g = _gains_from(veh, m, u0, wn, kp_pitch_min)
     return g
+
+
+#: The PID helm's outer loops (core/helms.py), on top of the derived attitude and speed loops
+DEPTH_BANDWIDTH_SEPARATION = 10.0  # omega_pitch / omega_depth (Beard & McLain: 5 to 15)
+ZETA_DEPTH = 0.8  # damping ratio of the depth loop
+HEADING_INTEGRAL_DECADE = 10.0  # the heading integral's zero sits omega_heading / this
+#: the heading integral runs only within this error (a third of the error that saturates the
+#: rudder): the turns between legs wind nothing up
+HEADING_INTEGRAL_BAND_RAD = E_MAX_HEADING_RAD / 3.0
+
+
+@dataclass(frozen=True)
+class PidGains:
+    """The PID helm's extra gains: the heading loop's integral, and the depth-to-pitch PI of
+    successive loop closure (Beard & McLain 2012, Sec. 6.1.4, altitude hold using commanded
+    pitch), in the kernels' units (fractions of the fin's travel; rad of pitch per m)."""
+
+    heading_i: float  # 1/(rad s)
+    heading_band: float  # rad
+    depth_p: float  # rad/m
+    depth_i: float  # rad/(m s)
+
+
+def pid_gains(veh: Vehicle, g: Gains, u0: float | None = None) -> PidGains:
+    """The PID helm's gains on `veh`'s model over the attitude loops' gains `g`:
+
+    - heading: the PD of `g` and an integral whose zero is a decade below the loop's natural
+      frequency omega_psi = sqrt(|b_r| delta_max k_p) (small enough not to move the PD's
+      poles, as Beard & McLain add an integrator), integrating only within
+      HEADING_INTEGRAL_BAND_RAD of the target;
+    - depth: pitch commanded by a PI on the depth error. With the pitch loop fast, its DC gain
+      K = |b_q| delta_max k_p / (|b_q| delta_max k_p - c_theta) and z_dot = -u0 theta, the
+      depth loop's poles are s^2 + u0 K k_p s + u0 K k_i: k_p = 2 zeta omega_z / (u0 K),
+      k_i = omega_z^2 / (u0 K), with omega_z = omega_theta / DEPTH_BANDWIDTH_SEPARATION
+      (Beard & McLain 2012, Sec. 6.1.4, eq. for the altitude loop's gains)."""
+    lin = _linearised(veh)
+    m = axis_models(lin)
+    u = lin.u0 if u0 is None else u0
+    br = abs(m.b_r) * veh.rudder.max_angle
+    bq = abs(m.b_q) * veh.dive_planes.max_angle
+    w_psi = math.sqrt(br * g.heading_p)
+    heading_i = g.heading_p * w_psi / HEADING_INTEGRAL_DECADE
+    stiff = bq * g.pitch_p
+    w_theta = math.sqrt(max(stiff - m.c_theta, 1e-9))
+    k_dc = stiff / (stiff - m.c_theta)
+    w_z = w_theta / DEPTH_BANDWIDTH_SEPARATION
+    return PidGains(
+        heading_i=heading_i,
+        heading_band=HEADING_INTEGRAL_BAND_RAD,
+        depth_p=2.0 * ZETA_DEPTH * w_z / (u * k_dc),
+        depth_i=w_z * w_z / (u * k_dc),
+    )

@@ -233,6 +233,7 @@ def unwrap_near(angle: float, reference: float) -> float:
     return angle + 2.0 * math.pi * np.rint((reference - angle) / (2.0 * math.pi))  # half to even
 
 
+@jit
 def wrap_pi(a: float) -> float:
     """Wrap an angle to [-pi, pi)."""
     return (a + math.pi) % (2.0 * math.pi) - math.pi

@@ -1,0 +1,22 @@
+"""What the simulated vehicle counts: reported by `wpt-sim --json` and its summary."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass
+class VehicleCounters:
+    setpoints: int = 0
+    setpoints_ignored: int = 0  # not armed, not OFFBOARD, or non-finite
+    handler_errors: int = 0  # messages whose handling raised (logged and dropped)
+    commands_denied: int = 0  # COMMAND_ACK with DENIED or UNSUPPORTED
+    replies_throttled: int = 0  # answers not sent: the asker exceeded its reply budget
+    requesters_refused: int = 0  # senders not remembered: MAX_REQUESTERS live ones already
+    backlog_dropped: int = 0  # received in a burst beyond server.MAX_BACKLOG: not answered
+    params_refused: int = 0  # PARAM_SET out of range
+    setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
+    # wall seconds from publishing a state to receiving the setpoint that answers it
+    answer_latency: list[float] = field(default_factory=list)
+    unanswered: int = 0  # states not answered before the next step (once answers flow)
+    commands: dict[int, int] = field(default_factory=dict)
