@@ -23,8 +23,11 @@ REPEATS = 7  # rounds; each round flies every helm once, in turn
 TARGET_RATIO = 1.5
 
 
+VEH = load_vehicle("nps-auv2")  # one Vehicle: what is derived from it is derived once
+
+
 def _spec(helm: str) -> FlightSpec:
-    veh = load_vehicle("nps-auv2")
+    veh = VEH
     flight = prepare_flight(read_mission(CASE))
     start = PlantState(eta=(*flight.home, 0.0, 0.0, 0.0), nu=(1.5, 0.0, 0.0, 0.0, 0.0, 0.0))
     env = Environment((100.0, 100.0, 100.0, 0.0, 0.0, 0.0))
@@ -32,12 +35,13 @@ def _spec(helm: str) -> FlightSpec:
                       0.02, 400.0, helm=helm)  # fmt: skip
 
 
+SPECS = {name: _spec(name) for name in HELMS}
 NOISE = Perturbations(NavigationErrors(heading_noise_deg=0.3, latency_s=0.05), seed=1)
 
 
 def per_period(helm: str) -> float:
     """Seconds of wall time per control period of one flight (compiled and warm)."""
-    spec = _spec(helm)
+    spec = SPECS[helm]
     t0 = time.perf_counter()
     res = run_perturbed(spec, NOISE, record=False)
     wall = time.perf_counter() - t0

@@ -184,6 +184,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
     spec = FlightSpec(
         plant, model, cfg, tuple(waypoints), start_state(params, home), env,
         1.0 / common["rate_hz"], common["duration_s"], helm=helm,
+        tuned_on=_vehicle(vehicle)[0],  # the autopilots' loops: on the nominal vehicle
     )  # fmt: skip
     res = fly(spec, perturbations(params, scenario["seed"]), estimator, record=False)
     s = summarize(res)

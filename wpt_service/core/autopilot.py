@@ -338,12 +338,17 @@ def _new_flight_params(
 
 
 def flight_params(
-    model: Vehicle, cfg: ControllerConfig, truth: Vehicle | None = None, helm: str = "paper"
+    model: Vehicle,
+    cfg: ControllerConfig,
+    truth: Vehicle | None = None,
+    helm: str = "paper",
+    tuned_on: Vehicle | None = None,
 ) -> FlightParams:
     """The kernel's parameters for `model` flown with `cfg` (and a plant on `truth`) by the
-    helm named `helm` (core/helms.py: the paper's controller by default)."""
+    helm named `helm` (core/helms.py: the paper's controller by default; an autopilot's loops
+    tuned on `tuned_on`, default the plant)."""
     plant = model if truth is None else truth
-    row = helm_row(helm, model, plant)
+    row = helm_row(helm, model, plant, tuned_on)
     if JIT_DISABLED:  # the kernels run as Python: any object with these names
         return SimpleNamespace(model=model.p, controller=cfg._params, truth=plant.p, helm=row)  # type: ignore[return-value]  # duck-typed: the same names
     return _new_flight_params(model.p, cfg._params, plant.p, row)

@@ -284,6 +284,8 @@ class FlightSpec:
     #: who flies it (core/helms.py): the paper's controller, or LOS over an autopilot's inner
     #: loops, or the PID helm
     helm: str = "paper"
+    #: the vehicle an autopilot helm's loops are tuned on (None: the truth itself)
+    tuned_on: Vehicle | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "waypoints", tuple(self.waypoints))
@@ -406,7 +408,7 @@ def run_closed_loop(spec: FlightSpec, clock: Callable[[], float] | None = None) 
         return run_stepwise(spec, clock)
     clock = clock or (lambda: 0.0)
     truth, start, waypoints = spec.truth, spec.start, spec.waypoints
-    fp = flight_params(spec.model, spec.cfg, truth, spec.helm)
+    fp = flight_params(spec.model, spec.cfg, truth, spec.helm, spec.tuned_on)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
     plant = (*start.eta, *start.nu, start.rpm, start.rudder, start.dive)

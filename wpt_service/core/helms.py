@@ -64,17 +64,21 @@ def helm(name: str) -> Helm:
     return HELMS[name]
 
 
-def helm_row(name: str, model: Vehicle, truth: Vehicle) -> np.ndarray:
+def helm_row(
+    name: str, model: Vehicle, truth: Vehicle, tuned_on: Vehicle | None = None
+) -> np.ndarray:
     """What the compiled flight reads of helm `name` (core/inner_loops.py's helm vector):
-    the paper's a kind alone; the autopilots' their inner loops on the vehicle itself (truth);
-    the PID's on the controller's model."""
+    the paper's a kind alone; the autopilots' their inner loops tuned on the vehicle itself
+    (`tuned_on`, default the truth: a sweep tunes them on the vehicle file's nominal vehicle,
+    whose model mismatch they do not know); the PID's on the controller's model."""
     h = helm(name)
     if h.kind == HELM_PAPER:
         row = np.zeros(HELM_SIZE)
         row[H_KIND] = HELM_PAPER
         return row
     if h.kind in (HELM_PX4, HELM_ARDUPILOT):
-        return helm_vector(truth, inner_gains(truth), h.kind)
+        basis = truth if tuned_on is None else tuned_on
+        return helm_vector(basis, inner_gains(basis), h.kind)
     g = inner_gains(model)
     pid = pid_gains(model, g)
     heading = (pid.heading_i, pid.heading_band)

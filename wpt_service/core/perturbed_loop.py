@@ -169,7 +169,7 @@ def run_perturbed(
     est = estimator.for_navigation(perturb.navigation)
     estimating = est.active(perturb.navigation.delayed)
     gains = est.gains(dt) if estimating else np.zeros(GAIN_SIZE)
-    fp = flight_params(spec.model, spec.cfg, truth, spec.helm)
+    fp = flight_params(spec.model, spec.cfg, truth, spec.helm, spec.tuned_on)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
     s = state_vector(AutopilotState())
     x = np.array((*start.eta, *start.nu, start.rpm, start.rudder, start.dive), dtype=np.float64)
