@@ -88,3 +88,25 @@ def test_the_offline_helm_flies_the_flight_wpt_run_flies_against_wpt_sim(profile
     assert worst < 0.05
     times = [e.t for e in svc.events], [e.t for e in res.events]
     assert np.allclose(*times, atol=0.5), times
+
+
+def test_the_other_helms_fly_on_the_navigation_and_the_paper_on_its_estimate() -> None:
+    """The estimate predicts with the paper's w_hat: a helm that learns none flies on the
+    navigation itself, whether the estimator is on or off; the paper's flight differs."""
+    from wpt_service.core.estimator import EstimatorConfig
+    from wpt_service.core.perturbed_loop import Perturbations, run_perturbed
+    from wpt_service.core.sensors import NavigationErrors
+
+    noise = Perturbations(NavigationErrors(heading_noise_deg=0.3, latency_s=0.05), seed=3)
+    wps = mission_waypoints(PLAN, PLAN.home[0:2])
+    start = PlantState(nu=(1.5, 0, 0, 0, 0, 0))
+
+    def path(helm: str, enabled: bool) -> np.ndarray:
+        spec = FlightSpec(VEH, VEH, default_config(VEH), wps, start, PAPER_W, 0.02, 20.0,
+                          helm=helm)  # fmt: skip
+        res = run_perturbed(spec, noise, EstimatorConfig(enabled=enabled), record=False)
+        return res.arrays()["eta"]
+
+    for helm in ("px4", "ardupilot", "pid"):
+        assert np.array_equal(path(helm, True), path(helm, False)), helm
+    assert not np.array_equal(path("paper", True), path("paper", False))

@@ -265,11 +265,13 @@ def _difference_panel(
                 xs.append(value)
                 ys.append(mine - theirs)
         rho = factor["spearman"]
-        a.scatter(xs, ys, s=6, label=f"{c}: {factor['parameter']} (\u03c1 {rho:+.2f})")
+        # each arm's factor on one axis: its values as quantiles (ranks / n)
+        ranks = np.argsort(np.argsort(np.asarray(xs))) / max(len(xs) - 1, 1)
+        a.scatter(ranks, ys, s=6, label=f"{c}: {factor['parameter']} (\u03c1 {rho:+.2f})")
         drawn += 1
     a.axhline(0.0, color="k", lw=0.8)
     a.set_ylabel("max cross-track, arm - paper, m")
-    a.set_xlabel("the factor that explains most (per arm, in the legend)")
+    a.set_xlabel("quantile of the factor that explains most (per arm: legend)")
     if drawn:
         a.legend(fontsize=7, loc="best")
     else:

@@ -486,6 +486,12 @@ def _record_period(
     r[REC_SAT + 2] = 1.0 if sat.dive else 0.0
     r[REC_V2], r[REC_V2_DOT], r[REC_D_INT_U] = law.v2, law.v2_dot_nominal, law.d_int_u
     pack_law(law, r[REC_LAW : REC_LAW + LAW_SIZE])
+    _record_los(r, los)
+
+
+@jit
+def _record_los(r: np.ndarray, los: LosAngles) -> None:
+    """The LOS angles' fields into a period's record (REC_LOS)."""
     r[REC_LOS], r[REC_LOS + 1], r[REC_LOS + 2] = los.e, los.theta_d, los.psi_d
     r[REC_LOS + 3], r[REC_LOS + 4] = los.theta_d_dot, los.psi_d_dot
     r[REC_LOS + 5], r[REC_LOS + 6] = los.theta_dd0, los.psi_dd0
@@ -602,11 +608,7 @@ def _helm_period(
     r[REC_SAT + 1] = 1.0 if sat_r else 0.0
     r[REC_SAT + 2] = 1.0 if sat_s else 0.0
     r[REC_V2], r[REC_V2_DOT], r[REC_D_INT_U] = math.nan, math.nan, 0.0
-    r[REC_LOS], r[REC_LOS + 1], r[REC_LOS + 2] = los.e, los.theta_d, los.psi_d
-    r[REC_LOS + 3], r[REC_LOS + 4] = los.theta_d_dot, los.psi_d_dot
-    r[REC_LOS + 5], r[REC_LOS + 6] = los.theta_dd0, los.psi_dd0
-    for i in range(3):
-        r[REC_LOS + 7 + i], r[REC_LOS + 10 + i] = los.g_theta[i], los.g_psi[i]
+    _record_los(r, los)
 
 
 @jit

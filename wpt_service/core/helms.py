@@ -16,7 +16,8 @@ what it reads of one (core/inner_loops.py's helm vector).
 
 The guidance-level helms are what the service flies at the guidance level (service/base.py
 `setpoint_message`), with the vehicle's inner loops (sim_vehicle/setpoints.py) in the same
-compiled kernels; they act on the state the controller sees. The PID helm follows the
+compiled kernels. They fly on the navigation itself, not on the paper controller's state
+estimate, which predicts with its w_hat (core/perturbed_loop.py). The PID helm follows the
 successive loop closure of Beard & McLain (*Small Unmanned Aircraft*, 2012, Sec. 6.1) as
 PythonVehicleSimulator's remus100 depth/heading autopilot and MOOS-IvP's pMarinePID do (a
 heading PID on the rudder, depth through commanded pitch on the dive planes, speed on the

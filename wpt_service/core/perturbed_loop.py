@@ -159,7 +159,8 @@ def run_perturbed(
 ) -> SimResult:
     """Fly the way-points with the controller on the state it sees (module docstring), or on
     its estimate of it (estimator.py; its figures default to the navigation's, and it is not
-    run when the navigation is exact); the trace records the true state. With `record`
+    run when the navigation is exact, nor for a helm other than the paper's controller: it
+    predicts with the controller's w_hat); the trace records the true state. With `record`
     False no Trace is kept: the samples are SimResult.arrays() (closed_loop.FlightArrays),
     the same values, built without a Python object per sample (for sweeps)."""
     if spec.substeps != 1:
@@ -167,7 +168,10 @@ def run_perturbed(
     clock = clock or (lambda: 0.0)
     truth, start, waypoints, dt = spec.truth, spec.start, spec.waypoints, spec.dt
     est = estimator.for_navigation(perturb.navigation)
-    estimating = est.active(perturb.navigation.delayed)
+    # the estimate predicts with the paper's controller's model and its w_hat: the other helms
+    # (core/helms.py) learn no w_hat, so they fly on the navigation itself, as an autopilot
+    # flies on its own navigation filter (and wpt-sim's inner loops on its solution)
+    estimating = est.active(perturb.navigation.delayed) and spec.helm == "paper"
     gains = est.gains(dt) if estimating else np.zeros(GAIN_SIZE)
     fp = flight_params(spec.model, spec.cfg, truth, spec.helm, spec.tuned_on)
     wps = np.array([w._floats for w in waypoints], dtype=np.float64)
