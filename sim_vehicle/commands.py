@@ -82,9 +82,9 @@ class CommandHandling:
     def autopilot_version(self) -> Message:
         return autopilot_version(self.profile)
 
-    def message_by_id(self, msg_id: int) -> Message | None:
-        """The message MAV_CMD_REQUEST_MESSAGE asks for by id (the vehicle builds it)."""
-        raise NotImplementedError
+    #: the message MAV_CMD_REQUEST_MESSAGE asks for by id, or None (the vehicle builds it:
+    #: SimVehicle.message_by_id)
+    message_by_id: Callable[[int], Message | None]
 
     # ------------------------------------------------------------------ dispatch
     def _ack(self, msg: Message, result: int) -> Message:

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 
@@ -28,10 +28,27 @@ def _cross_track(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.cross(p - a, d / norm), axis=1)
 
 
-def summarize(res: SimResult) -> dict:
-    """The JSON summary of a run (see `wpt simulate --help`)."""
-    tr = res.arrays()
-    t, eta, nu, idx = tr["t"], tr["eta"], tr["nu"], tr["index"].astype(int)
+def leg_cross_tracks(
+    res: SimResult, tr: dict[str, np.ndarray]
+) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:
+    """Each leg of the flight `tr` (res.arrays()): (the index of the way-point it flies to, the
+    mask of its samples, their cross-track from the leg's line, m), the first leg from the
+    start."""
+    eta, idx = tr["eta"], tr["index"].astype(int)
+    prev = np.array(res.start[0:3])
+    for i, wp in enumerate(res.waypoints):
+        target = np.array(wp.position)
+        mask = idx == i
+        xt = _cross_track(eta[mask, 0:3], prev, target) if mask.any() else np.array([])
+        yield i, mask, xt
+        prev = target
+
+
+def summarize(res: SimResult, tr: dict[str, np.ndarray] | None = None) -> dict:
+    """The JSON summary of a run (see `wpt simulate --help`); tr: res.arrays(), if the
+    caller has them already."""
+    tr = res.arrays() if tr is None else tr
+    t, nu, idx = tr["t"], tr["nu"], tr["index"].astype(int)
     reached = {ev.reached: ev for ev in res.events}
     per_wp = []
     for i, wp in enumerate(res.waypoints):
@@ -47,20 +64,14 @@ def summarize(res: SimResult) -> dict:
                 "passing_distance_m": None if ev is None else round(ev.distance, 3),
             }
         )
-    legs = []
-    prev = np.array(res.start[0:3])
-    for i, wp in enumerate(res.waypoints):
-        target = np.array(wp.position)
-        mask = idx == i
-        xt = _cross_track(eta[mask, 0:3], prev, target) if mask.any() else np.array([])
-        legs.append(
-            {
-                "to_index": i,
-                "max_cross_track_m": None if xt.size == 0 else round(float(xt.max()), 3),
-                "samples": int(mask.sum()),
-            }
-        )
-        prev = target
+    legs = [
+        {
+            "to_index": i,
+            "max_cross_track_m": None if xt.size == 0 else round(float(xt.max()), 3),
+            "samples": int(mask.sum()),
+        }
+        for i, mask, xt in leg_cross_tracks(res, tr)
+    ]
     active = idx < len(res.waypoints)
     conv = active & (t >= CONVERGENCE_TIME_S)
     err_all = nu[conv, 0] - tr["u_d"][conv]
@@ -109,12 +120,11 @@ def summarize(res: SimResult) -> dict:
 STEADY_MIN_SAMPLES = 10
 
 
-def effort(res: SimResult, max_rpm: float, rudder_max: float, dive_max: float) -> dict:
-    """The actuators' effort over the flight, from their actual state (what the vehicle did,
-    whoever commanded it): thrust, the integral of |n| / n_max dt (s); fins, the integral of
-    |d delta_r/dt| / delta_r,max + |d delta_s/dt| / delta_s,max dt (the fins' travel in
-    full deflections)."""
-    tr = res.arrays()
+def effort(tr: dict[str, np.ndarray], max_rpm: float, rudder_max: float, dive_max: float) -> dict:
+    """The actuators' effort over the flight `tr` (SimResult.arrays()), from their actual
+    state (what the vehicle did, whoever commanded it): thrust, the integral of |n| / n_max
+    dt (s); fins, the integral of |d delta_r/dt| / delta_r,max + |d delta_s/dt| /
+    delta_s,max dt (the fins' travel in full deflections)."""
     t, actual = tr["t"], tr["actual"]
     if t.size < 2:
         return {"effort_thrust_s": 0.0, "effort_fins": 0.0}
@@ -127,23 +137,16 @@ def effort(res: SimResult, max_rpm: float, rudder_max: float, dive_max: float) -
     return {"effort_thrust_s": round(thrust, 3), "effort_fins": round(fins, 4)}
 
 
-def steady_cross_track(res: SimResult) -> float | None:
-    """The disturbance-rejection figure: the median over the legs of each leg's mean cross-
-    track (m) over the last half (in time) of its samples, legs with STEADY_MIN_SAMPLES or
-    more there (None if none has): what remains of the error once a constant current or
-    disturbance has been learnt or fought."""
-    tr = res.arrays()
-    t, eta, idx = tr["t"], tr["eta"], tr["index"].astype(int)
-    prev = np.array(res.start[0:3])
+def steady_cross_track(res: SimResult, tr: dict[str, np.ndarray]) -> float | None:
+    """The disturbance-rejection figure of the flight `tr` (res.arrays()): the median over
+    the legs of each leg's mean cross-track (m) over the last half (in time) of its samples,
+    legs with STEADY_MIN_SAMPLES or more there (None if none has): what remains of the error
+    once a constant current or disturbance has been learnt or fought."""
     means = []
-    for i, wp in enumerate(res.waypoints):
-        target = np.array(wp.position)
-        mask = idx == i
+    for _, mask, xt in leg_cross_tracks(res, tr):
         if mask.sum() >= 2 * STEADY_MIN_SAMPLES:
-            ts = t[mask]
-            late = ts >= 0.5 * (ts[0] + ts[-1])
-            xt = _cross_track(eta[mask][late, 0:3], prev, target)
-            if xt.size >= STEADY_MIN_SAMPLES:
-                means.append(float(xt.mean()))
-        prev = target
+            ts = tr["t"][mask]
+            late = xt[ts >= 0.5 * (ts[0] + ts[-1])]
+            if late.size >= STEADY_MIN_SAMPLES:
+                means.append(float(late.mean()))
     return round(float(np.median(means)), 4) if means else None

@@ -187,12 +187,13 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
         tuned_on=_vehicle(vehicle)[0],  # the autopilots' loops: on the nominal vehicle
     )  # fmt: skip
     res = fly(spec, perturbations(params, scenario["seed"]), estimator, record=False)
-    s = summarize(res)
+    tr = res.arrays()  # summarize's, effort's and the steady cross-track's
+    s = summarize(res, tr)
     crosstrack = [leg["max_cross_track_m"] for leg in s["legs"] if leg["max_cross_track_m"]]
     # the adaptation's figures are the paper's controller's: the other helms learn nothing
     paper = helm == "paper"
     w_err = float(np.linalg.norm(np.subtract(res.final_w_hat[0:3], w[0:3])))
-    work = effort(res, plant.propeller.max_rpm, plant.rudder.max_angle, plant.dive_planes.max_angle)
+    work = effort(tr, plant.propeller.max_rpm, plant.rudder.max_angle, plant.dive_planes.max_angle)
     result = {
         "complete": res.complete,
         "diverged_at_s": s["diverged_at_s"],
@@ -208,7 +209,7 @@ def run_scenario(scenario: dict[str, Any], common: dict[str, Any]) -> dict[str, 
         "w_hat": s["w_hat"] if paper else None,
         "w_hat_force_error_n": round(w_err, 3) if paper else None,
         **work,
-        "steady_cross_track_m": steady_cross_track(res),
+        "steady_cross_track_m": steady_cross_track(res, tr),
         "wall_s": round(time.perf_counter() - t0, 3),
     }
     assert tuple(result) == RESULT_KEYS
