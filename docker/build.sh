@@ -21,6 +21,14 @@ if ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null; th
          "(PYTHON=$PY is older or missing)" >&2
     exit 2
 fi
+need() {  # a tool the build needs, and the package that has it
+    if ! command -v "$1" >/dev/null 2>&1; then
+        echo "docker/build.sh: needs $1, which is not installed (Debian/Ubuntu:" \
+             "sudo apt-get install $2; docs/containers.md)" >&2
+        exit 2
+    fi
+}
+need docker docker.io
 host_py=$("$PY" -c 'import sys; print(f"{sys.version_info[0]}.{sys.version_info[1]}")')
 new=$(mktemp -d)
 trap 'rm -rf "$new"' EXIT
@@ -52,6 +60,7 @@ for f in "$new"/*.whl; do
 done
 
 if ! docker image inspect "$BASE" >/dev/null 2>&1; then
+    need debootstrap debootstrap  # the base image is bootstrapped: no registry is needed
     root=$(mktemp -d)
     debootstrap --variant=minbase --include=python3,python3-venv bookworm "$root"
     rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*

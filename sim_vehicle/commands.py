@@ -21,6 +21,7 @@ from wpt_service.core.plant import PlantState
 from wpt_service.wire.autopilots import AutopilotProfile
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.mission_commands import FLOWN_TO
+from wpt_service.wire.statustext import statustext_chunks
 
 if TYPE_CHECKING:
     from sim_vehicle.setpoints import SetpointSink
@@ -76,8 +77,16 @@ class CommandHandling:
         """Armed and in the profile's control mode: setpoints drive the actuators."""
         return self.armed and self.mode == self.profile.control
 
+    _text_id = 0  # the id of the last chunked STATUSTEXT (1-65535, then round again)
+
     def statustext(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> Message:
+        """One STATUSTEXT: a text known to fit its 50 characters (cut there otherwise)."""
         return mavlink.MAVLink_statustext_message(severity, text[:50].encode())
+
+    def statustexts(self, text: str, severity: int = mavlink.MAV_SEVERITY_INFO) -> list[Message]:
+        """A text of any length: in chunks when it does not fit one (wire/statustext.py)."""
+        self._text_id = self._text_id % 65535 + 1
+        return statustext_chunks(text, severity, self._text_id)
 
     def autopilot_version(self) -> Message:
         return autopilot_version(self.profile)

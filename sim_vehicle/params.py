@@ -1,5 +1,6 @@
 """The simulated vehicle's tunables and the parameter protocol over them
-(https://mavlink.io/en/services/parameter.html): PARAM_REQUEST_LIST, _READ and _SET."""
+(https://mavlink.io/en/services/parameter.html): PARAM_REQUEST_LIST, _READ and _SET; and
+the one extended parameter, WPT_MODEL, the vehicle's model (wpt_service.wire.vehicle_model)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from collections.abc import Callable
 from sim_vehicle.streams import DEFAULT_INTERVALS
 from wpt_service.wire import param_encoding
 from wpt_service.wire.codec import Message, mavlink
+from wpt_service.wire.vehicle_model import asks_for_model, model_refusal, model_value
 
 SETPOINT_TIMEOUT_S = 1.0  # s of vehicle time, as PX4's offboard loss timeout COM_OF_LOSS_T
 
@@ -38,12 +40,17 @@ def _param_name(raw: object) -> str:
 class ParamTable:
     """The values of PARAMS, answered and set as the parameter protocol says. `on_set` is
     called with a parameter's name after a PARAM_SET changed it, `on_refused` after a
-    PARAM_SET was refused (out of range, or not finite)."""
+    PARAM_SET was refused (out of range, or not finite). `model` is what WPT_MODEL says."""
 
     def __init__(
-        self, bytewise: bool, on_set: Callable[[str], None], on_refused: Callable[[], None]
+        self,
+        bytewise: bool,
+        on_set: Callable[[str], None],
+        on_refused: Callable[[], None],
+        model: str,
     ) -> None:
         self.values: dict[str, float] = {k: v[0] for k, v in PARAMS.items()}
+        self.model = model
         self.bytewise = bytewise  # the autopilot's PARAM_VALUE encoding (param_encoding)
         self.on_set, self.on_refused = on_set, on_refused
 
@@ -66,6 +73,11 @@ class ParamTable:
         """A PARAM_* message addressed to the vehicle. A SET out of range or of an unknown name
         is answered with the value that stands, as the protocol has no error message."""
         kind = msg.get_type()
+        if asks_for_model(msg):
+            return [model_value(self.model)]
+        if kind == "PARAM_EXT_SET":
+            self.on_refused()
+            return [model_refusal(msg)]
         if kind == "PARAM_REQUEST_LIST":
             return [self.value_message(name) for name in PARAMS]
         name = _param_name(msg.param_id)

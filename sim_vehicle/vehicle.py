@@ -77,6 +77,7 @@ class SimVehicle(CommandHandling):
         perturb: Perturbations | None = None,
         profile: AutopilotProfile = PROFILES["wpt"],
         gains: InnerGains | None = None,
+        model: str | None = None,
     ) -> None:
         self.veh, self.env, self.origin = veh, env, origin
         self.profile = profile
@@ -118,7 +119,11 @@ class SimVehicle(CommandHandling):
             self.dt, lambda: self.state.t, odometry="ODOMETRY" in profile.state_streams
         )
         self.counters = VehicleCounters()
-        self.params = ParamTable(profile.param_bytewise, self._apply_param, self._param_refused)
+        #: the model it says it is (WPT_MODEL): the vehicle file's name unless told
+        self.model = model if model is not None else veh.table.model
+        self.params = ParamTable(
+            profile.param_bytewise, self._apply_param, self._param_refused, self.model
+        )
         self.params["FS_SETPOINT_T"] = profile.setpoint_timeout_s
         self.controller: tuple[int, int] | None = None  # who holds OFFBOARD control
         self._pending: list[Message] = []  # event messages to send with the next telemetry
@@ -242,7 +247,7 @@ class SimVehicle(CommandHandling):
         self.breaches.append(
             {"t": self.t, "what": self.breach, "ned_m": [float(n), float(e), float(d)]}
         )
-        return [self.statustext(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)]
+        return self.statustexts(f"BREACH {self.breach}: FAILSAFE", mavlink.MAV_SEVERITY_CRITICAL)
 
     def _grounded(self) -> Message:
         """The hull touched the seabed (core/sea.py): the vehicle stops there, thrust zero, out
@@ -308,7 +313,7 @@ class SimVehicle(CommandHandling):
         return out
 
     def _drain_mission_events(self) -> list[Message]:
-        events = [self.statustext(e) for e in self.mission.events]
+        events = [m for e in self.mission.events for m in self.statustexts(e)]
         self.mission.events.clear()
         pending, self._pending = self._pending, []
         return events + pending

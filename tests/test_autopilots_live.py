@@ -146,3 +146,23 @@ def test_mavsdk_discovers_arms_and_flies_offboard_attitude_on_wpt_sim_as_px4() -
         peer.close()
         sim.stop()
     assert math.isfinite(t0)
+
+
+@pytest.mark.parametrize("profile", ["px4", "ardupilot"])
+def test_mavsdk_reads_which_model_wpt_sim_is(profile: str) -> None:
+    """WPT_MODEL, the extended parameter wpt run checks its model against, read by MAVSDK's
+    own parameter client (wire/vehicle_model.py)."""
+    pytest.importorskip("mavsdk", reason="the mavsdk package is a dev dependency")
+    from mavsdk import ComponentType, Configuration, ConnectionResult, Mavsdk
+    from mavsdk.plugins.param import Param
+
+    sim = start_sim("--vehicle", "remus100", "--autopilot", profile, *START)
+    mav = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    try:
+        assert mav.add_any_connection(f"udpout://127.0.0.1:{sim.port}") == ConnectionResult.SUCCESS
+        system = mav.first_autopilot(10.0)
+        assert system is not None, "MAVSDK did not discover wpt-sim as an autopilot"
+        assert Param(system).get_param_custom("WPT_MODEL") in (b"remus100", "remus100")
+    finally:
+        mav.destroy()
+        sim.stop()

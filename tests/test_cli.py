@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from wpt_service.cli.output import EXIT_INTERNAL
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan
 
 pytestmark = pytest.mark.integration  # starts processes or opens sockets
@@ -117,7 +118,7 @@ def test_a_broken_pipe_that_is_not_stdout_is_still_an_internal_error(monkeypatch
         raise BrokenPipeError(32, "Broken pipe")
 
     monkeypatch.setattr(cli_main, "build_parser", lambda: _parser_running(broken))
-    assert cli_main.main(["whatever"]) == cli_main.EXIT_INTERNAL
+    assert cli_main.main(["whatever"]) == EXIT_INTERNAL
     assert "internal error: BrokenPipeError" in capsys.readouterr().err
 
 

@@ -25,8 +25,14 @@ VEH = load_vehicle("nps-auv2")
 CASE = ROOT / "missions" / "case_study.plan"
 PLAN = read_plan(CASE)
 #: what a dry run may send: a ground station's HEARTBEAT, requests (COMMAND_LONG
-#: REQUEST_MESSAGE) and mission downloads
-READS = {"HEARTBEAT", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT", "MISSION_ACK"}
+#: REQUEST_MESSAGE), the model's read (WPT_MODEL) and mission downloads
+READS = {
+    "PARAM_EXT_REQUEST_READ",
+    "HEARTBEAT",
+    "MISSION_REQUEST_LIST",
+    "MISSION_REQUEST_INT",
+    "MISSION_ACK",
+}
 
 
 def dry_run(

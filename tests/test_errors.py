@@ -392,10 +392,37 @@ def test_a_px4_or_ardusub_vehicle_that_answers_nothing_is_never_armed(
     heartbeat alone gets requests and nothing else."""
     from wpt_service.wire.codec import mavlink
 
-    status, out, err, kinds = _run_against_a_heartbeat(autopilot, "--setup-timeout", "3")
+    status, out, err, kinds = _run_against_a_heartbeat(
+        autopilot, "--setup-timeout", "3", "--vehicle", "nps-auv2"
+    )
     assert status == 4, out + err
     assert f"{name}, flown as profile" in out and "origin (GPS_GLOBAL_ORIGIN)" in err
-    assert kinds <= {"HEARTBEAT", f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}"}, kinds
+    assert "model: nps-auv2 (--vehicle; the vehicle does not say)" in out
+    reads = {
+        "HEARTBEAT",
+        "PARAM_EXT_REQUEST_READ",
+        f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}",
+    }
+    assert kinds <= reads, kinds
+
+
+@pytest.mark.parametrize(("autopilot", "name"), [(12, "PX4"), (3, "ArduSub")])
+def test_a_px4_or_ardusub_vehicle_needs_the_model_given(autopilot: int, name: str) -> None:
+    """PX4 and ArduSub do not say which vehicle they are: without --vehicle, wpt run says
+    so and sends nothing but reads (exit 2)."""
+    from wpt_service.wire.codec import mavlink
+
+    status, out, err, kinds = _run_against_a_heartbeat(autopilot)
+    assert status == 2, out + err
+    line = err.strip().splitlines()[-1]
+    assert line.startswith(f"wpt: system 1 ({name}) does not say which vehicle it is"), line
+    assert "give --vehicle NAME|FILE.toml" in line and line.endswith("nothing was sent"), line
+    reads = {
+        "HEARTBEAT",
+        "PARAM_EXT_REQUEST_READ",
+        f"COMMAND_LONG {mavlink.MAV_CMD_REQUEST_MESSAGE}",
+    }
+    assert kinds <= reads, kinds
 
 
 class _RecordingLink:

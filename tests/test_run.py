@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -318,9 +319,49 @@ def test_the_demo_reports_a_failed_run_and_draws_nothing(tmp_path: Path, monkeyp
     assert '"cruiseSpeed": 40' in doc
     monkeypatch.setattr(demo, "MISSION", bad)
     monkeypatch.setattr(demo, "ROOT", tmp_path)
-    assert demo.main() == 2
+    assert demo.main([]) == 2
     assert not (tmp_path / "out" / "case_study.png").exists()
     assert not (tmp_path / "out" / "case_study_run.json").exists()
+    # an earlier demo's results stay as they were, and nothing of the failed one is left
+    (tmp_path / "out" / "case_study.png").write_bytes(b"an earlier plot")
+    assert demo.main([]) == 2
+    assert (tmp_path / "out" / "case_study.png").read_bytes() == b"an earlier plot"
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["case_study.png"]
+
+
+def test_ctrl_c_during_the_demo_keeps_the_earlier_results_and_every_line(tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) while wpt run flies: wpt
+    run's own line (thrust zero, disarmed) is printed, the demo says what out/ holds, and an
+    earlier demo's results are as they were."""
+    import os
+
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    earlier = out_dir / "case_study.png"
+    earlier.write_bytes(b"an earlier plot")
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "wpt_service.cli.demo", "--out", str(out_dir)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    try:
+        wait_for_line(proc, "reached at t =", 180)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, out
+    assert "Traceback" not in out, out
+    assert "before the mission completed: thrust zero, fins neutral, HOLD, disarmed" in out, out
+    kept = f"make demo: interrupted; {out_dir} holds an earlier demo's case_study.png, as it was"
+    assert kept in out, out
+    assert earlier.read_bytes() == b"an earlier plot"
+    assert sorted(p.name for p in out_dir.iterdir()) == ["case_study.png"]
 
 
 def test_an_empty_kernel_cache_is_no_race(tmp_path: Path) -> None:

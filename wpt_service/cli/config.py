@@ -504,10 +504,12 @@ def service_settings(
     cruise_speed: float | None,
     autopilot: str | None = None,
     veh: Vehicle | None = None,
+    model_from: str | None = None,
 ) -> ServiceSettings:
     """wpt run's settings: the configuration's, the heartbeat wait (--timeout), the mission
-    file's cruise speed (None: the default, for a vehicle's own mission) and --autopilot
-    (None: the profile the vehicle's HEARTBEAT names)."""
+    file's cruise speed (None: the default, for a vehicle's own mission), --autopilot
+    (None: the profile the vehicle's HEARTBEAT names) and where `veh` came from (None: the
+    default model, which the vehicle must confirm)."""
     from wpt_service.service.settings import ServiceSettings
 
     extra: dict[str, Any] = {} if cruise_speed is None else {"cruise_speed": cruise_speed}
@@ -516,6 +518,7 @@ def service_settings(
         extra["estimator"] = estimator
     return ServiceSettings(
         autopilot=autopilot,
+        model_from=model_from,
         rate=conf["service.rate_hz"],
         heartbeat_timeout=heartbeat_timeout,
         setup_timeout=conf["service.setup_timeout_s"],

@@ -2,16 +2,21 @@
 
 Fills numba's kernel cache first (`wpt compile`: instant when make has done it), then prints the
 service's progress per way-point and its final summary, writes the plot and the tlog under
-out/, and stops both processes (by PID) whatever happens. A failed run is reported as such:
-no plot, exit status non-zero, and only paths that were written are printed.
+out/, and stops both processes (by PID) whatever happens. The results are written in a
+directory of their own under out/ and moved into place only when all exist: a failed or
+interrupted run says so (no plot, exit status non-zero) and leaves an earlier demo's results
+as they were.
 """
 
 from __future__ import annotations
 
+import os
+import shutil
 import signal
 import socket
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from wpt_service.core.model_names import DEFAULT_VEHICLE
@@ -38,27 +43,61 @@ def stop(proc: subprocess.Popen) -> None:
         proc.wait()
 
 
-def main() -> int:
-    """The demo; Ctrl-C at any stage ends it with one line and status 130."""
+def main(argv: list[str] | None = None) -> int:
+    """The demo; Ctrl-C at any stage ends it with one line and status 130, and leaves the
+    results of an earlier demo as they were (the new ones replace them only once all exist)."""
+    import argparse
+
+    parser = argparse.ArgumentParser(prog="python -m wpt_service.cli.demo", description=__doc__)
+    parser.add_argument("--out", type=Path, help="where the results go (default: out/)")
+    args = parser.parse_args(argv)
+    out = args.out if args.out is not None else ROOT / "out"
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=".demo-", dir=out))
     try:
-        return _demo()
+        status = _demo(work)
+        if status == 0:
+            for f in sorted(work.iterdir()):
+                os.replace(f, out / f.name)  # atomic, one by one: each file whole
+            print("make demo: wrote " + ", ".join(str(out / n) for n in RESULTS))
+        else:
+            print(f"make demo: {_kept(out)}", file=sys.stderr)
+        return status
     except KeyboardInterrupt:
-        print("make demo: interrupted", file=sys.stderr)
+        print(f"make demo: interrupted; {_kept(out)}", file=sys.stderr)
         return 130
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
 
 
-def _demo() -> int:
-    out = ROOT / "out"
-    out.mkdir(exist_ok=True)
-    tlog, summary, png = (
-        out / "case_study.tlog",
-        out / "case_study_run.json",
-        out / "case_study.png",
-    )
-    for stale in (tlog, summary, png):  # a failed run must not leave an old result in view
-        stale.unlink(missing_ok=True)
+#: what the demo writes under out/
+RESULTS = ("case_study.tlog", "case_study_run.json", "case_study.png")
+
+
+def _kept(out: Path) -> str:
+    earlier = [n for n in RESULTS if (out / n).exists()]
+    if not earlier:
+        return f"nothing was written to {out}"
+    return f"{out} holds an earlier demo's {', '.join(earlier)}, as it was"
+
+
+def _finish(proc: subprocess.Popen, timeout: float) -> int:
+    """Wait for `proc`. On Ctrl-C it got the SIGINT too (one process group): let it end as
+    it does on its own (wpt run: thrust zero, HOLD, disarm, its line), then interrupt."""
+    try:
+        return proc.wait(timeout)
+    except KeyboardInterrupt:
+        try:
+            proc.wait(15)
+        except (subprocess.TimeoutExpired, KeyboardInterrupt):
+            proc.kill()
+        raise
+
+
+def _demo(work: Path) -> int:
+    tlog, summary, png = (work / n for n in RESULTS)
     wpt = [sys.executable, "-m", "wpt_service.cli"]
-    if subprocess.run([*wpt, "compile"]).returncode != 0:
+    if _finish(subprocess.Popen([*wpt, "compile"]), 600) != 0:
         print("make demo: compiling the kernels failed", file=sys.stderr)
         return 1
     home = read_mission(MISSION).home
@@ -81,7 +120,7 @@ def _demo() -> int:
         ]
     )
     try:
-        run = subprocess.run(
+        run = subprocess.Popen(
             [
                 *wpt,
                 "run",
@@ -93,22 +132,26 @@ def _demo() -> int:
                 str(tlog),
                 "--json",
                 str(summary),
-            ],
-            timeout=600,
+            ]
         )
-    except subprocess.TimeoutExpired:
-        print("make demo: wpt run did not finish within 600 s; no plot", file=sys.stderr)
-        return 1
+        try:
+            status = _finish(run, 600)
+        except subprocess.TimeoutExpired:
+            run.send_signal(signal.SIGINT)
+            _finish(run, 15)
+            print("make demo: wpt run did not finish within 600 s; no plot", file=sys.stderr)
+            return 1
     finally:
         stop(sim)
-    if run.returncode != 0:
-        print(f"make demo: wpt run failed (exit {run.returncode}); no plot", file=sys.stderr)
-        return run.returncode
+    if status != 0:
+        print(f"make demo: wpt run failed (exit {status}); no plot", file=sys.stderr)
+        return status
     # both processes fly the default vehicle: the plot scales the actuators with its limits
-    plot = subprocess.run([*wpt, "plot", str(tlog), "-o", str(png), "--vehicle", DEFAULT_VEHICLE])
-    written = [str(p) for p in (tlog, summary, png) if p.exists()]
-    print("make demo: wrote " + ", ".join(written))
-    return plot.returncode
+    plot = subprocess.Popen([*wpt, "plot", str(tlog), "-o", str(png), "--vehicle", DEFAULT_VEHICLE])
+    status = _finish(plot, 120)
+    if status != 0:
+        print(f"make demo: wpt plot failed (exit {status})", file=sys.stderr)
+    return status
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from wpt_service.cli.output import (
 )
 from wpt_service.cmdline.args import BadInputError, check_output, wait_mode
 from wpt_service.cmdline.warmup import settle_heap
+from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.links.link import Waiter
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
@@ -30,6 +31,13 @@ if TYPE_CHECKING:
     from wpt_service.service.daemon import Service
 
 LOG_FIELD = "{id}"
+
+
+def _model_source(entry: FleetVehicle, args: argparse.Namespace) -> str | None:
+    """Where a fleet vehicle's model came from (None: the default)."""
+    if entry.vehicle:
+        return f"the fleet file's vehicle {entry.id!r}"
+    return "--vehicle" if args.vehicle else None
 
 
 def _line(stream: TextIO, text: str) -> None:
@@ -88,7 +96,7 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
     models: dict[str | None, Any] = {}
     for entry in fleet:
         if entry.vehicle not in models:
-            models[entry.vehicle] = load_vehicle(entry.vehicle or args.vehicle)
+            models[entry.vehicle] = load_vehicle(entry.vehicle or args.vehicle or DEFAULT_VEHICLE)
         veh = models[entry.vehicle]
         m = entry.mission
         try:
@@ -134,7 +142,13 @@ def _services(args: argparse.Namespace, fleet: list[FleetVehicle]) -> tuple:
             veh,
             cfg,
             m.items,
-            service_settings(conf, args.timeout, m.cruise_speed, veh=veh),
+            service_settings(
+                conf,
+                args.timeout,
+                m.cruise_speed,
+                veh=veh,
+                model_from=_model_source(entry, args),
+            ),
             fence=m.fence,
             rally=m.rally,
             out=out,

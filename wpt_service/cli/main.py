@@ -1,6 +1,6 @@
 """`wpt`: the guidance/control service's command line. Each subcommand is one module of this
-package with a `register(sub)`; COMMANDS lists them in the order --help shows. Logic lives in the
-modules they call."""
+package with a `register(sub)`; `commands()` lists them in the order --help shows. Logic lives
+in the modules they call."""
 
 from __future__ import annotations
 
@@ -8,47 +8,54 @@ import os
 import signal
 import sys
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from wpt_service.cli import (
-    clear,
-    compile,
-    download,
-    plot,
-    router,
-    run,
-    simulate,
-    sweep,
-    upload,
-)
-from wpt_service.cli.config import add_config_commands
-from wpt_service.cli.output import EXIT_INTERNAL, exit_status_of, json_on_stdout
 from wpt_service.cli.signals import StoppedBySignal, raise_interrupted
-from wpt_service.cli.vehicle_check import add_vehicle_commands
-from wpt_service.cmdline.args import Parser
+
+if TYPE_CHECKING:
+    from wpt_service.cmdline.args import Parser
 
 __version__ = "0.1.0"
 
-# The math (numpy, numba) is imported inside the commands that fly: mission transfers
-# (`wpt upload` etc.) start in a fraction of the time without it.
+# Nothing but the signal handling is imported before main() runs: an interrupt at any instant
+# ends with one line (the commands' modules import pymavlink; the math, numpy and numba, is
+# imported inside the commands that fly, so mission transfers start in a fraction of the time).
 
-#: every subcommand's registration, in --help's order
-COMMANDS: tuple[Callable[[Any], None], ...] = (
-    add_vehicle_commands,  # vehicles, vehicle check
-    add_config_commands,  # config show
-    compile.register,
-    simulate.register,
-    sweep.register,
-    upload.register,
-    download.register,
-    clear.register,
-    run.register,
-    router.register,
-    plot.register,
-)
+
+def commands() -> tuple[Callable[[Any], None], ...]:
+    """Every subcommand's registration, in --help's order."""
+    from wpt_service.cli import (
+        clear,
+        compile,
+        download,
+        plot,
+        router,
+        run,
+        simulate,
+        sweep,
+        upload,
+    )
+    from wpt_service.cli.config import add_config_commands
+    from wpt_service.cli.vehicle_check import add_vehicle_commands
+
+    return (
+        add_vehicle_commands,  # vehicles, vehicle check
+        add_config_commands,  # config show
+        compile.register,
+        simulate.register,
+        sweep.register,
+        upload.register,
+        download.register,
+        clear.register,
+        run.register,
+        router.register,
+        plot.register,
+    )
 
 
 def build_parser() -> Parser:
+    from wpt_service.cmdline.args import Parser
+
     parser = Parser(
         prog="wpt",
         description="Adaptive way-point tracking (Borhaug & Pettersen) for underactuated "
@@ -61,16 +68,18 @@ def build_parser() -> Parser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for register in COMMANDS:
+    for register in commands():
         register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, raise_interrupted)
     try:
+        args = build_parser().parse_args(argv)
+        from wpt_service.cli.output import json_on_stdout
+
         with json_on_stdout(getattr(args, "json", None)):
             status = int(args.func(args))
         sys.stdout.flush()  # here, not at the interpreter's exit: a closed pipe ends quietly
@@ -104,6 +113,8 @@ def _stdout_gone() -> bool:
 def _failed(exc: Exception) -> int:
     """The exit status and the one line of an exception that ends a command (WPT_DEBUG:
     the traceback instead of an internal error's line)."""
+    from wpt_service.cli.output import EXIT_INTERNAL, exit_status_of
+
     status = exit_status_of(exc)
     if status is not None:
         print(f"wpt: {exc}", file=sys.stderr)

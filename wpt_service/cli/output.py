@@ -81,7 +81,7 @@ def warm_up_kernels(prog: str, role: str) -> None:
 def print_summary(summary: dict) -> None:
     """The per-way-point table and the one-line summary of a run (simulated or flown)."""
     print(
-        f"{'wp':>3} {'seq':>4} {'north':>8} {'east':>8} {'depth':>6} {'t s':>8} {'pass m':>7}"
+        f"{'wp':>3} {'item':>4} {'north':>8} {'east':>8} {'depth':>6} {'t s':>8} {'pass m':>7}"
         f" {'max xtrack m':>12}"
     )
     for wp, leg in zip(summary["waypoints"], summary["legs"], strict=True):
@@ -90,7 +90,7 @@ def print_summary(summary: dict) -> None:
         xt = "-" if leg["max_cross_track_m"] is None else f"{leg['max_cross_track_m']:.2f}"
         n, e, z = wp["ned_m"]
         print(
-            f"{wp['index'] + 1:>3} {wp['seq']:>4} {n:>8.1f} {e:>8.1f} {z:>6.1f} {t:>8} {d:>7}"
+            f"{wp['index'] + 1:>3} {wp['seq'] + 1:>4} {n:>8.1f} {e:>8.1f} {z:>6.1f} {t:>8} {d:>7}"
             f" {xt:>12}"
         )
     sat = summary["saturation_fraction"]

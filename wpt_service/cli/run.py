@@ -35,6 +35,7 @@ from wpt_service.cmdline.args import (
     check_output,
     wait_mode,
 )
+from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.missions import (
@@ -55,7 +56,6 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from wpt_service.service.errors import (
         FlightEndedError,
-        MissionRangeError,
         NoProgressError,
         SafetyBreachError,
         ServiceError,
@@ -78,11 +78,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     breach = went_nowhere = False
     try:
         complete = service.run()
-    except MissionRangeError as exc:
-        print(f"wpt: {args.mission}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     except ServiceError as exc:
-        print(f"wpt: {exc}", file=sys.stderr)
+        bad = _bad_input(exc, args)
+        print(bad or f"wpt: {exc}", file=sys.stderr)
+        if bad:
+            return EXIT_BAD_INPUT  # nothing was sent
         service.finish()
         return EXIT_TRANSFER_FAILED
     except FlightEndedError as exc:
@@ -109,6 +109,18 @@ def cmd_run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return _run_status(complete, breach, stopped_by, went_nowhere)
+
+
+def _bad_input(exc: Exception, args: argparse.Namespace) -> str | None:
+    """The line for a setup error caused by `wpt run`'s input (exit 2, nothing was sent): a
+    mission that does not fit the vehicle's frame, a model the vehicle is not; else None."""
+    from wpt_service.service.errors import MissionRangeError, ModelMismatchError
+
+    if isinstance(exc, MissionRangeError):
+        return f"wpt: {args.mission}: {exc}"
+    if isinstance(exc, ModelMismatchError):
+        return f"wpt: {exc}"
+    return None
 
 
 def _run_status(
@@ -149,7 +161,7 @@ def _dry_run(args: argparse.Namespace) -> int:
     """`wpt run --dry-run`: the setup's checks and what a flight would send; nothing armed,
     uploaded or changed. Exit 0: `wpt run` would fly; 4: a finding would stop it."""
     from wpt_service.service.dry_run import DryRun
-    from wpt_service.service.errors import MissionRangeError, ServiceError
+    from wpt_service.service.errors import ServiceError
 
     if args.json:
         print("wpt: --json: a dry run writes no summary; leave it out", file=sys.stderr)
@@ -157,12 +169,10 @@ def _dry_run(args: argparse.Namespace) -> int:
     service, tlog = _start_service(args, DryRun)
     try:
         findings = service.inspect()
-    except MissionRangeError as exc:
-        print(f"wpt: {args.mission}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     except ServiceError as exc:
-        print(f"wpt: dry run: {exc}", file=sys.stderr)
-        return EXIT_TRANSFER_FAILED
+        bad = _bad_input(exc, args)
+        print(bad or f"wpt: dry run: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT if bad else EXIT_TRANSFER_FAILED
     finally:
         service.link.close()
         if tlog is not None:
@@ -190,7 +200,7 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     check_output(args.json, "--json", (".json",))
     check_output(args.log, "--log", (".tlog",))
     conf = resolve(args)
-    veh = load_vehicle(args.vehicle)
+    veh = load_vehicle(args.vehicle or DEFAULT_VEHICLE)
     mission = read_mission(args.mission) if args.mission else None
     if mission is not None:
         # speeds against the vehicle now; ranges once the vehicle has told its origin
@@ -220,7 +230,12 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
         cfg,
         mission.items if mission else None,
         service_settings(
-            conf, args.timeout, mission.cruise_speed if mission else None, args.autopilot, veh
+            conf,
+            args.timeout,
+            mission.cruise_speed if mission else None,
+            args.autopilot,
+            veh,
+            "--vehicle" if args.vehicle else None,
         ),
         fence=mission.fence if mission else None,
         rally=mission.rally if mission else (),
@@ -309,7 +324,13 @@ def register(sub: Any) -> None:
         "status: the largest of the vehicles' own",
     )
     add_rate_arg(p)
-    add_vehicle_arg(p, "the model the controller uses (the vehicle itself is the plant)")
+    add_vehicle_arg(
+        p,
+        "the model the controller uses (the vehicle itself is the plant); it must be the "
+        "model the vehicle says it is (wpt-sim's WPT_MODEL parameter), and a vehicle that "
+        "does not say (PX4, ArduSub) needs it",
+        default=None,
+    )
     add_controller_args(p)
     add_service_args(p)
     p.add_argument(

@@ -101,6 +101,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     start = PlantState(eta=(home[0], home[1], 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
     seabed = conf["sea.seabed_m"] or math.inf
     _check_seabed(args.mission, waypoints, plant, seabed)
+    warned = _warn_of_tight_turns(args.mission, waypoints, home, veh, mission.cruise_speed)
     env = Environment(disturbance=args.disturbance, current_ned=args.current, seabed=seabed)
     spec = FlightSpec(
         plant,  # the truth
@@ -138,7 +139,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     print_summary(summary)
     if args.json:
         write_json(args.json, summary)
-    _say_how_it_ended(res, seabed)
+    _say_how_it_ended(res, seabed, warned)
     if args.plot:
         from wpt_service.analysis.plotting import plot_run
 
@@ -166,9 +167,34 @@ def _exit_status(res: Any) -> int:
     return EXIT_OK if res.complete else EXIT_NOT_COMPLETE
 
 
-def _say_how_it_ended(res: Any, seabed: float) -> None:
+def _warn_of_tight_turns(
+    mission: Path, waypoints: Any, home: Any, veh: Any, cruise: float
+) -> set[int]:
+    """A line per way-point the vehicle cannot hit without circling back, as `wpt vehicle
+    check --mission` warns (its full-rudder turn at the cruise speed); their indices."""
+    from wpt_service.core.manoeuvres import sphere_warnings, turning_circle
+    from wpt_service.core.model import top_speed
+
+    diameter = turning_circle(veh, min(cruise, top_speed(veh)), 1.0).diameter
+    if not math.isfinite(diameter):
+        return set()
+    radius = diameter / 2.0
+    warnings = sphere_warnings(waypoints, (home[0], home[1]), 0.0, radius)
+    for w in warnings:
+        print(f"warning: {w.text(str(mission), radius)}", file=sys.stderr)
+    return {w.index for w in warnings}
+
+
+def _say_how_it_ended(res: Any, seabed: float, warned: set[int]) -> None:
     if res.watched is not None:
-        print(f"wpt: {res.watched_because}; the flight ended there", file=sys.stderr)
+        from wpt_service.core.progress import NO_PROGRESS
+
+        why, n = f"wpt: {res.watched_because}; the flight ended there", res.watched.index + 1
+        if res.watched.index in warned:
+            why += f" (way-point {n} lies inside the turning circle: see the warning above)"
+        elif res.watched.code == NO_PROGRESS:
+            why += " (`wpt vehicle check VEHICLE --mission FILE` checks turns and speeds)"
+        print(why, file=sys.stderr)
     if res.grounded is not None:
         t, depth = res.grounded
         print(

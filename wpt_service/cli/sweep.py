@@ -17,6 +17,7 @@ from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
+from wpt_service.cli.signals import StoppedBySignal
 from wpt_service.cmdline.args import BadInputError, check_output, whole
 from wpt_service.core.input_file import parse_json, path_problem
 
@@ -159,7 +160,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"wpt sweep: {args.spec}: {len(scenarios)} scenarios ({spec.sampling}), "
           f"{len(done)} already in {out}, {len(todo)} to fly", file=sys.stderr)  # fmt: skip
     prepare_kernels(args)
-    errors = fly_all(todo, common, out, args)
+    try:
+        errors = fly_all(todo, common, out, args)
+    except StoppedBySignal as exc:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the count below, then one clean stop
+        kept = len(read_records(out, scenarios))
+        print(f"wpt sweep: stopped by {exc}: {kept} of {len(scenarios)} scenarios flown, "
+              f"kept in {out}; the same command resumes", file=sys.stderr)  # fmt: skip
+        raise
     records = sorted(read_records(out, scenarios).values(), key=lambda r: r["id"])
     if len(records) < len(scenarios):
         print(f"wpt sweep: {len(records)} of {len(scenarios)} flown; run again to resume",

@@ -11,7 +11,7 @@ from wpt_service.cli.output import (
     EXIT_OK,
 )
 from wpt_service.cli.vehicle_link import add_connection_args, connect_vehicle
-from wpt_service.wire.mission_commands import command_name, is_waypoint
+from wpt_service.wire.mission_commands import command_name, is_waypoint, refusal_hint
 from wpt_service.wire.mission_protocol import MissionTransferError
 from wpt_service.wire.missions import (
     MissionItem,
@@ -64,13 +64,14 @@ def _rejected_item(
 ) -> str:
     """A rejected upload's message, naming the file's item the vehicle refused (its number
     in the file, its command and position) when the vehicle's answer tells which."""
+    hint = refusal_hint(exc.result)
     if exc.seq is None or not offset <= exc.seq < len(held):
-        return str(exc)
+        return f"{exc}{hint}"
     it = held[exc.seq]
     seq = exc.seq - offset  # the file's numbering (ArduPilot's home at 0 is not the file's)
     name = command_name(it.command)
     where = f" at {it.lat:.7f}, {it.lon:.7f}" if is_waypoint(it.command) else ""
-    return f"{path}: mission item {seq + 1} (seq {seq}, {name}{where}): {exc}"
+    return f"{path}: mission item {seq + 1} (seq {seq}, {name}{where}): {exc}{hint}"
 
 
 def _transfer(action: Callable[[], object], what: str, done: list[str]) -> None:

@@ -106,13 +106,7 @@ def vehicle_report(vehicle: str, mission: Path | None, speed: float | None) -> d
     if missions is not None and math.isfinite(turns[0].diameter):
         waypoints, _, start = missions
         warnings = mv.sphere_warnings(waypoints, start, 0.0, turns[0].diameter / 2.0)
-        report["warnings"] += [
-            f"{mission}: way-point {w.index + 1} (mission item {w.seq + 1}): its {w.radius:g} m "
-            f"sphere lies inside the {turns[0].diameter:.1f} m turning circle after a "
-            f"{abs(w.turn_deg):.0f} deg turn {w.leg:.1f} m on; the vehicle must circle back "
-            f"(a radius >= {w.needed:.1f} m, or a longer leg, avoids it)"
-            for w in warnings
-        ]
+        report["warnings"] += [w.text(str(mission), turns[0].diameter / 2.0) for w in warnings]
     return report
 
 

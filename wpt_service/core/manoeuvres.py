@@ -173,6 +173,17 @@ class SphereWarning:
     leg: float  # m, horizontal distance from the previous way-point (or the start)
     turn_deg: float  # the heading change the leg asks for
 
+    def text(self, where: str, turn_radius: float) -> str:
+        """One line for the mission file `where`, with the turning radius (m) it was found
+        with: way-points by ordinal and item as QGroundControl numbers them."""
+        return (
+            f"{where}: way-point {self.index + 1} (mission item {self.seq + 1}): its "
+            f"{self.radius:g} m sphere lies inside the {2 * turn_radius:.1f} m turning circle "
+            f"after a {abs(self.turn_deg):.0f} deg turn {self.leg:.1f} m on; the vehicle must "
+            f"circle back (a radius >= {self.needed:.1f} m, [guidance] acceptance_radius_m, or a "
+            "longer leg, avoids it)"
+        )
+
 
 def sphere_warnings(
     waypoints: Sequence[Waypoint],

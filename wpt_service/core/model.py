@@ -267,7 +267,7 @@ def vehicle_with(veh: Vehicle, values: Mapping[tuple[str, str], Value]) -> Vehic
     if unknown:
         raise KeyError(f"not keys of a vehicle file: {unknown}")
     t = veh.table
-    changed = VehicleTable(t.name, t.description, {**t.values, **values}, t.defaulted)
+    changed = VehicleTable(t.name, t.description, {**t.values, **values}, t.defaulted, t.base)
     return vehicle_from_table(changed, veh.name)
 
 

@@ -380,6 +380,15 @@ class VehicleTable:
     description: str
     values: Mapping[tuple[str, str], Value]
     defaulted: tuple[str, ...]  # "[section] key" of the values that took their default
+    #: the vehicle file's own name when `name` is that of a variant (a scaled plant,
+    #: "remus100 (damping=1.2)"); None: `name` is the file's
+    base: str | None = None
+
+    @property
+    def model(self) -> str:
+        """Which vehicle this is: the vehicle file's `name`, also for its scaled variants
+        (what wpt-sim says it is, wpt_service.wire.vehicle_model)."""
+        return self.base if self.base is not None else self.name
 
     def __getitem__(self, key: tuple[str, str]) -> Value:
         return self.values[key]
@@ -516,4 +525,5 @@ def scaled_table(table: VehicleTable, scales: Mapping[str, float]) -> VehicleTab
         description=table.description,
         values=values,
         defaulted=table.defaulted,
+        base=table.model,
     )

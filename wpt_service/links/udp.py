@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import errno
 import select
 import selectors
 import socket
@@ -52,6 +53,18 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def _bind_problem(bind: Peer, exc: OSError) -> str:
+    """Why a UDP port could not be bound, and what to do when another process holds it."""
+    where = f"{bind[0] or '0.0.0.0'}:{bind[1]}"
+    text = f"cannot bind UDP {where}: {exc.strerror or exc}"
+    if exc.errno == errno.EADDRINUSE:
+        text += (
+            " (another process holds it, e.g. a wpt-sim already running: stop it or give "
+            f"another port; a vehicle listening there is reached with udpout:{where})"
+        )
+    return text
+
+
 class UdpTransport:
     """UDP on one socket. Two modes, named as in pymavlink's URLs:
 
@@ -90,7 +103,7 @@ class UdpTransport:
             self.sock.bind(bind)
         except OSError as exc:
             self.sock.close()
-            raise LinkError(f"cannot bind UDP {bind}: {exc.strerror or exc}") from exc
+            raise LinkError(_bind_problem(bind, exc)) from exc
         self.sock.setblocking(False)
         #: ICMP port unreachable for what we sent (Linux reports it to an unconnected socket
         #: with IP_RECVERR: a udpout to a port where nothing listens says so at once)

@@ -158,7 +158,13 @@ def open_session(conf: zenoh.Config) -> zenoh.Session:
     try:
         return zenoh.open(conf)
     except Exception as exc:
-        raise LinkError(f"cannot open a Zenoh session: {_zenoh_reason(exc)}") from None
+        reason = _zenoh_reason(exc)
+        if "Address already in use" in reason:
+            reason += (
+                " (another wpt-sim --zenoh or a Zenoh router listens there: stop it, or give "
+                "--zenoh-config FILE with other listen endpoints, docs/sitl.md)"
+            )
+        raise LinkError(f"cannot open a Zenoh session: {reason}") from None
 
 
 def _qos(topic: str) -> dict:

@@ -54,6 +54,8 @@ from wpt_service.wire.mission_protocol import MissionClient, MissionTransferErro
 from wpt_service.wire.missions import (
     MissionItem,
 )
+from wpt_service.wire.statustext import StatusTexts
+from wpt_service.wire.vehicle_model import model_of
 
 if TYPE_CHECKING:
     import numpy as np
@@ -166,6 +168,8 @@ class ServiceBase:
         self._next_debug = 0.0
         self._heartbeat: Message | None = None
         self._version: Message | None = None  # the vehicle's AUTOPILOT_VERSION
+        self._said_model: str | None = None  # the model the vehicle says it is (WPT_MODEL)
+        self._texts = StatusTexts()  # the vehicle's STATUSTEXTs, chunks put together
         self._latest_stamp = 0  # time_usec of the newest ODOMETRY seen
         self.events: list = []  # GuidanceEvents, as wpt simulate records them
         self.rows = TraceRows()  # the flown samples, as wpt simulate records them (`trace`)
@@ -258,24 +262,39 @@ class ServiceBase:
         if kind == "HEARTBEAT":
             self._heartbeat = msg
             self._judge_mission(msg)
-        elif kind == "AUTOPILOT_VERSION":
-            self._version = msg
+        elif kind in ("AUTOPILOT_VERSION", "PARAM_EXT_VALUE"):
+            self._observe_identity(msg)
         elif kind == "GPS_GLOBAL_ORIGIN" and self.origin is None:
             lat, lon = msg.latitude * 1e-7, msg.longitude * 1e-7
             if latlon_problem(lat, lon) is None:
                 self.origin = (lat, lon)
         elif kind in self._state_messages:  # ODOMETRY, or ArduPilot's pair
             self._latest_stamp = stamp_us(msg)
-        elif kind == "MISSION_CURRENT" and self.handed_over and self.items is not None:
-            # spec: total 0 = not reported, UINT16_MAX = no mission. Judged at the next
-            # HEARTBEAT: a vehicle that restarted (disarmed) is set up again instead
-            held = 0 if msg.total == 65535 else msg.total
-            ours = len(self.items) + self.profile.seq_offset
-            if msg.total != 0 and held != ours and self._mismatch is None:
-                self._mismatch = held
-                self._judge_mission(None)
+        elif kind == "MISSION_CURRENT":
+            self._observe_mission_count(msg)
         elif kind == "STATUSTEXT":
-            log.info("vehicle: %s", msg.text)
+            text = self._texts.feed(msg)
+            if text is not None:
+                log.info("vehicle: %s", text)
+
+    def _observe_identity(self, msg: Message) -> None:
+        """What the vehicle says it is: its AUTOPILOT_VERSION, its model (WPT_MODEL)."""
+        if msg.get_type() == "AUTOPILOT_VERSION":
+            self._version = msg
+        else:
+            self._said_model = model_of(msg) or self._said_model
+
+    def _observe_mission_count(self, msg: Message) -> None:
+        """MISSION_CURRENT's total in flight against the mission we fly (spec: total 0 = not
+        reported, UINT16_MAX = no mission). Judged at the next HEARTBEAT: a vehicle that
+        restarted (disarmed) is set up again instead."""
+        if not self.handed_over or self.items is None:
+            return
+        held = 0 if msg.total == 65535 else msg.total
+        ours = len(self.items) + self.profile.seq_offset
+        if msg.total != 0 and held != ours and self._mismatch is None:
+            self._mismatch = held
+            self._judge_mission(None)
 
     def _mission_op(
         self, start: Callable[[MissionClient, float], list], mission_type: int = 0

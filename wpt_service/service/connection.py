@@ -17,6 +17,7 @@ from wpt_service.wire.codec import LinkError, MavCodec, Message, mavlink
 from wpt_service.wire.contract import GCS_COMPONENT, GCS_SYSTEM
 from wpt_service.wire.mission_protocol import MissionClient, MissionTransferError
 from wpt_service.wire.missions import MissionItem
+from wpt_service.wire.statustext import StatusTexts
 
 #: wpt's own identity on the link: not QGroundControl's or MAVProxy's 255:190, nor MAVSDK's
 #: 245:190, so a vehicle can tell wpt from the ground stations beside it (`--system-id`,
@@ -225,10 +226,13 @@ def upload(
     what the vehicle said of it meanwhile (its STATUSTEXT, if any)."""
     client = MissionClient(link.codec.system, link.codec.component, target, mission_type)
     said: list[str] = []
+    texts = StatusTexts()
 
     def listen(msg: Message) -> None:
         if msg.get_type() == "STATUSTEXT" and msg.get_srcSystem() == target[0]:
-            said.append(str(msg.text))
+            text = texts.feed(msg)
+            if text is not None:
+                said.append(text)
 
     try:
         run_mission_operation(link, client, client.upload(items, time.monotonic()), other=listen)

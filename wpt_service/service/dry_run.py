@@ -1,14 +1,15 @@
 """`wpt run --dry-run`: everything `wpt run` checks before it flies, and what it would send,
 with nothing sent to the vehicle but requests and reads.
 
-It connects, names the autopilot and the profile, checks the interface (wpt), learns the
-origin, checks the mission against that origin (or downloads the vehicle's), reads the
+It connects, names the autopilot and the profile, checks the interface (wpt) and the model
+(the vehicle's WPT_MODEL against --vehicle: a line names the model and its source), learns
+the origin, checks the mission against that origin (or downloads the vehicle's), reads the
 vehicle's fence, checks the way-points against the envelope, watches the state streams for
 `STREAM_WATCH_S`, computes the first setpoint from the newest state, and prints the sequence
 of commands and setpoints a flight would send. It arms nothing, uploads nothing, changes no
 mode and no stream rate: what goes out is a ground station's HEARTBEAT,
-COMMAND_LONG(REQUEST_MESSAGE) and the mission protocol's download (MISSION_REQUEST_LIST,
-MISSION_REQUEST_INT, MISSION_ACK).
+COMMAND_LONG(REQUEST_MESSAGE), PARAM_EXT_REQUEST_READ(WPT_MODEL) and the mission
+protocol's download (MISSION_REQUEST_LIST, MISSION_REQUEST_INT, MISSION_ACK).
 """
 
 from __future__ import annotations

@@ -11,6 +11,11 @@ class VehicleBusyError(ServiceError):
     """Another controller holds the vehicle (armed, OFFBOARD): nothing was sent to it."""
 
 
+class ModelMismatchError(VehicleBusyError):
+    """The vehicle says it is another model than the one the controller would fly, or a live
+    vehicle does not say and no model was given (bad input: nothing was sent)."""
+
+
 class MissionRangeError(ServiceError):
     """The mission cannot be flown in the vehicle's local frame (bad input: nothing sent)."""
 

@@ -18,6 +18,7 @@ DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has
 ESTIMATE_GAP_S = 1.0  # s between samples after which the state estimate starts again
 LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
 SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
+MODEL_WAIT_S = 1.0  # s for the vehicle's WPT_MODEL (asked twice): a vehicle silent on it has none
 MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a flowing
 # stream, not after a silence) is not believed
 #: a sample this close before the next control instant is that instant's: ODOMETRY carries
@@ -74,6 +75,9 @@ class ServiceSettings:
     cruise_speed: float = DEFAULT_SPEED_MPS  # m/s
     #: the vehicle interface profile (wire.autopilots.PROFILES); None: as the vehicle says
     autopilot: str | None = None
+    #: where the controller's model came from ("--vehicle", "the fleet file"); None: the
+    #: default, which a vehicle must confirm (its WPT_MODEL, wire.vehicle_model)
+    model_from: str | None = None
     #: the state estimator the controller flies on (core/estimator.py, with the
     #: navigation's noise figures); None: the telemetry itself
     estimator: EstimatorConfig | None = None

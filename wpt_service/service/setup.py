@@ -14,20 +14,24 @@ from typing import TypeVar
 from wpt_service.core.autopilot import NEUTRAL
 from wpt_service.core.controller import ControllerState
 from wpt_service.core.guidance import anticipation_text
+from wpt_service.core.model_names import VEHICLE_NAMES
 from wpt_service.service.base import ServiceBase, stamp_s, stamp_us
 from wpt_service.service.connection import find_vehicle
 from wpt_service.service.errors import (
     MissionRangeError,
+    ModelMismatchError,
     ServiceError,
     VehicleBusyError,
 )
 from wpt_service.service.settings import (
+    MODEL_WAIT_S,
     PRESTREAM_MARGIN_S,
 )
 from wpt_service.wire.autopilots import (
     PROFILES,
     AutopilotProfile,
     UnknownAutopilotError,
+    autopilot_name,
     identify,
 )
 from wpt_service.wire.codec import Message, mavlink
@@ -43,7 +47,7 @@ from wpt_service.wire.fence import (
     fence_items,
     rally_items,
 )
-from wpt_service.wire.mission_commands import vehicle_problem
+from wpt_service.wire.mission_commands import refusal_hint, vehicle_problem
 from wpt_service.wire.mission_protocol import MissionTransferError, same_items
 from wpt_service.wire.missions import (
     Mission,
@@ -52,6 +56,7 @@ from wpt_service.wire.missions import (
     prepare_flight,
     vehicle_envelope,
 )
+from wpt_service.wire.vehicle_model import MODEL_PARAM, model_request
 
 log = logging.getLogger("wpt")
 T = TypeVar("T")
@@ -90,9 +95,9 @@ class SetupPhase(ServiceBase):
             p = PROFILES[self.settings.autopilot]
             if hb.autopilot != p.mav_autopilot:
                 raise VehicleBusyError(
-                    f"system {self.target[0]} says it is autopilot {hb.autopilot}, not "
+                    f"system {self.target[0]} says it is {autopilot_name(hb.autopilot)}, not "
                     f"{p.title} (MAV_AUTOPILOT {p.mav_autopilot}) as --autopilot "
-                    f"{p.name} says; nothing was sent"
+                    f"{p.name} says: leave --autopilot out to fly it as it says; nothing was sent"
                 )
         else:
             try:
@@ -148,8 +153,8 @@ class SetupPhase(ServiceBase):
             problem = vehicle_problem(it, env)
             if problem is not None:
                 raise MissionRangeError(
-                    f"mission item {it.seq + 1}: {problem[1]} (the vehicle's origin); "
-                    "nothing uploaded"
+                    f"mission item {it.seq + 1}: {problem[1]} (the vehicle's origin)"
+                    f"{refusal_hint(problem[0])}; nothing uploaded"
                 )
 
     def setup(self) -> None:
@@ -195,7 +200,37 @@ class SetupPhase(ServiceBase):
             )
         if p.interface_tag is not None:
             self._step("vehicle interface (AUTOPILOT_VERSION)", self._check_interface)
+        self._check_model()
         return hb
+
+    def _check_model(self) -> None:
+        """The model the controller flies against the one the vehicle says it is (WPT_MODEL,
+        wire.vehicle_model): a vehicle that names another is refused, and so is one that names
+        none when no model was given (the default would fly a 5 m, 1.3 t AUV's model)."""
+        self._said_model = None
+        for _ in range(2):  # once more if the first request or its answer was lost
+            self.link.send(model_request(self.target))
+            self._wait_for(lambda: self._said_model is not None, MODEL_WAIT_S / 2)
+            if self._said_model is not None:
+                break
+        ours, said = self.veh.table.model, self._said_model
+        given = self.settings.model_from
+        who = f"system {self.target[0]} ({self.profile.title})"
+        if said is None and given is None:
+            raise ModelMismatchError(
+                f"{who} does not say which vehicle it is (no {MODEL_PARAM} parameter), and "
+                f"no --vehicle was given: give --vehicle NAME|FILE.toml, the model the "
+                f"controller flies, rather than the default {ours}; nothing was sent"
+            )
+        if said is not None and said != ours:
+            ours_from = f"as {given} says" if given else "the default, as no --vehicle was given"
+            fix = said if said in VEHICLE_NAMES else f"FILE.toml (the vehicle file of {said})"
+            raise ModelMismatchError(
+                f"{who} says it is {said} ({MODEL_PARAM}), but the controller would fly the "
+                f"model {ours} ({ours_from}): give --vehicle {fix}; nothing was sent"
+            )
+        told = "the vehicle does not say" if said is None else f"the vehicle says {said}"
+        self.out(f"model: {ours} ({given or 'the default'}; {told})")
 
     def _download_mission(self) -> list[MissionItem]:
         """The vehicle's mission as it holds it (its numbering: ArduPilot's home at item 0)."""

@@ -90,6 +90,19 @@ class Flown(Enum):
     JUMP = "a jump"  # the walk goes on at its target while its count lasts
 
 
+#: what to do about a way-point out of the vehicle's local frame (MAV_MISSION_INVALID_PARAM5_X
+#: from `vehicle_problem`), for the client that was refused
+OUT_OF_RANGE_HINT = (
+    "the vehicle's origin is where it started: move the plan, or start wpt-sim at the plan's "
+    "home with --plan FILE"
+)
+
+
+def refusal_hint(result: int | None) -> str:
+    """ "; what to do" for a MAV_MISSION_RESULT a mission's way-point got, or ""."""
+    return f"; {OUT_OF_RANGE_HINT}" if result == mavlink.MAV_MISSION_INVALID_PARAM5_X else ""
+
+
 @dataclass(frozen=True)
 class VehicleEnvelope:
     """What a vehicle allows of a mission: its top speed (m/s), its depth rating (m), a

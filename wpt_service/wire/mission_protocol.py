@@ -384,7 +384,7 @@ class MissionServer:
         problem = self.validate(item)
         if problem is not None:
             self.upload = None  # the old mission stays
-            self.events.append(f"{self.name} item {msg.seq} rejected: {problem[1]}")
+            self.events.append(f"{self.name} seq {msg.seq} rejected: {problem[1]}")
             return [self._ack(sender, problem[0])]
         up.items.append(item)
         if up.expect < up.count:
@@ -392,7 +392,7 @@ class MissionServer:
         self.upload = None
         whole = self.validate_all(up.items) if self.validate_all is not None else None
         if whole is not None:  # the old one stays
-            self.events.append(f"{self.name} item {whole[0]} rejected: {whole[2]}")
+            self.events.append(f"{self.name} seq {whole[0]} rejected: {whole[2]}")
             return [self._ack(sender, whole[1])]
         self._accepted = (sender, up.count)
         self._swap(up.items)

@@ -1,0 +1,45 @@
+"""Ctrl-C at any instant of a command's start ends with one line and 128 + the signal, never
+a traceback: the entry points handle SIGINT before they import anything heavy."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import time
+
+import pytest
+
+from tests.conftest import ROOT, WPT, WPT_SIM, free_udp_port
+
+#: s after the start: in the interpreter's imports, the parser, the command's own imports
+INSTANTS = (0.15, 0.3, 0.5)
+
+
+def interrupted(cmd: list[str], after: float) -> subprocess.CompletedProcess:
+    proc = subprocess.Popen(
+        cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(after)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=60)
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
+@pytest.mark.parametrize("after", INSTANTS)
+def test_wpt_interrupted_while_it_starts_says_so_in_one_line(after: float) -> None:
+    # waits for a vehicle's heartbeat where none is: it is still running at each instant
+    url = f"udpout:127.0.0.1:{free_udp_port()}"
+    done = interrupted([*WPT, "upload", "missions/case_study.plan", "--connect", url], after)
+    assert done.returncode == 128 + signal.SIGINT, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    assert done.stderr.strip().splitlines()[-1] == "wpt: stopped by SIGINT", done.stderr
+
+
+@pytest.mark.parametrize("after", INSTANTS)
+def test_wpt_sim_interrupted_while_it_starts_says_so_in_one_line(after: float) -> None:
+    cmd = [*WPT_SIM, "--mavlink", f"127.0.0.1:{free_udp_port()}", "--duration", "20"]
+    done = interrupted(cmd, after)
+    assert done.returncode == 128 + signal.SIGINT, done.stderr
+    assert "Traceback" not in done.stderr, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith("wpt-sim: stopped by SIGINT"), done.stderr
