@@ -122,7 +122,10 @@ docs: $(STAMP)
 	$(BIN)/sphinx-build -q -E -n -W --keep-going -b html docs $(DOCS_OUT)
 	@echo "make: the documentation site is $(DOCS_OUT)/index.html"
 
+# every benchmark, one after another (each prints its table and how long it took; the
+# machine should be otherwise idle): python -m benchmarks NAME runs one, --help lists them
 bench: $(KERNELS)
+	@echo "make bench: every benchmark in turn, each timed; python -m benchmarks --help lists them"
 	$(BIN)/python -m benchmarks
 
 clean:

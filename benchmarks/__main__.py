@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import sys
+import time
 
 from benchmarks import (
     bench_controller,
@@ -42,13 +43,27 @@ SUITES = {
 
 
 def main(argv: list[str]) -> int:
+    if argv and argv[0] in ("-h", "--help"):
+        print(f"python -m benchmarks [NAME ...]: run these benchmarks (default: all of them), "
+              f"each printing its table and how long it took. "
+              f"NAME: {', '.join(SUITES)}")  # fmt: skip
+        return 0
     names = argv or list(SUITES)
+    unknown = [n for n in names if n not in SUITES]
+    if unknown:
+        print(f"unknown benchmark '{unknown[0]}' (known: {', '.join(SUITES)})", file=sys.stderr)
+        return 2
+    if not argv:
+        listed = ", ".join(names)
+        print(f"benchmarks: all {len(names)} ({listed}); each says how long it took "
+              "(python -m benchmarks NAME runs one)\n")  # fmt: skip
+    start = time.monotonic()
     for name in names:
-        if name not in SUITES:
-            print(f"unknown benchmark '{name}' (known: {', '.join(SUITES)})", file=sys.stderr)
-            return 2
+        t0 = time.monotonic()
         SUITES[name]()
-        print()
+        print(f"({name}: {time.monotonic() - t0:.0f} s)\n", flush=True)
+    if len(names) > 1:
+        print(f"benchmarks: {len(names)} in {(time.monotonic() - start) / 60:.1f} min")
     return 0
 
 

@@ -202,13 +202,17 @@ def container_heartbeat() -> float | None:
         link.close()
 
 
+def _met(value: float, target: float) -> str:
+    return "met" if value <= target else "NOT met"
+
+
 def main() -> None:
     print("startup: what a newcomer waits for (whole processes)")
     warm = first_command_warm()
     print(
         f"{'first `wpt simulate --duration 1` after make':<52} median "
         f"{statistics.median(warm):5.2f} s (min {min(warm):.2f}, max {max(warm):.2f}; "
-        "target <= 2 s)"
+        f"target <= 2 s, {_met(statistics.median(warm), 2.0)})"
     )
     wall, compile_s = first_command_cold()
     print(
@@ -220,8 +224,10 @@ def main() -> None:
         f"{'`wpt compile` into an empty NUMBA_CACHE_DIR':<52} median "
         f"{statistics.median(comp):5.1f} s, before {statistics.median(comp_old):.1f} s "
         f"({len(comp)} runs each, alternating; {before.LABEL}; issue #16 at "
-        f"{before.ISSUE_COMMIT}: {before.COMPILE_S:.1f} s; target <= "
-        f"{before.COMPILE_TARGET_S:.0f} s)"
+        f"{before.ISSUE_COMMIT}: {before.COMPILE_S:.1f} s; its target <= "
+        f"{before.COMPILE_TARGET_S:.0f} s, "
+        f"{_met(statistics.median(comp), before.COMPILE_TARGET_S)}, for more kernels now: "
+        "docs/benchmarks.md)"
     )
     hb = heartbeat_after_start()
     print(

@@ -298,8 +298,10 @@ def print_report(r: dict) -> None:
         flush=True,
     )
     print(
-        f"wpt-sim: refused {rf['setpoints']} setpoints, {rf['commands']} commands "
-        f"(bad parameters or unknown); {lk['oversized_samples']} oversized samples, "
+        f"wpt-sim: refused {rf['setpoints']} setpoints (not flying under control: e.g. the "
+        f"last of a flight, sent as the vehicle was handed back; or for another system), "
+        f"{rf['commands']} commands (bad parameters or unknown); "
+        f"{lk['oversized_samples']} oversized samples, "
         f"{lk['foreign_datagrams']} foreign datagrams, {rf['handler_errors']} handler errors, "
         f"{rf['replies_throttled']} replies throttled, {rf['backlog_dropped']} dropped from a "
         f"burst, {rf['setpoints_foreign']} setpoints from a controller not holding OFFBOARD, "

@@ -5,6 +5,7 @@ belong to one vehicle refused, and whole fleets flown by `wpt run --fleet` again
 from __future__ import annotations
 
 import json
+import signal
 import socket
 import subprocess
 import threading
@@ -652,3 +653,43 @@ def test_every_flight_outcome_has_one_exit_status() -> None:
 
     outcomes = {v for k, v in vars(fleet).items() if k.isupper() and isinstance(v, str)}
     assert set(EXIT_OF_OUTCOME) == outcomes
+
+
+@pytest.mark.integration
+def test_ctrl_c_on_a_fleet_says_what_each_vehicle_was_left_in(tmp_path: Path) -> None:
+    """SIGINT while two vehicles fly (in real time): each vehicle's line names the signal and
+    what its service left it in, and one line says what was complete and how to fly again."""
+    spec = _fleet_for(tmp_path, 2, False)
+    sim = subprocess.Popen(
+        [*WPT_SIM, "--fleet", str(spec), "--u0", "1.0", "--duration", "120"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    try:
+        sim.stdout.readline()  # the banner: serving
+        run = subprocess.Popen(
+            [*WPT, "run", "--fleet", str(spec), "--connect", "udp"],
+            cwd=ROOT,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+        )
+        seen: list[str] = []
+        end = time.monotonic() + 90
+        while time.monotonic() < end and sum("flying 2 way-points" in x for x in seen) < 2:
+            seen.append(run.stdout.readline())
+        time.sleep(2.0)  # in flight: control cycles recorded
+        run.send_signal(signal.SIGINT)
+        out = "".join(seen) + run.communicate(timeout=60)[0]
+    finally:
+        sim.terminate()
+        sim.communicate(timeout=30)
+    assert run.returncode == 128 + signal.SIGINT, out
+    assert "Traceback" not in out, out
+    for vid in ("auv0", "auv1"):
+        line = next(x for x in out.splitlines() if x.startswith(f"[{vid}] incomplete"))
+        assert "stopped by SIGINT at t = " in line, line
+        assert line.endswith(": thrust zero, fins neutral, HOLD, disarmed"), line
+    assert "wpt: the fleet was stopped by SIGINT: 0 of 2 missions complete" in out, out

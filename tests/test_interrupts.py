@@ -43,3 +43,27 @@ def test_wpt_sim_interrupted_while_it_starts_says_so_in_one_line(after: float) -
     assert "Traceback" not in done.stderr, done.stderr
     last = done.stderr.strip().splitlines()[-1]
     assert last.startswith("wpt-sim: stopped by SIGINT"), done.stderr
+
+
+def test_ctrl_c_while_the_kernels_compile_ends_with_one_line(tmp_path) -> None:
+    """On an empty cache the signal is held until the kernel being compiled is done (numba's
+    compiler calls back into Python): then one line, exit 130, no "Exception ignored"."""
+    import os
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+    proc = subprocess.Popen(
+        [*WPT, "simulate", "missions/case_study.plan"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    end = time.monotonic() + 60
+    while time.monotonic() < end and not any((tmp_path / "cache").rglob("*.nbi")):
+        time.sleep(0.1)  # compiling: the first kernel is in the cache
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 128 + signal.SIGINT, err
+    assert "Traceback" not in err and "Exception ignored" not in err, err
+    assert err.strip().splitlines()[-1] == "wpt: stopped by SIGINT", err

@@ -271,3 +271,41 @@ def test_prepare_flight_is_the_one_plan_to_waypoints_conversion() -> None:
     assert up.waypoints[-1] == surface_waypoint(plain.waypoints, plain.home, math.radians(20.0))
     with pytest.raises(ValueError, match="end_of_mission"):
         prepare_flight(m, end_of_mission="dive")
+
+
+@pytest.mark.parametrize(
+    ("where", "named"),
+    [
+        (("mission", "items", 1, "params", 4), "mission item 2, latitude"),
+        (("mission", "items", 0, "params", 0), "mission item 1, param1"),
+        (("geoFence", "polygons", 0, "polygon", 2, 1), "fence polygon 1, vertex 3, longitude"),
+        (("rallyPoints", "points", 0, 0), "rally point 1, latitude"),
+    ],
+)
+def test_a_non_finite_number_in_a_plan_is_named_as_qgroundcontrol_counts(
+    tmp_path, where: tuple, named: str
+) -> None:
+    """Items, polygons, vertices and rally points from 1, a simple item's params by name: not
+    the JSON path ("mission.items[1].params[4]")."""
+    import json
+
+    doc = json.loads(
+        (Path(__file__).resolve().parent.parent / "missions" / "case_study.plan").read_text()
+    )
+    doc["geoFence"]["polygons"] = [
+        {
+            "inclusion": True,
+            "version": 1,
+            "polygon": [[63.43, 10.39], [63.45, 10.39], [63.45, 10.41]],
+        }
+    ]
+    doc["rallyPoints"]["points"] = [[63.44, 10.40, 0.0]]
+    node = doc
+    for key in where[:-1]:
+        node = node[key]
+    node[where[-1]] = float("nan")
+    path = tmp_path / "bad.plan"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(MissionFileError) as err:
+        read_mission(path)
+    assert str(err.value) == f"{path}: {named}: nan is not a finite number"

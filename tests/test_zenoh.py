@@ -634,3 +634,19 @@ def test_one_subscription_feeds_a_fleets_transports_and_names_those_with_input()
             waiter.close()
             for t in [*clients, *vehicles]:
                 t.close()
+
+
+def test_a_vehicle_id_absent_from_the_network_is_named_while_waiting(
+    tmp_path: Path, router
+) -> None:
+    """`wpt run --connect zenoh:2` where only vehicle p3 serves: the wait says that no
+    vehicle 2 is present, and which are (their liveliness tokens)."""
+    cfg = client_config(tmp_path, "c", router)
+    sim = start_sim("--zenoh", "--vehicle-id", "p3", "--zenoh-config", str(cfg))
+    try:
+        done = run_wpt("run", "--connect", "zenoh:2", "--zenoh-config", str(cfg), "--timeout", "3")
+    finally:
+        sim.stop()
+    assert done.returncode == 3, done.stdout + done.stderr
+    said = "no vehicle 2 on the Zenoh network (vehicles present: p3)"
+    assert said in done.stdout and said in done.stderr, done.stdout + done.stderr

@@ -194,7 +194,7 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
     print(f"wpt: flying a fleet of {len(services)} vehicles over {args.connect}", flush=True)
 
     def done(vid: str, o: Outcome) -> None:
-        text = f"[{vid}] {o.status}" + (f": {o.detail}" if o.detail else "")
+        text = _outcome_line(vid, o, services[vid], stopped_by)
         _line(sys.stdout if o.status == "complete" else sys.stderr, text)
 
     try:
@@ -212,8 +212,29 @@ def cmd_run_fleet(args: argparse.Namespace) -> int:
             o.summary["cpu_per_cycle_ms"] /= len(services)
     _report(args, outcomes)
     if stopped_by:
+        complete = sum(o.status == "complete" for o in outcomes.values())
+        print(
+            f"wpt: the fleet was stopped by {signal.Signals(stopped_by[0]).name}: {complete} of "
+            f"{len(outcomes)} missions complete (the table above); the same command flies "
+            "them again, each from its first way-point",
+            file=sys.stderr,
+        )
         return 128 + stopped_by[0]
     return max(EXIT_OF_OUTCOME[o.status] for o in outcomes.values())
+
+
+def _outcome_line(vid: str, o: Any, service: Any, stopped_by: list[int]) -> str:
+    """A vehicle's end as one line: its status and why; a flight a signal stopped says so,
+    and what the service left the vehicle in."""
+    detail = o.detail
+    if detail is None and stopped_by and o.status == "incomplete":
+        t = service.rows.last_t  # it was flying: the service finished it
+        when = "" if t is None else f" at t = {t:.1f} s"
+        detail = (
+            f"stopped by {signal.Signals(stopped_by[0]).name}{when}: thrust zero, fins "
+            f"neutral, {service.profile.hold_mode}, disarmed"
+        )
+    return f"[{vid}] {o.status}" + (f": {detail}" if detail else "")
 
 
 def _report(args: argparse.Namespace, outcomes: dict) -> None:

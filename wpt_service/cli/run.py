@@ -97,7 +97,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         service.link.close()
         if tlog is not None:
             tlog.close()
-    _report_run(args, service.summary())
+    _report_run(args, _in_plan_frame(service.summary(), args.mission, service.origin))
     if ended is not None:
         print(f"wpt: {ended}", file=sys.stderr)
     if stopped_by and not complete:
@@ -109,6 +109,28 @@ def cmd_run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return _run_status(complete, breach, stopped_by, went_nowhere)
+
+
+def _in_plan_frame(summary: dict, mission_path: Path | None, origin: Any) -> dict:
+    """The summary's way-points in the frame `wpt simulate` and `wpt vehicle check` use: local
+    NED about the plan's home (the service flies about the vehicle's origin, which may lie
+    elsewhere). Without a mission file (the vehicle's own mission) the vehicle's origin stays
+    the frame; `frame` says which."""
+    from wpt_service.wire.geodesy import to_ned
+    from wpt_service.wire.missions import read_mission
+
+    if mission_path is None or origin is None or not summary.get("waypoints"):
+        summary["frame"] = "local NED about the vehicle's origin"
+        return summary
+    mission = read_mission(mission_path)
+    home = mission.home[0:2]
+    for wp in summary["waypoints"]:
+        if 0 <= wp["seq"] < len(mission.items):
+            it = mission.items[wp["seq"]]
+            north, east, _ = to_ned(it.lat, it.lon, 0.0, home)
+            wp["ned_m"] = [north, east, wp["ned_m"][2]]
+    summary["frame"] = f"local NED about the plan's home {home[0]:.7f}, {home[1]:.7f}"
+    return summary
 
 
 def _bad_input(exc: Exception, args: argparse.Namespace) -> str | None:
@@ -276,8 +298,17 @@ def _report_run(args: argparse.Namespace, s: dict) -> None:
             flush=True,
         )
     rej = s["link"]
+    lost = f"{rej['lost']} lost on the way"
+    if rej["lost"]:
+        over_zenoh = str(args.connect).startswith("zenoh")
+        lost += (
+            ": gaps in the vehicle's sequence numbers; over Zenoh telemetry is latest-value, "
+            "a sample a newer one overtook is dropped by design (docs/interface.md)"
+            if over_zenoh
+            else ": gaps in the vehicle's sequence numbers (a lossy link?)"
+        )
     print(
-        f"link: received {rej['received']} frames ({rej['lost']} lost on the way); rejected "
+        f"link: received {rej['received']} frames ({lost}); rejected "
         f"{rej['bad_frames']} bad frames, "
         f"{rej['bad_signatures']} bad signatures, {rej['foreign_datagrams']} foreign datagrams, "
         f"{rej['oversized_samples'] + rej['bad_encoding_samples']} bad samples, "

@@ -119,6 +119,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     summary.update(perturbation_summary(perturb))
     summary["estimator"] = estimator_summary(estimator, perturb)
     summary["mission"] = str(args.mission)
+    about = "--origin" if args.origin is not None else "the plan's home"
+    summary["frame"] = f"local NED about {about} {origin[0]:.7f}, {origin[1]:.7f}"
     summary["gains"] = cfg.gains.rule
     summary["loop"] = cfg.loop
     summary["disturbance"] = list(args.disturbance)

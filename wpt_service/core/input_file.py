@@ -22,6 +22,7 @@ import math
 import os
 import stat
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -119,10 +120,15 @@ def parse_toml(text: str, where: str, error: type[Exception] = InputFileError) -
 
 
 def parse_json(
-    text: str, where: str, error: type[Exception] = InputFileError, lines: bool = True
+    text: str,
+    where: str,
+    error: type[Exception] = InputFileError,
+    lines: bool = True,
+    name_path: Callable[[str], str] | None = None,
 ) -> Any:
-    """JSON text as a checked document (check_document). A syntax error names its line, or,
-    with `lines` False (the text is one line of a file, which `where` names), its column."""
+    """JSON text as a checked document (check_document, `name_path` naming a key path as the
+    file's users know it). A syntax error names its line, or, with `lines` False (the text is
+    one line of a file, which `where` names), its column."""
     try:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -134,7 +140,7 @@ def parse_json(
         raise error(f"{where}: nested too deeply (at most {MAX_DEPTH} levels)") from None
     except ValueError as exc:
         raise error(f"{where}: {_number_problem(exc)}") from None
-    check_document(doc, where, error)
+    check_document(doc, where, error, name_path)
     return doc
 
 
@@ -159,14 +165,21 @@ def read_json(
     return parse_json(read_text(path, what, max_bytes, error), str(path), error)
 
 
-def check_document(doc: Any, where: str, error: type[Exception] = InputFileError) -> None:
+def check_document(
+    doc: Any,
+    where: str,
+    error: type[Exception] = InputFileError,
+    name_path: Callable[[str], str] | None = None,
+) -> None:
     """Refuse nesting beyond MAX_DEPTH, integers beyond MAX_INTEGER and non-finite floats,
-    naming the key path (walked without recursion)."""
+    naming the key path (walked without recursion; `name_path` names it for the file's users,
+    e.g. "mission item 3, param5 (latitude)" for a .plan's "mission.items[2].params[4]")."""
+    name = name_path or short_path
     stack: list[tuple[Any, str, int]] = [(doc, "", 0)]
     while stack:
         value, at, depth = stack.pop()
         if depth > MAX_DEPTH:
-            raise error(f"{where}: {_short(at)}: nested more than {MAX_DEPTH} deep")
+            raise error(f"{where}: {name(at)}: nested more than {MAX_DEPTH} deep")
         if isinstance(value, dict):
             for k, v in value.items():
                 stack.append((v, f"{at}.{k}" if at else str(k), depth + 1))
@@ -177,14 +190,14 @@ def check_document(doc: Any, where: str, error: type[Exception] = InputFileError
             continue
         elif isinstance(value, int) and abs(value) > MAX_INTEGER:
             raise error(
-                f"{where}: {_short(at)}: an integer of {len(str(abs(value)))} digits "
+                f"{where}: {name(at)}: an integer of {len(str(abs(value)))} digits "
                 "is out of range (at most 2^64 - 1)"
             )
         elif isinstance(value, float) and not math.isfinite(value):
-            raise error(f"{where}: {_short(at)}: {value!r} is not a finite number")
+            raise error(f"{where}: {name(at)}: {value!r} is not a finite number")
 
 
-def _short(at: str) -> str:
+def short_path(at: str) -> str:
     """A key path for a message: the document, or the path's first 60 characters."""
     if not at:
         return "the document"

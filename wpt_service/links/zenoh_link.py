@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 PREFIX = "wpt/v1"
 ENCODING = "application/mavlink2"
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+PRESENCE_QUERY_S = 0.3  # s a liveliness query for the vehicles present waits for answers
 LATEST_VALUE = frozenset(
     {
         "ODOMETRY",
@@ -440,18 +441,34 @@ class ZenohTransport:
         return out
 
     def unreachable(self) -> str | None:
-        """'no Zenoh router or peer connected' while the session has none (its connect
-        endpoints unreachable, or nobody listening): for a wait's progress."""
+        """For a wait's progress: 'no Zenoh router or peer connected' while the session has
+        none (its connect endpoints unreachable, or nobody listening), and, connected, that
+        no vehicle of this id has its liveliness token on the network (with those that do)."""
         try:
             info = self.session.info
-            if list(info.routers_zid()) or list(info.peers_zid()):
+            if not (list(info.routers_zid()) or list(info.peers_zid())):
+                return (
+                    "no Zenoh router or peer connected: is one listening where this session "
+                    f"connects (--zenoh-config; default {DEFAULT_ENDPOINT})?"
+                )
+            if self.role == "vehicle":
                 return None
+            present = self.vehicles_present()
         except zenoh.ZError:
             return None
-        return (
-            "no Zenoh router or peer connected: is one listening where this session connects "
-            f"(--zenoh-config; default {DEFAULT_ENDPOINT})?"
-        )
+        if self.vehicle_id in present:
+            return None
+        others = ", ".join(sorted(present)) if present else "none"
+        return f"no vehicle {self.vehicle_id} on the Zenoh network (vehicles present: {others})"
+
+    def vehicles_present(self, timeout: float = PRESENCE_QUERY_S) -> set[str]:
+        """The ids of the vehicles whose liveliness token the network holds now."""
+        found: set[str] = set()
+        for reply in self.session.liveliness().get(vehicle_key("*", "alive"), timeout=timeout):
+            sample = reply.ok  # None: an error reply, which names no vehicle
+            if sample is not None:
+                found.add(str(sample.key_expr).split("/")[-2])
+        return found
 
     def close(self) -> None:
         if self._waker is not None:

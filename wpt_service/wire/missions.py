@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -26,7 +27,7 @@ from wpt_service.core.guidance import (
     Waypoint,
     anticipate_turns,
 )
-from wpt_service.core.input_file import parse_json, read_bytes, read_text
+from wpt_service.core.input_file import parse_json, read_bytes, read_text, short_path
 from wpt_service.wire.codec import mavlink
 from wpt_service.wire.complex_items import ComplexItemError, complex_item_simple_items
 from wpt_service.wire.fence import Fence, RallyPoint, read_geofence, read_rally
@@ -194,7 +195,40 @@ def read_plan(path: str | Path) -> Mission:
 
 def _read_json(path: Path) -> object:
     """The file as a JSON document, or MissionFileError."""
-    return parse_json(_read_text(path), str(path), MissionFileError)
+    return parse_json(_read_text(path), str(path), MissionFileError, name_path=plan_path_name)
+
+
+#: a simple item's params by index, as QGroundControl and MAVLink name them
+_PLAN_PARAMS = ("param1", "param2", "param3", "param4", "latitude", "longitude", "altitude")
+_LAT_LON_ALT = ("latitude", "longitude", "altitude")
+
+
+def _coordinate(rest: str) -> str:
+    """ ", latitude" for a point's "[0]", ", longitude" for "[1]"; else the rest as a path."""
+    m = re.fullmatch(r"\[(\d+)\]", rest)
+    if m is not None and int(m.group(1)) < len(_LAT_LON_ALT):
+        return f", {_LAT_LON_ALT[int(m.group(1))]}"
+    return f", {short_path(rest.lstrip('.'))}" if rest else ""
+
+
+def plan_path_name(at: str) -> str:
+    """A .plan's JSON key path as a QGroundControl user counts: items, polygons, vertices and
+    rally points from 1, a simple item's params by name ("mission.items[2].params[4]" is
+    "mission item 3, latitude"); another path as it is."""
+    if m := re.fullmatch(r"mission\.items\[(\d+)\](.*)", at):
+        item, rest = int(m.group(1)) + 1, m.group(2)
+        if p := re.fullmatch(r"\.params\[(\d+)\]", rest):
+            k = int(p.group(1))
+            return f"mission item {item}, {_PLAN_PARAMS[k] if k < 7 else f'params[{k}]'}"
+        return f"mission item {item}" + (f", {short_path(rest.lstrip('.'))}" if rest else "")
+    if m := re.fullmatch(r"geoFence\.polygons\[(\d+)\]\.polygon\[(\d+)\](.*)", at):
+        n, k = int(m.group(1)) + 1, int(m.group(2)) + 1
+        return f"fence polygon {n}, vertex {k}{_coordinate(m.group(3))}"
+    if m := re.fullmatch(r"geoFence\.circles\[(\d+)\](.*)", at):
+        return f"fence circle {int(m.group(1)) + 1}{_coordinate(m.group(2))}"
+    if m := re.fullmatch(r"rallyPoints\.points\[(\d+)\](.*)", at):
+        return f"rally point {int(m.group(1)) + 1}{_coordinate(m.group(2))}"
+    return short_path(at)
 
 
 def _plan_mission(data: object, path: Path) -> dict:
