@@ -17,6 +17,7 @@ from benchmarks import (
     bench_zenoh,
     study_adaptation,
     study_autopilots,
+    study_bad_links,
     study_corner,
     study_matrix,
     study_mismatch,
@@ -39,6 +40,7 @@ SUITES = {
     "matrix": study_matrix.main,
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
+    "badlinks": study_bad_links.main,
 }
 
 

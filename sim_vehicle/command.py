@@ -278,6 +278,7 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
             "rally_points": len(sim.rally_server.mission),
             "max_depth_m": None if math.isinf(depth := sim.veh.limits.max_depth) else depth,
             "breaches": list(sim.breaches),
+            "setpoint_failsafes": c.setpoint_failsafes,  # FS_SETPOINT_T without a setpoint
         },
         "round_trip": {
             "steps": len(lat),

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, ClassVar
 
 from sim_vehicle.counters import VehicleCounters
-from sim_vehicle.streams import StreamSchedule
+from sim_vehicle.streams import LinkId, StreamSchedule
 from sim_vehicle.telemetry import MSG_NAMES, autopilot_version
 from wpt_service.core.plant import PlantState
 from wpt_service.wire.autopilots import AutopilotProfile
@@ -64,6 +64,7 @@ class CommandHandling:
     sink: SetpointSink
     plans: PlanStores
     streams: StreamSchedule
+    link_now: LinkId  # the link of the message being handled (streams.LinkId)
     counters: VehicleCounters
 
     state: PlantState
@@ -138,7 +139,8 @@ class CommandHandling:
         name = None if msg_id is None else MSG_NAMES.get(msg_id)
         if name is None or name in ("HEARTBEAT", "AUTOPILOT_VERSION") or p2 is None:
             return [self._ack(msg, _DENIED)]
-        return [self._ack(msg, self.streams.request(sender_of(msg), name, p2))]
+        result = self.streams.request(sender_of(msg), name, p2, self.link_now)
+        return [self._ack(msg, result)]
 
     def _cmd_arm_disarm(self, msg: Message, p1: float | None, p2: float | None) -> list[Message]:
         if p1 is None:

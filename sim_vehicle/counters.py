@@ -15,6 +15,7 @@ class VehicleCounters:
     requesters_refused: int = 0  # senders not remembered: MAX_REQUESTERS live ones already
     backlog_dropped: int = 0  # received in a burst beyond server.MAX_BACKLOG: not answered
     params_refused: int = 0  # PARAM_SET out of range
+    setpoint_failsafes: int = 0  # FS_SETPOINT_T passed without a setpoint while controlled
     setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
     # wall seconds from publishing a state to receiving the setpoint that answers it
     answer_latency: list[float] = field(default_factory=list)

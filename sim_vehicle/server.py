@@ -7,6 +7,7 @@ import math
 import threading
 import time
 
+from sim_vehicle.streams import Delivery
 from sim_vehicle.vehicle import SimVehicle
 from wpt_service.links.link import SPIN_S, Link
 from wpt_service.wire.codec import Message, Peer
@@ -92,6 +93,8 @@ class _ServeLoop:
         self.budget = ReplyBudget()
         # input not yet answered when a step fell due: answered first in the next cycle
         self.backlog: list[tuple[Message, Peer]] = []
+        #: each peer its own streams (a UDP server tells peers apart); else one shared link
+        self.per_peer = bool(getattr(link.transport, "tells_peers_apart", False))
 
     def cycle(self) -> None:
         now = time.monotonic()
@@ -172,7 +175,9 @@ class _ServeLoop:
     def _answer(self, msg: Message, peer: Peer) -> None:
         vehicle = self.vehicle
         try:
-            replies = vehicle.handle(msg, vehicle.t, time.monotonic())
+            replies = vehicle.handle(
+                msg, vehicle.t, time.monotonic(), peer if self.per_peer else None
+            )
         except Exception:  # a message we cannot handle must not stop the vehicle
             self._handler_failed(msg, peer)
             return
@@ -209,7 +214,20 @@ class _ServeLoop:
             log.warning("%s", m.text)
             self.link.send(m)
         self.k += 1
-        for m in vehicle.due_telemetry():
-            self.link.send(m)
+        for m, delivery in vehicle.due_deliveries():
+            self._deliver(m, delivery)
             if m.get_type() == "ODOMETRY":
                 self.published = time.monotonic()  # the state is out: its round trip starts
+
+    def _deliver(self, m: Message, delivery: Delivery) -> None:
+        """A due stream to its audience: one peer alone (its own rate), or every peer but
+        those with a schedule of their own (streams.Delivery)."""
+        if delivery.only is None:
+            if None not in delivery.exclude:
+                self.link.send_except(m, delivery.exclude)  # type: ignore[arg-type]
+            return
+        for peer in delivery.only:
+            if peer is None:
+                self.link.send(m)  # the shared link: every peer
+            else:
+                self.link.send(m, peer)  # type: ignore[arg-type]

@@ -46,7 +46,7 @@ from sim_vehicle.counters import VehicleCounters
 from sim_vehicle.params import STREAM_PARAMS, ParamTable
 from sim_vehicle.setpoints import make_sink
 from sim_vehicle.stores import PlanStores
-from sim_vehicle.streams import StreamSchedule
+from sim_vehicle.streams import EVERYONE, Delivery, LinkId, StreamSchedule
 from wpt_service.core.environment_models import SeaState
 from wpt_service.core.inner_loops import InnerGains, inner_gains
 from wpt_service.core.model import ActuatorCommand, Vehicle, top_speed
@@ -119,6 +119,7 @@ class SimVehicle(CommandHandling):
             self.dt, lambda: self.state.t, odometry="ODOMETRY" in profile.state_streams
         )
         self.counters = VehicleCounters()
+        self.link_now: LinkId = None  # the link of the message being handled
         #: the model it says it is (WPT_MODEL): the vehicle file's name unless told
         self.model = model if model is not None else veh.table.model
         self.params = ParamTable(
@@ -155,9 +156,10 @@ class SimVehicle(CommandHandling):
         """The default schedule (--rate, the SR_* parameters), s per stream."""
         return self.streams.intervals
 
-    def stream_intervals(self) -> dict[str, float]:
-        """The interval each stream is sent at now, s (StreamSchedule.stream_intervals)."""
-        return self.streams.stream_intervals()
+    def stream_intervals(self, link: LinkId = None) -> dict[str, float]:
+        """The interval each stream reaches `link` at now, s (None: the shared link;
+        StreamSchedule.stream_intervals)."""
+        return self.streams.stream_intervals(link)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -265,6 +267,7 @@ class SimVehicle(CommandHandling):
         it back; PX4: Hold), or, where that is the control mode itself (ArduSub's GUIDED),
         the target is dropped and the vehicle stops, in the mode, until the next setpoint."""
         p = self.profile
+        self.counters.setpoint_failsafes += 1
         lost = self.params["FS_SETPOINT_T"]
         text = p.timeout_text.format(lost=lost)
         self.sink.stop()
@@ -276,11 +279,16 @@ class SimVehicle(CommandHandling):
         return self.statustext(text, mavlink.MAV_SEVERITY_CRITICAL)
 
     # ------------------------------------------------------------------ messages in
-    def handle(self, msg: Message, now: float, wall: float | None = None) -> list[Message]:
+    def handle(
+        self, msg: Message, now: float, wall: float | None = None, link: LinkId = None
+    ) -> list[Message]:
         """A message from a peer; `now` is the vehicle time (s), `wall` the clock the mission
-        protocol's timeouts run on (a ground station's clock: real time; default `now`)."""
+        protocol's timeouts run on (a ground station's clock: real time; default `now`),
+        `link` the peer as the transport tells peers apart (a UDP address; None: a link every
+        client shares), whose streams its requests change (streams.StreamSchedule)."""
         kind = msg.get_type()
-        if not self.streams.note_sender(sender_of(msg), now):
+        self.link_now = link
+        if not self.streams.note_sender(sender_of(msg), now, link):
             self.counters.requesters_refused += 1
         if kind.startswith("MISSION_"):
             out = self.mission.handle(msg, now if wall is None else wall)
@@ -382,12 +390,24 @@ class SimVehicle(CommandHandling):
         """Telemetry whose interval has elapsed (vehicle time; each stream at its phase),
         then pending events; built one at a time, so that the caller sends ODOMETRY (first
         in the schedule) before the rest is built (GLOBAL_POSITION_INT's geodesy alone costs
-        ~0.2 ms: built first, it made the state 0.9 ms late at the p99 in real time)."""
-        for name in self.streams.due():
-            m = self.telemetry_message(name)
-            if m is not None:
+        ~0.2 ms: built first, it made the state 0.9 ms late at the p99 in real time). These
+        are what the peers of a shared link receive (`due_deliveries` says who gets each)."""
+        for m, delivery in self.due_deliveries():
+            if delivery.shared:
                 yield m
-        yield from self._drain_mission_events()
+
+    def due_deliveries(self) -> Iterator[tuple[Message, Delivery]]:
+        """As `due_telemetry`, each message with who it goes to (a stream due for several
+        audiences at once is built once); events go to everyone."""
+        built: dict[str, Message | None] = {}
+        for name, delivery in self.streams.due():
+            if name not in built:
+                built[name] = self.telemetry_message(name)
+            m = built[name]
+            if m is not None:
+                yield m, delivery
+        for m in self._drain_mission_events():
+            yield m, EVERYONE
 
     def status(self) -> dict[str, Any]:
         return {

@@ -115,7 +115,7 @@ CASES = [
         "wpt",
         ["simulate", "{bigint.plan}"],
         2,
-        "items[0].params[4]: an integer of 401 digits is out of range",
+        "mission item 1, latitude: an integer of 401 digits is out of range",
     ),
     (
         "wpt",

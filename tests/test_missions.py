@@ -309,3 +309,32 @@ def test_a_non_finite_number_in_a_plan_is_named_as_qgroundcontrol_counts(
     with pytest.raises(MissionFileError) as err:
         read_mission(path)
     assert str(err.value) == f"{path}: {named}: nan is not a finite number"
+
+
+def test_a_non_finite_survey_vertex_is_named_by_item_and_vertex(tmp_path) -> None:
+    doc = json.loads((MISSIONS / "survey.plan").read_text())
+    k = next(i for i, it in enumerate(doc["mission"]["items"]) if it["type"] == "ComplexItem")
+    doc["mission"]["items"][k]["polygon"][1][1] = float("nan")
+    path = tmp_path / "bad_survey.plan"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(MissionFileError) as err:
+        read_mission(path)
+    said = f"{path}: mission item {k + 1}, polygon vertex 2, longitude: nan is not a finite number"
+    assert str(err.value) == said
+
+
+def test_a_return_to_launch_before_any_way_point_says_a_way_point_must_come_first(
+    tmp_path,
+) -> None:
+    doc = json.loads((MISSIONS / "case_study.plan").read_text())
+    rtl = {"type": "SimpleItem", "command": 20, "frame": 2, "autoContinue": True,
+           "doJumpId": 99, "params": [0, 0, 0, 0, 0, 0, 0]}  # fmt: skip
+    doc["mission"]["items"].insert(0, rtl)
+    path = tmp_path / "rtl_first.plan"
+    path.write_text(json.dumps(doc))
+    with pytest.raises(MissionFileError) as err:
+        read_mission(path)
+    assert str(err.value) == (
+        f"{path}: mission item 1: NAV_RETURN_TO_LAUNCH before any way-point ends the mission "
+        "there: a NAV_WAYPOINT must come first"
+    )

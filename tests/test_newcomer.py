@@ -143,3 +143,23 @@ def test_make_docker_without_an_engine_names_the_package(tmp_path: Path) -> None
     assert done.returncode == 2, done.stdout + done.stderr
     assert "docker/build.sh: needs docker, which is not installed" in done.stderr
     assert "sudo apt-get install docker.io" in done.stderr
+
+
+def test_a_fleet_s_vehicle_symlinked_to_a_device_is_named_as_the_user_gave_it(
+    tmp_path: Path,
+) -> None:
+    (tmp_path / "z.toml").symlink_to("/dev/zero")
+    (tmp_path / "m.plan").write_text((ROOT / "missions" / "case_study.plan").read_text())
+    fleet = tmp_path / "f.toml"
+    fleet.write_text('[[vehicle]]\nid = "a"\nmission = "m.plan"\nvehicle = "z.toml"\n')
+    done = subprocess.run(
+        [*WPT_SIM, "--fleet", str(fleet), "--duration", "1"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == EXIT_BAD_INPUT, done.stdout + done.stderr
+    line = done.stderr.strip().splitlines()[-1]
+    said = f"wpt-sim: {tmp_path / 'z.toml'}: is a device, not a regular file"
+    assert line == f"{said} (expected a vehicle file)", line

@@ -214,8 +214,11 @@ def test_two_vehicles_two_services_one_network_no_crosstalk(tmp_path: Path, rout
     assert "uploaded 7 mission items" in outs[0] and "uploaded 7 mission items" in outs[1]
     summaries = [json.loads((tmp_path / f"{vid}.json").read_text()) for vid in ("a", "b")]
     assert summaries[0]["vehicle"] == "nps-auv2" and summaries[1]["vehicle"] == "remus100"
-    assert summaries[0]["waypoints"][1]["ned_m"][0] == pytest.approx(100.0, abs=0.01)
-    assert summaries[1]["waypoints"][1]["ned_m"][0] == pytest.approx(45.0, abs=0.01)
+    # positions about each plan's home, as wpt simulate prints them (its way-point 2 at 150 m
+    # and 65 m north; the vehicles' origins lie 50 m and 20 m north of those homes)
+    assert summaries[0]["waypoints"][1]["ned_m"][0] == pytest.approx(150.0, abs=0.01)
+    assert summaries[1]["waypoints"][1]["ned_m"][0] == pytest.approx(65.0, abs=0.01)
+    assert all(s["frame"].startswith("local NED about the plan's home") for s in summaries)
 
 
 def test_upload_through_a_router_and_presence_follows_the_process(tmp_path: Path, router) -> None:
@@ -650,3 +653,52 @@ def test_a_vehicle_id_absent_from_the_network_is_named_while_waiting(
     assert done.returncode == 3, done.stdout + done.stderr
     said = "no vehicle 2 on the Zenoh network (vehicles present: p3)"
     assert said in done.stdout and said in done.stderr, done.stdout + done.stderr
+
+
+def test_a_flood_of_strangers_leaves_a_quiet_client_its_odometry_over_zenoh(
+    tmp_path: Path, router
+) -> None:
+    """#45's flood over Zenoh (one shared link): 70 system ids switch ODOMETRY off, 5 times a
+    second for 6 s, before a quiet 1 Hz client says a word; it keeps >= 90 % of its ODOMETRY
+    and HEARTBEATs, and the vehicle counts the strangers it could not remember."""
+    from wpt_service.wire.codec import mavlink
+
+    cfg = client_config(tmp_path, "c", router)
+    sim = start_sim("--zenoh", "--vehicle-id", "fl", "--zenoh-config", str(cfg))
+    session = zenoh.open(make_config(cfg))
+    off = mavlink.MAVLink_command_long_message(
+        1, 1, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0, mavlink.MAVLINK_MSG_ID_ODOMETRY, -1,
+        0, 0, 0, 0, 0,
+    )  # fmt: skip
+    flood = [MavCodec(10 + k, 190).encode(off) for k in range(70)]
+    hb = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_GCS, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+    )
+    counts = {"ODOMETRY": 0, "HEARTBEAT": 0}
+    quiet = None
+    try:
+        rx = session.declare_publisher(vehicle_key("fl", "rx"), encoding=zenoh.Encoding(ENCODING))
+        t0 = time.monotonic()
+        next_hb, next_flood = t0 + 0.5, t0
+        while (now := time.monotonic()) - t0 < 6.0:
+            if now >= next_flood:
+                for frame in flood:
+                    rx.put(frame)
+                next_flood += 0.2
+            if now >= next_hb:
+                if quiet is None:
+                    quiet = open_link("zenoh:fl", zenoh_config=str(cfg), system=200)
+                quiet.send(hb)
+                next_hb += 1.0
+            for m, _ in quiet.receive(0.01) if quiet is not None else ():
+                if m.get_type() in counts and time.monotonic() - t0 >= 2.0:
+                    counts[m.get_type()] += 1
+            if quiet is None:
+                time.sleep(0.01)
+    finally:
+        if quiet is not None:
+            quiet.close()
+        session.close()
+        sim.stop()
+    assert counts["ODOMETRY"] >= 180 and counts["HEARTBEAT"] >= 4, counts
+    assert sim.report()["refused"]["requesters_refused"] > 0

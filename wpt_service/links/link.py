@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import struct
 import time
+from collections.abc import Collection
 from typing import BinaryIO, Protocol
 
 from wpt_service.wire.codec import MavCodec, Message, Peer, mavlink
@@ -137,6 +138,19 @@ class Link:
             self.transport.send(data, msg.get_type())
         else:
             self.transport.send_to(data, peer, msg.get_type())
+
+    def send_except(self, msg: Message, exclude: Collection[Peer]) -> None:
+        """`msg` to every peer but those in `exclude`, where the transport tells peers apart
+        (a UDP server: `destinations`); elsewhere to every peer, as `send`."""
+        destinations = getattr(self.transport, "destinations", None)
+        if not exclude or destinations is None:
+            self.send(msg)
+            return
+        data = self.codec.encode(msg)
+        self._log(data)
+        for peer in destinations():
+            if peer not in exclude:
+                self.transport.send_to(data, peer, msg.get_type())
 
     def skip(self, names: frozenset[str]) -> bool:
         """Messages (by name) the owner never reads: a keyed transport (Zenoh: the name is

@@ -144,11 +144,17 @@ class UdpTransport:
         self.locked = peer
         self.peers = {}
 
-    def send(self, data: bytes, topic: str = "") -> None:
+    @property
+    def tells_peers_apart(self) -> bool:
+        """A server (udpin, wpt-sim): each peer is its own address, and a stream can go to
+        one peer alone (streams.StreamSchedule keeps their requests apart)."""
+        return self.target is None and self.locked is None
+
+    def destinations(self) -> list[Peer]:
+        """Where `send` goes: the live peers and the fixed outputs, each once, in order."""
         only = self.target or self.locked
         if only is not None:  # a client: its vehicle alone
-            self.send_to(data, only)
-            return
+            return [only]
         dests: dict[Peer, None] = {}  # ordered and without repeats: one copy per peer
         now = time.monotonic()
         stale = [p for p, seen in self.peers.items() if now - seen > self.peer_timeout]
@@ -158,7 +164,10 @@ class UdpTransport:
             dests[p] = None
         for o in self.outputs:
             dests[o] = None
-        for d in dests:
+        return list(dests)
+
+    def send(self, data: bytes, topic: str = "") -> None:
+        for d in self.destinations():
             self.send_to(data, d)
 
     def send_to(self, data: bytes, peer: Peer, topic: str = "") -> None:

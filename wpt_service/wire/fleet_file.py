@@ -20,6 +20,7 @@ the file, the vehicle and what is wrong (FleetFileError); nothing is flown.
 
 from __future__ import annotations
 
+import os
 import socket
 from dataclasses import dataclass
 from pathlib import Path
@@ -98,7 +99,8 @@ def _vehicle(table: object, index: int, path: Path) -> FleetVehicle:
         )
     if not isinstance(table.get("mission"), str):
         raise FleetFileError(f"{where}: mission (a file name) is required")
-    mission_path = (path.parent / table["mission"]).resolve()
+    # absolute, but as the user named it: a symlink is not followed (its errors name the link)
+    mission_path = Path(os.path.abspath(path.parent / table["mission"]))
     try:
         mission = read_mission(mission_path)
     except MissionFileError as exc:
@@ -114,7 +116,7 @@ def _vehicle(table: object, index: int, path: Path) -> FleetVehicle:
     if model is not None and not isinstance(model, str):
         raise FleetFileError(f"{where}: vehicle must be a name or a file")
     if model is not None and model.endswith(".toml"):
-        model = str((path.parent / model).resolve())
+        model = os.path.abspath(path.parent / model)
     return FleetVehicle(
         table["id"],
         mission_path,

@@ -48,6 +48,7 @@ from wpt_service.wire.geodesy import DEFAULT_ORIGIN, from_ned, latlon_problem, r
 from wpt_service.wire.mission_commands import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_DO_JUMP,
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_WAYPOINT,
     REFUSED,
     Flown,
@@ -124,6 +125,13 @@ def mission_problem(items: Sequence[MissionItem]) -> tuple[int, str] | None:
     except ValueError as exc:
         return mavlink.MAV_MISSION_INVALID_PARAM1, f"mission {exc}"
     if items and not any(is_waypoint(items[k].command) for k in order):
+        ends = [k for k in range(len(items)) if items[k].command == MAV_CMD_NAV_RETURN_TO_LAUNCH]
+        if ends and any(is_waypoint(it.command) for it in items[ends[0] + 1 :]):
+            k = ends[0]  # the mission ends before its way-points
+            return mavlink.MAV_MISSION_ERROR, (
+                f"mission item {k + 1}: {command_name(items[k].command)} before any "
+                "way-point ends the mission there: a NAV_WAYPOINT must come first"
+            )
         return mavlink.MAV_MISSION_ERROR, "no NAV_WAYPOINT is flown"
     return None
 
@@ -220,6 +228,9 @@ def plan_path_name(at: str) -> str:
         if p := re.fullmatch(r"\.params\[(\d+)\]", rest):
             k = int(p.group(1))
             return f"mission item {item}, {_PLAN_PARAMS[k] if k < 7 else f'params[{k}]'}"
+        if p := re.fullmatch(r"\.polygon\[(\d+)\](.*)", rest):  # a survey's or a scan's
+            k = int(p.group(1)) + 1
+            return f"mission item {item}, polygon vertex {k}{_coordinate(p.group(2))}"
         return f"mission item {item}" + (f", {short_path(rest.lstrip('.'))}" if rest else "")
     if m := re.fullmatch(r"geoFence\.polygons\[(\d+)\]\.polygon\[(\d+)\](.*)", at):
         n, k = int(m.group(1)) + 1, int(m.group(2)) + 1
