@@ -46,7 +46,8 @@ def test_the_case_study_completes_over_a_lossy_jittery_link(tmp_path: Path) -> N
     assert s["reached"] == s["total"] == 6, s
     assert faults.counts.dropped > 100 and faults.counts.duplicated > 10, faults.counts
     assert faults.counts.reordered > 20, faults.counts
-    # measured 17.6 m (leg 3; 3.3 m on a clean link): the bound catches a flight gone astray
+    # measured 17.6 m, where `wpt simulate` (a clean link) has 16.8 m: a bound that catches a
+    # flight gone astray
     assert max(leg["max_cross_track_m"] or 0.0 for leg in s["legs"]) < 30.0, s["legs"]
 
 
