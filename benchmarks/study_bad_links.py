@@ -27,7 +27,10 @@ SPEED = 8.0
 
 def fly(loss: float, out: Path) -> dict:
     home = read_mission(CASE).home
-    sim = start_sim("--speed", f"{SPEED:g}", "--start", f"{home[0]!r},{home[1]!r}", "--u0", "1.5")
+    sim = start_sim(
+        "--speed", f"{SPEED:g}", "--start", f"{home[0]!r},{home[1]!r}", "--u0", "1.5",
+        duration=3600.0,
+    )  # fmt: skip
     uploaded = None
     with LossyLink(("127.0.0.1", sim.port), loss=loss, seed=45) as faults:
         t0 = time.monotonic()
