@@ -147,7 +147,11 @@ def _demo(work: Path) -> int:
         print(f"make demo: wpt run failed (exit {status}); no plot", file=sys.stderr)
         return status
     # both processes fly the default vehicle: the plot scales the actuators with its limits
-    plot = subprocess.Popen([*wpt, "plot", str(tlog), "-o", str(png), "--vehicle", DEFAULT_VEHICLE])
+    # its own "wrote" line would name the work directory: the demo names where results went
+    plot = subprocess.Popen(
+        [*wpt, "plot", str(tlog), "-o", str(png), "--vehicle", DEFAULT_VEHICLE],
+        stdout=subprocess.DEVNULL,
+    )
     status = _finish(plot, 120)
     if status != 0:
         print(f"make demo: wpt plot failed (exit {status})", file=sys.stderr)
