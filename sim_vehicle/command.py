@@ -32,6 +32,7 @@ from wpt_service.cmdline.args import (
     wait_mode,
 )
 from wpt_service.cmdline.perturbation_args import add_perturbation_args, perturbations_from_args
+from wpt_service.core.closed_loop import Series
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
 from wpt_service.core.model_names import VehicleFileError
 from wpt_service.core.plant import Environment, PlantState
@@ -40,11 +41,14 @@ from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, MavCodec, load_signing_key
-from wpt_service.wire.contract import vehicle_id_ok
+from wpt_service.wire.contract import BOOT_MS_WRAP, vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
 from wpt_service.wire.missions import read_mission
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
+
+#: --boot-time's ceiling, s: ten years of uptime (time_usec, a uint64 of us, holds far more)
+BOOT_TIME_MAX_S = 10 * 365.25 * 86400
 
 
 class _Stop(BaseException):
@@ -176,6 +180,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="plant steps and ODOMETRY per second of vehicle time (default 50)",
     )
     p.add_argument(
+        "--boot-time",
+        type=number("--boot-time", 0.0, BOOT_TIME_MAX_S),
+        default=0.0,
+        metavar="S",
+        help="the vehicle's clock at start, s since its boot (default 0): what its stamps "
+        "(ODOMETRY.time_usec, time_boot_ms) start from. time_boot_ms is a uint32 of ms and "
+        f"wraps at {BOOT_MS_WRAP / 1e3:.3f} s (49.7 days): --boot-time "
+        f"{BOOT_MS_WRAP / 1e3 - 60:.3f} wraps it a minute in",
+    )
+    p.add_argument(
         "--duration",
         type=number("--duration", 0.0, 1e7, lo_open=True),
         default=None,
@@ -281,7 +295,7 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
             "setpoint_failsafes": c.setpoint_failsafes,  # FS_SETPOINT_T without a setpoint
         },
         "round_trip": {
-            "steps": len(lat),
+            "steps": c.answer_latency.appended,
             "median_ms": 1e3 * lat[len(lat) // 2] if lat else None,
             "p99_ms": 1e3 * percentile(lat, 99) if lat else None,
             "unanswered": c.unanswered,
@@ -371,7 +385,7 @@ def _on_signals(sims: list[SimVehicle]) -> tuple[threading.Event, list[int], lis
     def restart_statistics(_signum: int, _frame: object) -> None:
         since[:] = [time.process_time(), sims[0].t]
         for sim in sims:
-            sim.counters.answer_latency = []
+            sim.counters.answer_latency = Series()
             sim.counters.unanswered = 0
 
     signal.signal(signal.SIGTERM, on_signal)
@@ -417,7 +431,9 @@ def _main(args: argparse.Namespace) -> int:
     except (LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
-    start = PlantState(eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0))
+    start = PlantState(
+        t=args.boot_time, eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0)
+    )
     sim = SimVehicle(
         veh,
         Environment(args.disturbance, args.current, args.seabed or math.inf),
@@ -521,6 +537,7 @@ def _main_fleet(args: argparse.Namespace) -> int:
             args.rate,
             args.u0,
             perturb,
+            args.boot_time,
             key,
             wait_mode(args),
         )

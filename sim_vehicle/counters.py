@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from wpt_service.core.closed_loop import Series
+
 
 @dataclass
 class VehicleCounters:
@@ -17,7 +19,8 @@ class VehicleCounters:
     params_refused: int = 0  # PARAM_SET out of range
     setpoint_failsafes: int = 0  # FS_SETPOINT_T passed without a setpoint while controlled
     setpoints_foreign: int = 0  # setpoints from another than the controller holding OFFBOARD
-    # wall seconds from publishing a state to receiving the setpoint that answers it
-    answer_latency: list[float] = field(default_factory=list)
+    #: wall seconds from publishing a state to receiving the setpoint that answers it: a
+    #: bounded Series (a day at 50 Hz is 4.3 million round trips), `appended` counts them all
+    answer_latency: Series = field(default_factory=Series)
     unanswered: int = 0  # states not answered before the next step (once answers flow)
     commands: dict[int, int] = field(default_factory=dict)

@@ -126,15 +126,19 @@ def build_members(
     rate: float,
     u0: float,
     perturb: Perturbations,
+    boot_time: float,
     signing_key: bytes | None,
     wait: str,
 ) -> list[Member]:
-    """A SimVehicle and a link per vehicle; `models` maps each entry's id to its model. The
-    honest simulator's seed is the given one plus the vehicle's index (independent draws)."""
+    """A SimVehicle and a link per vehicle; `models` maps each entry's id to its model; each
+    vehicle's clock starts at `boot_time` (s). The honest simulator's seed is the given one
+    plus the vehicle's index (independent draws)."""
     members = []
     for k, entry in enumerate(fleet):
         origin, north, east = start_of(entry)
-        start = PlantState(eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(u0, 0, 0, 0, 0, 0))
+        start = PlantState(
+            t=boot_time, eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(u0, 0, 0, 0, 0, 0)
+        )
         sim = SimVehicle(
             models[entry.id],
             env,

@@ -235,7 +235,7 @@ class StreamSchedule:
             if due is None:  # the stream (re)starts: at its phase (STREAM_PHASES)
                 phase = STREAM_PHASES.get(key[0], 0) * self.dt
                 due = self._next_due[key] = t + phase % interval
-            if t + 1e-9 >= due:
+            if t + 0.5 * self.dt >= due:  # due at this step, the nearest to its time
                 # keep the phase: no drift, no burst after a pause
                 nxt = due + interval
                 self._next_due[key] = nxt if nxt > t else t + interval

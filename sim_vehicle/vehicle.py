@@ -87,6 +87,11 @@ class SimVehicle(CommandHandling):
         self.system, self.component = system, component
         self.dt = 1.0 / rate
         self.state = start if start is not None else PlantState()
+        #: the clock as (anchor, steps since): t = anchor + steps * dt, one rounding however
+        #: long the flight (summing dt drifts by ms over a day, and the stamps echoed back in
+        #: milliseconds and in microseconds would no longer agree); re-anchored when the
+        #: state is replaced from outside
+        self._clock = (self.state.t, 0)
         # the honest simulator (core/sensors.py, environment_models.py): the state telemetry
         # reports is the navigation solution (errors, latency); the sea may vary
         p = perturb or Perturbations()
@@ -220,15 +225,26 @@ class SimVehicle(CommandHandling):
         if self.sea is not None:
             w, current = self.sea.next()
             self.env = Environment(w, current, self.env.seabed)
+        t_next = self._next_t()
         if self.grounded is not None:  # resting on the seabed: time goes on, nothing moves
-            self.state = replace(self.state, t=self.t + self.dt)
+            self.state = replace(self.state, t=t_next)
             return out
-        self.state = step(self.state, self.command(), self.dt, self.veh, self.env)
+        self.state = replace(
+            step(self.state, self.command(), self.dt, self.veh, self.env), t=t_next
+        )
         if self.state.eta[2] + self.veh.hull_height >= self.env.seabed:
             out.append(self._grounded())
         if self.feed is not None:
             self.seen = self.feed.observe(self.state.eta, self.state.nu)
         return out + self._check_envelope()
+
+    def _next_t(self) -> float:
+        """The vehicle time one step on (`_clock`)."""
+        anchor, n = self._clock
+        if self.state.t != anchor + n * self.dt:  # the state was replaced: its time anchors
+            anchor, n = self.state.t, 0
+        self._clock = (anchor, n + 1)
+        return anchor + (n + 1) * self.dt
 
     def _out_of_control(self) -> None:
         """To the profile's failsafe (or hold) mode: thrust zero, fins neutral, control free."""

@@ -81,6 +81,21 @@ def test_a_new_way_point_starts_its_own_patience() -> None:
     assert w.observe(t, i, np.full_like(t, 15.0), np.full_like(t, 5.0)) is None
 
 
+def test_time_out_of_control_does_not_count_against_the_way_point() -> None:
+    def one(x: float) -> np.ndarray:
+        return np.array([x])
+
+    def flies(resume: bool) -> bool:
+        w = pg.ProgressWatch(rule(patience=10.0))
+        for t in (0.0, 8.0):  # flying, no closer: 8 s of its 10 s patience used
+            assert w.observe(one(t), one(0.0), one(15.0), one(5.0)) is None
+        if resume:  # failed safe at 8 s, handed back at 14 s (service: set up again)
+            w.resume()
+        return all(w.observe(one(t), one(0.0), one(15.0), one(5.0)) is None for t in (14, 20))
+
+    assert flies(resume=True) and not flies(resume=False)
+
+
 def test_above_the_surface_and_below_the_envelope_end_the_flight_by_name() -> None:
     t = np.arange(0.0, 5.0, 0.1)
     up = pg.ProgressWatch(rule())

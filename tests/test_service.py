@@ -9,6 +9,7 @@ tier.
 
 from __future__ import annotations
 
+import itertools
 import logging
 
 import pytest
@@ -91,6 +92,10 @@ def test_a_vehicle_that_restarts_mid_flight_is_set_up_again(caplog) -> None:
     assert "setting it up again" in caplog.text
     assert same_items(w.vehicle.mission.mission, ITEMS)  # uploaded again to the new vehicle
     assert not w.vehicle.armed
+    # its clock went back to 0: the flight's own clock (records, summary) runs on
+    t = svc.trace.t
+    assert all(b > a for a, b in itertools.pairwise(t))
+    assert svc.summary()["sim_time_s"] > restarted[0]
 
 
 def test_a_service_declines_the_telemetry_its_link_skips_also_after_a_restart() -> None:

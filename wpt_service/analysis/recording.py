@@ -16,7 +16,7 @@ def percentile(values: Sequence[float], q: float) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), q))
 
 
-CONVERGENCE_TIME_S = 30.0  # surge rms is taken over t >= this (documented in the JSON)
+CONVERGENCE_TIME_S = 30.0  # surge rms is taken from this long into the flight (in the JSON)
 
 
 def _cross_track(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -73,7 +73,8 @@ def summarize(res: SimResult, tr: dict[str, np.ndarray] | None = None) -> dict:
         for i, mask, xt in leg_cross_tracks(res, tr)
     ]
     active = idx < len(res.waypoints)
-    conv = active & (t >= CONVERGENCE_TIME_S)
+    # from the flight's start: a vehicle's clock counts from its boot, hours or days before
+    conv = active & (t - (t[0] if t.size else 0.0) >= CONVERGENCE_TIME_S)
     err_all = nu[conv, 0] - tr["u_d"][conv]
     # the speed the controller can hold: leave out samples with the thrust at its limit
     # (in sharp turns the hull's drag exceeds the propeller's maximum thrust)

@@ -287,6 +287,18 @@ SETTINGS: tuple[Setting, ...] = (
     ),
     Setting(
         "service",
+        "status_every_s",
+        "s",
+        3600.0,
+        "number0",
+        "wpt run: a status line (way-point, cycles, overruns, the latency's p99 since the "
+        "last) every this long of vehicle time; 0: none",
+        "--status-every",
+        "status_every",
+        most=1e7,
+    ),
+    Setting(
+        "service",
         "setup_timeout_s",
         "s",
         60.0,
@@ -389,8 +401,9 @@ def bounds_text(s: Setting) -> str:
 def setting_flag(key: str):
     """argparse type of the flag that overrides `key`: the file's bounds, the flag's name."""
     s = _BY_KEY[key]
-    assert s.flag is not None and s.kind == "number"
-    return number(s.flag, 0.0 if s.least is None else s.least, s.most, lo_open=s.least is None)
+    assert s.flag is not None and s.kind in ("number", "number0")
+    low_open = s.least is None and s.kind == "number"  # "number": > 0; "number0": >= 0
+    return number(s.flag, 0.0 if s.least is None else s.least, s.most, lo_open=low_open)
 
 
 def _flag_value(s: Setting, args: argparse.Namespace) -> Any:
@@ -523,6 +536,7 @@ def service_settings(
         heartbeat_timeout=heartbeat_timeout,
         setup_timeout=conf["service.setup_timeout_s"],
         link_timeout=conf["service.link_timeout_s"],
+        status_every=conf["service.status_every_s"],
         stale_after=conf["service.stale_telemetry_s"],
         acceptance_radius=conf["guidance.acceptance_radius_m"],
         end_of_mission=conf["guidance.end_of_mission"],
@@ -671,6 +685,15 @@ def add_service_args(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="S",
         help="end the run (exit 1) when the vehicle has been silent this long (default 10)",
+    )
+    p.add_argument(
+        "--status-every",
+        type=setting_flag("service.status_every_s"),
+        default=None,
+        metavar="S",
+        help="print a status line every S seconds of vehicle time in flight: the way-point, "
+        "the cycles and overruns, the state-to-setpoint p99 since the last line (default "
+        "3600; 0: none)",
     )
 
 

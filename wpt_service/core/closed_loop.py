@@ -15,6 +15,7 @@ Every runner (these two, and perturbed_loop's `run_perturbed` and `fly`) takes o
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any, cast
@@ -66,6 +67,11 @@ class Series(list[Any]):
         if capacity < 2:
             raise ValueError("a Series keeps at least 2 samples")
         self.capacity, self.stride, self._seen = capacity, 1, 0
+
+    @property
+    def appended(self) -> int:
+        """How many values were appended (kept or not): `len` counts only those kept."""
+        return self._seen
 
     def append(self, value: object) -> None:
         n, self._seen = self._seen, self._seen + 1
@@ -225,10 +231,31 @@ class Trace:
         return {f.name: np.asarray(getattr(self, f.name), dtype=float) for f in fields(self)}
 
 
+#: one TraceRows row: t, eta (6), nu (6), command (3), actual (3), u_d, index, v2, w_hat
+#: (6), saturated, thrust_saturated, as float64
+_ROW = struct.Struct("<30d")
+_ROW_COLUMNS = (  # Trace's fields in the row: (first column, width; 0: a scalar)
+    ("t", 0, 0),
+    ("eta", 1, 6),
+    ("nu", 7, 6),
+    ("command", 13, 3),
+    ("actual", 16, 3),
+    ("u_d", 19, 0),
+    ("index", 20, 0),
+    ("v2", 21, 0),
+    ("w_hat", 22, 6),
+    ("saturated", 28, 0),
+    ("thrust_saturated", 29, 0),
+)
+
+
 class TraceRows:
     """`Trace.record`'s samples as one row per control period (one bounded append where
     `Trace.record` makes eleven: the service records at every control instant of every
-    vehicle of a fleet); `trace()` builds the `Trace`, the same samples kept."""
+    vehicle of a fleet); `trace()` builds the `Trace`, the same samples kept. A row is 240
+    bytes packed in one object, not ~20 (tuples of floats): when the Series drops half its
+    rows, freeing them took 134 ms in one control period (a stall every 131,072 cycles,
+    44 min at 50 Hz); packed, a few ms, and the collector has nothing in them to scan."""
 
     def __init__(self, capacity: int = RECORD_CAPACITY) -> None:
         self.rows = Series(capacity)
@@ -238,7 +265,7 @@ class TraceRows:
 
     @property
     def last_t(self) -> float | None:
-        return self.rows[-1][0] if self.rows else None
+        return _ROW.unpack_from(self.rows[-1])[0] if self.rows else None
 
     def record(
         self,
@@ -250,16 +277,30 @@ class TraceRows:
         waypoints: Sequence[Waypoint],
     ) -> None:
         """As `Trace.record`."""
-        self.rows.append(_row(t, eta, nu, res, actual, waypoints))
+        t, eta, nu, command, actual, u_d, index, v2, w_hat, sat, thrust = _row(
+            t, eta, nu, res, actual, waypoints
+        )
+        self.rows.append(
+            _ROW.pack(t, *eta, *nu, *command, *actual, u_d, index, v2, *w_hat, sat, thrust)
+        )
 
     def trace(self) -> Trace:
         out = Trace()
         if not self.rows:
             return out
-        names = [f.name for f in fields(Trace)]
-        for name, column in zip(names, zip(*self.rows, strict=True), strict=True):
+        block = np.frombuffer(b"".join(self.rows), dtype="<f8").reshape(-1, _ROW.size // 8)
+        for name, col, n in _ROW_COLUMNS:
+            values: list[Any]
+            if n:
+                values = _rows_as_tuples(block[:, col : col + n])
+            elif name == "index":
+                values = [int(i) for i in block[:, col].tolist()]
+            elif name in ("saturated", "thrust_saturated"):
+                values = (block[:, col] != 0.0).tolist()
+            else:
+                values = block[:, col].tolist()
             series = getattr(out, name)
-            list.extend(series, column)  # the kept samples as they are: no decimation anew
+            list.extend(series, values)  # the kept samples as they are: no decimation anew
             series.stride, series._seen = self.rows.stride, self.rows._seen
         return out
 

@@ -127,6 +127,12 @@ class ProgressWatch:
         self._state = np.array((-1.0, math.inf, 0.0))
         self.verdict: Verdict | None = None
 
+    def resume(self) -> None:
+        """The vehicle is back under control after time out of it (a failsafe, a reboot, a
+        link that was down): the active way-point's patience starts again, as if it had just
+        become active (the time spent drifting was not the controller's)."""
+        self._state[:] = (-1.0, math.inf, 0.0)
+
     def observe(self, t: np.ndarray, index: np.ndarray, e: np.ndarray, z: np.ndarray) -> int | None:
         """The periods (arrays of one length); the row at which the flight ends (self.verdict
         says why), or None."""

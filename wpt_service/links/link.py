@@ -146,11 +146,13 @@ class Link:
         if not exclude or destinations is None:
             self.send(msg)
             return
+        peers = [peer for peer in destinations() if peer not in exclude]
+        if not peers:
+            return  # nobody: not encoded (a sequence number spent on no one reads as a loss)
         data = self.codec.encode(msg)
         self._log(data)
-        for peer in destinations():
-            if peer not in exclude:
-                self.transport.send_to(data, peer, msg.get_type())
+        for peer in peers:
+            self.transport.send_to(data, peer, msg.get_type())
 
     def skip(self, names: frozenset[str]) -> bool:
         """Messages (by name) the owner never reads: a keyed transport (Zenoh: the name is

@@ -40,7 +40,9 @@ from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.command_protocol import CommandClient, CommandError
 from wpt_service.wire.contract import (
     VehicleSample,
+    boot_ms_apart,
     controls_from_command,
+    extend_boot_ms,
     sample_from_attitude_and_position,
     sample_from_odometry,
 )
@@ -62,6 +64,9 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("wpt")
 
+#: latencies a status line's p99 is taken from at most (a uniform sample of its window's)
+STATUS_SAMPLES = 1 << 14
+
 #: ATTITUDE and LOCAL_POSITION_NED pair up when their stamps are at most this fraction of a
 #: control period apart (less than half: no message can pair with two)
 PAIR_WITHIN = 0.4
@@ -78,18 +83,6 @@ class LoopTiming:
     foreign_frames: int = 0  # from another system/component than the vehicle's
     #: CPU seconds the process spent while flying (all its threads: the transport's too)
     cpu_s: float = 0.0
-
-
-def stamp_us(msg: Message) -> int:
-    """A state message's time, us of the vehicle's clock (time_usec, or time_boot_ms)."""
-    if hasattr(msg, "time_usec"):
-        return int(msg.time_usec)
-    return int(msg.time_boot_ms) * 1000
-
-
-def stamp_s(msg: Message) -> float:
-    """A state message's time, s of the vehicle's clock."""
-    return stamp_us(msg) * 1e-6
 
 
 def msg_stamp(t: float) -> int:
@@ -155,17 +148,28 @@ class ServiceBase:
         self._est_gains: np.ndarray | None = None
         #: ArduPilot: the newest ATTITUDE and LOCAL_POSITION_NED, until they pair up
         self._pair: dict[str, Message] = {}
+        #: the newest time_boot_ms on the vehicle's unbroken clock, ms (`extend_boot_ms`)
+        self._boot_ms: int | None = None
         self.origin: tuple[float, float] | None = None
         self.waypoints: list[Waypoint] = []
         self.ap = AutopilotState()
         self.timing = LoopTiming()
         self.complete = False
         self._stop = False
-        self._next_t: float | None = None
+        self._next_t: float | None = None  # the next control instant, vehicle time
+        self._instants = (0.0, 0)  # (anchor, instants since): _next_t = anchor + n * period
         self._psi: float | None = None
         self._last_sample_wall = self.clock.now()
         self._sample_gap = math.inf  # wall time between the last two accepted states
         self._next_debug = 0.0
+        #: the status line's window (Service._status): its start (vehicle time, cycles,
+        #: overruns, stale events) and its latencies, a bounded sample of them
+        self._status_from: tuple[float, int, int, int] | None = None
+        self._status_latency = Series(STATUS_SAMPLES)
+        self._flight_start: float | None = None  # vehicle time of the first control cycle
+        #: the flight's clock less the vehicle's, s: 0 until the vehicle's clock goes back (a
+        #: reboot), then what makes the flight's go on from its last control cycle
+        self._flight_offset = 0.0
         self._heartbeat: Message | None = None
         self._version: Message | None = None  # the vehicle's AUTOPILOT_VERSION
         self._said_model: str | None = None  # the model the vehicle says it is (WPT_MODEL)
@@ -269,7 +273,7 @@ class ServiceBase:
             if latlon_problem(lat, lon) is None:
                 self.origin = (lat, lon)
         elif kind in self._state_messages:  # ODOMETRY, or ArduPilot's pair
-            self._latest_stamp = stamp_us(msg)
+            self._latest_stamp = self.vehicle_us(msg)
         elif kind == "MISSION_CURRENT":
             self._observe_mission_count(msg)
         elif kind == "STATUSTEXT":
@@ -396,6 +400,19 @@ class ServiceBase:
         if n & (n - 1) == 0:
             log.warning("ignored %s (%d so far): %s", kind, n, text)
 
+    def vehicle_us(self, msg: Message) -> int:
+        """A state message's time on the vehicle's clock, us: time_usec, or time_boot_ms run
+        on through its wrap at 49.7 days (`extend_boot_ms`: a clock sent back to 0 by a
+        reboot still goes back)."""
+        if hasattr(msg, "time_usec"):
+            return int(msg.time_usec)
+        self._boot_ms = extend_boot_ms(msg.time_boot_ms, self._boot_ms)
+        return self._boot_ms * 1000
+
+    def vehicle_s(self, msg: Message) -> float:
+        """`vehicle_us` in s."""
+        return self.vehicle_us(msg) * 1e-6
+
     def _sample_of(self, msg: Message, within_s: float | None = None) -> VehicleSample | None:
         """The state a message completes: ODOMETRY alone, or ArduPilot's ATTITUDE and
         LOCAL_POSITION_NED, whichever comes second (they are separate messages, and over
@@ -410,10 +427,11 @@ class ServiceBase:
         if att is None or pos is None:
             return None
         within_ms = 1e3 * (PAIR_WITHIN * self.period if within_s is None else within_s)
-        if abs(int(att.time_boot_ms) - int(pos.time_boot_ms)) > within_ms:
+        if boot_ms_apart(att.time_boot_ms, pos.time_boot_ms) > within_ms:
             return None
         self._pair.clear()  # one sample per pair
-        return sample_from_attitude_and_position(att, pos, self._psi)
+        t_ms = self.vehicle_us(pos) // 1000
+        return sample_from_attitude_and_position(att, pos, self._psi, t_ms)
 
     def _ask_for_odometry(self) -> None:
         """SET_MESSAGE_INTERVAL(the state's streams, our period) without waiting for its ACK:

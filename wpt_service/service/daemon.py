@@ -35,17 +35,18 @@ import logging
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from wpt_service.analysis.recording import percentile, summarize
 from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
-from wpt_service.core.closed_loop import SimResult, Trace
+from wpt_service.core.closed_loop import Series, SimResult, Trace
 from wpt_service.core.estimator import estimate
 from wpt_service.core.model import state_problem
 from wpt_service.core.progress import ProgressWatch, progress_rule
 from wpt_service.links.link import SPIN_S
-from wpt_service.service.base import msg_stamp, stamp_s
+from wpt_service.service.base import STATUS_SAMPLES, msg_stamp
 from wpt_service.service.errors import (
     FlightEndedError,
     NoProgressError,
@@ -106,7 +107,7 @@ class Service(SetupPhase):
             )
         )
 
-    def _watch_progress(self, sample: VehicleSample, res: StepResult) -> None:
+    def _watch_progress(self, sample: VehicleSample, res: StepResult, stamp: int) -> None:
         """The progress watch (core/progress.py) on this control cycle: a flight that goes
         nowhere ends with a neutral setpoint and a STATUSTEXT (finish(): HOLD, disarmed)."""
         if self.progress is None:
@@ -121,7 +122,7 @@ class Service(SetupPhase):
         assert verdict is not None
         self.watched = verdict
         self.ended = verdict.text(self.progress.rule)
-        self.send_setpoint(NEUTRAL, msg_stamp(sample.t))
+        self.send_setpoint(NEUTRAL, stamp)
         self.link.send(
             mavlink.MAVLink_statustext_message(
                 mavlink.MAV_SEVERITY_CRITICAL, verdict.statustext().encode()
@@ -154,7 +155,12 @@ class Service(SetupPhase):
         return self._est.eta, self._est.nu
 
     def control_cycle(self, sample: VehicleSample, received_wall: float) -> None:
-        """One control instant: guidance + controller + allocation, setpoint out."""
+        """One control instant: guidance + controller + allocation, setpoint out. The setpoint
+        carries the vehicle's own stamp; everything else runs on the flight's clock (the
+        vehicle's, run on through a reboot that sent it back: `_flight_offset`)."""
+        stamp = msg_stamp(sample.t)
+        if self._flight_offset:
+            sample = replace(sample, t=sample.t + self._flight_offset)
         eta, nu = self._estimated(sample)
         res = autopilot_step(
             self.veh,
@@ -172,20 +178,49 @@ class Service(SetupPhase):
             return
         self.ap = res.state
         self._last_eta = sample.eta
-        self.send_setpoint(res.command, msg_stamp(sample.t), res)
+        self.send_setpoint(res.command, stamp, res)
         sent = self.clock.now()
         self.timing.latency.append(sent - received_wall)
         self.sent_wall.append((sample.t, sent))
+        if self.settings.status_every > 0:
+            self._status_latency.append(sent - received_wall)
+            self._status(sample.t)
         self._record(sample, res)
         if res.event is not None:
             self._on_reached(res, sample)
         if res.complete:
             self.complete = True
             return
-        self._watch_progress(sample, res)
+        self._watch_progress(sample, res, stamp)
         if sample.t >= self._next_debug and res.law is not None and res.los is not None:
             self._next_debug = sample.t + DEBUG_PERIOD_S
-            self._debug(sample, res)
+            self._debug(sample, res, stamp)
+
+    def _status(self, t: float) -> None:
+        """Every settings.status_every of vehicle time in flight, a line: the way-point, the
+        cycles and overruns so far, and the state-to-setpoint p99 of the cycles since the
+        last line (a long flight's health, read as it flies)."""
+        n, tm = self.timing.latency.appended, self.timing
+        if self._status_from is None:
+            self._flight_start = t if self._flight_start is None else self._flight_start
+            self._status_from = (t, n, tm.overruns, tm.stale_events)
+            return
+        t0, n0, overruns0, stale0 = self._status_from
+        if t - t0 < self.settings.status_every:
+            return
+        lat = sorted(self._status_latency)
+        flown = round(t - (self._flight_start or t0))
+        h, rest = divmod(flown, 3600)
+        index = min(self.ap.guidance.index, len(self.waypoints) - 1)
+        self.out(
+            f"status at t = {t:.1f} s ({h}:{rest // 60:02d}:{rest % 60:02d} in flight): "
+            f"way-point {index + 1}/{len(self.waypoints)}; {n} cycles (+{n - n0}), "
+            f"{tm.overruns} overruns (+{tm.overruns - overruns0}), {tm.stale_events} stale "
+            f"(+{tm.stale_events - stale0}); state-to-setpoint p99 "
+            f"{1e3 * percentile(lat, 99):.2f} ms over the last {t - t0:.0f} s"
+        )
+        self._status_from = (t, n, tm.overruns, tm.stale_events)
+        self._status_latency = Series(STATUS_SAMPLES)
 
     @property
     def trace(self) -> Trace:
@@ -214,8 +249,7 @@ class Service(SetupPhase):
         else:  # the last way-point: the mission is complete
             self._set_mission_current(len(self.items or ()) + offset)
 
-    def _debug(self, sample: VehicleSample, res: StepResult) -> None:
-        t_us = msg_stamp(sample.t)
+    def _debug(self, sample: VehicleSample, res: StepResult, t_us: int) -> None:
         law, los = res.law, res.los
         assert law is not None and los is not None
         w = self.ap.controller.w_hat
@@ -251,32 +285,49 @@ class Service(SetupPhase):
                 self._invalid_since = received_wall
             elif received_wall - self._invalid_since > DIVERGED_AFTER_S and self.ended is None:
                 last = self.rows.last_t
-                t = last if last is not None else stamp_s(msg)
+                t = last if last is not None else self.vehicle_s(msg)
                 self.ended = (
                     f"diverged at t = {t:.2f} s: {exc} for "
                     f"{received_wall - self._invalid_since:.1f} s"
                 )
-            self.send_setpoint(NEUTRAL, msg_stamp(stamp_s(msg)))
+            self.send_setpoint(NEUTRAL, msg_stamp(self.vehicle_s(msg)))
             return
         self._invalid_since = None
         self._last_good_t = sample.t
         self._psi = sample.eta[5]
         self._sample_gap = received_wall - self._last_sample_wall
         self._last_sample_wall = received_wall
-        if not self._within_envelope(sample):
-            return
+        if self._within_envelope(sample):
+            self._at_instant(sample, received_wall)
+
+    def _at_instant(self, sample: VehicleSample, received_wall: float) -> None:
+        """A control cycle if `sample` falls on a control instant of the vehicle's clock (the
+        instants it skipped counted as overruns)."""
         if self._next_t is None or sample.t < self._next_t - 10 * self.period:
-            # first sample, or the vehicle's clock went back (it restarted): re-anchor
-            self._continuous = self._continuous and self._next_t is None
-            self._next_t = sample.t
-            self._rate_window = (sample.t, self.timing.overruns)
+            self._anchor(sample.t)
+        assert self._next_t is not None
         if sample.t + INSTANT_TOLERANCE_S < self._next_t:
             return  # between control instants
         skipped = int((sample.t - self._next_t) / self.period + 1e-6)
         self.timing.overruns += skipped
-        self._next_t += (skipped + 1) * self.period
+        # the instants counted from their anchor, not summed: a sum drifts by ulps each
+        # period, past INSTANT_TOLERANCE_S within minutes on a vehicle up for weeks
+        anchor, k = self._instants
+        self._instants = (anchor, k + skipped + 1)
+        self._next_t = anchor + (k + skipped + 1) * self.period
         self._watch_rate(sample.t)
         self.control_cycle(sample, received_wall)
+
+    def _anchor(self, t: float) -> None:
+        """The first sample, or the vehicle's clock went back (it restarted): the control
+        instants anchor at its time `t`, and the flight's clock runs on from its last cycle."""
+        last = self.rows.last_t
+        if last is not None and t + self._flight_offset < last:  # after a setup again too
+            self._flight_offset = last + self.period - t
+        self._continuous = self._continuous and self._next_t is None
+        self._next_t = t
+        self._instants = (t, 0)
+        self._rate_window = (t, self.timing.overruns)
 
     def _watch_rate(self, t: float) -> None:
         """Every RATE_WINDOW_S of vehicle time: if more than a tenth of the control instants
@@ -462,13 +513,14 @@ class Service(SetupPhase):
                     out["thrust_saturation_fraction"] = None
         out["profile"] = self.profile.name
         out["estimator"] = "off" if self.settings.estimator is None else "on"
+        cycles = self.timing.latency.appended  # `lat` is a bounded sample of them
         out.update(
-            cycles=len(lat),
+            cycles=cycles,
             latency_median_ms=None if not lat else 1e3 * lat[len(lat) // 2],
             latency_p99_ms=None if not lat else 1e3 * percentile(lat, 99),
             overruns=self.timing.overruns,
             # the process's CPU per control cycle while flying, ms (one vehicle per process)
-            cpu_per_cycle_ms=1e3 * self.timing.cpu_s / len(lat) if lat else None,
+            cpu_per_cycle_ms=1e3 * self.timing.cpu_s / cycles if cycles else None,
             stale_events=self.timing.stale_events,
             invalid_samples=self.timing.invalid_samples,
             foreign_frames=self.timing.foreign_frames,

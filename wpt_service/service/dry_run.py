@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 from wpt_service.core.autopilot import AutopilotState, autopilot_step
 from wpt_service.core.model import state_problem
-from wpt_service.service.base import msg_stamp, stamp_s
+from wpt_service.service.base import msg_stamp
 from wpt_service.service.setup import SetupPhase
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import InvalidSampleError, VehicleSample
@@ -100,7 +100,7 @@ class DryRun(SetupPhase):
                 kind = msg.get_type()
                 if kind not in seen or not self._from_vehicle(msg):
                     continue
-                seen[kind].append(stamp_s(msg))
+                seen[kind].append(self.vehicle_s(msg))
                 with contextlib.suppress(InvalidSampleError):
                     got = self._sample_of(msg, DRY_PAIR_WITHIN_S)
                     if got is not None:

@@ -65,6 +65,8 @@ class ServiceSettings:
     heartbeat_timeout: float = 30.0  # s to wait for the vehicle's first HEARTBEAT
     setup_timeout: float = SETUP_TIMEOUT_S  # s each setup step is retried for
     link_timeout: float = LINK_TIMEOUT_S  # s of silence that ends the run
+    #: s of vehicle time between status lines in flight (Service._status); 0: none
+    status_every: float = 3600.0
     stale_after: float = STALE_S  # s of wall clock without ODOMETRY: neutral setpoint
     acceptance_radius: float = DEFAULT_ACCEPTANCE_RADIUS_M  # m, for items that give none
     end_of_mission: str = "stop"  # or "surface" first (missions.END_ACTIONS)

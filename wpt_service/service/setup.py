@@ -15,7 +15,7 @@ from wpt_service.core.autopilot import NEUTRAL
 from wpt_service.core.controller import ControllerState
 from wpt_service.core.guidance import anticipation_text
 from wpt_service.core.model_names import VEHICLE_NAMES
-from wpt_service.service.base import ServiceBase, stamp_s, stamp_us
+from wpt_service.service.base import ServiceBase
 from wpt_service.service.connection import find_vehicle
 from wpt_service.service.errors import (
     MissionRangeError,
@@ -352,9 +352,9 @@ class SetupPhase(ServiceBase):
                     if sample is None:
                         continue  # half of a pair
                     self._last_eta = sample.eta
-                t = stamp_s(msg)
+                t = self.vehicle_s(msg)
                 first = t if first is None else first
-                self.send_setpoint(NEUTRAL, stamp_us(msg))
+                self.send_setpoint(NEUTRAL, self.vehicle_us(msg))
                 if t - first >= need + PRESTREAM_MARGIN_S:
                     return
         raise ServiceError(f"no state to answer with setpoints before {self.profile.control_mode}")
@@ -380,5 +380,7 @@ class SetupPhase(ServiceBase):
             # anywhere meanwhile); w_hat, bounded by its projection, keeps what it learned
             cs = self.ap.controller
             self.ap = replace(self.ap, controller=ControllerState(w_hat=cs.w_hat))
+            if self.progress is not None:  # its patience starts again: drifting is not flying
+                self.progress.resume()
         except (MissionTransferError, ServiceError) as exc:
             log.warning("recovery failed, will retry: %s", exc)

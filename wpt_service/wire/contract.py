@@ -181,12 +181,41 @@ def sample_from_odometry(msg: Message, previous_psi: float | None) -> VehicleSam
     )
 
 
+#: time_boot_ms is a uint32 of milliseconds: it wraps to 0 after 2**32 ms (49.7 days)
+BOOT_MS_WRAP = 1 << 32
+#: A step of time_boot_ms read modulo the wrap when it is at most this long either way (ms):
+#: ahead across the wrap, or back across it (a frame reordered on the link). Longer steps are
+#: read as they are: a vehicle whose clock went back to 0 rebooted.
+BOOT_MS_WINDOW = 60_000
+
+
+def extend_boot_ms(raw: int, last: int | None) -> int:
+    """time_boot_ms `raw` (uint32, ms) on the vehicle's unbroken clock, given the last
+    extended stamp (None: the first): a step of at most BOOT_MS_WINDOW either way is taken
+    modulo 2**32, so the clock runs on through the wrap; a longer one is not (a reboot sends
+    the clock back to 0). Repeating a stamp gives the same value. Pure."""
+    raw = int(raw) % BOOT_MS_WRAP
+    if last is None:
+        return raw
+    step = (raw - last + BOOT_MS_WRAP // 2) % BOOT_MS_WRAP - BOOT_MS_WRAP // 2
+    if abs(step) <= BOOT_MS_WINDOW:
+        return last + step
+    return last - last % BOOT_MS_WRAP + raw
+
+
+def boot_ms_apart(a: int, b: int) -> int:
+    """How far apart two time_boot_ms stamps are, ms, across the wrap too."""
+    d = (int(a) - int(b)) % BOOT_MS_WRAP
+    return min(d, BOOT_MS_WRAP - d)
+
+
 def sample_from_attitude_and_position(
-    att: Message, pos: Message, previous_psi: float | None
+    att: Message, pos: Message, previous_psi: float | None, t_ms: int | None = None
 ) -> VehicleSample:
     """ATTITUDE (Euler angles, body rates) and LOCAL_POSITION_NED (NED position and velocity)
     of one time_boot_ms -> VehicleSample, the velocity rotated into the body: the state as
-    ArduPilot streams it (it sends no ODOMETRY)."""
+    ArduPilot streams it (it sends no ODOMETRY). `t_ms`: the position's stamp on the
+    vehicle's unbroken clock (`extend_boot_ms`), by default its time_boot_ms as sent."""
     values = (
         att.roll,
         att.pitch,
@@ -210,7 +239,7 @@ def sample_from_attitude_and_position(
     vn, ve, vd = float(pos.vx), float(pos.vy), float(pos.vz)
     u, v, w = (rows[0][k] * vn + rows[1][k] * ve + rows[2][k] * vd for k in range(3))
     return VehicleSample(
-        t=pos.time_boot_ms * 1e-3,
+        t=(pos.time_boot_ms if t_ms is None else t_ms) * 1e-3,
         eta=(float(pos.x), float(pos.y), float(pos.z), phi, theta, psi),
         nu=(u, v, w, float(att.rollspeed), float(att.pitchspeed), float(att.yawspeed)),
     )
