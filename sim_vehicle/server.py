@@ -61,8 +61,9 @@ def serve(
     publish telemetry on schedule and a HEARTBEAT every second, until `duration` seconds of
     vehicle time have passed or `stop` is set.
 
-    Lockstep: step as soon as the setpoint answering the latest state (its time_usec equal to
-    the latest ODOMETRY's) has arrived, or after LOCKSTEP_TIMEOUT_S; `speed` is ignored.
+    Lockstep: step as soon as the setpoint answering the latest state (its stamp equal to the
+    latest ODOMETRY's, or ArduPilot's state pair's) has arrived, or after LOCKSTEP_TIMEOUT_S;
+    `speed` is ignored.
     `phase`: wall seconds the step schedule is shifted by (a fleet spreads its vehicles'
     steps over the period rather than stepping them all at once).
     """
@@ -214,9 +215,10 @@ class _ServeLoop:
             log.warning("%s", m.text)
             self.link.send(m)
         self.k += 1
+        state = vehicle.profile.control_streams  # ODOMETRY, or ArduPilot's pair
         for m, delivery in vehicle.due_deliveries():
             self._deliver(m, delivery)
-            if m.get_type() == "ODOMETRY":
+            if m.get_type() in state:
                 self.published = time.monotonic()  # the state is out: its round trip starts
 
     def _deliver(self, m: Message, delivery: Delivery) -> None:

@@ -97,7 +97,10 @@ def test_wpt_run_flies_the_case_study_through_the_wrap_over_udp(profile: str) ->
     # the mission's time read across the wrap (~250 s; the clock read raw: -4294693.6 s)
     assert 200.0 < float(took.group(1)) < 400.0, took.group(0)
     assert " 0 overruns" in r.stdout and "0 lost on the way" in r.stdout, r.stdout
+    assert "stale" not in r.stdout + r.stderr  # the hand-over answered a state it was sent
     assert report["t"] > WRAP_S + 120, "the wrap a minute in, the case study ~200 s after it"
+    # the vehicle timed each state's round trip (ODOMETRY, or ArduPilot's pair) to its answer
+    assert report["round_trip"]["steps"] > 10_000, report["round_trip"]
 
 
 @pytest.mark.parametrize("rate", [10, 50])

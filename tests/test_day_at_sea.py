@@ -1,8 +1,9 @@
 """A day at sea, compressed: missions/day_at_sea.plan (a survey box looped by DO_JUMP, 85
 laps, ~24.4 h of vehicle time for nps-auv2 against the case study's 100 N disturbance) flown
-by `wpt run` against `wpt-sim --lockstep` at 10 Hz, over UDP (with a tlog) and over Zenoh
-(without: a keyed link then drops the telemetry it does not read on arrival), as fast as the
-two processes go (docs/sitl.md, "A day at sea", has the times).
+by `wpt run` against `wpt-sim --lockstep` at 10 Hz, as fast as the two processes go
+(docs/sitl.md, "A day at sea", has the times): over UDP on ArduPilot's profile with a tlog,
+the vehicle's clock a minute before time_boot_ms wraps, and over Zenoh on wpt's own profile
+without a tlog (a keyed link then drops the telemetry it does not read on arrival).
 
 Read from outside while it flies: each process's resident memory (/proc) at every hourly
 status line of the service, and the state-to-setpoint p99 that line gives for its hour. At
@@ -23,6 +24,7 @@ from pymavlink import mavutil
 
 from tests.conftest import ROOT, WPT, free_tcp_port, start_sim, time_limit
 from tests.test_zenoh import profile_on_port
+from wpt_service.wire.contract import BOOT_MS_WRAP
 from wpt_service.wire.missions import read_mission
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.day]
@@ -36,6 +38,7 @@ VEHICLE = "nps-auv2"
 #: (the flight records are bounded: closed_loop.Series; measured: see docs/sitl.md)
 RSS_GROWTH_KB = 16 * 1024
 TAIL_BYTES = 4_000_000
+WRAP_S = BOOT_MS_WRAP / 1e3  # time_boot_ms wraps here, s (49.7 days)
 STATUS = re.compile(r"status at t = ([\d.]+) s .* p99 ([\d.]+) ms over the last")
 
 
@@ -49,6 +52,10 @@ def rss_kb(pid: int) -> int:
 def fly_a_day(tmp_path: Path, zenoh: bool) -> tuple[subprocess.CompletedProcess, list, dict]:
     home = read_mission(DAY).home
     common = ["--lockstep", "--rate", str(RATE), "--disturbance", "100,100,100,0,0,0"]
+    if not zenoh:
+        # ArduPilot's profile stamps the state with time_boot_ms: the clock a minute before
+        # its wrap, so that the day is flown through it (tests/test_clock_wrap.py: PX4's too)
+        common += ["--autopilot", "ardupilot", "--boot-time", f"{WRAP_S - 60:.3f}"]
     where = ["--start", f"{home[0]!r},{home[1]!r}", "--u0", "1.5", "--vehicle", VEHICLE]
     if zenoh:
         port = free_tcp_port()
@@ -139,16 +146,18 @@ def assert_a_day_flown(r: subprocess.CompletedProcess, hours: list, report: dict
     log = mavutil.mavlink_connection(str(path))
     log.f.seek(max(0, path.stat().st_size - TAIL_BYTES))
     kinds: dict[str, int] = {}
-    last_odometry = 0
+    last_ms = 0
     while (m := log.recv_match()) is not None:
         kind = m.get_type()
         if kind == "BAD_DATA" and not kinds:
             continue  # the seek landed inside a frame: pymavlink syncs on the next one
         kinds[kind] = kinds.get(kind, 0) + 1
-        if kind == "ODOMETRY":
-            last_odometry = m.time_usec
-    assert "BAD_DATA" not in kinds and kinds.get("ODOMETRY", 0) > 1000, kinds
-    assert last_odometry * 1e-6 == pytest.approx(v["t"], abs=30.0)
+        if kind == "GLOBAL_POSITION_INT":
+            last_ms = m.time_boot_ms
+    assert "BAD_DATA" not in kinds and kinds.get("GLOBAL_POSITION_INT", 0) > 1000, kinds
+    # the vehicle's clock went through the wrap: its last stamp is the day past it
+    assert WRAP_S + last_ms * 1e-3 == pytest.approx(v["t"], abs=30.0)
+    assert v["t"] > WRAP_S + DAY_S - 120
 
 
 @pytest.mark.parametrize("transport", ["udp", "zenoh"])

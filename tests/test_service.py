@@ -167,6 +167,15 @@ def test_a_vehicle_that_never_acknowledges_fails_the_named_setup_step() -> None:
     assert not w.vehicle.armed
 
 
+def test_a_vehicle_that_accepts_the_rate_but_streams_no_state_is_never_armed() -> None:
+    w = world()
+    w.drop = lambda m, t: m.get_type() == "ODOMETRY"
+    svc = service(w)
+    with pytest.raises(ServiceError, match="accepted ODOMETRY at 50 Hz but sent none within 3 s"):
+        svc.run()
+    assert not w.vehicle.armed
+
+
 def test_a_generic_vehicle_without_the_interface_tag_is_never_armed() -> None:
     """MAV_AUTOPILOT_GENERIC alone is not enough: its AUTOPILOT_VERSION must say it speaks
     wpt's interface, or nothing but requests is sent (no mission, no mode, no arming)."""

@@ -175,6 +175,7 @@ class ServiceBase:
         self._said_model: str | None = None  # the model the vehicle says it is (WPT_MODEL)
         self._texts = StatusTexts()  # the vehicle's STATUSTEXTs, chunks put together
         self._latest_stamp = 0  # time_usec of the newest ODOMETRY seen
+        self._states_seen = 0  # state messages (ODOMETRY, or ArduPilot's pair) observed
         self.events: list = []  # GuidanceEvents, as wpt simulate records them
         self.rows = TraceRows()  # the flown samples, as wpt simulate records them (`trace`)
         self.sent_wall = Series()  # (vehicle time, wall time) per setpoint
@@ -274,6 +275,7 @@ class ServiceBase:
                 self.origin = (lat, lon)
         elif kind in self._state_messages:  # ODOMETRY, or ArduPilot's pair
             self._latest_stamp = self.vehicle_us(msg)
+            self._states_seen += 1
         elif kind == "MISSION_CURRENT":
             self._observe_mission_count(msg)
         elif kind == "STATUSTEXT":

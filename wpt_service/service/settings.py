@@ -18,6 +18,9 @@ DIVERGED_AFTER_S = 1.0  # s of implausible samples only: the vehicle's state has
 ESTIMATE_GAP_S = 1.0  # s between samples after which the state estimate starts again
 LINK_TIMEOUT_S = 10.0  # s without any frame from the vehicle: the run ends
 SETUP_TIMEOUT_S = 60.0  # s each setup step is retried for
+#: s for the first state after the rates are set: the stream must flow before we arm (a
+#: lockstep vehicle steps every 0.5 s until it is flown, answered or not)
+STREAM_WAIT_S = 3.0
 MODEL_WAIT_S = 1.0  # s for the vehicle's WPT_MODEL (asked twice): a vehicle silent on it has none
 MAX_TIME_JUMP_S = 60.0  # s: a sample this far ahead of the last good one (in a flowing
 # stream, not after a silence) is not believed

@@ -26,6 +26,7 @@ from wpt_service.service.errors import (
 from wpt_service.service.settings import (
     MODEL_WAIT_S,
     PRESTREAM_MARGIN_S,
+    STREAM_WAIT_S,
 )
 from wpt_service.wire.autopilots import (
     PROFILES,
@@ -300,6 +301,9 @@ class SetupPhase(ServiceBase):
                 )
 
     def _request_stream(self) -> None:
+        """The state streams at the control rate, then their first state: the hand-over's
+        first setpoint answers a state the vehicle sent us since (a lockstep vehicle waits
+        for the answer to its newest state, up to its timeout)."""
         for name in sorted(self._state_messages):
             msg_id = getattr(mavlink, f"MAVLINK_MSG_ID_{name}")
             r = self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, self.period * 1e6)
@@ -308,6 +312,14 @@ class SetupPhase(ServiceBase):
                     f"the vehicle refused {name} at {1 / self.period:g} Hz (MAV_RESULT {r})"
                 )
         self._decline_skipped()
+        need = self._states_seen + len(self._state_messages)
+        self._wait_for(lambda: self._states_seen >= need, STREAM_WAIT_S)
+        if self._states_seen < need:
+            names = " and ".join(sorted(self._state_messages))
+            raise ServiceError(
+                f"the vehicle accepted {names} at {1 / self.period:g} Hz but sent none within "
+                f"{STREAM_WAIT_S:g} s"
+            )
 
     def _hand_over(self) -> None:
         r = self.command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
