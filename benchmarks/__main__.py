@@ -11,6 +11,7 @@ from benchmarks import (
     bench_helms,
     bench_plant,
     bench_run,
+    bench_secure,
     bench_startup,
     bench_sweep,
     bench_upload,
@@ -41,6 +42,7 @@ SUITES = {
     "sweep": bench_sweep.main,
     "fleet": bench_fleet.main,
     "badlinks": study_bad_links.main,
+    "secure": bench_secure.main,
 }
 
 

@@ -40,9 +40,10 @@ from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
 from wpt_service.wire.autopilots import PROFILES
-from wpt_service.wire.codec import LinkError, MavCodec, load_signing_key
+from wpt_service.wire.codec import LinkError, MavCodec
 from wpt_service.wire.contract import BOOT_MS_WRAP, vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
+from wpt_service.wire.keyfiles import load_signing_key, unsigned_exposure
 from wpt_service.wire.missions import read_mission
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
@@ -416,21 +417,25 @@ def _main(args: argparse.Namespace) -> int:
             from wpt_service.links.zenoh_link import (
                 DEFAULT_ENDPOINT,
                 ZenohTransport,
+                config_exposure,
                 make_config,
                 open_session,
             )
 
-            session = open_session(make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT]))
-            transport: Transport = ZenohTransport(session, args.vehicle_id, "vehicle")
+            conf = make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT])
+            exposure = config_exposure(conf)
+            transport: Transport = ZenohTransport(open_session(conf), args.vehicle_id, "vehicle")
             where = f"zenoh wpt/v1/vehicle/{args.vehicle_id}"
         else:
             udp = UdpTransport(bind=bind, outputs=outs)
-            transport = udp
+            transport, exposure = udp, udp.exposure
             host, port = udp.local_address
             where = f"udp {host}:{port}"
     except (LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
+    if (warning := unsigned_exposure(exposure, key is not None)) is not None:
+        print(f"wpt-sim: warning: {warning}", file=sys.stderr)
     start = PlantState(
         t=args.boot_time, eta=(north, east, 0.0, 0.0, 0.0, 0.0), nu=(args.u0, 0, 0, 0, 0, 0)
     )

@@ -208,6 +208,7 @@ def _assert_flown(run: subprocess.Popen, out: str, sent: int) -> None:
 def test_a_signed_flight_over_udp_completes_under_fuzz(tmp_path: Path) -> None:
     key = tmp_path / "key"
     key.write_bytes(os.urandom(32))
+    key.chmod(0o600)  # a secret only its owner reads (keyfiles.check_private)
     sim_port, gcs_port = free_udp_port(), free_udp_port()
     sim = subprocess.Popen(
         [
@@ -297,6 +298,7 @@ def test_a_signed_flight_over_zenoh_completes_under_fuzz_and_flood(tmp_path: Pat
 
     key = tmp_path / "key"
     key.write_bytes(os.urandom(32))
+    key.chmod(0o600)  # a secret only its owner reads (keyfiles.check_private)
     cfg = client_config(tmp_path, "c", router)
     sim = subprocess.Popen(
         [

@@ -255,6 +255,7 @@ def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_not
 ) -> None:
     key = tmp_path / "key"
     key.write_text("correct horse battery staple")
+    key.chmod(0o600)  # a secret only its owner reads (keyfiles.check_private)
     s = start_sim("--signing-key", str(key))
     try:
         items = read_mission(MISSIONS / "case_study.plan").items
@@ -267,7 +268,7 @@ def test_signing_accepts_the_key_rejects_others_and_a_forged_timestamp_locks_not
             wait_heartbeat(lk, 3)
         lk.close()
         # a forged frame: signed with the wrong key and a timestamp far in the future
-        from wpt_service.wire.codec import load_signing_key
+        from wpt_service.wire.keyfiles import load_signing_key
 
         forger = MavCodec(255, 190, signing_key=b"\x01" * 32, now_unix=4e9)
         raw = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)

@@ -277,12 +277,13 @@ def test_malformed_payloads_are_dropped_and_counted(tmp_path: Path, router) -> N
 
 
 def test_signing_works_over_zenoh_as_over_udp(tmp_path: Path, router) -> None:
-    from wpt_service.wire.codec import load_signing_key
+    from wpt_service.wire.keyfiles import load_signing_key
     from wpt_service.wire.mission_protocol import MissionTransferError
 
     cfg = client_config(tmp_path, "s", router)
     key = tmp_path / "key"
     key.write_bytes(bytes(range(32)))
+    key.chmod(0o600)  # a secret only its owner reads (keyfiles.check_private)
     sim = start_sim(
         "--zenoh", "--vehicle-id", "s1", "--zenoh-config", str(cfg), "--signing-key", str(key)
     )
@@ -400,6 +401,7 @@ def _client(tmp: Path, name: str, endpoint: str, transport: dict) -> Path:
             }
         )
     )
+    p.chmod(0o600)  # it may hold a password: readable by its owner alone (keyfiles)
     return p
 
 
@@ -462,6 +464,7 @@ def test_user_password_a_wrong_password_is_refused(tmp_path: Path) -> None:
     port = free_tcp_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     (tmp_path / "users.txt").write_text("vehicle:v-secret\nservice:s-secret\n")
+    (tmp_path / "users.txt").chmod(0o600)
     router = _secured_router(
         tmp_path, endpoint, {"auth": {"usrpwd": {"dictionary_file": str(tmp_path / "users.txt")}}}
     )

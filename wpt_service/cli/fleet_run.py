@@ -24,8 +24,8 @@ from wpt_service.cmdline.args import BadInputError, check_output, wait_mode
 from wpt_service.cmdline.warmup import settle_heap
 from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.links.link import Waiter
-from wpt_service.wire.codec import load_signing_key
 from wpt_service.wire.fleet_file import FleetVehicle, read_fleet
+from wpt_service.wire.keyfiles import load_signing_key
 
 if TYPE_CHECKING:
     from wpt_service.service.daemon import Service

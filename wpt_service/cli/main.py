@@ -28,6 +28,7 @@ def commands() -> tuple[Callable[[Any], None], ...]:
         clear,
         compile,
         download,
+        keys,
         plot,
         router,
         run,
@@ -49,6 +50,7 @@ def commands() -> tuple[Callable[[Any], None], ...]:
         clear.register,
         run.register,
         router.register,
+        keys.register,
         plot.register,
     )
 

@@ -37,7 +37,7 @@ from wpt_service.cmdline.args import (
 )
 from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.wire.autopilots import PROFILES
-from wpt_service.wire.codec import load_signing_key
+from wpt_service.wire.keyfiles import load_signing_key
 from wpt_service.wire.missions import (
     read_mission,
 )

@@ -12,7 +12,7 @@ from wpt_service.cmdline.args import (
 )
 from wpt_service.links.registry import TRANSPORTS
 from wpt_service.wire.autopilots import PROFILES
-from wpt_service.wire.codec import load_signing_key
+from wpt_service.wire.keyfiles import load_signing_key
 
 
 def connect_vehicle(args: argparse.Namespace):

@@ -136,6 +136,14 @@ class UdpTransport:
     def local_address(self) -> Peer:
         return self.sock.getsockname()
 
+    @property
+    def exposure(self) -> str | None:
+        """Where peers beyond this host reach the link (None: loopback alone): a client's
+        vehicle, a server's bound address and its outputs."""
+        ends = [self.target] if self.target is not None else [self.local_address, *self.outputs]
+        far = [f"{h}:{p}" for h, p in ends if not _is_loopback(str(h))]
+        return ", ".join(far) or None
+
     def fileno(self) -> int:
         return self.sock.fileno()
 

@@ -43,6 +43,7 @@ from typing import TYPE_CHECKING
 import zenoh
 
 from wpt_service.wire.codec import LinkError, Peer
+from wpt_service.wire.keyfiles import check_zenoh_secrets
 
 if TYPE_CHECKING:
     from wpt_service.links.link import Transport
@@ -99,11 +100,13 @@ def make_config(
     """Zenoh's own JSON5 file if given; otherwise loopback-only peer defaults."""
     if config_file is not None:
         try:
-            return _bounded(zenoh.Config.from_file(str(config_file)))
+            conf = zenoh.Config.from_file(str(config_file))
         except Exception as exc:
             raise LinkError(
                 f"{config_file}: not a usable Zenoh config: {_zenoh_reason(exc)}"
             ) from None
+        check_zenoh_secrets(config_file, lambda key: _config_value(conf, key))
+        return _bounded(conf)
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps(mode))
     conf.insert_json5("scouting/multicast/enabled", "false")
@@ -127,6 +130,33 @@ def make_config(
 LATEST_VALUE_QUEUE = 16
 ZENOH_DEFAULT_QUEUE = 2
 _LATEST_VALUE_LANES = ("real_time", "data")
+
+
+def config_exposure(conf: zenoh.Config) -> str | None:
+    """The endpoints of a configuration that reach beyond this host (listen and connect,
+    TCP, TLS, UDP, QUIC, ...), and multicast scouting if on; None: loopback alone."""
+    far: list[str] = []
+    mode = _config_value(conf, "mode") or "peer"
+    for key in ("listen/endpoints", "connect/endpoints"):
+        if key.startswith("listen") and mode == "client":
+            continue  # a client listens on nothing
+        value = _config_value(conf, key)
+        endpoints = value.get(mode) if isinstance(value, dict) else value  # per mode, or one
+        for e in endpoints if isinstance(endpoints, list) else []:
+            host = str(e).partition("/")[2].partition("#")[0].rpartition(":")[0]
+            if host.strip("[]") not in ("localhost", "::1") and not host.startswith("127."):
+                far.append(str(e))
+    if _config_value(conf, "scouting/multicast/enabled") is not False:  # unset: Zenoh's on
+        far.append("multicast scouting")
+    return ", ".join(dict.fromkeys(far)) or None
+
+
+def _config_value(conf: zenoh.Config, key: str) -> object:
+    """A key's value in a loaded configuration; None where unset or unknown to this Zenoh."""
+    try:
+        return json.loads(conf.get_json(key))
+    except Exception:  # zenoh.ZError: a key this version does not have
+        return None
 
 
 def _bounded(conf: zenoh.Config) -> zenoh.Config:
@@ -262,6 +292,9 @@ class ZenohTransport:
         self.session, self.vehicle_id, self.role = session, vehicle_id, role
         #: close() closes the session too (False: the process's one session, shared by a fleet)
         self.owns_session = owns_session
+        #: where peers beyond this host reach the session (None: loopback alone), as its
+        #: configuration says (config_exposure); set by whoever made the session
+        self.exposure: str | None = None
         self.bad_encoding = 0
         self.oversized = 0  # samples larger than one MAVLink 2 frame: dropped, counted
         self.overflow = 0  # samples dropped because CHANNEL_CAPACITY were waiting (block mode)
@@ -636,7 +669,12 @@ def open_zenoh(url: str, options: LinkOptions) -> ZenohTransport:
     if url.partition(":")[0] != "zenoh" or not vehicle_id_ok(vehicle_id):
         raise LinkError(f"connection {url!r}: the vehicle id must be letters, digits, - or _")
     session, owns = options.session, options.session is None
+    exposure = None
     if owns:
-        session = open_session(make_config(options.zenoh_config, connect=[DEFAULT_ENDPOINT]))
+        conf = make_config(options.zenoh_config, connect=[DEFAULT_ENDPOINT])
+        exposure = config_exposure(conf)
+        session = open_session(conf)
     token = service_key(vehicle_id) if options.service else None
-    return ZenohTransport(session, vehicle_id, "client", token_key=token, owns_session=owns)
+    t = ZenohTransport(session, vehicle_id, "client", token_key=token, owns_session=owns)
+    t.exposure = exposure
+    return t

@@ -7,6 +7,7 @@ Every wait here is on an injected `Clock` (the system's by default).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol, TypeVar
@@ -15,6 +16,7 @@ from wpt_service.links.link import SPIN_S, SYSTEM_CLOCK, Clock, Link
 from wpt_service.links.registry import LinkOptions, open_transport
 from wpt_service.wire.codec import LinkError, MavCodec, Message, mavlink
 from wpt_service.wire.contract import GCS_COMPONENT, GCS_SYSTEM
+from wpt_service.wire.keyfiles import unsigned_exposure
 from wpt_service.wire.mission_protocol import MissionClient, MissionTransferError
 from wpt_service.wire.missions import MissionItem
 from wpt_service.wire.statustext import StatusTexts
@@ -23,6 +25,8 @@ from wpt_service.wire.statustext import StatusTexts
 #: 245:190, so a vehicle can tell wpt from the ground stations beside it (`--system-id`,
 #: `--component-id` change it). Component 191 is MAVLink's MAV_COMP_ID_ONBOARD_COMPUTER: wpt
 #: plays the vehicle's guidance computer.
+
+log = logging.getLogger("wpt")
 
 
 class VehicleNotFoundError(RuntimeError):
@@ -49,7 +53,11 @@ def open_link(
     """
     codec = MavCodec(system, component, signing_key)
     options = LinkOptions(zenoh_config=zenoh_config, service=service, session=session)
-    return Link(open_transport(url, options), codec, wait=wait)
+    transport = open_transport(url, options)
+    warning = unsigned_exposure(getattr(transport, "exposure", None), signing_key is not None)
+    if warning is not None:
+        log.warning("%s", warning)
+    return Link(transport, codec, wait=wait)
 
 
 def gcs_heartbeat() -> Message:

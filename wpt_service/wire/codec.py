@@ -16,11 +16,9 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported anywhere
 
-import hashlib
 import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import TypeAlias
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -35,23 +33,6 @@ SIGNING_EPOCH_OFFSET_S = 1420070400
 
 class LinkError(RuntimeError):
     """A transport that cannot be opened (bad URL, port in use, ...)."""
-
-
-def load_signing_key(path: str | Path) -> bytes:
-    """A 32-byte MAVLink 2 secret key: the file's SHA-256 if it is not exactly 32 bytes.
-
-    (MAVProxy derives keys from passphrases with SHA-256 the same way.)
-    """
-    try:
-        data = Path(path).read_bytes()
-    except OSError as exc:
-        raise LinkError(f"signing key {path}: cannot read: {exc.strerror or exc}") from None
-    if len(data) == 32:
-        return data
-    text = data.strip()
-    if not text:
-        raise LinkError(f"{path}: empty signing key file")
-    return hashlib.sha256(text).digest()
 
 
 class _SigningMAVLink(mavlink.MAVLink):
