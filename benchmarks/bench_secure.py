@@ -18,8 +18,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from tests.conftest import ROOT, start_sim
-from tests.secured import Deployment, start_router
+from tests.conftest import ROOT, start_router, start_sim
+from tests.secured import Deployment
 from wpt_service.wire.missions import read_mission
 
 CASE = ROOT / "missions" / "case_study.plan"
@@ -63,7 +63,7 @@ def configs(d: Deployment, setup: str) -> tuple[Path, Path, Path]:
 def fly(d: Deployment, setup: str) -> tuple[float, float, float]:
     """(real-time factor, vehicle's round trip p99 ms, service's p99 ms)."""
     router_cfg, vehicle_cfg, service_cfg = configs(d, setup)
-    router = start_router(router_cfg)
+    router = start_router("--zenoh-config", str(router_cfg))
     h = read_mission(CASE).home
     out = d.tmp / f"{setup}.json"
     try:

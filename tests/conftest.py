@@ -175,17 +175,27 @@ def client_config(tmp: Path, name: str, router_port: int) -> Path:
     return p
 
 
-@pytest.fixture
-def router():
-    port = free_tcp_port()
+def start_router(*args: str) -> subprocess.Popen:
+    """`wpt router ARGS...` (`--listen ENDPOINT` or `--zenoh-config FILE`), once it says it is
+    up; the caller ends it."""
     proc = subprocess.Popen(
-        [*WPT, "router", "--listen", f"tcp/127.0.0.1:{port}"],
+        [*WPT, "router", *args],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
     )
-    assert "router" in proc.stdout.readline()
+    line = proc.stdout.readline() if proc.stdout else ""
+    if "router" not in line or " up" not in line:
+        proc.kill()
+        raise AssertionError(f"wpt router did not start: {line}{proc.communicate()[0]}")
+    return proc
+
+
+@pytest.fixture
+def router():
+    port = free_tcp_port()
+    proc = start_router("--listen", f"tcp/127.0.0.1:{port}")
     yield port
     proc.send_signal(signal.SIGTERM)
     proc.wait(10)

@@ -48,19 +48,3 @@ class Deployment:
                 text = text.replace(old, new)
             p.write_text(text)
         return p
-
-
-def start_router(config: Path) -> subprocess.Popen:
-    """`wpt router --zenoh-config config`, once it says it is up (the caller ends it)."""
-    router = subprocess.Popen(
-        [*WPT, "router", "--zenoh-config", str(config)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    line = router.stdout.readline() if router.stdout else ""
-    if "router" not in line or " up" not in line:
-        router.kill()
-        raise AssertionError(f"wpt router did not start: {line}{router.communicate()[0]}")
-    return router

@@ -200,3 +200,21 @@ def test_a_signed_flight_leaves_its_key_in_no_output_json_or_tlog(tmp_path: Path
     assert tlog.stat().st_size > 100_000
     for blob in (tlog.read_bytes(), summary.read_bytes(), (r.stdout + r.stderr + out).encode()):
         assert secret not in blob and secret.hex().encode() not in blob
+
+
+def test_keys_certs_into_a_directory_it_cannot_make_says_so(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    r = wpt("keys", "certs", str(blocker / "pki"))
+    assert r.returncode == 2 and f"{blocker / 'pki'}: cannot create" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_the_image_build_context_leaves_keys_out() -> None:
+    """The build context is an allow-list of source folders; a key left inside one of them
+    (a developer's pki/, a *.key) is excluded all the same (docs/security.md)."""
+    lines = (ROOT / ".dockerignore").read_text().splitlines()
+    assert lines[lines.index("*") + 1].startswith("!"), "an allow-list after '*'"
+    assert "**/*.key" in lines and "**/pki/" in lines
+    last_allow = max(i for i, line in enumerate(lines) if line.startswith("!"))
+    assert lines.index("**/*.key") > last_allow  # after the allow-list, so it wins

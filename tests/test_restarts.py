@@ -28,6 +28,7 @@ from tests.conftest import (
     client_config,
     free_tcp_port,
     free_udp_port,
+    start_router,
     start_sim,
     wait_banner,
     wait_for_line,
@@ -44,16 +45,8 @@ START = ["--start", f"{HOME[0]!r},{HOME[1]!r}", "--u0", "1.5"]
 SPEED = "4"  # x real time: the case study in ~65 s
 
 
-def start_router(port: int) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [*WPT, "router", "--listen", f"tcp/127.0.0.1:{port}"],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    assert "router" in proc.stdout.readline()
-    return proc
+def router_on(port: int) -> subprocess.Popen:
+    return start_router("--listen", f"tcp/127.0.0.1:{port}")
 
 
 def wpt_run(*args: str) -> subprocess.Popen:
@@ -78,7 +71,7 @@ def test_a_zenoh_router_restarted_in_flight_fails_safe_then_the_mission_complete
     tmp_path: Path,
 ) -> None:
     port = free_tcp_port()
-    router = start_router(port)
+    router = router_on(port)
     vehicle_cfg = client_config(tmp_path, "vehicle", port)
     sim = start_sim(
         "--zenoh",
@@ -99,7 +92,7 @@ def test_a_zenoh_router_restarted_in_flight_fails_safe_then_the_mission_complete
         router.send_signal(signal.SIGKILL)
         router.wait(10)
         time.sleep(3.0)  # 12 s of vehicle time: past its 1 s setpoint failsafe
-        router = start_router(port)  # the same port: both clients reconnect by themselves
+        router = router_on(port)  # the same port: both clients reconnect by themselves
         out, _ = run.communicate(timeout=150)
         held = held_mission("zenoh:rr", str(client_config(tmp_path, "gcs", port)))
     finally:
@@ -122,7 +115,7 @@ def test_a_zenoh_router_that_stays_down_ends_the_run_by_name_at_the_link_timeout
     tmp_path: Path,
 ) -> None:
     port = free_tcp_port()
-    router = start_router(port)
+    router = router_on(port)
     sim = start_sim(
         "--zenoh",
         "--vehicle-id",

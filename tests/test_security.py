@@ -21,13 +21,15 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, WPT, SimProcess, start_sim
-from tests.secured import Deployment, start_router
+from tests.conftest import ROOT, WPT, SimProcess, start_router, start_sim
+from tests.secured import Deployment
 from wpt_service.wire.codec import MavCodec, mavlink
 
 pytestmark = pytest.mark.integration
 
 CASE = ROOT / "missions" / "case_study.plan"
+FRAME, WAYPOINT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_WAYPOINT
+WHERE = (0, 0, 0, 0, 634_400_000, 104_000_000, 5.0, 0)  # params 1-4, lat, lon (1e-7 deg), alt
 
 
 def wpt(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -37,7 +39,7 @@ def wpt(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
 @pytest.fixture
 def deployment(tmp_path: Path) -> Iterator[Deployment]:
     d = Deployment(tmp_path)
-    router = start_router(d.router_config)
+    router = start_router("--zenoh-config", str(d.router_config))
     try:
         yield d
     finally:
@@ -86,8 +88,9 @@ def test_a_client_that_does_not_present_itself_cannot_connect(
 
 
 def every_kind_of_frame(codec: MavCodec) -> list[bytes]:
-    """A frame of each kind that would change the vehicle: a setpoint, arming, a mode
-    change, a mission cleared and a new one begun, a parameter set, a stream switched off."""
+    """A frame of each kind that would change the vehicle: a setpoint, arming, a mode change
+    (by command and by SET_MODE), a mission cleared, one begun and an item of it, a parameter
+    set, a stream switched off."""
     m = mavlink
     msgs = [
         m.MAVLink_set_actuator_control_target_message(1, 0, 1, 1, [0.5] * 8),
@@ -97,6 +100,8 @@ def every_kind_of_frame(codec: MavCodec) -> list[bytes]:
         m.MAVLink_command_long_message(1, 1, m.MAV_CMD_DO_SET_MODE, 0, 1, 6, 0, 0, 0, 0, 0),
         m.MAVLink_mission_clear_all_message(1, 1, 0),
         m.MAVLink_mission_count_message(1, 1, 3, 0),
+        m.MAVLink_mission_item_int_message(1, 1, 0, FRAME, WAYPOINT, 0, 1, *WHERE),
+        m.MAVLink_set_mode_message(1, m.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 6),
         m.MAVLink_param_set_message(1, 1, b"WPT_MODEL", 1.0, m.MAV_PARAM_TYPE_REAL32),
         m.MAVLink_command_long_message(
             1, 1, m.MAV_CMD_SET_MESSAGE_INTERVAL, 0, m.MAVLINK_MSG_ID_ODOMETRY, -1, 0, 0, 0, 0, 0

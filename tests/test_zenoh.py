@@ -15,7 +15,15 @@ import numpy as np
 import pytest
 import zenoh
 
-from tests.conftest import ROOT, WPT, client_config, free_tcp_port, run_wpt, start_sim
+from tests.conftest import (
+    ROOT,
+    WPT,
+    client_config,
+    free_tcp_port,
+    run_wpt,
+    start_router,
+    start_sim,
+)
 from wpt_service.analysis.tlog import read_tlog
 from wpt_service.core.closed_loop import FlightSpec, run_closed_loop
 from wpt_service.core.controller import default_config
@@ -378,15 +386,7 @@ def _secured_router(tmp: Path, listen: str, transport: dict) -> subprocess.Popen
             }
         )
     )
-    proc = subprocess.Popen(
-        [*WPT, "router", "--zenoh-config", str(cfg)],
-        cwd=ROOT,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-    )
-    assert "router" in proc.stdout.readline()
-    return proc
+    return start_router("--zenoh-config", str(cfg))
 
 
 def _client(tmp: Path, name: str, endpoint: str, transport: dict) -> Path:

@@ -88,7 +88,10 @@ def make_deployment(
     files = [out / f"{n}.{ext}" for n in names for ext in ("pem", "key")]
     if not overwrite and (clash := [str(f) for f in files if f.exists()]):
         raise OpenSecretError(f"{clash[0]}: exists; keeping it (--force replaces it)")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(mode=0o700, parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OpenSecretError(f"{out}: cannot create: {exc.strerror or exc}") from None
     now = datetime.datetime.now(datetime.UTC)
     start, end = now - datetime.timedelta(minutes=5), now + datetime.timedelta(days=days)
 
@@ -174,5 +177,8 @@ def _write(
     out: Path, name: str, pem: bytes, key: EllipticCurvePrivateKey, overwrite: bool
 ) -> Issued:
     cert = out / f"{name}.pem"
-    cert.write_bytes(pem)
+    try:
+        cert.write_bytes(pem)
+    except OSError as exc:
+        raise OpenSecretError(f"{cert}: cannot write: {exc.strerror or exc}") from None
     return Issued(name, cert, write_private(out / f"{name}.key", _pem_key(key), overwrite))
