@@ -21,7 +21,7 @@ MAVPROXY_LOCK := requirements/mavproxy.txt
 LOCKED ?= 1
 UV_COMPILE = $(BIN)/uv pip compile --quiet --universal --python-version 3.11
 
-.PHONY: demo demo-offline test test-day test-fast test-nojit test-latest lock lint bench docker clean compile docs
+.PHONY: demo demo-offline test test-day test-long test-fast test-nojit test-latest lock lint bench docker clean compile docs
 
 $(STAMP): pyproject.toml $(LOCK)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
@@ -86,7 +86,7 @@ demo-offline: $(KERNELS)
 test: $(KERNELS) $(MAVPROXY)
 	$(MAKE) --no-print-directory lint
 	$(MAKE) --no-print-directory docs
-	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "not day"
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "not day and not long"
 	$(MAKE) --no-print-directory test-nojit
 
 # the whole suite against the newest releases of every dependency, in its own environment
@@ -94,6 +94,10 @@ test: $(KERNELS) $(MAVPROXY)
 # the day-long lockstep flights (tests/test_day_at_sea.py: UDP and Zenoh), after make test in CI
 test-day: $(KERNELS)
 	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m day
+
+# the tests of minutes each (restarts in flight, ...): CI runs them after make test
+test-long: $(KERNELS) $(MAVPROXY)
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "long and not day"
 
 test-latest:
 	$(MAKE) --no-print-directory test VENV=.venv-latest LOCKED=0

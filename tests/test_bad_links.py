@@ -26,6 +26,7 @@ def _wpt(*args: str, timeout: float) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.integration
+@pytest.mark.long  # ~135 s: make test-long
 def test_the_case_study_completes_over_a_lossy_jittery_link(tmp_path: Path) -> None:
     """5 % loss, 1 % duplication, 2 % reordering and 50 ms +- 20 ms of delay each way (at
     twice real time: the vehicle's clock sees 100 +- 40 ms a way)."""

@@ -16,7 +16,7 @@ from benchmarks.study_matrix import CASE, Cell, cells, fly_matrix, max_cross_tra
 from tests.conftest import time_limit
 from wpt_service.core.model import load_vehicle
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.long]  # ~150 s: make test-long
 
 #: the cells a vehicle's envelope refuses: lauv's top speed (1.79 m/s) is below the case
 #: study's 2 m/s

@@ -37,7 +37,7 @@ from wpt_service.service.connection import download, open_link, wait_heartbeat
 from wpt_service.wire.mission_protocol import same_items
 from wpt_service.wire.missions import read_mission
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.long]  # ~3 min: make test-long
 
 CASE = ROOT / "missions" / "case_study.plan"
 HOME = read_mission(CASE).home
