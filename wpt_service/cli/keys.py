@@ -25,7 +25,12 @@ def cmd_keys_new(args: argparse.Namespace) -> int:
 
 
 def cmd_keys_certs(args: argparse.Namespace) -> int:
-    from wpt_service.wire.certificates import DEFAULT_CLIENTS, DEFAULT_HOSTS, make_deployment
+    from wpt_service.wire.certificates import (
+        CA_NAME,
+        DEFAULT_CLIENTS,
+        DEFAULT_HOSTS,
+        make_deployment,
+    )
 
     clients = tuple(args.client) if args.client else DEFAULT_CLIENTS
     hosts = tuple(args.host) if args.host else DEFAULT_HOSTS
@@ -35,7 +40,8 @@ def cmd_keys_certs(args: argparse.Namespace) -> int:
         role = {"ca": "the CA", "router": f"the router, for {', '.join(hosts)}"}.get(
             i.name, "a client"
         )
-        print(f"  {i.certificate.name} + {i.key.name}: {role} (CN {i.name})")
+        cn = CA_NAME if i.name == "ca" else i.name
+        print(f"  {i.certificate.name} + {i.key.name}: {role} (CN {cn})")
     print(
         "  docs/security.md shows the router's and the clients' Zenoh configuration; "
         f"valid for {args.days} days"

@@ -28,6 +28,7 @@ DEFAULT_CLIENTS = ("vehicle-1", "service-1", "ground-station")
 #: names the router's certificate is valid for by default (its subjectAltName)
 DEFAULT_HOSTS = ("localhost", "127.0.0.1")
 DEFAULT_DAYS = 30
+CA_NAME = "wpt deployment CA"  # the CA's common name
 
 
 @dataclass(frozen=True)
@@ -118,9 +119,9 @@ def make_deployment(
         return b.sign(issuer_key, hashes.SHA256()).public_bytes(serialization.Encoding.PEM)
 
     ca_key = _key()
-    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "wpt deployment CA")])
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, CA_NAME)])
     ca_pem = build(
-        "wpt deployment CA",
+        CA_NAME,
         ca_key,
         ca_name,
         ca_key,
