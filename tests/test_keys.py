@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from tests.conftest import ROOT, WPT, WPT_SIM, free_udp_port
-from wpt_service.links.udp import UdpTransport
+from wpt_service.links.udp import UdpTransport, exposure_of
 from wpt_service.links.zenoh_link import config_exposure, make_config
 from wpt_service.wire.keyfiles import (
     OpenSecretError,
@@ -137,8 +137,10 @@ def test_a_zenoh_config_naming_a_private_key_others_can_read_is_refused(tmp_path
 def test_exposure_is_what_reaches_beyond_this_host() -> None:
     assert UdpTransport(bind=("127.0.0.1", 0)).exposure is None
     assert UdpTransport(target=("127.0.0.1", 9)).exposure is None
-    assert UdpTransport(bind=("0.0.0.0", 0)).exposure.startswith("0.0.0.0:")
-    assert UdpTransport(target=("10.1.2.3", 9)).exposure == "10.1.2.3:9"
+    # the addresses judged without binding them (tests bind loopback alone)
+    assert exposure_of([("0.0.0.0", 14550)]) == "0.0.0.0:14550"
+    assert exposure_of([("127.0.0.1", 1), ("10.1.2.3", 9)]) == "10.1.2.3:9"
+    assert exposure_of([("localhost", 1)]) is None
     assert config_exposure(make_config(listen=["tcp/127.0.0.1:7447"])) is None
     far = config_exposure(make_config(listen=["tcp/0.0.0.0:7447"], connect=["tls/[::1]:1"]))
     assert far == "tcp/0.0.0.0:7447"
@@ -147,29 +149,22 @@ def test_exposure_is_what_reaches_beyond_this_host() -> None:
     assert "MAVLink signing is off" in unsigned_exposure("0.0.0.0:1", signed=False)
 
 
-def test_wpt_sim_on_every_interface_without_signing_warns_once(tmp_path: Path) -> None:
+def test_wpt_sim_reachable_beyond_the_host_without_signing_warns_once(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """wpt-sim in this process, bound to loopback, with the link made to say it reaches beyond
+    the host (as a bind on 0.0.0.0 would: tests bind 127.0.0.1 alone)."""
+    from sim_vehicle.cli import main
+
+    monkeypatch.setattr(UdpTransport, "exposure", property(lambda self: "0.0.0.0:14550"))
     key = tmp_path / "key"
     assert wpt("keys", "new", str(key)).returncode == 0
-    port = free_udp_port()
-    for extra, warned in (([], True), (["--signing-key", str(key)], False)):
-        r = subprocess.run(
-            [
-                *WPT_SIM,
-                "--mavlink",
-                f"0.0.0.0:{port}",
-                "--duration",
-                "0.5",
-                "--speed",
-                "10",
-                *extra,
-            ],
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert r.stderr.count("MAVLink signing is off") == (1 if warned else 0), r.stderr
+    for extra, warned in (([], 1), (["--signing-key", str(key)], 0)):
+        args = ["--mavlink", f"127.0.0.1:{free_udp_port()}", "--duration", "0.5", "--speed", "10"]
+        assert main([*args, *extra]) == 0
+        err = capsys.readouterr().err
+        assert err.count("reachable beyond this host (0.0.0.0:14550)") == warned, err
+        assert err.count("MAVLink signing is off") == warned, err
 
 
 def test_a_signed_flight_leaves_its_key_in_no_output_json_or_tlog(tmp_path: Path) -> None:

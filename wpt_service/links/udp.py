@@ -53,6 +53,12 @@ def _is_loopback(host: str) -> bool:
         return False
 
 
+def exposure_of(ends: Iterable[Peer]) -> str | None:
+    """The addresses among `ends` that are not on loopback, as one text (None: none)."""
+    far = [f"{h}:{p}" for h, p in ends if not _is_loopback(str(h))]
+    return ", ".join(far) or None
+
+
 def _bind_problem(bind: Peer, exc: OSError) -> str:
     """Why a UDP port could not be bound, and what to do when another process holds it."""
     where = f"{bind[0] or '0.0.0.0'}:{bind[1]}"
@@ -141,8 +147,7 @@ class UdpTransport:
         """Where peers beyond this host reach the link (None: loopback alone): a client's
         vehicle, a server's bound address and its outputs."""
         ends = [self.target] if self.target is not None else [self.local_address, *self.outputs]
-        far = [f"{h}:{p}" for h, p in ends if not _is_loopback(str(h))]
-        return ", ".join(far) or None
+        return exposure_of(ends)
 
     def fileno(self) -> int:
         return self.sock.fileno()

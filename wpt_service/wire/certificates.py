@@ -79,7 +79,7 @@ def make_deployment(
     NAME.pem/NAME.key for each client (a client certificate, common name NAME), valid for
     `days`. Nothing is written if any of the files exists (unless `overwrite`)."""
     from cryptography import x509
-    from cryptography.hazmat.primitives import hashes
+    from cryptography.hazmat.primitives import hashes, serialization
     from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
     out = Path(directory)
@@ -114,8 +114,6 @@ def make_deployment(
         )
         for ext, critical in extensions:
             b = b.add_extension(ext, critical=critical)
-        from cryptography.hazmat.primitives import serialization
-
         return b.sign(issuer_key, hashes.SHA256()).public_bytes(serialization.Encoding.PEM)
 
     ca_key = _key()
