@@ -1,7 +1,8 @@
 """The package layers, enforced by walking every module's imports (AST, no import needed).
 
 core (the math) <- wire (MAVLink contract, mission files, geodesy) <- links (UDP, Zenoh)
-<- service (wpt run) and analysis (summaries, tlogs, plots) <- cli. The simulator
+<- service (wpt run) and analysis (summaries, tlogs, plots) <- cli; view (Foxglove and
+MCAP) sits on core and wire, below the service, the commands and the simulator. The simulator
 (sim_vehicle) builds on core, wire and links (and analysis' summaries), never on the service or
 the `wpt` commands: what both command lines share lives in cmdline, below both. The service
 never imports the simulator.
@@ -40,6 +41,7 @@ FORBIDDEN = {
     "wpt_service.core": (
         "wpt_service.wire",
         "wpt_service.links",
+        "wpt_service.view",
         "wpt_service.service",
         "wpt_service.analysis",
         "wpt_service.cli",
@@ -47,24 +49,39 @@ FORBIDDEN = {
     ),
     "wpt_service.wire": (
         "wpt_service.links",
+        "wpt_service.view",
         "wpt_service.service",
         "wpt_service.analysis",
         "wpt_service.cli",
         "sim_vehicle",
     ),
     "wpt_service.links": (
+        "wpt_service.view",
         "wpt_service.service",
         "wpt_service.analysis",
         "wpt_service.cli",
         "sim_vehicle",
     ),
     "wpt_service.cmdline": (
+        "wpt_service.view",
         "wpt_service.service",
         "wpt_service.analysis",
         "wpt_service.cli",
         "sim_vehicle",
     ),
-    "wpt_service.analysis": ("wpt_service.service", "wpt_service.cli", "sim_vehicle"),
+    "wpt_service.analysis": (
+        "wpt_service.view",
+        "wpt_service.service",
+        "wpt_service.cli",
+        "sim_vehicle",
+    ),
+    "wpt_service.view": (
+        "wpt_service.links",
+        "wpt_service.service",
+        "wpt_service.analysis",
+        "wpt_service.cli",
+        "sim_vehicle",
+    ),
     "wpt_service.service": ("wpt_service.cli", "sim_vehicle"),
     "wpt_service.cli": ("sim_vehicle",),
     "sim_vehicle": ("wpt_service.service", "wpt_service.cli"),

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from wpt_service.core.guidance import Waypoint
-from wpt_service.core.input_file import path_problem
+from wpt_service.core.input_file import readable_problem
 from wpt_service.wire.codec import mavlink  # (also sets MAVLINK20 before mavutil)
 from wpt_service.wire.contract import InvalidSampleError, sample_from_odometry
 from wpt_service.wire.mission_protocol import item_from_msg
@@ -78,14 +78,9 @@ def read_tlog(path: str | Path) -> dict:
 
 def _check_readable(path: Path) -> None:
     """TlogError unless `path` is a regular file we can open."""
-    problem = path_problem(path)  # pymavlink would take any other name for a serial port
+    problem = readable_problem(path)  # pymavlink would take any other name for a serial port
     if problem is not None:
         raise TlogError(f"{path}: {problem}")
-    try:
-        with path.open("rb"):
-            pass
-    except OSError as exc:
-        raise TlogError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
 def desired_speed(

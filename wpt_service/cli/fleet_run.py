@@ -62,6 +62,18 @@ def _check_args(args: argparse.Namespace) -> None:
             "--wait spin: a fleet's flying vehicles are served by one loop that blocks until "
             "any of them has input (--wait block)"
         )
+    if args.foxglove is not None:
+        raise BadInputError(
+            "--foxglove with --fleet: the viewer shows one flight; run wpt run without "
+            "--fleet, or wpt-sim --foxglove for a vehicle of the fleet"
+        )
+    logs = args.log or []
+    if len(logs) > 1 or any(p.suffix.lower() == ".mcap" for p in logs):
+        raise BadInputError(
+            "--log with --fleet: one FILE.tlog naming {id} (an .mcap records one flight: "
+            "wpt run without --fleet)"
+        )
+    args.log = logs[0] if logs else None
     if args.log is not None and LOG_FIELD not in str(args.log):
         raise BadInputError(
             f"--log {args.log}: with --fleet the name must hold {LOG_FIELD}, replaced by each "

@@ -29,6 +29,7 @@ def commands() -> tuple[Callable[[Any], None], ...]:
         compile,
         download,
         keys,
+        log,
         plot,
         router,
         run,
@@ -52,6 +53,7 @@ def commands() -> tuple[Callable[[Any], None], ...]:
         router.register,
         keys.register,
         plot.register,
+        log.register,
     )
 
 

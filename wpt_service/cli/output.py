@@ -127,12 +127,21 @@ def exit_status_of(exc: Exception) -> int | None:
     from wpt_service.cmdline.args import BadInputError
     from wpt_service.core.model_names import VehicleFileError
     from wpt_service.service.connection import VehicleNotFoundError
+    from wpt_service.view.errors import ConvertError, ViewError
     from wpt_service.wire.codec import LinkError
     from wpt_service.wire.fleet_file import FleetFileError
     from wpt_service.wire.mission_protocol import MissionTransferError
     from wpt_service.wire.missions import MissionFileError
 
-    bad_input = (VehicleFileError, MissionFileError, FleetFileError, LinkError, BadInputError)
+    bad_input = (
+        VehicleFileError,
+        MissionFileError,
+        FleetFileError,
+        LinkError,
+        BadInputError,
+        ViewError,
+        ConvertError,
+    )
     if isinstance(exc, bad_input):
         return EXIT_BAD_INPUT
     if isinstance(exc, MissionTransferError):

@@ -30,9 +30,11 @@ from wpt_service.cli.output import (
 from wpt_service.cli.signals import StoppedBySignal, raise_interrupted
 from wpt_service.cli.vehicle_link import add_connection_args
 from wpt_service.cmdline.args import (
+    add_foxglove_arg,
     add_vehicle_arg,
     add_wait_arg,
     check_output,
+    split_logs,
     wait_mode,
 )
 from wpt_service.core.model_names import DEFAULT_VEHICLE
@@ -45,6 +47,7 @@ from wpt_service.wire.missions import (
 if TYPE_CHECKING:
     from wpt_service.service.base import ServiceBase
     from wpt_service.service.daemon import Service
+    from wpt_service.view.flight_view import FlightView
 
 #: the service `wpt run` starts: a flight (`Service`) or a dry run (`DryRun`)
 S = TypeVar("S", bound="ServiceBase")
@@ -94,9 +97,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         service.finish()
         raise
     finally:
-        service.link.close()
-        if tlog is not None:
-            tlog.close()
+        _close_outputs(service, tlog)
     _report_run(args, _in_plan_frame(service.summary(), args.mission, service.origin))
     if ended is not None:
         print(f"wpt: {ended}", file=sys.stderr)
@@ -196,9 +197,7 @@ def _dry_run(args: argparse.Namespace) -> int:
         print(bad or f"wpt: dry run: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT if bad else EXIT_TRANSFER_FAILED
     finally:
-        service.link.close()
-        if tlog is not None:
-            tlog.close()
+        _close_outputs(service, tlog)
     for f in findings:
         print(f"wpt: dry run: {f}", file=sys.stderr)
     if findings:
@@ -220,7 +219,9 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     )
 
     check_output(args.json, "--json", (".json",))
-    check_output(args.log, "--log", (".tlog",))
+    tlog_path, mcap_path = split_logs(args.log)
+    check_output(tlog_path, "--log", (".tlog",))
+    check_output(mcap_path, "--log", (".mcap",))
     conf = resolve(args)
     veh = load_vehicle(args.vehicle or DEFAULT_VEHICLE)
     mission = read_mission(args.mission) if args.mission else None
@@ -234,16 +235,25 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
     from wpt_service.cmdline.warmup import settle_heap
 
     settle_heap()
-    link = open_link(
-        args.connect,
-        key,
-        zenoh_config=args.zenoh_config,
-        service=True,
-        system=args.system_id,
-        component=args.component_id,
-        wait=wait_mode(args),
-    )
-    tlog = open(args.log, "wb") if args.log else None  # noqa: SIM115 - cmd_run closes it
+    # the viewer before the link: a port in use stops the run before the vehicle hears of it
+    view = None
+    if mcap_path is not None or args.foxglove is not None:
+        view = _open_view(args, veh, mcap_path)
+    try:
+        link = open_link(
+            args.connect,
+            key,
+            zenoh_config=args.zenoh_config,
+            service=True,
+            system=args.system_id,
+            component=args.component_id,
+            wait=wait_mode(args),
+        )
+    except BaseException:
+        if view is not None:
+            view.close(keep=False)
+        raise
+    tlog = open(tlog_path, "wb") if tlog_path else None  # noqa: SIM115 - cmd_run closes it
     link.tlog = tlog
     print(describe_estimator(conf), flush=True)
     service = kind(
@@ -263,7 +273,35 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
         rally=mission.rally if mission else (),
         out=lambda s: print(s, flush=True),
     )
+    if view is not None:
+        service.show_in(view)
     return service, tlog
+
+
+def _open_view(args: argparse.Namespace, veh: Any, mcap: Path | None) -> FlightView:
+    """The flight's viewer: --foxglove's live server and/or the MCAP of --log (the caller
+    closes it)."""
+    from wpt_service.view.flight_view import FlightView
+
+    view = FlightView(
+        limits=(veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle),
+        server=args.foxglove,
+        record=mcap,
+        name=f"wpt run ({veh.name})",
+    )
+    if args.foxglove is not None:
+        host, _ = args.foxglove
+        print(f"foxglove: serving the flight on ws://{host}:{view.port}", flush=True)
+    return view
+
+
+def _close_outputs(service: ServiceBase, tlog: BinaryIO | None) -> None:
+    """The link, the .tlog and the viewer (its MCAP finished under its final name)."""
+    service.link.close()
+    if tlog is not None:
+        tlog.close()
+    if service.view is not None:
+        service.view.close()
 
 
 def _stop_on_signals(service: Service) -> list[int]:
@@ -387,9 +425,13 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--log",
         type=Path,
-        metavar="FILE.tlog",
-        help="log every MAVLink message in and out (MAVExplorer/pymavlink format)",
+        action="append",
+        metavar="FILE.tlog|FILE.mcap",
+        help="FILE.tlog: every MAVLink message in and out (MAVExplorer/pymavlink format); "
+        "FILE.mcap: the flight's Foxglove channels (the channels of --foxglove, every "
+        "control cycle; docs/foxglove.md); give both for both",
     )
+    add_foxglove_arg(p, "the flight (pose, mission, controller, actuators, log)")
     add_wait_arg(p)
     add_json_arg(p)
     p.add_argument("-v", "--verbose", action="store_true")

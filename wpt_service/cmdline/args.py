@@ -244,3 +244,57 @@ def check_output(
         raise BadInputError(f"{what} {path}: cannot write: {exc.strerror or exc}") from None
     if not existed:
         path.unlink()
+
+
+#: `--foxglove` with no value: Foxglove's own default port, on this host only
+FOXGLOVE_DEFAULT = ("127.0.0.1", 8765)
+
+
+def foxglove_endpoint(text: str) -> tuple[str, int]:
+    """argparse type: HOST:PORT (or PORT, on 127.0.0.1) for `--foxglove`."""
+    host, sep, port = text.rpartition(":")
+    if not sep:
+        host, port = FOXGLOVE_DEFAULT[0], text
+    host = host.strip("[]") or FOXGLOVE_DEFAULT[0]
+    try:
+        number_ = int(port)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"--foxglove: expected HOST:PORT or PORT, got {text!r}"
+        ) from None
+    if not 0 <= number_ <= 65535:
+        raise argparse.ArgumentTypeError(f"--foxglove: port {number_} is not 0..65535")
+    return host, number_
+
+
+def add_foxglove_arg(p: argparse.ArgumentParser, what: str) -> None:
+    """`--foxglove [HOST:PORT]`: serve `what` live to the Foxglove app."""
+    host, port = FOXGLOVE_DEFAULT
+    p.add_argument(
+        "--foxglove",
+        nargs="?",
+        const=FOXGLOVE_DEFAULT,
+        default=None,
+        type=foxglove_endpoint,
+        metavar="HOST:PORT",
+        help=f"serve {what} live to the Foxglove app (Open connection, Foxglove WebSocket, "
+        f"ws://HOST:PORT; docs/foxglove.md) on {host}:{port} when given no value; port 0: "
+        "any free port, printed at start. Unauthenticated and unencrypted: keep it on "
+        "127.0.0.1 or a trusted network",
+    )
+
+
+def split_logs(logs: list[Path] | None) -> tuple[Path | None, Path | None]:
+    """`--log` given once or twice: (the .tlog, the .mcap), each at most once."""
+    tlog = mcap = None
+    for path in logs or ():
+        suffix = path.suffix.lower()
+        if suffix not in (".tlog", ".mcap"):
+            raise BadInputError(f"--log {path}: expected a file name ending in .tlog or .mcap")
+        if (tlog if suffix == ".tlog" else mcap) is not None:
+            raise BadInputError(f"--log {path}: a second {suffix} log (give one of each at most)")
+        if suffix == ".tlog":
+            tlog = path
+        else:
+            mcap = path
+    return tlog, mcap

@@ -65,6 +65,19 @@ def path_problem(path: Path) -> str | None:
     return f"is {kind}, not a regular file"
 
 
+def readable_problem(path: Path) -> str | None:
+    """`path_problem`, or why the file cannot be opened for reading; None if it can."""
+    problem = path_problem(path)  # pymavlink would take any other name for a serial port
+    if problem is not None:
+        return problem
+    try:
+        with path.open("rb"):
+            pass
+    except OSError as exc:
+        return f"cannot read: {exc.strerror or exc}"
+    return None
+
+
 def read_bytes(
     path: Path,
     what: str,

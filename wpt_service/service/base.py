@@ -62,6 +62,8 @@ from wpt_service.wire.vehicle_model import model_of
 if TYPE_CHECKING:
     import numpy as np
 
+    from wpt_service.view.flight_view import FlightView
+
 log = logging.getLogger("wpt")
 
 #: latencies a status line's p99 is taken from at most (a uniform sample of its window's)
@@ -182,6 +184,9 @@ class ServiceBase:
         self._cpu0 = 0.0  # process CPU time when the statistics began
         self._next_gcs_hb = 0.0  # when our next HEARTBEAT is due (wall clock)
         self._last_rx = 0.0  # when input last came (wall clock)
+        #: the flight's viewer (Foxglove live and/or MCAP; view/flight_view.py), or None
+        self.view: FlightView | None = None
+        self._view_mission = False  # the mission shown to the viewer
 
     def stop(self) -> None:
         self._stop = True
@@ -265,6 +270,8 @@ class ServiceBase:
         kind = msg.get_type()
         self._last_frame_wall = self.clock.now()
         if kind == "HEARTBEAT":
+            if self.view is not None:
+                self._note_mode(self._heartbeat, msg)
             self._heartbeat = msg
             self._judge_mission(msg)
         elif kind in ("AUTOPILOT_VERSION", "PARAM_EXT_VALUE"):
@@ -279,9 +286,37 @@ class ServiceBase:
         elif kind == "MISSION_CURRENT":
             self._observe_mission_count(msg)
         elif kind == "STATUSTEXT":
-            text = self._texts.feed(msg)
-            if text is not None:
-                log.info("vehicle: %s", text)
+            self._observe_text(msg)
+
+    def show_in(self, view: FlightView) -> None:
+        """Show the flight in `view` (Foxglove live, MCAP): its cycles, mode changes, the
+        vehicle's STATUSTEXTs and every line `out` prints, on the vehicle's clock."""
+        self.view = view
+        out = self.out
+        self.out = view.tee(out)
+        view.vehicle_time = lambda: self._latest_stamp * 1e-6 if self._latest_stamp else None
+
+    def _observe_text(self, msg: Message) -> None:
+        """A STATUSTEXT (its chunks put together): logged, and to the viewer."""
+        text = self._texts.feed(msg)
+        if text is not None:
+            log.info("vehicle: %s", text)
+            if self.view is not None:
+                self.view.note(text, msg.severity, name="vehicle")
+
+    def _note_mode(self, before: Message | None, hb: Message) -> None:
+        """A change of the vehicle's mode or arming, to the viewer's log."""
+        armed = bool(hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if before is not None:
+            was = bool(before.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            if (before.custom_mode, was) == (hb.custom_mode, armed):
+                return
+        assert self.view is not None
+        self.view.note(
+            f"vehicle mode {self.profile.mode_name(hb.custom_mode)}, "
+            f"{'armed' if armed else 'disarmed'}",
+            name="vehicle",
+        )
 
     def _observe_identity(self, msg: Message) -> None:
         """What the vehicle says it is: its AUTOPILOT_VERSION, its model (WPT_MODEL)."""

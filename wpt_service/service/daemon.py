@@ -40,7 +40,7 @@ from dataclasses import replace
 import numpy as np
 
 from wpt_service.analysis.recording import percentile, summarize
-from wpt_service.core.autopilot import NEUTRAL, StepResult, autopilot_step
+from wpt_service.core.autopilot import NEUTRAL, Saturation, StepResult, autopilot_step
 from wpt_service.core.closed_loop import Series, SimResult, Trace
 from wpt_service.core.estimator import estimate
 from wpt_service.core.model import state_problem
@@ -67,6 +67,8 @@ from wpt_service.service.settings import (
     Phase,
 )
 from wpt_service.service.setup import SetupPhase
+from wpt_service.view.cycle import Cycle
+from wpt_service.view.geometry import circle_zone
 from wpt_service.wire.autopilots.profile import ACTUATORS, VELOCITY
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import (
@@ -186,6 +188,8 @@ class Service(SetupPhase):
             self._status_latency.append(sent - received_wall)
             self._status(sample.t)
         self._record(sample, res)
+        if self.view is not None and self.view.due(sample.t):
+            self._show(sample, res)
         if res.event is not None:
             self._on_reached(res, sample)
         if res.complete:
@@ -195,6 +199,39 @@ class Service(SetupPhase):
         if sample.t >= self._next_debug and res.law is not None and res.los is not None:
             self._next_debug = sample.t + DEBUG_PERIOD_S
             self._debug(sample, res, stamp)
+
+    def _show(self, sample: VehicleSample, res: StepResult) -> None:
+        """The control cycle to the viewer (`view`): the mission first, at the first cycle."""
+        view = self.view
+        assert view is not None
+        if not self._view_mission:
+            self._view_mission = True
+            fence = self.envelope.fence if self.envelope is not None else None
+            zones: list = [] if fence is None else list(fence.polygons)
+            if fence is not None:
+                zones += [circle_zone(inc, c, r) for inc, c, r in fence.circles]
+            view.mission(sample.eta, self.waypoints, zones, self.origin, sample.t)
+        law, los, c = res.law, res.los, res.command
+        sat = res.saturation if law is not None else Saturation()
+        index = len(self.waypoints) if res.complete else res.state.guidance.index
+        view.cycle(
+            Cycle(
+                t=sample.t,
+                eta=sample.eta,
+                waypoint=index,
+                u=sample.nu[0],
+                u_d=self.waypoints[min(index, len(self.waypoints) - 1)].speed,
+                actuators=(c.rpm, c.rudder, c.dive),
+                saturated=(sat.thrust, sat.rudder, sat.dive),
+                w_hat=tuple(self.ap.controller.w_hat),
+                e=None if los is None else los.e,
+                theta_d=None if los is None else los.theta_d,
+                psi_d=None if los is None else los.psi_d,
+                z1=None if law is None else tuple(law.z1.tolist()),
+                z2=None if law is None else tuple(law.z2.tolist()),
+                v2=None if law is None else law.v2,
+            )
+        )
 
     def _status(self, t: float) -> None:
         """Every settings.status_every of vehicle time in flight, a line: the way-point, the
@@ -374,6 +411,7 @@ class Service(SetupPhase):
             self._enter(Phase.FINISHING)
             self.finish()
             self._enter(Phase.DONE)
+            self._note_end()
         if self.ended is not None and not self.complete:
             error = (
                 SafetyBreachError
@@ -384,6 +422,16 @@ class Service(SetupPhase):
             )
             raise error(self.ended)
         return self.complete
+
+    def _note_end(self) -> None:
+        """The flight's end in the viewer's log."""
+        if self.view is None:
+            return
+        if self.complete:
+            self.view.note(f"mission complete: {len(self.events)}/{len(self.waypoints)} way-points")
+        else:
+            why = self.ended or "stopped before the mission completed"
+            self.view.note(f"flight ended: {why}", mavlink.MAV_SEVERITY_ERROR)
 
     def fly(self) -> None:
         """Control instants until the mission completes, the flight ends or stop() is called;
@@ -463,6 +511,11 @@ class Service(SetupPhase):
             self._continuous = False
         if stale >= max(self.settings.stale_after, 2 * self._stale_logged):
             log.warning("telemetry stale for %.2f s: neutral setpoints", stale)
+            if self.view is not None:
+                self.view.note(
+                    f"failsafe: telemetry stale for {stale:.2f} s: neutral setpoints",
+                    mavlink.MAV_SEVERITY_WARNING,
+                )
             self._stale_logged = stale
             self.send_setpoint(NEUTRAL, 0)
             if stale >= REREQUEST_AFTER_S:  # the stream may have been stopped: ask again

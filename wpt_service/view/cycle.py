@@ -1,0 +1,30 @@
+"""`Cycle`: what the viewer shows of one control instant (no Foxglove import: the service
+builds one without loading the SDK until a viewer is asked for)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Cycle:
+    """What the viewer shows of one control instant. Angles rad, speeds m/s, forces N, moments
+    N m; the law's internals None where the source does not have them (a replay of a
+    recorded trace, the simulator)."""
+
+    t: float  # vehicle time, s
+    eta: tuple[float, ...]  # (n, e, d, phi, theta, psi)
+    waypoint: int  # the active way-point (len(waypoints): done)
+    u: float
+    u_d: float
+    actuators: tuple[float, float, float]  # rpm, rudder, dive planes (rad)
+    saturated: tuple[bool, bool, bool] = (False, False, False)
+    w_hat: tuple[float, ...] = (0.0,) * 6
+    w: tuple[float, ...] | None = None  # the true disturbance, where the simulator knows it
+    e: float | None = None
+    theta_d: float | None = None
+    psi_d: float | None = None
+    z1: tuple[float, ...] | None = None
+    z2: tuple[float, ...] | None = None
+    v2: float | None = None
+    source: str = "command"  # the actuators commanded ("command") or their state ("actual")

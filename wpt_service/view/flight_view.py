@@ -1,0 +1,332 @@
+"""`FlightView`: a flight's channels, served live to Foxglove and/or recorded to MCAP.
+
+The live server and the recording are two Foxglove contexts with the same channels. The
+recording takes every control cycle (pose, controller, actuators) on the vehicle's clock; the
+live server is throttled on the wall clock (LIVE_HZ, SCENE_HZ), so a flight in lockstep at
+40x real time sends a client no more than a real-time one. The SDK queues each client's
+messages (MESSAGE_BACKLOG, the oldest dropped when full) and sends them on its own threads:
+a slow or stalled client never blocks the loop.
+
+The MCAP is written under a temporary name beside the final one and renamed when it is
+closed, so a run that dies never leaves a partial MCAP under the final name.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import foxglove
+from foxglove import Channel, Context, Schema
+from foxglove.channels import (
+    FrameTransformChannel,
+    LocationFixChannel,
+    LogChannel,
+    PoseInFrameChannel,
+    SceneUpdateChannel,
+)
+
+from wpt_service.core.guidance import Waypoint
+from wpt_service.view import scene, topics
+from wpt_service.view.cycle import Cycle
+from wpt_service.view.errors import ViewError
+from wpt_service.view.geometry import nanoseconds
+
+LIVE_HZ = 30.0  # the pose, controller and actuators to a live client at most this often (wall)
+SCENE_HZ = 20.0  # the LOS line to a live client at most this often (wall)
+REFRESH_S = 1.0  # the fixed frame and the mission again for a client that joined late (wall)
+FIX_PERIOD_S = 0.5  # LocationFix at most this often (vehicle time; ~0.1 ms each, pymap3d)
+RECORD_SCENE_PERIOD_S = 0.2  # the LOS line in the recording (vehicle time)
+MESSAGE_BACKLOG = 256  # messages queued per live client before the oldest are dropped
+DEFAULT_PORT = 8765  # Foxglove's own default for its WebSocket server
+INFO, WARNING, ERROR = 6, 4, 3  # MAV_SEVERITY: the levels of `note`
+
+
+class _Channels:
+    """One context's channels (topics.py)."""
+
+    def __init__(self, ctx: Context) -> None:
+        self.context = ctx  # held: a context collected closes its channels
+        self.tf = FrameTransformChannel(topics.TRANSFORMS, context=ctx)
+        self.pose = PoseInFrameChannel(topics.POSE, context=ctx)
+        self.fix = LocationFixChannel(topics.FIX, context=ctx)
+        self.mission = SceneUpdateChannel(topics.MISSION, context=ctx)
+        self.log = LogChannel(topics.LOG, context=ctx)
+        self.json = {
+            topic: Channel(
+                topic,
+                schema=Schema(
+                    name=schema["title"], encoding="jsonschema", data=topics.schema_bytes(schema)
+                ),
+                message_encoding="json",
+                context=ctx,
+            )
+            for topic, schema in topics.JSON_SCHEMAS.items()
+        }
+
+
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _vector(v: Sequence[float] | None) -> list[float | None] | None:
+    return None if v is None else [_finite(x) for x in v]
+
+
+def controller_record(c: Cycle) -> dict[str, Any]:
+    """The wpt.Controller message of a cycle (topics.CONTROLLER_SCHEMA)."""
+    rec: dict[str, Any] = {
+        "t": c.t,
+        "waypoint": c.waypoint,
+        "u": c.u,
+        "u_d": c.u_d,
+        "w_hat": [float(x) for x in c.w_hat],
+        "w": None if c.w is None else [float(x) for x in c.w],
+    }
+    for key, value in (("e", c.e), ("theta_d", c.theta_d), ("psi_d", c.psi_d), ("V2", c.v2)):
+        if value is not None:
+            rec[key] = _finite(value)
+    for key, vec in (("z1", c.z1), ("z2", c.z2)):
+        if vec is not None:
+            rec[key] = _vector(vec)
+    return rec
+
+
+def actuators_record(c: Cycle, limits: tuple[float, float, float]) -> dict[str, Any]:
+    """The wpt.Actuators message of a cycle; limits: rpm, rudder and dive-plane maxima."""
+    rpm, rudder, dive = c.actuators
+    return {
+        "t": c.t,
+        "rpm": float(rpm),
+        "rudder_rad": float(rudder),
+        "dive_rad": float(dive),
+        "rpm_max": limits[0],
+        "rudder_max_rad": limits[1],
+        "dive_max_rad": limits[2],
+        "saturated": dict(zip(("thrust", "rudder", "dive"), map(bool, c.saturated), strict=True)),
+        "source": c.source,
+    }
+
+
+class FlightView:
+    """The channels of one flight, to a live Foxglove server (`server`: host, port) and/or an
+    MCAP file (`record`). A context manager: leaving it stops the server and finishes the file.
+
+    `mission()` once the flight's way-points are known; `cycle()` at each control instant
+    (cheap when nothing is due: `due()`); `note()` for each line of the flight's log."""
+
+    def __init__(
+        self,
+        *,
+        limits: tuple[float, float, float],
+        server: tuple[str, int] | None = None,
+        record: str | Path | None = None,
+        name: str = "wpt",
+        origin: tuple[float, float] | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.limits = limits
+        self.origin = origin
+        self.clock = clock
+        #: the vehicle's clock, s, for a note before the first cycle (None: not known yet)
+        self.vehicle_time: Callable[[], float | None] = lambda: None
+        self.logged: Counter[str] = Counter()  # messages logged to the recording, by topic
+        self._server: foxglove.WebSocketServer | None = None
+        self._writer: foxglove.MCAPWriter | None = None
+        self._final: Path | None = None
+        self._part: Path | None = None
+        self.live: _Channels | None = None
+        self.rec: _Channels | None = None
+        self._start: tuple[float, float, float] = (0.0, 0.0, 0.0)
+        self._waypoints: tuple[Waypoint, ...] = ()
+        self._fence: list[tuple[bool, list[tuple[float, float]]]] = []
+        self._active = -1
+        self._t = 0.0  # the newest vehicle time seen
+        self._next_live = 0.0  # wall clock
+        self._next_scene = 0.0
+        self._next_refresh = 0.0
+        self._next_fix = -math.inf  # vehicle time
+        self._next_rec_scene = -math.inf
+        try:
+            if record is not None:
+                self._open_record(Path(record))
+            if server is not None:
+                self._open_server(name, server)
+        except BaseException:
+            self.close(keep=False)
+            raise
+
+    # --------------------------------------------------------------------------- sinks
+
+    def _open_record(self, path: Path) -> None:
+        ctx = Context()
+        self.rec = _Channels(ctx)
+        self._final = path
+        self._part = path.with_name(f".{path.name}.{os.getpid()}.part")
+        options = foxglove.mcap.MCAPWriteOptions(compression_threads=0)
+        try:
+            self._writer = foxglove.open_mcap(
+                self._part, allow_overwrite=True, context=ctx, writer_options=options
+            )
+        except Exception as exc:  # the SDK's FoxgloveError is a RuntimeError
+            raise ViewError(f"{path}: cannot write: {exc}") from None
+
+    def _open_server(self, name: str, where: tuple[str, int]) -> None:
+        host, port = where
+        ctx = Context()
+        self.live = _Channels(ctx)
+        try:
+            self._server = foxglove.start_server(
+                name=name, host=host, port=port, context=ctx, message_backlog_size=MESSAGE_BACKLOG
+            )
+        except Exception as exc:
+            reason = str(exc).removeprefix("FoxgloveError: ")
+            raise ViewError(f"cannot serve Foxglove on {host}:{port}: {reason}") from None
+
+    @property
+    def port(self) -> int | None:
+        """The live server's port (the one asked for, or the system's choice for 0)."""
+        return None if self._server is None else self._server.port
+
+    def close(self, keep: bool = True) -> None:
+        """Stop the server; finish the MCAP and give it its final name (`keep`), or remove it."""
+        if self._server is not None:
+            self._server.stop()
+            self._server = None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+            assert self._part is not None and self._final is not None
+            if keep:
+                os.replace(self._part, self._final)
+            else:
+                self._part.unlink(missing_ok=True)
+
+    def __enter__(self) -> FlightView:
+        return self
+
+    def __exit__(self, kind: object, exc: object, tb: object) -> None:
+        self.close(keep=kind is None or kind is KeyboardInterrupt)
+
+    # --------------------------------------------------------------------------- logging
+
+    def _record(self, channel: Any, topic: str, msg: Any, t: float) -> None:
+        channel.log(msg, log_time=nanoseconds(t))
+        self.logged[topic] += 1
+
+    def mission(
+        self,
+        start: Sequence[float],
+        waypoints: Sequence[Waypoint],
+        fence: Sequence[tuple[bool, Sequence[tuple[float, float]]]] = (),
+        origin: tuple[float, float] | None = None,
+        t: float = 0.0,
+    ) -> None:
+        """The flight's mission: from `start` (n, e, d) through `waypoints`, within `fence`
+        (zones as (inclusion, [(n, e), ...]); circles by scene.circle_zone), about `origin`."""
+        self._start = (float(start[0]), float(start[1]), float(start[2]))
+        self._waypoints = tuple(waypoints)
+        self._fence = [(inc, list(ne)) for inc, ne in fence]
+        self.origin = origin if origin is not None else self.origin
+        self._t = max(self._t, t)
+        self._active = -1
+        if self.rec is not None:
+            self._record(self.rec.tf, topics.TRANSFORMS, scene.map_transform(t), t)
+        self._next_refresh = 0.0  # the live client gets it at once
+
+    def _scene(self, t: float, active: int) -> Any:
+        return scene.mission_scene(t, self._start, self._waypoints, active, self._fence)
+
+    def due(self, t: float) -> bool:
+        """Whether a cycle at vehicle time `t` would publish anything (the caller can skip
+        building its `Cycle` when not)."""
+        return self.rec is not None or (self.live is not None and self.clock() >= self._next_live)
+
+    def cycle(self, c: Cycle) -> None:
+        """One control instant: to the recording every time, to the live client as throttled."""
+        self._t = c.t
+        changed = c.waypoint != self._active
+        self._active = c.waypoint
+        if self.rec is not None:
+            self._to_record(self.rec, c, changed)
+        if self.live is not None:
+            self._to_live(self.live, c, changed)
+
+    def _to_record(self, ch: _Channels, c: Cycle, changed: bool) -> None:
+        t = c.t
+        self._record(ch.tf, topics.TRANSFORMS, scene.body_transform(t, c.eta), t)
+        self._record(ch.pose, topics.POSE, scene.pose(t, c.eta), t)
+        self._record(ch.json[topics.CONTROLLER], topics.CONTROLLER, controller_record(c), t)
+        self._record(
+            ch.json[topics.ACTUATORS], topics.ACTUATORS, actuators_record(c, self.limits), t
+        )
+        if changed and self._waypoints:
+            self._record(ch.mission, topics.MISSION, self._scene(t, c.waypoint), t)
+        if t >= self._next_rec_scene and self._has_los(c):
+            self._next_rec_scene = t + RECORD_SCENE_PERIOD_S
+            self._record(ch.mission, topics.MISSION, self._los(c), t)
+        if t >= self._next_fix and self.origin is not None:
+            self._next_fix = t + FIX_PERIOD_S
+            self._record(ch.fix, topics.FIX, self._fix(c), t)
+
+    def _to_live(self, ch: _Channels, c: Cycle, changed: bool) -> None:
+        now, t, ns = self.clock(), c.t, nanoseconds(c.t)
+        if now >= self._next_refresh or changed:
+            self._next_refresh = now + REFRESH_S
+            ch.tf.log(scene.map_transform(t), log_time=ns)
+            if self._waypoints:
+                ch.mission.log(self._scene(t, c.waypoint), log_time=ns)
+            if self.origin is not None:
+                ch.fix.log(self._fix(c), log_time=ns)
+        if now >= self._next_live:
+            self._next_live = now + 1.0 / LIVE_HZ
+            ch.tf.log(scene.body_transform(t, c.eta), log_time=ns)
+            ch.pose.log(scene.pose(t, c.eta), log_time=ns)
+            ch.json[topics.CONTROLLER].log(controller_record(c), log_time=ns)
+            ch.json[topics.ACTUATORS].log(actuators_record(c, self.limits), log_time=ns)
+        if now >= self._next_scene and self._has_los(c):
+            self._next_scene = now + 1.0 / SCENE_HZ
+            ch.mission.log(self._los(c), log_time=ns)
+
+    @staticmethod
+    def _has_los(c: Cycle) -> bool:
+        return c.theta_d is not None and c.psi_d is not None and c.e is not None
+
+    @staticmethod
+    def _los(c: Cycle) -> Any:
+        assert c.theta_d is not None and c.psi_d is not None and c.e is not None
+        return scene.los_scene(c.t, c.eta, c.theta_d, c.psi_d, c.e)
+
+    def _fix(self, c: Cycle) -> Any:
+        from wpt_service.wire.geodesy import from_ned
+
+        assert self.origin is not None
+        lat, lon, _ = from_ned(c.eta[0], c.eta[1], c.eta[2], self.origin)
+        return scene.fix(c.t, lat, lon, c.eta[2], c.eta[5])
+
+    def note(
+        self, text: str, severity: int = INFO, t: float | None = None, name: str = "wpt"
+    ) -> None:
+        """A line of the flight's log at vehicle time `t` (default: the newest seen); its
+        severity as MAVLink's MAV_SEVERITY (0 emergency .. 7 debug)."""
+        if t is None:
+            t = self._t if self._t > 0.0 else (self.vehicle_time() or 0.0)
+        msg = scene.log(t, text, scene.SEVERITY_LEVEL[max(0, min(severity, 7))], name)
+        if self.rec is not None:
+            self._record(self.rec.log, topics.LOG, msg, t)
+        if self.live is not None:
+            self.live.log.log(msg, log_time=nanoseconds(t))
+
+    def tee(self, out: Callable[[str], None]) -> Callable[[str], None]:
+        """`out`, each line also noted in the flight's log."""
+
+        def both(line: str) -> None:
+            out(line)
+            self.note(line)
+
+        return both
