@@ -83,7 +83,17 @@ demo-offline: $(KERNELS)
 # the whole suite, as CI runs it: lint, types, the documentation site, the tests (unit and
 # integration), the pure core once
 # more as plain Python (NUMBA_DISABLE_JIT=1: the kernels' Python is what numba compiles)
-test: $(KERNELS) $(MAVPROXY)
+# Foxglove's own WebSocket client and schemas (npm), the live viewer's referee
+# (tests/test_foxglove_live.py); without npm that test skips and says why
+NODE_REFEREE := tests/node/node_modules/.package-lock.json
+$(NODE_REFEREE): tests/node/package-lock.json
+	@if command -v npm > /dev/null; then \
+		echo "make: installing Foxglove's WebSocket client into tests/node (npm ci, first run only)"; \
+		npm ci --prefix tests/node --no-audit --no-fund > tests/node/npm.log 2>&1 || \
+			{ echo "make: npm ci failed (log: tests/node/npm.log)"; tail -20 tests/node/npm.log; exit 1; }; \
+	else echo "make: no npm here: tests/test_foxglove_live.py will skip (install Node.js and npm to run it)"; fi
+
+test: $(KERNELS) $(MAVPROXY) $(NODE_REFEREE)
 	$(MAKE) --no-print-directory lint
 	$(MAKE) --no-print-directory docs
 	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "not day and not long"
@@ -96,7 +106,7 @@ test-day: $(KERNELS)
 	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m day
 
 # the tests of minutes each (restarts in flight, ...): CI runs them after make test
-test-long: $(KERNELS) $(MAVPROXY)
+test-long: $(KERNELS) $(MAVPROXY) $(NODE_REFEREE)
 	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "long and not day"
 
 test-latest:
@@ -137,4 +147,4 @@ bench: $(KERNELS)
 	$(BIN)/python -m benchmarks
 
 clean:
-	rm -rf $(VENV) .venv-latest $(MAVPROXY_VENV) out .pytest_cache
+	rm -rf $(VENV) .venv-latest $(MAVPROXY_VENV) out .pytest_cache tests/node/node_modules

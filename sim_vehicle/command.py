@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from sim_vehicle.params import SETPOINT_TIMEOUT_S
 from sim_vehicle.server import serve
@@ -22,6 +23,7 @@ from wpt_service.cmdline.args import (
     BadInputError,
     Parser,
     add_environment_args,
+    add_foxglove_arg,
     add_vehicle_arg,
     add_wait_arg,
     check_output,
@@ -39,12 +41,16 @@ from wpt_service.core.plant import Environment, PlantState
 from wpt_service.core.vehicle_file import SCALE_GROUPS
 from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
+from wpt_service.view.errors import ViewError
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.codec import LinkError, MavCodec
 from wpt_service.wire.contract import BOOT_MS_WRAP, vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
 from wpt_service.wire.keyfiles import load_signing_key, unsigned_exposure
 from wpt_service.wire.missions import read_mission
+
+if TYPE_CHECKING:
+    from sim_vehicle.view import SimView
 
 DEFAULT_MAVLINK = "127.0.0.1:14560"
 
@@ -88,7 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulate every vehicle of a fleet file (docs/fleet.md) in this one process: "
         "each at its own udp address (or, with --zenoh, its own id on one Zenoh session), "
         "with its own system id, starting at its mission's home; --plan, --origin, --start, "
-        "--mavlink, --vehicle-id and --out belong to one vehicle and are refused with it",
+        "--mavlink, --vehicle-id, --out and --foxglove belong to one vehicle and are refused "
+        "with it",
     )
     p.add_argument(
         "--plant-scale",
@@ -208,6 +215,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="FILE",
         help="when it stops, write its counters (link, refusals, round trip) to FILE as JSON",
+    )
+    add_foxglove_arg(
+        p,
+        "the vehicle as the simulator knows it (its pose, actuators, the "
+        "disturbance w it applies, the mission, fence and mode it holds)",
     )
     p.add_argument("-v", "--verbose", action="store_true")
     p.epilog = (
@@ -396,6 +408,24 @@ def _on_signals(sims: list[SimVehicle]) -> tuple[threading.Event, list[int], lis
     return stop, stopped_by, since
 
 
+def _open_view(args: argparse.Namespace, sim: SimVehicle) -> SimView | None:
+    """--foxglove: the vehicle shown live (sim_vehicle/view.py), its address printed."""
+    if args.foxglove is None:
+        return None
+    from sim_vehicle.view import SimView
+    from wpt_service.view.flight_view import FlightView
+
+    veh = sim.veh
+    view = FlightView(
+        limits=(veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle),
+        server=args.foxglove,
+        name=f"wpt-sim ({veh.name})",
+    )
+    host, _ = args.foxglove
+    print(f"wpt-sim: foxglove: serving the vehicle on ws://{host}:{view.port}", flush=True)
+    return SimView(view, sim)
+
+
 def _main(args: argparse.Namespace) -> int:
     if args.fleet is not None:
         return _main_fleet(args)
@@ -449,13 +479,21 @@ def _main(args: argparse.Namespace) -> int:
         profile=PROFILES[args.autopilot],
     )
     link = Link(transport, MavCodec(1, 1, signing_key=key), wait=wait_mode(args))
+    try:
+        shown = _open_view(args, sim)
+    except ViewError as exc:
+        link.close()
+        print(f"wpt-sim: {exc}", file=sys.stderr)
+        return 2
     stop, stopped_by, since = _on_signals([sim])
     pace = "lockstep" if args.lockstep else f"x{args.speed:g} real time"
     speaks = "" if args.autopilot == "wpt" else f", as {PROFILES[args.autopilot].title}"
     print(f"wpt-sim: {veh.name} on {where}, {pace}{speaks}", flush=True)
     try:
-        serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep)
+        serve(sim, link, args.speed, args.duration, stop, lockstep=args.lockstep, view=shown)
     finally:
+        if shown is not None:
+            shown.view.close()
         cpu0, t0 = since
         r = report(sim, link, time.process_time() - cpu0, round((sim.t - t0) / sim.dt))
         print_report(r)
@@ -474,6 +512,7 @@ SINGLE_VEHICLE_FLAGS = {
     "origin": "--origin",
     "start": "--start",
     "out": "--out",
+    "foxglove": "--foxglove",
 }
 
 

@@ -6,11 +6,15 @@ import logging
 import math
 import threading
 import time
+from typing import TYPE_CHECKING
 
 from sim_vehicle.streams import Delivery
 from sim_vehicle.vehicle import SimVehicle
 from wpt_service.links.link import SPIN_S, Link
 from wpt_service.wire.codec import Message, Peer
+
+if TYPE_CHECKING:
+    from sim_vehicle.view import SimView
 
 log = logging.getLogger("wpt-sim")
 HEARTBEAT_PERIOD_S = 1.0  # wall clock: link-loss detection in ground stations is in real time
@@ -56,6 +60,7 @@ def serve(
     stop: threading.Event | None = None,
     lockstep: bool = False,
     phase: float = 0.0,
+    view: SimView | None = None,
 ) -> None:
     """Step the plant every dt/speed seconds (speed 0: as fast as possible), answer peers,
     publish telemetry on schedule and a HEARTBEAT every second, until `duration` seconds of
@@ -66,8 +71,10 @@ def serve(
     `speed` is ignored.
     `phase`: wall seconds the step schedule is shifted by (a fleet spreads its vehicles'
     steps over the period rather than stepping them all at once).
+    `view`: shown each step (wpt-sim --foxglove).
     """
     loop = _ServeLoop(vehicle, link, speed, lockstep)
+    loop.view = view
     loop.wall0 += phase
     t0 = vehicle.t
     while stop is None or not stop.is_set():
@@ -96,6 +103,7 @@ class _ServeLoop:
         self.backlog: list[tuple[Message, Peer]] = []
         #: each peer its own streams (a UDP server tells peers apart); else one shared link
         self.per_peer = bool(getattr(link.transport, "tells_peers_apart", False))
+        self.view: SimView | None = None  # the vehicle shown in Foxglove, each step
 
     def cycle(self) -> None:
         now = time.monotonic()
@@ -211,9 +219,12 @@ class _ServeLoop:
         if self.published is not None and vehicle.counters.answer_latency:
             vehicle.counters.unanswered += 1
         self.last_step = time.monotonic()
-        for m in vehicle.advance():
+        events = vehicle.advance()
+        for m in events:
             log.warning("%s", m.text)
             self.link.send(m)
+        if self.view is not None:
+            self.view.step(events)
         self.k += 1
         state = vehicle.profile.control_streams  # ODOMETRY, or ArduPilot's pair
         for m, delivery in vehicle.due_deliveries():

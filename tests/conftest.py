@@ -12,7 +12,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
@@ -52,6 +52,7 @@ class SimProcess:
     port: int
     report_path: Path | None = None  # wpt-sim --json: its counters, written when it stops
     _report: dict | None = None
+    banner: list[str] = field(default_factory=list)  # what it printed up to its banner
 
     @property
     def url(self) -> str:
@@ -101,8 +102,7 @@ def start_sim(*args: str, duration: float = 300.0) -> SimProcess:
         text=True,
         env=dict(os.environ),
     )
-    wait_banner(proc)
-    return SimProcess(proc, port, report)
+    return SimProcess(proc, port, report, banner=wait_banner(proc))
 
 
 def wait_banner(proc: subprocess.Popen, timeout: float = 120.0) -> list[str]:

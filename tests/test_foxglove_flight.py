@@ -120,3 +120,20 @@ def test_a_file_that_is_no_tlog_is_refused_and_writes_nothing(tmp_path: Path) ->
     assert r.returncode == 2
     assert r.stderr.strip() == f"wpt: {junk}: no MAVLink message in it: not a .tlog"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.tlog"]
+
+
+def test_simulate_records_its_flight_with_the_true_disturbance(tmp_path: Path) -> None:
+    out = tmp_path / "sim.mcap"
+    r = run_wpt(
+        "simulate", str(FENCED), "--disturbance", "10,5,2,0,0,1", "--log", str(out),
+        "--json", str(tmp_path / "sim.json"), timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stdout + r.stderr
+    summary = json.loads((tmp_path / "sim.json").read_text())
+    counts, messages, _ = read_mcap(out)
+    assert counts[topics.CONTROLLER] == counts[topics.POSE] == counts[topics.ACTUATORS] > 10_000
+    last = messages[topics.CONTROLLER][-1][1]
+    assert last["w"] == [10, 5, 2, 0, 0, 1]
+    assert [round(x, 3) for x in last["w_hat"]] == summary["w_hat"]
+    logs = [m.message for _, m in messages[topics.LOG]]
+    assert len(logs) == summary["total"] + 1 and logs[-1].startswith("mission complete")

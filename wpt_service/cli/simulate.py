@@ -32,6 +32,7 @@ from wpt_service.cli.output import (
 from wpt_service.cmdline.args import (
     BadInputError,
     add_environment_args,
+    add_foxglove_arg,
     add_vehicle_arg,
     check_output,
     latlon,
@@ -47,9 +48,22 @@ from wpt_service.wire.missions import (
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """Fly a mission offline: the autopilot against the plant in one process."""
+    """Fly a mission offline: the autopilot against the plant in one process; then show it
+    (--log FILE.mcap, --foxglove), the live server started first so a port in use stops the
+    command before it flies."""
     check_output(args.json, "--json", (".json",))
     check_output(args.plot, "--plot", plot_suffixes() if args.plot else ())
+    check_output(args.log, "--log", (".mcap",))
+    if args.foxglove is None:
+        return _simulate(args, None)
+    from wpt_service.view.flight_view import FlightView
+
+    with FlightView(limits=(0.0, 0.0, 0.0), server=args.foxglove, name="wpt simulate") as live:
+        return _simulate(args, live)
+
+
+def _simulate(args: argparse.Namespace, live: Any) -> int:
+    """`wpt simulate`'s flight, shown in `live` (a FlightView serving Foxglove) if given."""
     conf = resolve(args)
     from wpt_service.cmdline.perturbation_args import perturbation_summary, perturbations_from_args
 
@@ -157,7 +171,47 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             title=f"{args.mission} ({veh.name}{against}, w = {list(args.disturbance)})",
         )
         print(f"wrote {args.plot}")
+    if args.log is not None or live is not None:
+        _show(args, live, res, veh, mission, origin, perturb)
     return _exit_status(res)
+
+
+def _show(
+    args: argparse.Namespace,
+    live: Any,
+    res: Any,
+    veh: Any,
+    mission: Any,
+    origin: Any,
+    perturb: Any,
+) -> None:
+    """The flight in Foxglove: recorded to --log FILE.mcap at once, then replayed live to
+    --foxglove at --replay-speed x real time (view/replay.py)."""
+    from wpt_service.view.flight_view import FlightView
+    from wpt_service.view.geometry import fence_zones
+    from wpt_service.view.replay import replay
+    from wpt_service.wire.missions import mission_fence
+
+    fence = mission_fence(mission)
+    zones = fence_zones(None if fence.empty else fence.local(origin))
+    # the true disturbance, where it was constant (a varying one is not recorded)
+    varying = perturb.disturbance is not None and perturb.disturbance.active
+    w = None if varying else tuple(float(x) for x in args.disturbance)
+    limits = (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)
+    if args.log is not None:
+        with FlightView(limits=limits, record=args.log, origin=origin) as view:
+            replay(view, res, zones, w, speed=None)
+        print(f"wrote {args.log}")
+    if live is not None:
+        live.limits, live.origin = limits, origin
+        host, _ = args.foxglove
+        span = res.sim_time_s / args.replay_speed
+        print(
+            f"foxglove: replaying the flight on ws://{host}:{live.port} at "
+            f"{args.replay_speed:g}x real time ({span:.0f} s; Ctrl-C stops)",
+            flush=True,
+        )
+        replay(live, res, zones, w, speed=args.replay_speed)
 
 
 def _exit_status(res: Any) -> int:
@@ -285,5 +339,20 @@ def register(sub: Any) -> None:
         type=Path,
         metavar="FILE.png",
         help="write a Fig.-2-style plot (.png, .pdf, .svg, ...)",
+    )
+    p.add_argument(
+        "--log",
+        type=Path,
+        metavar="FILE.mcap",
+        help="write the flight's Foxglove channels to an MCAP (those of wpt run --log "
+        "FILE.mcap; docs/foxglove.md)",
+    )
+    add_foxglove_arg(p, "the flight, replayed once it has been flown (--replay-speed)")
+    p.add_argument(
+        "--replay-speed",
+        type=number("--replay-speed", 0.0, lo_open=True),
+        default=1.0,
+        metavar="X",
+        help="replay to --foxglove at X times real time",
     )
     p.set_defaults(func=cmd_simulate)

@@ -68,7 +68,7 @@ from wpt_service.service.settings import (
 )
 from wpt_service.service.setup import SetupPhase
 from wpt_service.view.cycle import Cycle
-from wpt_service.view.geometry import circle_zone
+from wpt_service.view.geometry import fence_zones
 from wpt_service.wire.autopilots.profile import ACTUATORS, VELOCITY
 from wpt_service.wire.codec import Message, mavlink
 from wpt_service.wire.contract import (
@@ -207,10 +207,7 @@ class Service(SetupPhase):
         if not self._view_mission:
             self._view_mission = True
             fence = self.envelope.fence if self.envelope is not None else None
-            zones: list = [] if fence is None else list(fence.polygons)
-            if fence is not None:
-                zones += [circle_zone(inc, c, r) for inc, c, r in fence.circles]
-            view.mission(sample.eta, self.waypoints, zones, self.origin, sample.t)
+            view.mission(sample.eta, self.waypoints, fence_zones(fence), self.origin, sample.t)
         law, los, c = res.law, res.los, res.command
         sat = res.saturation if law is not None else Saturation()
         index = len(self.waypoints) if res.complete else res.state.guidance.index

@@ -16,10 +16,10 @@ class Cycle:
     eta: tuple[float, ...]  # (n, e, d, phi, theta, psi)
     waypoint: int  # the active way-point (len(waypoints): done)
     u: float
-    u_d: float
+    u_d: float | None  # None: not known (the simulator does not know the controller's)
     actuators: tuple[float, float, float]  # rpm, rudder, dive planes (rad)
-    saturated: tuple[bool, bool, bool] = (False, False, False)
-    w_hat: tuple[float, ...] = (0.0,) * 6
+    saturated: tuple[bool, bool, bool] | None = None  # None: not known per actuator
+    w_hat: tuple[float, ...] | None = None  # None: not known (the simulator)
     w: tuple[float, ...] | None = None  # the true disturbance, where the simulator knows it
     e: float | None = None
     theta_d: float | None = None

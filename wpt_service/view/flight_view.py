@@ -85,7 +85,7 @@ def controller_record(c: Cycle) -> dict[str, Any]:
         "waypoint": c.waypoint,
         "u": c.u,
         "u_d": c.u_d,
-        "w_hat": [float(x) for x in c.w_hat],
+        "w_hat": None if c.w_hat is None else [float(x) for x in c.w_hat],
         "w": None if c.w is None else [float(x) for x in c.w],
     }
     for key, value in (("e", c.e), ("theta_d", c.theta_d), ("psi_d", c.psi_d), ("V2", c.v2)):
@@ -100,7 +100,7 @@ def controller_record(c: Cycle) -> dict[str, Any]:
 def actuators_record(c: Cycle, limits: tuple[float, float, float]) -> dict[str, Any]:
     """The wpt.Actuators message of a cycle; limits: rpm, rudder and dive-plane maxima."""
     rpm, rudder, dive = c.actuators
-    return {
+    rec: dict[str, Any] = {
         "t": c.t,
         "rpm": float(rpm),
         "rudder_rad": float(rudder),
@@ -108,9 +108,12 @@ def actuators_record(c: Cycle, limits: tuple[float, float, float]) -> dict[str, 
         "rpm_max": limits[0],
         "rudder_max_rad": limits[1],
         "dive_max_rad": limits[2],
-        "saturated": dict(zip(("thrust", "rudder", "dive"), map(bool, c.saturated), strict=True)),
         "source": c.source,
     }
+    if c.saturated is not None:
+        names = ("thrust", "rudder", "dive")
+        rec["saturated"] = dict(zip(names, map(bool, c.saturated), strict=True))
+    return rec
 
 
 class FlightView:

@@ -9,6 +9,8 @@ y north, z up), and `ned` hangs under it by a fixed rotation; the vehicle's body
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 #: frame ids
 MAP_FRAME = "map"  # ENU: the 3-D panel's display frame (z up)
@@ -62,3 +64,14 @@ def circle_zone(
         (n + radius * math.cos(a), e + radius * math.sin(a))
         for a in (2 * math.pi * k / CIRCLE_SEGMENTS for k in range(CIRCLE_SEGMENTS))
     ]
+
+
+def fence_zones(fence: Any) -> list[tuple[bool, Sequence[tuple[float, float]]]]:
+    """A fence in the local frame (wire.fence.LocalFence: polygons as (inclusion, [(n, e)]),
+    circles as (inclusion, (n, e), radius)) as the zones a scene draws, circles as polygons;
+    None: no zones."""
+    if fence is None:
+        return []
+    zones: list[tuple[bool, Sequence[tuple[float, float]]]] = list(fence.polygons)
+    zones += [circle_zone(inc, centre, radius) for inc, centre, radius in fence.circles]
+    return zones

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 
 from foxglove.messages import (
     Color,
+    Duration,
     FrameTransform,
     LinePrimitive,
     LinePrimitiveLineType,
@@ -123,6 +124,7 @@ def fix(t: float, lat: float, lon: float, depth: float, heading: float) -> Locat
         latitude=lat,
         longitude=lon,
         altitude=-depth,
+        position_covariance=[0.0] * 9,  # with position_covariance_type Unknown (its default)
         heading=math.degrees(heading) % 360.0,
     )
 
@@ -147,8 +149,23 @@ def _sphere(wp: Waypoint, color: Color) -> SpherePrimitive:
     )
 
 
-def _entity(t: float, id_: str, **parts: object) -> SceneEntity:
-    return SceneEntity(timestamp=stamp(t), frame_id=NED_FRAME, id=id_, **parts)  # type: ignore[arg-type]
+_FOREVER = Duration(sec=0, nsec=0)  # a scene entity's lifetime: 0, until replaced
+
+
+def _entity(
+    t: float,
+    id_: str,
+    lines: list[LinePrimitive] | None = None,
+    spheres: list[SpherePrimitive] | None = None,
+) -> SceneEntity:
+    return SceneEntity(
+        timestamp=stamp(t),
+        frame_id=NED_FRAME,
+        id=id_,
+        lifetime=_FOREVER,
+        lines=lines or [],
+        spheres=spheres or [],
+    )
 
 
 def mission_scene(

@@ -184,6 +184,20 @@ class _Foxglove:
         self._pose(sysid, (msg.x, msg.y, msg.z, phi, theta, psi), ns, t)
 
 
+def covariance_6x6(upper: list[float]) -> list[float]:
+    """ODOMETRY's covariance (the 21 elements of the upper right triangle, row by row; NaN
+    first: not known) as Foxglove's row-major 6x6, zeros when not known (its schema's rule)."""
+    if not upper or not math.isfinite(upper[0]):
+        return [0.0] * 36
+    full = [0.0] * 36
+    k = 0
+    for i in range(6):
+        for j in range(i, 6):
+            full[6 * i + j] = full[6 * j + i] = _f(upper[k])
+            k += 1
+    return full
+
+
 def _f(v: float) -> float:
     return v if math.isfinite(v) else 0.0
 

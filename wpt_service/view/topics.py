@@ -37,14 +37,20 @@ CONTROLLER_SCHEMA: dict[str, Any] = {
         "t": {**_NUMBER, "description": "vehicle time, s"},
         "waypoint": {"type": "integer", "description": "active way-point, 0-based"},
         "u": {**_NUMBER, "description": "surge speed, m/s"},
-        "u_d": {**_NUMBER, "description": "desired surge speed, m/s"},
+        "u_d": {
+            **_NUMBER_OR_NULL,
+            "description": "desired surge speed, m/s (null: the simulator, which does not know it)",
+        },
         "e": {**_NUMBER_OR_NULL, "description": "distance to the active way-point (11), m"},
         "theta_d": {**_NUMBER_OR_NULL, "description": "LOS pitch (15), rad"},
         "psi_d": {**_NUMBER_OR_NULL, "description": "LOS heading (16), rad"},
         "z1": {**_vector(3, _NUMBER_OR_NULL), "description": "(31): int u~ dt, theta~, psi~"},
         "z2": {**_vector(6, _NUMBER_OR_NULL), "description": "(31): nu - alpha"},
         "V2": {**_NUMBER_OR_NULL, "description": "(35)"},
-        "w_hat": {**_vector(6), "description": "(40)-(41): N, N, N, N m, N m, N m"},
+        "w_hat": {
+            "oneOf": [_vector(6), {"type": "null"}],
+            "description": "(40)-(41): N, N, N, N m, N m, N m (null: the simulator's view)",
+        },
         "w": {
             "oneOf": [_vector(6), {"type": "null"}],
             "description": "the true disturbance (the simulator's), or null",
