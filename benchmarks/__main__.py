@@ -8,6 +8,7 @@ import time
 from benchmarks import (
     bench_controller,
     bench_fleet,
+    bench_foxglove,
     bench_helms,
     bench_plant,
     bench_run,
@@ -43,6 +44,7 @@ SUITES = {
     "fleet": bench_fleet.main,
     "badlinks": study_bad_links.main,
     "secure": bench_secure.main,
+    "foxglove": bench_foxglove.main,
 }
 
 

@@ -413,7 +413,7 @@ def _open_view(args: argparse.Namespace, sim: SimVehicle) -> SimView | None:
     if args.foxglove is None:
         return None
     from sim_vehicle.view import SimView
-    from wpt_service.view.flight_view import FlightView
+    from wpt_service.view.flight_view import FlightView, reach_warning
 
     veh = sim.veh
     view = FlightView(
@@ -423,6 +423,8 @@ def _open_view(args: argparse.Namespace, sim: SimVehicle) -> SimView | None:
     )
     host, _ = args.foxglove
     print(f"wpt-sim: foxglove: serving the vehicle on ws://{host}:{view.port}", flush=True)
+    if (warning := reach_warning(host)) is not None:
+        print(f"wpt-sim: warning: {warning}", file=sys.stderr)
     return SimView(view, sim)
 
 

@@ -127,8 +127,11 @@ def test_recording_holds_every_message_logged_each_valid(tmp_path: Path) -> None
     counts, messages, stats = read_mcap(out)
     assert dict(counts) == logged  # nothing dropped, nothing extra
     assert stats.message_count == sum(logged.values())
-    assert counts[topics.POSE] == counts[topics.CONTROLLER] == counts[topics.ACTUATORS] == 500
+    assert counts[topics.CONTROLLER] == counts[topics.ACTUATORS] == 500  # every cycle
     assert counts[topics.TRANSFORMS] == 501  # map -> ned once, then ned -> vehicle each cycle
+    assert counts[topics.POSE] == 100  # at LIVE_HZ (10 Hz) of the 10 s of vehicle time
+    assert counts[topics.TRACK] == 5  # a point every 2 s, the track each time
+    assert len(messages[topics.TRACK][-1][1].poses) == 5
     # log times are the vehicle's: the cycles' own, from 100 s
     times = [ns for ns, _ in messages[topics.CONTROLLER]]
     assert times[0] == 100_000_000_000 and times == sorted(times)
@@ -175,7 +178,7 @@ def test_live_server_is_throttled_on_the_wall_clock() -> None:
             if view.due(100.0 + 0.02 * k):
                 sent += 1
                 view.cycle(_cycle(k))
-    assert 14 <= sent <= 16  # LIVE_HZ = 30 over 0.5 s, not 1000
+    assert 4 <= sent <= 6  # LIVE_HZ = 10 over 0.5 s, not 1000
 
 
 def _tlog(n: int) -> bytes:
@@ -206,3 +209,41 @@ def test_a_cut_anywhere_in_the_last_record_is_found(tmp_path: Path) -> None:
         assert not (tmp_path / "b.mcap").exists()
         counts, _, _ = read_mcap(tmp_path / "b.partial.mcap")
         assert counts["/mavlink/1/1/ATTITUDE"] == 19
+
+
+def test_the_shipped_layout_is_the_one_the_code_builds() -> None:
+    from wpt_service.view.layout import layout_json
+
+    shipped = Path(__file__).resolve().parent.parent / "docs" / "foxglove" / "wpt.json"
+    assert shipped.read_text() == layout_json(), (
+        "regenerate: python -m wpt_service.view.layout > docs/foxglove/wpt.json"
+    )
+
+
+def test_the_layout_reads_only_channels_and_fields_there_are() -> None:
+    import re
+
+    from wpt_service.view.layout import layout_json
+
+    text = layout_json()
+    used = set(re.findall(r'"(/[a-z/]+)(?:\.([A-Za-z_0-9]+))?', text))
+    assert used, text
+    for topic, field in used:
+        assert topic in {topics.TRANSFORMS, topics.POSE, topics.TRACK, topics.FIX,
+                         topics.MISSION, topics.LOG, *topics.JSON_SCHEMAS}, topic  # fmt: skip
+        if field:
+            assert field in topics.JSON_SCHEMAS[topic]["properties"], (topic, field)
+
+
+@pytest.mark.parametrize(
+    ("host", "warns"),
+    [("127.0.0.1", False), ("::1", False), ("localhost", False), ("0.0.0.0", True),
+     ("192.168.1.20", True), ("vehicle.local", True)],
+)  # fmt: skip
+def test_a_server_beyond_this_host_is_named_as_such(host: str, warns: bool) -> None:
+    from wpt_service.view.flight_view import reach_warning
+
+    warning = reach_warning(host)
+    assert (warning is not None) == warns
+    if warns:
+        assert warning is not None and host in warning and "no authentication" in warning

@@ -45,9 +45,12 @@ def test_recorded_flight_has_every_control_cycle_and_validates(flight) -> None:
     summary = json.loads((tmp / "run.json").read_text())
     counts, messages, stats = read_mcap(tmp / "run.mcap")
     cycles = summary["cycles"]
-    # zero dropped: a pose, a controller and an actuators message for every control cycle
-    assert counts[topics.POSE] == counts[topics.CONTROLLER] == counts[topics.ACTUATORS] == cycles
+    # zero dropped: a transform, a controller and an actuators message every control cycle
+    assert counts[topics.CONTROLLER] == counts[topics.ACTUATORS] == cycles
     assert counts[topics.TRANSFORMS] == cycles + 1  # and the fixed map -> ned
+    # the pose at 10 Hz of vehicle time, a track point every 2 s
+    assert abs(counts[topics.POSE] - 10 * summary["sim_time_s"]) <= 2
+    assert abs(counts[topics.TRACK] - summary["sim_time_s"] / 2) <= 2
     assert stats.message_count == sum(counts.values())
     assert counts[topics.FIX] > 0 and counts[topics.MISSION] > 0
     controller = [m for _, m in messages[topics.CONTROLLER]]
@@ -131,9 +134,32 @@ def test_simulate_records_its_flight_with_the_true_disturbance(tmp_path: Path) -
     assert r.returncode == 0, r.stdout + r.stderr
     summary = json.loads((tmp_path / "sim.json").read_text())
     counts, messages, _ = read_mcap(out)
-    assert counts[topics.CONTROLLER] == counts[topics.POSE] == counts[topics.ACTUATORS] > 10_000
+    assert counts[topics.CONTROLLER] == counts[topics.ACTUATORS] > 10_000
+    assert counts[topics.TRANSFORMS] == counts[topics.CONTROLLER] + 1
     last = messages[topics.CONTROLLER][-1][1]
     assert last["w"] == [10, 5, 2, 0, 0, 1]
     assert [round(x, 3) for x in last["w_hat"]] == summary["w_hat"]
     logs = [m.message for _, m in messages[topics.LOG]]
     assert len(logs) == summary["total"] + 1 and logs[-1].startswith("mission complete")
+
+
+def test_a_tlog_mavproxy_wrote_converts_cleanly(tmp_path: Path) -> None:
+    """MAVProxy (pip) watches wpt-sim and writes its own .tlog, as a user's ground station
+    would; it converts with no damage and every message valid."""
+    from tests.test_mavproxy import MAVPROXY, drive
+
+    if not MAVPROXY.exists():
+        pytest.fail(f"{MAVPROXY} is missing: `make test` installs MAVProxy there")
+    sim = start_sim()
+    try:
+        drive(MAVPROXY, sim, tmp_path, [("link", "% loss"), ("param fetch", "Received")])
+    finally:
+        sim.stop()
+    tlog = tmp_path / "mav.tlog"
+    assert tlog.stat().st_size > 5_000
+    r = run_wpt("log", "convert", str(tlog), timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    counts, _, _ = read_mcap(tmp_path / "mav.mcap")
+    assert counts["/vehicle/1/odometry"] > 20 and counts["/vehicle/1/fix"] > 2
+    assert counts["/mavlink/255/230/HEARTBEAT"] > 0  # MAVProxy's own, as it recorded them
+    assert counts["/mavlink/1/1/HEARTBEAT"] > 0 and counts["/mavlink/1/1/SYS_STATUS"] > 0

@@ -26,6 +26,7 @@ CASE = ROOT / "missions" / "case_study_fenced.plan"
 EVERY_TOPIC = {
     topics.TRANSFORMS,
     topics.POSE,
+    topics.TRACK,
     topics.FIX,
     topics.MISSION,
     topics.LOG,
@@ -95,9 +96,9 @@ def test_foxglove_client_reads_a_live_flight_every_message_valid(node: str) -> N
     assert set(got) == EVERY_TOPIC, got
     for topic, t in got.items():
         assert t["invalid"] == 0, (topic, t)
-    # throttled to LIVE_HZ of wall time over 4 s: pose, controller and actuators ~120 each
+    # throttled to LIVE_HZ (10 Hz) of wall time over 4 s: pose, controller and actuators ~40
     for topic in (topics.POSE, topics.CONTROLLER, topics.ACTUATORS):
-        assert 60 <= got[topic]["count"] <= 130, (topic, got[topic])
+        assert 25 <= got[topic]["count"] <= 45, (topic, got[topic])
     # on the vehicle's clock: at 20x real time, 4 s of wall time is ~80 s of vehicle time
     span = got[topics.CONTROLLER]["last"] - got[topics.CONTROLLER]["first"]
     assert 50.0 < span < 100.0, got[topics.CONTROLLER]
@@ -128,7 +129,7 @@ def test_foxglove_client_reads_the_simulator_and_its_true_disturbance(node: str)
         sim.stop()
     assert seen["error"] is None, seen
     got = seen["topics"]
-    assert EVERY_TOPIC - {topics.LOG} <= set(got), got
+    assert EVERY_TOPIC - {topics.LOG, topics.TRACK} <= set(got), got
     assert all(t["invalid"] == 0 for t in got.values()), got
     controller = got[topics.CONTROLLER]["last_message"]
     assert controller["w"] == [10, 5, 0, 0, 0, 1]  # the truth it applies

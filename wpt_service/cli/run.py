@@ -281,7 +281,7 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
 def _open_view(args: argparse.Namespace, veh: Any, mcap: Path | None) -> FlightView:
     """The flight's viewer: --foxglove's live server and/or the MCAP of --log (the caller
     closes it)."""
-    from wpt_service.view.flight_view import FlightView
+    from wpt_service.view.flight_view import FlightView, reach_warning
 
     view = FlightView(
         limits=(veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle),
@@ -292,6 +292,8 @@ def _open_view(args: argparse.Namespace, veh: Any, mcap: Path | None) -> FlightV
     if args.foxglove is not None:
         host, _ = args.foxglove
         print(f"foxglove: serving the flight on ws://{host}:{view.port}", flush=True)
+        if (warning := reach_warning(host)) is not None:
+            print(f"wpt: warning: {warning}", file=sys.stderr)
     return view
 
 

@@ -56,9 +56,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     check_output(args.log, "--log", (".mcap",))
     if args.foxglove is None:
         return _simulate(args, None)
-    from wpt_service.view.flight_view import FlightView
+    from wpt_service.view.flight_view import FlightView, reach_warning
 
     with FlightView(limits=(0.0, 0.0, 0.0), server=args.foxglove, name="wpt simulate") as live:
+        if (warning := reach_warning(args.foxglove[0])) is not None:
+            print(f"wpt: warning: {warning}", file=sys.stderr)
         return _simulate(args, live)
 
 

@@ -1,9 +1,10 @@
 """`FlightView`: a flight's channels, served live to Foxglove and/or recorded to MCAP.
 
 The live server and the recording are two Foxglove contexts with the same channels. The
-recording takes every control cycle (pose, controller, actuators) on the vehicle's clock; the
-live server is throttled on the wall clock (LIVE_HZ, SCENE_HZ), so a flight in lockstep at
-40x real time sends a client no more than a real-time one. The SDK queues each client's
+recording takes the transform, controller and actuators of every control cycle on the
+vehicle's clock (the rest less often); the live server is throttled on the wall clock
+(LIVE_HZ), so a flight in lockstep at 40x real time sends a client no more than a real-time
+one. The SDK queues each client's
 messages (MESSAGE_BACKLOG, the oldest dropped when full) and sends them on its own threads:
 a slow or stalled client never blocks the loop.
 
@@ -16,10 +17,10 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import foxglove
 from foxglove import Channel, Context, Schema
@@ -28,23 +29,68 @@ from foxglove.channels import (
     LocationFixChannel,
     LogChannel,
     PoseInFrameChannel,
+    PosesInFrameChannel,
     SceneUpdateChannel,
 )
 
-from wpt_service.core.guidance import Waypoint
 from wpt_service.view import scene, topics
 from wpt_service.view.cycle import Cycle
 from wpt_service.view.errors import ViewError
 from wpt_service.view.geometry import nanoseconds
 
-LIVE_HZ = 30.0  # the pose, controller and actuators to a live client at most this often (wall)
-SCENE_HZ = 20.0  # the LOS line to a live client at most this often (wall)
-REFRESH_S = 1.0  # the fixed frame and the mission again for a client that joined late (wall)
-FIX_PERIOD_S = 0.5  # LocationFix at most this often (vehicle time; ~0.1 ms each, pymap3d)
-RECORD_SCENE_PERIOD_S = 0.2  # the LOS line in the recording (vehicle time)
+if TYPE_CHECKING:
+    from wpt_service.core.guidance import Waypoint
+
+#: a live client gets one batch (transform, pose, controller, actuators, LOS line) at most
+#: this often (wall clock): each message costs the loop's thread ~20-80 us of CPU in a
+#: real-time loop (cold caches after each sleep), so a batch every cycle at 50 Hz would cost
+#: the control period far more than the 5 % allowed (docs/foxglove.md, what it costs)
+LIVE_HZ = 10.0
+REFRESH_S = 1.0  # the fixed frame, the mission, the fix and the track again (wall)
+#: the recording (vehicle time): the transform, controller and actuators every control
+#: cycle; the pose as often as the live client's; the LOS line, fix and track less often
+RECORD_POSE_PERIOD_S = 1.0 / LIVE_HZ
+RECORD_SCENE_PERIOD_S = 0.2  # the LOS line
+FIX_PERIOD_S = 0.5  # LocationFix (~0.1 ms each: pymap3d)
+TRACK_PERIOD_S = 2.0  # a point of the track this often (vehicle time)
+TRACK_POINTS = 300  # the track's newest points (10 min at TRACK_PERIOD_S)
 MESSAGE_BACKLOG = 256  # messages queued per live client before the oldest are dropped
 DEFAULT_PORT = 8765  # Foxglove's own default for its WebSocket server
 INFO, WARNING, ERROR = 6, 4, 3  # MAV_SEVERITY: the levels of `note`
+
+
+def reach_warning(host: str) -> str | None:
+    """The line a live server reachable beyond this host prints at start (None: loopback):
+    the Foxglove WebSocket protocol has no authentication here, nor encryption."""
+    import ipaddress
+
+    try:
+        loopback = host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = False  # a host name: it may resolve to anything
+    if loopback:
+        return None
+    return (
+        f"the Foxglove server on {host} is reachable beyond this host, with no "
+        "authentication and no encryption: anyone who reaches it sees the flight (serve on "
+        "127.0.0.1 and use an SSH tunnel; docs/foxglove.md)"
+    )
+
+
+class _Every:
+    """Due every `period` s of vehicle time, on a grid from the first time asked (not from
+    each firing: the cycles' times are sums of floats, and period after the last would slip
+    a cycle each time one fell an ulp short)."""
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.next = -math.inf
+
+    def __call__(self, t: float) -> bool:
+        if t + 1e-6 < self.next:
+            return False
+        self.next = t + self.period if self.next + self.period <= t else self.next + self.period
+        return True
 
 
 class _Channels:
@@ -54,6 +100,7 @@ class _Channels:
         self.context = ctx  # held: a context collected closes its channels
         self.tf = FrameTransformChannel(topics.TRANSFORMS, context=ctx)
         self.pose = PoseInFrameChannel(topics.POSE, context=ctx)
+        self.track = PosesInFrameChannel(topics.TRACK, context=ctx)
         self.fix = LocationFixChannel(topics.FIX, context=ctx)
         self.mission = SceneUpdateChannel(topics.MISSION, context=ctx)
         self.log = LogChannel(topics.LOG, context=ctx)
@@ -151,10 +198,13 @@ class FlightView:
         self._active = -1
         self._t = 0.0  # the newest vehicle time seen
         self._next_live = 0.0  # wall clock
-        self._next_scene = 0.0
         self._next_refresh = 0.0
-        self._next_fix = -math.inf  # vehicle time
-        self._next_rec_scene = -math.inf
+        #: vehicle-time schedules (`_Every`)
+        self._fix_due = _Every(FIX_PERIOD_S)
+        self._rec_scene_due = _Every(RECORD_SCENE_PERIOD_S)
+        self._rec_pose_due = _Every(RECORD_POSE_PERIOD_S)
+        self._track_due = _Every(TRACK_PERIOD_S)
+        self._track: deque[tuple[float, ...]] = deque(maxlen=TRACK_POINTS)
         try:
             if record is not None:
                 self._open_record(Path(record))
@@ -255,27 +305,31 @@ class FlightView:
         self._t = c.t
         changed = c.waypoint != self._active
         self._active = c.waypoint
+        tracked = self._track_due(c.t)
+        if tracked:
+            self._track.append(tuple(c.eta))
         if self.rec is not None:
-            self._to_record(self.rec, c, changed)
+            self._to_record(self.rec, c, changed, tracked)
         if self.live is not None:
             self._to_live(self.live, c, changed)
 
-    def _to_record(self, ch: _Channels, c: Cycle, changed: bool) -> None:
+    def _to_record(self, ch: _Channels, c: Cycle, changed: bool, tracked: bool) -> None:
         t = c.t
         self._record(ch.tf, topics.TRANSFORMS, scene.body_transform(t, c.eta), t)
-        self._record(ch.pose, topics.POSE, scene.pose(t, c.eta), t)
         self._record(ch.json[topics.CONTROLLER], topics.CONTROLLER, controller_record(c), t)
         self._record(
             ch.json[topics.ACTUATORS], topics.ACTUATORS, actuators_record(c, self.limits), t
         )
+        if self._rec_pose_due(t):
+            self._record(ch.pose, topics.POSE, scene.pose(t, c.eta), t)
         if changed and self._waypoints:
             self._record(ch.mission, topics.MISSION, self._scene(t, c.waypoint), t)
-        if t >= self._next_rec_scene and self._has_los(c):
-            self._next_rec_scene = t + RECORD_SCENE_PERIOD_S
+        if self._has_los(c) and self._rec_scene_due(t):
             self._record(ch.mission, topics.MISSION, self._los(c), t)
-        if t >= self._next_fix and self.origin is not None:
-            self._next_fix = t + FIX_PERIOD_S
+        if self.origin is not None and self._fix_due(t):
             self._record(ch.fix, topics.FIX, self._fix(c), t)
+        if tracked:
+            self._record(ch.track, topics.TRACK, scene.track(t, self._track), t)
 
     def _to_live(self, ch: _Channels, c: Cycle, changed: bool) -> None:
         now, t, ns = self.clock(), c.t, nanoseconds(c.t)
@@ -286,15 +340,16 @@ class FlightView:
                 ch.mission.log(self._scene(t, c.waypoint), log_time=ns)
             if self.origin is not None:
                 ch.fix.log(self._fix(c), log_time=ns)
+            if self._track:
+                ch.track.log(scene.track(t, self._track), log_time=ns)
         if now >= self._next_live:
             self._next_live = now + 1.0 / LIVE_HZ
             ch.tf.log(scene.body_transform(t, c.eta), log_time=ns)
             ch.pose.log(scene.pose(t, c.eta), log_time=ns)
             ch.json[topics.CONTROLLER].log(controller_record(c), log_time=ns)
             ch.json[topics.ACTUATORS].log(actuators_record(c, self.limits), log_time=ns)
-        if now >= self._next_scene and self._has_los(c):
-            self._next_scene = now + 1.0 / SCENE_HZ
-            ch.mission.log(self._los(c), log_time=ns)
+            if self._has_los(c):
+                ch.mission.log(self._los(c), log_time=ns)
 
     @staticmethod
     def _has_los(c: Cycle) -> bool:

@@ -6,7 +6,8 @@ the vehicle's timeline, not the wall clock's."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 from foxglove.messages import (
     Color,
@@ -20,6 +21,7 @@ from foxglove.messages import (
     Point3,
     Pose,
     PoseInFrame,
+    PosesInFrame,
     Quaternion,
     SceneEntity,
     SceneEntityDeletion,
@@ -30,7 +32,6 @@ from foxglove.messages import (
     Vector3,
 )
 
-from wpt_service.core.guidance import Waypoint
 from wpt_service.view.geometry import (
     BODY_FRAME,
     ENU_TO_NED,
@@ -39,6 +40,9 @@ from wpt_service.view.geometry import (
     los_direction,
     quaternion_from_euler,
 )
+
+if TYPE_CHECKING:
+    from wpt_service.core.guidance import Waypoint
 
 _IDENTITY = Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)
 _LEGS = Color(r=0.55, g=0.6, b=0.7, a=1.0)
@@ -112,6 +116,15 @@ def pose(t: float, eta: Sequence[float]) -> PoseInFrame:
         timestamp=stamp(t),
         frame_id=NED_FRAME,
         pose=Pose(position=_v(eta[0:3]), orientation=_orientation(eta)),
+    )
+
+
+def track(t: float, points: Iterable[Sequence[float]]) -> PosesInFrame:
+    """The track: past poses eta (n, e, d, phi, theta, psi) in ned, oldest first."""
+    return PosesInFrame(
+        timestamp=stamp(t),
+        frame_id=NED_FRAME,
+        poses=[Pose(position=_v(eta[0:3]), orientation=_orientation(eta)) for eta in points],
     )
 
 

@@ -1,8 +1,9 @@
 """`wpt log convert`: a .tlog (ours, MAVProxy's, QGroundControl's) to MCAP for Foxglove.
 
 A .tlog is a sequence of records: an 8-byte big-endian time of receipt (us since the epoch)
-and one MAVLink frame. pymavlink reads it (mavutil's mavlogfile, the ardupilotmega dialect,
-which holds common); the Foxglove SDK writes the MCAP. The standard messages become Foxglove
+and one MAVLink frame. pymavlink decodes every frame (its parser, the ardupilotmega dialect,
+which holds common; the records read as mavutil's mavlogfile reads them, TlogRecords); the
+Foxglove SDK writes the MCAP. The standard messages become Foxglove
 schemas, and every other message stays as JSON on /mavlink/SYS/COMP/NAME (lossless; its
 schema from pymavlink's definition, mavlink_json.py). `all_json` writes the standard ones as
 JSON too (their every field, e.g. ODOMETRY's covariances).
@@ -27,10 +28,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import struct
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink is imported
 
@@ -207,12 +210,81 @@ def partial_name(output: Path) -> Path:
     return output.with_name(f"{output.stem}.partial{output.suffix}")
 
 
+#: pymavlink's mavlogfile's rule: after bytes that were no frame, a record time this far from
+#: the last good one is no time (the records are out of step), and the reader slides on a byte
+MAX_CLOCK_JUMP_S = 3 * 24 * 3600.0
+
+
+class TlogRecords:
+    """A .tlog's records in order as (offset, time of receipt s, message): its 8-byte times
+    read here, its frames decoded by pymavlink's own parser (`mav`, robust: bytes that are no
+    frame come back as BAD_DATA and are counted). As mavutil's mavlogfile reads them, without
+    its per-message bookkeeping (a third of the time of a conversion). After iterating:
+    `bad_bytes`, `first_bad_at`, `truncated_at` (the record cut short at the end), `read`."""
+
+    def __init__(self, f: BinaryIO, mav: Any) -> None:
+        self.f, self.mav = f, mav
+        self.bad_bytes = 0
+        self.first_bad_at: int | None = None
+        self.truncated_at: int | None = None
+        self.read = 0
+
+    def _time(self, start: int, raw: bytes, last: float | None) -> float | None:
+        """The record's time; after bad bytes, slide a byte at a time to a plausible one
+        (those bytes counted as bad); None at the end of the file."""
+        t = struct.unpack(">Q", raw)[0] * 1e-6
+        if last is None:
+            return t
+        window = bytearray(raw)
+        while abs(t - last) > MAX_CLOCK_JUMP_S:
+            b = self.f.read(1)
+            if not b:
+                return None
+            self.bad_bytes += 1
+            window = window[1:] + b
+            t = struct.unpack(">Q", bytes(window))[0] * 1e-6
+        return t
+
+    def __iter__(self) -> Iterator[tuple[int, float, Any]]:
+        f, mav = self.f, self.mav
+        last: float | None = None  # the last good record's time
+        after_bad = False
+        while True:
+            start = f.tell()
+            raw = f.read(8)
+            if len(raw) < 8:
+                if raw:
+                    self.truncated_at = start  # cut within a record's time
+                break
+            t = self._time(start, raw, last if after_bad else None)
+            if t is None:
+                self.truncated_at = start
+                break
+            msg = None
+            while msg is None:
+                chunk = f.read(mav.bytes_needed())
+                msg = mav.parse_char(chunk)
+                if not chunk:
+                    break
+            if msg is None:  # the file ended within a frame
+                self.truncated_at = start
+                break
+            if msg.get_type() == "BAD_DATA":
+                self.bad_bytes += len(msg.data)
+                self.first_bad_at = start if self.first_bad_at is None else self.first_bad_at
+                after_bad = True
+                continue
+            after_bad, last = False, t
+            yield start, t, msg
+        self.read = f.tell()
+
+
 def convert_tlog(source: Path, output: Path, all_json: bool = False) -> Conversion:
     """Convert `source` (.tlog) to `output` (.mcap). The MCAP is written under a temporary
     name and renamed at the end: to `output`, or for a damaged .tlog to partial_name(output)
     (and ConvertError raised, naming both). Raises ConvertError for a file that is not a
     readable .tlog at all."""
-    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import ardupilotmega as dialect
 
     problem = readable_problem(source)
     if problem is not None:
@@ -224,51 +296,39 @@ def convert_tlog(source: Path, output: Path, all_json: bool = False) -> Conversi
     except RuntimeError as exc:
         raise ConvertError(f"{output}: cannot write: {exc}") from None
     counts: Counter[str] = Counter()
-    bad_bytes, first_bad = 0, None
     try:
-        mlog = mavutil.mavlink_connection(str(source), dialect=DIALECT, robust_parsing=True)
+        mav = dialect.MAVLink(None)
+        mav.robust_parsing = True
         derived = _Foxglove(out)
-        while True:
-            offset = mlog.f.tell()
-            msg = mlog.recv_msg()
-            if msg is None:
-                break
-            kind = msg.get_type()
-            if kind == "BAD_DATA":
-                bad_bytes += len(msg.data)
-                first_bad = offset if first_bad is None else first_bad
-                continue
-            counts[kind] += 1
-            t = msg._timestamp
-            ns = max(0, round(t * 1e9))
-            sysid, comp = msg.get_srcSystem(), msg.get_srcComponent()
-            if all_json or kind not in IN_SCHEMAS:
-                channel = out.json_channel(f"/mavlink/{sysid}/{comp}/{kind}", type(msg))
-                channel.base.log(json.dumps(message_fields(msg)).encode(), ns)
-                out.written += 1
-            derived.convert(msg, kind, sysid, ns, t)
-        left = mlog.mav.buf_len()  # bytes of a frame begun and never finished
-        read = mlog.f.tell()
-        mlog.close()
+        with source.open("rb", buffering=1 << 20) as f:
+            records = TlogRecords(f, mav)
+            for _, t, msg in records:
+                kind = msg.get_type()
+                counts[kind] += 1
+                ns = max(0, round(t * 1e9))
+                sysid = msg.get_srcSystem()
+                if all_json or kind not in IN_SCHEMAS:
+                    comp = msg.get_srcComponent()
+                    channel = out.json_channel(f"/mavlink/{sysid}/{comp}/{kind}", type(msg))
+                    channel.base.log(json.dumps(message_fields(msg)).encode(), ns)
+                    out.written += 1
+                derived.convert(msg, kind, sysid, ns, t)
     except BaseException:
         out.close()
         part.unlink(missing_ok=True)
         raise
     out.close()
-    # the last call that found no message began at `offset`: bytes from there on (a record
-    # cut short, even within its 8-byte time) made no message
-    truncated = offset if offset < size else (read - left if left else None)
     conv = Conversion(
         source=source,
         output=output,
         messages=sum(counts.values()),
         written=out.written,
         by_type=dict(counts),
-        bytes_read=read,
+        bytes_read=records.read,
         size=size,
-        bad_bytes=bad_bytes,
-        first_bad_at=first_bad,
-        truncated_at=truncated,
+        bad_bytes=records.bad_bytes,
+        first_bad_at=records.first_bad_at,
+        truncated_at=records.truncated_at,
     )
     if conv.messages == 0:
         part.unlink(missing_ok=True)

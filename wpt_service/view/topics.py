@@ -11,7 +11,8 @@ from typing import Any
 
 #: Foxglove schema topics
 TRANSFORMS = "/tf"  # FrameTransform: map -> ned (fixed), ned -> vehicle (the pose)
-POSE = "/vehicle/pose"  # PoseInFrame in ned: the 3-D panel draws its history as the track
+POSE = "/vehicle/pose"  # PoseInFrame in ned
+TRACK = "/vehicle/track"  # PosesInFrame in ned: the track, its newest points (a line)
 FIX = "/vehicle/fix"  # LocationFix: the map panel
 MISSION = "/mission"  # SceneUpdate: legs, spheres of acceptance, active leg, LOS line, fence
 LOG = "/log"  # Log: way-points reached, mode changes, STATUSTEXT, failsafes, the end
