@@ -7,8 +7,11 @@ day) and of the lockstep case study's at 50 Hz.
 
 Each real-time flight is measured over WINDOW_S of wall time from just after the hand-over
 (SIGUSR1 restarts the service's statistics once the client has subscribed; SIGINT ends the
-flight). Targets (docs/foxglove.md): the cost per control cycle at most 5 % above no viewer
-with a client connected; a 1-hour .tlog converted in under 10 s.
+flight). The service waits with `--wait block`, so its CPU per cycle is its work (spinning
+before each state, the default, adds CPU that depends on when the states come, and the
+client on the same two cores moves them). Targets (docs/foxglove.md): the cost per control
+cycle at most 5 % above no viewer with a client connected; a 1-hour .tlog converted in under
+10 s.
 """
 
 from __future__ import annotations
@@ -56,7 +59,8 @@ def fly(setup: str, tmp: Path) -> dict:
              "mcap": ["--log", str(tmp / f"{setup}.mcap")]}[setup]  # fmt: skip
     sim = start_sim("--disturbance", "100,100,100,0,0,0", *_home())
     run = subprocess.Popen(
-        [*WPT, "run", "--connect", sim.url, "--mission", str(CASE), "--json", str(out), *extra],
+        [*WPT, "run", "--connect", sim.url, "--mission", str(CASE), "--json", str(out),
+         "--wait", "block", *extra],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )  # fmt: skip
     client = None
@@ -144,17 +148,19 @@ def main() -> None:
             rows[setup].append(fly(setup, tmp))
     print(f"wpt run, the case study in real time at 50 Hz, {WINDOW_S:.0f} s windows, "
           f"side by side, median of {REPEATS}")  # fmt: skip
-    print(f"{'setup':<8} {'CPU/cycle ms':>13} {'vs none':>8} {'p99 ms':>7} {'cycles':>7} "
-          f"{'overruns':>9}")  # fmt: skip
+    print(f"{'setup':<8} {'CPU/cycle ms':>13} {'vs none':>8} {'median ms':>10} {'p99 ms':>7} "
+          f"{'cycles':>7} {'overruns':>9}")  # fmt: skip
     base = statistics.median(r["cpu_per_cycle_ms"] for r in rows["none"])
     for setup, runs in rows.items():
         cpu = statistics.median(r["cpu_per_cycle_ms"] for r in runs)
         p99 = statistics.median(r["latency_p99_ms"] for r in runs)
+        med = statistics.median(r["latency_median_ms"] for r in runs)
         cycles = statistics.median(r["cycles"] for r in runs)
         overruns = max(r["overruns"] for r in runs)
-        print(f"{setup:<8} {cpu:>13.4f} {cpu / base:>8.3f} {p99:>7.3f} {cycles:>7.0f} "
-              f"{overruns:>9}")  # fmt: skip
-    print("target: client / none <= 1.05")
+        print(f"{setup:<8} {cpu:>13.4f} {cpu / base:>8.3f} {med:>10.3f} {p99:>7.3f} "
+              f"{cycles:>7.0f} {overruns:>9}")  # fmt: skip
+    print("target: client / none <= 1.05 (the state-to-setpoint latency: the view runs after "
+          "each setpoint is sent)")  # fmt: skip
     print()
     for name, tlog in (("1 h of day_at_sea, 10 Hz", hour_tlog(tmp)),
                        ("case study, 50 Hz", case_tlog(tmp))):  # fmt: skip

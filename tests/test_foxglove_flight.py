@@ -143,6 +143,7 @@ def test_simulate_records_its_flight_with_the_true_disturbance(tmp_path: Path) -
     assert len(logs) == summary["total"] + 1 and logs[-1].startswith("mission complete")
 
 
+@pytest.mark.long  # ~18 s (MAVProxy's parameter fetch): make test-long
 def test_a_tlog_mavproxy_wrote_converts_cleanly(tmp_path: Path) -> None:
     """MAVProxy (pip) watches wpt-sim and writes its own .tlog, as a user's ground station
     would; it converts with no damage and every message valid."""

@@ -54,6 +54,7 @@ def _client(node: str, url: str, seconds: float, *flags: str) -> subprocess.Pope
     )
 
 
+@pytest.mark.long  # ~10-20 s each: make test-long
 def test_foxglove_client_reads_a_live_flight_every_message_valid(node: str) -> None:
     sim = start_sim("--speed", "20")  # the case study in ~13 s of wall time
     run = subprocess.Popen(
@@ -96,9 +97,11 @@ def test_foxglove_client_reads_a_live_flight_every_message_valid(node: str) -> N
     assert set(got) == EVERY_TOPIC, got
     for topic, t in got.items():
         assert t["invalid"] == 0, (topic, t)
-    # throttled to LIVE_HZ (10 Hz) of wall time over 4 s: pose, controller and actuators ~40
-    for topic in (topics.POSE, topics.CONTROLLER, topics.ACTUATORS):
+    # throttled to LIVE_HZ (10 Hz) of wall time over 4 s: controller and actuators ~40; the
+    # pose with the frame, mission, fix and track once a second
+    for topic in (topics.CONTROLLER, topics.ACTUATORS):
         assert 25 <= got[topic]["count"] <= 45, (topic, got[topic])
+    assert 3 <= got[topics.POSE]["count"] <= 6, got[topics.POSE]
     # on the vehicle's clock: at 20x real time, 4 s of wall time is ~80 s of vehicle time
     span = got[topics.CONTROLLER]["last"] - got[topics.CONTROLLER]["first"]
     assert 50.0 < span < 100.0, got[topics.CONTROLLER]
@@ -107,6 +110,7 @@ def test_foxglove_client_reads_a_live_flight_every_message_valid(node: str) -> N
     assert "reached 6/6" in out and ", 0 overruns" in out, out
 
 
+@pytest.mark.long  # ~10-20 s each: make test-long
 def test_foxglove_client_reads_the_simulator_and_its_true_disturbance(node: str) -> None:
     sim = start_sim("--speed", "20", "--disturbance", "10,5,0,0,0,1", "--foxglove", "127.0.0.1:0")
     said = "".join(sim.banner)
@@ -137,6 +141,7 @@ def test_foxglove_client_reads_the_simulator_and_its_true_disturbance(node: str)
     assert got[topics.ACTUATORS]["last_message"]["source"] == "actual"
 
 
+@pytest.mark.long  # ~10-20 s each: make test-long
 def test_foxglove_client_reads_a_simulated_flight_replayed(node: str) -> None:
     replay = subprocess.Popen(
         [*WPT, "simulate", str(CASE), "--disturbance", "10,5,0,0,0,1",

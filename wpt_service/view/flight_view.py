@@ -14,6 +14,7 @@ closed, so a run that dies never leaves a partial MCAP under the final name.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import time
@@ -41,12 +42,12 @@ from wpt_service.view.geometry import nanoseconds
 if TYPE_CHECKING:
     from wpt_service.core.guidance import Waypoint
 
-#: a live client gets one batch (transform, pose, controller, actuators, LOS line) at most
-#: this often (wall clock): each message costs the loop's thread ~20-80 us of CPU in a
-#: real-time loop (cold caches after each sleep), so a batch every cycle at 50 Hz would cost
-#: the control period far more than the 5 % allowed (docs/foxglove.md, what it costs)
+#: a live client gets one batch (transform, controller, actuators; the LOS line every other
+#: batch) at most this often (wall clock): each message costs the loop's thread ~20-80 us of
+#: CPU in a real-time loop (cold caches after each sleep), so a batch every cycle at 50 Hz
+#: would cost the control period far more than the 5 % allowed (docs/foxglove.md)
 LIVE_HZ = 10.0
-REFRESH_S = 1.0  # the fixed frame, the mission, the fix and the track again (wall)
+REFRESH_S = 1.0  # the fixed frame, the pose, the mission, the fix and the track (wall)
 #: the recording (vehicle time): the transform, controller and actuators every control
 #: cycle; the pose as often as the live client's; the LOS line, fix and track less often
 RECORD_POSE_PERIOD_S = 1.0 / LIVE_HZ
@@ -54,9 +55,20 @@ RECORD_SCENE_PERIOD_S = 0.2  # the LOS line
 FIX_PERIOD_S = 0.5  # LocationFix (~0.1 ms each: pymap3d)
 TRACK_PERIOD_S = 2.0  # a point of the track this often (vehicle time)
 TRACK_POINTS = 300  # the track's newest points (10 min at TRACK_PERIOD_S)
+RECORD_BATCH = 10  # control cycles recorded together (`_flush`)
 MESSAGE_BACKLOG = 256  # messages queued per live client before the oldest are dropped
 DEFAULT_PORT = 8765  # Foxglove's own default for its WebSocket server
 INFO, WARNING, ERROR = 6, 4, 3  # MAV_SEVERITY: the levels of `note`
+
+
+_ENCODE = json.JSONEncoder(separators=(",", ":"), allow_nan=False).encode
+
+
+def _log_json(channel: Channel, msg: dict[str, Any], ns: int) -> None:
+    """A JSON message, encoded once by one prepared encoder (no NaN: the records hold None
+    for those) and handed to the channel's core directly: half the cost of Channel.log's
+    json.dumps in a real-time loop, where each call runs with cold caches."""
+    channel.base.log(_ENCODE(msg).encode(), ns)
 
 
 def reach_warning(host: str) -> str | None:
@@ -198,13 +210,17 @@ class FlightView:
         self._active = -1
         self._t = 0.0  # the newest vehicle time seen
         self._next_live = 0.0  # wall clock
+        self._batches = 0  # live batches sent
+        self._live_active = -1  # the active way-point the live client was last shown
+        self._pending: list[Cycle] = []  # cycles not yet recorded (RECORD_BATCH)
         self._next_refresh = 0.0
         #: vehicle-time schedules (`_Every`)
         self._fix_due = _Every(FIX_PERIOD_S)
         self._rec_scene_due = _Every(RECORD_SCENE_PERIOD_S)
         self._rec_pose_due = _Every(RECORD_POSE_PERIOD_S)
         self._track_due = _Every(TRACK_PERIOD_S)
-        self._track: deque[tuple[float, ...]] = deque(maxlen=TRACK_POINTS)
+        self._track: deque[Any] = deque(maxlen=TRACK_POINTS)  # scene.track_point's
+        self._parts: tuple[int, scene.MissionParts] | None = None  # (active, its parts)
         try:
             if record is not None:
                 self._open_record(Path(record))
@@ -248,6 +264,8 @@ class FlightView:
 
     def close(self, keep: bool = True) -> None:
         """Stop the server; finish the MCAP and give it its final name (`keep`), or remove it."""
+        if self.rec is not None and self._pending:
+            self._flush()
         if self._server is not None:
             self._server.stop()
             self._server = None
@@ -269,7 +287,10 @@ class FlightView:
     # --------------------------------------------------------------------------- logging
 
     def _record(self, channel: Any, topic: str, msg: Any, t: float) -> None:
-        channel.log(msg, log_time=nanoseconds(t))
+        if isinstance(msg, dict):
+            _log_json(channel, msg, nanoseconds(t))
+        else:
+            channel.log(msg, log_time=nanoseconds(t))
         self.logged[topic] += 1
 
     def mission(
@@ -282,18 +303,25 @@ class FlightView:
     ) -> None:
         """The flight's mission: from `start` (n, e, d) through `waypoints`, within `fence`
         (zones as (inclusion, [(n, e), ...]); circles by scene.circle_zone), about `origin`."""
+        if self.rec is not None and self._pending:
+            self._flush()  # the cycles of the mission before
         self._start = (float(start[0]), float(start[1]), float(start[2]))
         self._waypoints = tuple(waypoints)
         self._fence = [(inc, list(ne)) for inc, ne in fence]
         self.origin = origin if origin is not None else self.origin
         self._t = max(self._t, t)
-        self._active = -1
+        self._active = self._live_active = -1
+        self._parts = None
         if self.rec is not None:
             self._record(self.rec.tf, topics.TRANSFORMS, scene.map_transform(t), t)
         self._next_refresh = 0.0  # the live client gets it at once
 
     def _scene(self, t: float, active: int) -> Any:
-        return scene.mission_scene(t, self._start, self._waypoints, active, self._fence)
+        """The mission at time t, its parts built once per active way-point."""
+        if self._parts is None or self._parts[0] != active:
+            parts = scene.mission_parts(self._start, self._waypoints, active, self._fence)
+            self._parts = (active, parts)
+        return scene.mission_scene(t, self._parts[1])
 
     def due(self, t: float) -> bool:
         """Whether a cycle at vehicle time `t` would publish anything (the caller can skip
@@ -301,17 +329,39 @@ class FlightView:
         return self.rec is not None or (self.live is not None and self.clock() >= self._next_live)
 
     def cycle(self, c: Cycle) -> None:
-        """One control instant: to the recording every time, to the live client as throttled."""
+        """One control instant: to the recording every time (in batches of RECORD_BATCH), to
+        the live client as throttled."""
         self._t = c.t
+        if self.rec is not None:
+            self._pending.append(c)
+            if len(self._pending) >= RECORD_BATCH:
+                self._flush()
+        else:
+            self._advance(c)
+        if self.live is not None:
+            changed = c.waypoint != self._live_active
+            self._live_active = c.waypoint
+            self._to_live(self.live, c, changed)
+
+    def _advance(self, c: Cycle) -> tuple[bool, bool]:
+        """The mission's progress and the track at cycle c: (the active way-point changed, a
+        point added to the track)."""
         changed = c.waypoint != self._active
         self._active = c.waypoint
         tracked = self._track_due(c.t)
         if tracked:
-            self._track.append(tuple(c.eta))
-        if self.rec is not None:
+            self._track.append(scene.track_point(c.eta))
+        return changed, tracked
+
+    def _flush(self) -> None:
+        """The recording's pending cycles, in order: logged together, the loop's caches warm
+        for all but the first (in a real-time loop a batch of ten costs ~40 % of ten logged
+        one per cycle)."""
+        assert self.rec is not None
+        for c in self._pending:
+            changed, tracked = self._advance(c)
             self._to_record(self.rec, c, changed, tracked)
-        if self.live is not None:
-            self._to_live(self.live, c, changed)
+        self._pending.clear()
 
     def _to_record(self, ch: _Channels, c: Cycle, changed: bool, tracked: bool) -> None:
         t = c.t
@@ -336,6 +386,7 @@ class FlightView:
         if now >= self._next_refresh or changed:
             self._next_refresh = now + REFRESH_S
             ch.tf.log(scene.map_transform(t), log_time=ns)
+            ch.pose.log(scene.pose(t, c.eta), log_time=ns)
             if self._waypoints:
                 ch.mission.log(self._scene(t, c.waypoint), log_time=ns)
             if self.origin is not None:
@@ -344,11 +395,11 @@ class FlightView:
                 ch.track.log(scene.track(t, self._track), log_time=ns)
         if now >= self._next_live:
             self._next_live = now + 1.0 / LIVE_HZ
+            self._batches += 1
             ch.tf.log(scene.body_transform(t, c.eta), log_time=ns)
-            ch.pose.log(scene.pose(t, c.eta), log_time=ns)
-            ch.json[topics.CONTROLLER].log(controller_record(c), log_time=ns)
-            ch.json[topics.ACTUATORS].log(actuators_record(c, self.limits), log_time=ns)
-            if self._has_los(c):
+            _log_json(ch.json[topics.CONTROLLER], controller_record(c), ns)
+            _log_json(ch.json[topics.ACTUATORS], actuators_record(c, self.limits), ns)
+            if self._batches % 2 == 0 and self._has_los(c):  # the LOS line at half the rate
                 ch.mission.log(self._los(c), log_time=ns)
 
     @staticmethod

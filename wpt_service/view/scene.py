@@ -119,13 +119,14 @@ def pose(t: float, eta: Sequence[float]) -> PoseInFrame:
     )
 
 
-def track(t: float, points: Iterable[Sequence[float]]) -> PosesInFrame:
-    """The track: past poses eta (n, e, d, phi, theta, psi) in ned, oldest first."""
-    return PosesInFrame(
-        timestamp=stamp(t),
-        frame_id=NED_FRAME,
-        poses=[Pose(position=_v(eta[0:3]), orientation=_orientation(eta)) for eta in points],
-    )
+def track_point(eta: Sequence[float]) -> Pose:
+    """A point of the track: the pose eta (n, e, d, phi, theta, psi), built once."""
+    return Pose(position=_v(eta[0:3]), orientation=_orientation(eta))
+
+
+def track(t: float, points: Iterable[Pose]) -> PosesInFrame:
+    """The track: its points (`track_point`) in ned, oldest first."""
+    return PosesInFrame(timestamp=stamp(t), frame_id=NED_FRAME, poses=list(points))
 
 
 def fix(t: float, lat: float, lon: float, depth: float, heading: float) -> LocationFix:
@@ -181,40 +182,46 @@ def _entity(
     )
 
 
-def mission_scene(
-    t: float,
+#: a mission scene's parts, built once per active way-point: entity id -> (lines, spheres)
+MissionParts = dict[str, tuple[list[LinePrimitive], list[SpherePrimitive]]]
+
+
+def mission_parts(
     start: Sequence[float],
     waypoints: Sequence[Waypoint],
     active: int,
     fence: Sequence[tuple[bool, Sequence[tuple[float, float]]]] = (),
-) -> SceneUpdate:
-    """The mission: its legs from `start` (n, e, d), the spheres of acceptance (those reached
-    in green), the active leg (orange) and the fence's zones at the surface (inclusion green,
-    exclusion red; circles as polygons). `active` = len(waypoints): the mission is done."""
+) -> MissionParts:
+    """The mission's primitives: its legs from `start` (n, e, d), the spheres of acceptance
+    (those reached in green), the active leg (orange) and the fence's zones at the surface
+    (inclusion green, exclusion red; circles as polygons). `active` = len(waypoints): the
+    mission is done. Kept by the caller and stamped by `mission_scene` each time it is sent."""
     points = [tuple(start[0:3]), *(wp.position for wp in waypoints)]
-    entities = [
-        _entity(t, "legs", lines=[_line(points, _LEGS, 2.0)]),
-        _entity(
-            t,
-            "spheres",
-            spheres=[
-                _sphere(wp, _REACHED if i < active else _SPHERE) for i, wp in enumerate(waypoints)
-            ],
+    parts: MissionParts = {
+        "legs": ([_line(points, _LEGS, 2.0)], []),
+        "spheres": (
+            [],
+            [_sphere(wp, _REACHED if i < active else _SPHERE) for i, wp in enumerate(waypoints)],
         ),
-    ]
+    }
     if active < len(waypoints):
-        entities.append(
-            _entity(t, "active", lines=[_line(points[active : active + 2], _ACTIVE, 4.0)])
-        )
+        parts["active"] = ([_line(points[active : active + 2], _ACTIVE, 4.0)], [])
     zones = [
         _line([(n, e, 0.0) for n, e in (*ne, ne[0])], _INCLUSION if inc else _EXCLUSION, 2.0)
         for inc, ne in fence
         if ne
     ]
     if zones:
-        entities.append(_entity(t, "fence", lines=zones))
+        parts["fence"] = (zones, [])
+    return parts
+
+
+def mission_scene(t: float, parts: MissionParts) -> SceneUpdate:
+    """The mission's parts (`mission_parts`) as a scene at time t; the active leg deleted
+    once the mission is done."""
+    entities = [_entity(t, id_, lines, spheres) for id_, (lines, spheres) in parts.items()]
     deletions = []
-    if active >= len(waypoints):
+    if "active" not in parts:
         deletions.append(
             SceneEntityDeletion(
                 timestamp=stamp(t), type=SceneEntityDeletionType.MatchingId, id="active"
