@@ -9,6 +9,7 @@ import random
 import struct
 from collections.abc import Iterator
 
+from wpt_service.view.mavlink_json import INTEGER_RANGES
 from wpt_service.wire.codec import mavlink
 
 #: What wpt-sim and `wpt run` act on (and a few they only observe)
@@ -47,16 +48,7 @@ COMMANDS = (
     mavlink.MAV_CMD_DO_SET_MISSION_CURRENT,
     mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES,
 )
-_INT_RANGES = {
-    "int8_t": (-(2**7), 2**7 - 1),
-    "uint8_t": (0, 2**8 - 1),
-    "int16_t": (-(2**15), 2**15 - 1),
-    "uint16_t": (0, 2**16 - 1),
-    "int32_t": (-(2**31), 2**31 - 1),
-    "uint32_t": (0, 2**32 - 1),
-    "int64_t": (-(2**63), 2**63 - 1),
-    "uint64_t": (0, 2**64 - 1),
-}
+_INT_RANGES = INTEGER_RANGES  # each integer field's range (one table: view/mavlink_json.py)
 _FLOATS = (0.0, -0.0, 1.0, -1.0, math.nan, math.inf, -math.inf, 3.4e38, -3.4e38, 1e-45, 1e30)
 
 

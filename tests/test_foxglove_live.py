@@ -44,6 +44,22 @@ def node() -> str:
     return NODE
 
 
+def _read_until(proc: subprocess.Popen, text: str, lines: list[str]) -> str:
+    """Read proc's output into `lines` up to the line holding `text`; that line."""
+    assert proc.stdout is not None
+    for line in proc.stdout:
+        lines.append(line)
+        if text in line:
+            return line
+    raise AssertionError(f"no {text!r} in: {''.join(lines)}")
+
+
+def _url(line: str) -> str:
+    found = re.search(r"ws://\S+", line)
+    assert found is not None, line
+    return found.group(0)
+
+
 def _client(node: str, url: str, seconds: float, *flags: str) -> subprocess.Popen:
     return subprocess.Popen(
         [node, str(CLIENT), url, str(seconds), *flags],
@@ -67,16 +83,8 @@ def test_foxglove_client_reads_a_live_flight_every_message_valid(node: str) -> N
     lines: list[str] = []
     try:
         with time_limit(120, "the live flight"):
-            assert run.stdout is not None
-            for line in run.stdout:
-                lines.append(line)
-                if line.startswith("foxglove: serving"):
-                    break
-            url = re.search(r"ws://\S+", lines[-1]).group(0)  # type: ignore[union-attr]
-            for line in run.stdout:  # wait for the hand-over: the flight is on
-                lines.append(line)
-                if "flying" in line:
-                    break
+            url = _url(_read_until(run, "foxglove: serving", lines))
+            _read_until(run, "flying", lines)  # the hand-over: the flight is on
             reader = threading.Thread(target=lambda: lines.extend(run.stdout), daemon=True)
             reader.start()
             stalled = _client(node, url, 6.0, "--stall")
@@ -151,12 +159,7 @@ def test_foxglove_client_reads_a_simulated_flight_replayed(node: str) -> None:
     lines: list[str] = []
     try:
         with time_limit(120, "the replay"):
-            assert replay.stdout is not None
-            for line in replay.stdout:
-                lines.append(line)
-                if line.startswith("foxglove: replaying"):
-                    break
-            url = re.search(r"ws://\S+", lines[-1]).group(0)  # type: ignore[union-attr]
+            url = _url(_read_until(replay, "foxglove: replaying", lines))
             seen = json.loads(_client(node, url, 3.0).communicate(timeout=30)[0])
             lines.extend(replay.stdout)
             rc = replay.wait(timeout=60)

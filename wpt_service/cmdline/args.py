@@ -288,6 +288,8 @@ def split_logs(logs: list[Path] | None) -> tuple[Path | None, Path | None]:
     """`--log` given once or twice: (the .tlog, the .mcap), each at most once."""
     tlog = mcap = None
     for path in logs or ():
+        if path.is_dir():
+            raise BadInputError(f"--log {path}: is a directory (give a file name)")
         suffix = path.suffix.lower()
         if suffix not in (".tlog", ".mcap"):
             raise BadInputError(f"--log {path}: expected a file name ending in .tlog or .mcap")

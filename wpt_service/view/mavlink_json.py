@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from typing import Any
 
-_INTEGER_TYPES = {
+#: each MAVLink integer type's range (its C type's), by the name pymavlink gives the type
+INTEGER_RANGES = {
     "int8_t": (-(2**7), 2**7 - 1),
     "uint8_t": (0, 2**8 - 1),
     "int16_t": (-(2**15), 2**15 - 1),
@@ -29,7 +30,7 @@ def _field_schema(ctype: str, length: int) -> dict[str, Any]:
     if ctype in _FLOAT_TYPES:
         item: dict[str, Any] = {"type": ["number", "null"]}
     else:
-        lo, hi = _INTEGER_TYPES[ctype]
+        lo, hi = INTEGER_RANGES[ctype]
         item = {"type": "integer", "minimum": lo, "maximum": hi}
     if length:
         return {"type": "array", "items": item, "minItems": length, "maxItems": length}
