@@ -26,7 +26,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from tests.conftest import ROOT, WPT, start_sim
+from tests.conftest import ROOT, WPT, start_sim, wait_for_line
 from wpt_service.wire.missions import read_mission
 
 CASE = ROOT / "missions" / "case_study.plan"
@@ -41,15 +41,6 @@ HOUR_S = 3600.0
 def _home() -> list[str]:
     h = read_mission(CASE).home
     return ["--start", f"{h[0]!r},{h[1]!r}", "--u0", "1.5"]
-
-
-def _wait_for(proc: subprocess.Popen, text: str, lines: list[str]) -> str:
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        if text in line:
-            return line
-    raise RuntimeError(f"no {text!r} in: {''.join(lines)}")
 
 
 def fly(setup: str, tmp: Path) -> dict:
@@ -67,14 +58,15 @@ def fly(setup: str, tmp: Path) -> dict:
     lines: list[str] = []
     try:
         if setup == "client":
-            url = re.search(r"ws://\S+", _wait_for(run, "foxglove: serving", lines)).group(0)  # type: ignore[union-attr]
+            lines += wait_for_line(run, "foxglove: serving", timeout=120)
+            url = re.search(r"ws://\S+", lines[-1]).group(0)  # type: ignore[union-attr]
             node = shutil.which("node")
             assert node is not None, "node is needed for the client setup"
             client = subprocess.Popen(
                 [node, str(CLIENT), url, str(WINDOW_S + 30)], cwd=CLIENT.parent,
                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             )  # fmt: skip
-        _wait_for(run, "flying", lines)
+        lines += wait_for_line(run, "flying", timeout=120)
         time.sleep(2.0)  # the client subscribed, the flight under way
         run.send_signal(signal.SIGUSR1)  # the statistics from here
         time.sleep(WINDOW_S)

@@ -413,11 +413,12 @@ def _open_view(args: argparse.Namespace, sim: SimVehicle) -> SimView | None:
     if args.foxglove is None:
         return None
     from sim_vehicle.view import SimView
+    from wpt_service.view.cycle import actuator_limits
     from wpt_service.view.flight_view import FlightView, reach_warning
 
     veh = sim.veh
     view = FlightView(
-        limits=(veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle),
+        limits=actuator_limits(veh),
         server=args.foxglove,
         name=f"wpt-sim ({veh.name})",
     )

@@ -247,3 +247,23 @@ def test_a_server_beyond_this_host_is_named_as_such(host: str, warns: bool) -> N
     assert (warning is not None) == warns
     if warns:
         assert warning is not None and host in warning and "no authentication" in warning
+
+
+def test_fuzzed_messages_of_every_handled_type_are_strict_valid_json() -> None:
+    """Random and extreme values (NaN, infinities, the integer limits, any text bytes) in every
+    message type either side handles: each decoded message's JSON parses as strict JSON and
+    validates against its type's schema."""
+    import json
+
+    from tests.fuzzing import HANDLED, Fuzzer
+
+    fuzz = Fuzzer(seed=44)
+    validators = {}
+    for k in range(2000):
+        msg = _decoded(fuzz.message(HANDLED[k % len(HANDLED)]))
+        cls = type(msg)
+        if cls not in validators:
+            validators[cls] = jsonschema.Draft202012Validator(message_schema(cls))
+        text = json.dumps(message_fields(msg), allow_nan=False)
+        validators[cls].validate(json.loads(text))
+    assert len(validators) == len(HANDLED)

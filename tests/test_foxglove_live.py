@@ -14,7 +14,15 @@ import threading
 
 import pytest
 
-from tests.conftest import ROOT, WPT, WPT_SIM, free_udp_port, start_sim, time_limit
+from tests.conftest import (
+    ROOT,
+    WPT,
+    WPT_SIM,
+    free_udp_port,
+    start_sim,
+    time_limit,
+    wait_for_line,
+)
 from wpt_service.view import topics
 
 pytestmark = pytest.mark.integration  # starts processes or opens sockets
@@ -45,13 +53,9 @@ def node() -> str:
 
 
 def _read_until(proc: subprocess.Popen, text: str, lines: list[str]) -> str:
-    """Read proc's output into `lines` up to the line holding `text`; that line."""
-    assert proc.stdout is not None
-    for line in proc.stdout:
-        lines.append(line)
-        if text in line:
-            return line
-    raise AssertionError(f"no {text!r} in: {''.join(lines)}")
+    """conftest.wait_for_line, the lines kept in `lines`: the line holding `text`."""
+    lines.extend(wait_for_line(proc, text, timeout=120))
+    return lines[-1]
 
 
 def _url(line: str) -> str:

@@ -281,10 +281,11 @@ def _start_service(args: argparse.Namespace, kind: type[S]) -> tuple[S, BinaryIO
 def _open_view(args: argparse.Namespace, veh: Any, mcap: Path | None) -> FlightView:
     """The flight's viewer: --foxglove's live server and/or the MCAP of --log (the caller
     closes it)."""
+    from wpt_service.view.cycle import actuator_limits
     from wpt_service.view.flight_view import FlightView, reach_warning
 
     view = FlightView(
-        limits=(veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle),
+        limits=actuator_limits(veh),
         server=args.foxglove,
         record=mcap,
         name=f"wpt run ({veh.name})",

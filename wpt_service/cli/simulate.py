@@ -189,6 +189,7 @@ def _show(
 ) -> None:
     """The flight in Foxglove: recorded to --log FILE.mcap at once, then replayed live to
     --foxglove at --replay-speed x real time (view/replay.py)."""
+    from wpt_service.view.cycle import actuator_limits
     from wpt_service.view.flight_view import FlightView
     from wpt_service.view.geometry import fence_zones
     from wpt_service.view.replay import replay
@@ -199,7 +200,7 @@ def _show(
     # the true disturbance, where it was constant (a varying one is not recorded)
     varying = perturb.disturbance is not None and perturb.disturbance.active
     w = None if varying else tuple(float(x) for x in args.disturbance)
-    limits = (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)
+    limits = actuator_limits(veh)
     if args.log is not None:
         with FlightView(limits=limits, record=args.log, origin=origin) as view:
             replay(view, res, zones, w, speed=None)

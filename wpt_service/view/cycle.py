@@ -4,6 +4,7 @@ builds one without loading the SDK until a viewer is asked for)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 
 @dataclass(frozen=True)
@@ -28,3 +29,9 @@ class Cycle:
     z2: tuple[float, ...] | None = None
     v2: float | None = None
     source: str = "command"  # the actuators commanded ("command") or their state ("actual")
+
+
+def actuator_limits(veh: Any) -> tuple[float, float, float]:
+    """A vehicle's (core.model.Vehicle) actuator maxima, as the viewer draws them: the
+    propeller's rpm, the rudder's and the dive planes' deflection (rad)."""
+    return (veh.propeller.max_rpm, veh.rudder.max_angle, veh.dive_planes.max_angle)

@@ -11,3 +11,8 @@ class ViewError(RuntimeError):
 class ConvertError(ValueError):
     """A .tlog that converted only in part, or not at all: the message names the file, where
     reading stopped and what was written."""
+
+
+def sdk_reason(exc: BaseException) -> str:
+    """The Foxglove SDK's error as a reason: its text without the "FoxgloveError: " prefix."""
+    return str(exc).removeprefix("FoxgloveError: ")

@@ -36,7 +36,7 @@ from foxglove.channels import (
 
 from wpt_service.view import scene, topics
 from wpt_service.view.cycle import Cycle
-from wpt_service.view.errors import ViewError
+from wpt_service.view.errors import ViewError, sdk_reason
 from wpt_service.view.geometry import nanoseconds
 
 if TYPE_CHECKING:
@@ -243,7 +243,7 @@ class FlightView:
                 self._part, allow_overwrite=True, context=ctx, writer_options=options
             )
         except Exception as exc:  # the SDK's FoxgloveError is a RuntimeError
-            raise ViewError(f"{path}: cannot write: {exc}") from None
+            raise ViewError(f"{path}: cannot write: {sdk_reason(exc)}") from None
 
     def _open_server(self, name: str, where: tuple[str, int]) -> None:
         host, port = where
@@ -254,8 +254,7 @@ class FlightView:
                 name=name, host=host, port=port, context=ctx, message_backlog_size=MESSAGE_BACKLOG
             )
         except Exception as exc:
-            reason = str(exc).removeprefix("FoxgloveError: ")
-            raise ViewError(f"cannot serve Foxglove on {host}:{port}: {reason}") from None
+            raise ViewError(f"cannot serve Foxglove on {host}:{port}: {sdk_reason(exc)}") from None
 
     @property
     def port(self) -> int | None:
@@ -302,7 +301,7 @@ class FlightView:
         t: float = 0.0,
     ) -> None:
         """The flight's mission: from `start` (n, e, d) through `waypoints`, within `fence`
-        (zones as (inclusion, [(n, e), ...]); circles by scene.circle_zone), about `origin`."""
+        (zones as (inclusion, [(n, e), ...]); circles by geometry.circle_zone), about `origin`."""
         if self.rec is not None and self._pending:
             self._flush()  # the cycles of the mission before
         self._start = (float(start[0]), float(start[1]), float(start[2]))

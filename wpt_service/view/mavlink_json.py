@@ -37,16 +37,21 @@ def _field_schema(ctype: str, length: int) -> dict[str, Any]:
     return item
 
 
-def message_schema(cls: type) -> dict[str, Any]:
-    """The JSON schema of a pymavlink message class (MAVLink_<name>_message)."""
+def _fields(cls: type) -> list[tuple[str, str, int]]:
+    """A pymavlink message class's fields: (name, C type, array length or 0), in its order."""
     lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # type: ignore[attr-defined]
     types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))  # type: ignore[attr-defined]
-    props = {name: _field_schema(types[name], lengths[name]) for name in cls.fieldnames}  # type: ignore[attr-defined]
+    return [(name, types[name], lengths[name]) for name in cls.fieldnames]  # type: ignore[attr-defined]
+
+
+def message_schema(cls: type) -> dict[str, Any]:
+    """The JSON schema of a pymavlink message class (MAVLink_<name>_message)."""
+    fields = _fields(cls)
     return {
         "title": f"mavlink.{cls.msgname}",  # type: ignore[attr-defined]
         "type": "object",
-        "properties": props,
-        "required": list(cls.fieldnames),  # type: ignore[attr-defined]
+        "properties": {name: _field_schema(ctype, n) for name, ctype, n in fields},
+        "required": [name for name, _, _ in fields],
         "additionalProperties": False,
     }
 
@@ -55,38 +60,32 @@ def _finite(v: float) -> float | None:
     return v if v - v == 0.0 else None  # NaN - NaN and inf - inf are NaN
 
 
-#: per message class: its field names by how they are written (cached: the converter's hot path)
-_PLANS: dict[type, tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]] = {}
+#: per message class, its field names by how they are written: (as they are, text, floats,
+#: float arrays); cached, the converter's hot path
+_Plan = tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...], tuple[str, ...]]
+_PLANS: dict[type, _Plan] = {}
 
 
-def _plan(cls: type) -> tuple[tuple[str, ...], tuple[str, ...], tuple[str, ...]]:
-    """(fields written as they are, float fields, float array fields) of a message class."""
+def _plan(cls: type) -> _Plan:
     plan = _PLANS.get(cls)
     if plan is None:
-        lengths = dict(zip(cls.ordered_fieldnames, cls.array_lengths, strict=True))  # type: ignore[attr-defined]
-        types = dict(zip(cls.fieldnames, cls.fieldtypes, strict=True))  # type: ignore[attr-defined]
-        plain: list[str] = []
-        floats: list[str] = []
-        arrays: list[str] = []
-        for name in cls.fieldnames:  # type: ignore[attr-defined]
-            if types[name] in _FLOAT_TYPES:
-                (arrays if lengths[name] else floats).append(name)
-            else:
-                plain.append(name)
-        plan = _PLANS[cls] = (tuple(plain), tuple(floats), tuple(arrays))
+        parts: tuple[list[str], list[str], list[str], list[str]] = ([], [], [], [])
+        for name, ctype, n in _fields(cls):
+            kind = 1 if ctype == "char" else (3 if n else 2) if ctype in _FLOAT_TYPES else 0
+            parts[kind].append(name)
+        plan = _PLANS[cls] = (tuple(parts[0]), tuple(parts[1]), tuple(parts[2]), tuple(parts[3]))
     return plan
 
 
 def message_fields(msg: Any) -> dict[str, Any]:
     """A decoded pymavlink message's fields as a JSON-ready dict (message_schema's shape)."""
-    plain, floats, arrays = _plan(type(msg))
+    plain, texts, floats, arrays = _plan(type(msg))
     out = {name: getattr(msg, name) for name in plain}
+    for name in texts:
+        v = getattr(msg, name)  # a str when decoded; bytes in a message built here
+        out[name] = v.decode("utf-8", "replace") if isinstance(v, (bytes, bytearray)) else v
     for name in floats:
         out[name] = _finite(getattr(msg, name))
     for name in arrays:
         out[name] = [_finite(x) for x in getattr(msg, name)]
-    for name in plain:
-        v = out[name]
-        if isinstance(v, (bytes, bytearray)):  # a message built here rather than decoded
-            out[name] = v.decode("utf-8", "replace") if name == "text" else list(v)
     return out

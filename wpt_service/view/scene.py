@@ -38,6 +38,7 @@ from wpt_service.view.geometry import (
     MAP_FRAME,
     NED_FRAME,
     los_direction,
+    nanoseconds,
     quaternion_from_euler,
 )
 
@@ -69,7 +70,7 @@ SEVERITY_LEVEL = (
 
 def stamp(t: float) -> Timestamp:
     """Seconds (>= 0) as a Foxglove Timestamp."""
-    ns = max(0, round(t * 1e9))
+    ns = nanoseconds(t)
     return Timestamp(sec=ns // 1_000_000_000, nsec=ns % 1_000_000_000)
 
 

@@ -43,12 +43,11 @@ from foxglove.messages import Odometry, Pose, Quaternion, Vector3
 
 from wpt_service.core.input_file import readable_problem
 from wpt_service.view import scene
-from wpt_service.view.errors import ConvertError
-from wpt_service.view.geometry import NED_FRAME
+from wpt_service.view.errors import ConvertError, sdk_reason
+from wpt_service.view.geometry import NED_FRAME, nanoseconds
 from wpt_service.view.mavlink_json import message_fields, message_schema
 from wpt_service.view.topics import schema_bytes
 
-DIALECT = "ardupilotmega"  # ArduPilot's dialect: common and ArduPilot's own messages
 #: the messages written in a Foxglove schema of their own (not as JSON, unless all_json)
 IN_SCHEMAS = frozenset({"GLOBAL_POSITION_INT", "GPS_RAW_INT", "ODOMETRY", "STATUSTEXT"})
 
@@ -229,7 +228,7 @@ class TlogRecords:
         self.truncated_at: int | None = None
         self.read = 0
 
-    def _time(self, start: int, raw: bytes, last: float | None) -> float | None:
+    def _time(self, raw: bytes, last: float | None) -> float | None:
         """The record's time; after bad bytes, slide a byte at a time to a plausible one
         (those bytes counted as bad); None at the end of the file."""
         t = struct.unpack(">Q", raw)[0] * 1e-6
@@ -256,7 +255,7 @@ class TlogRecords:
                 if raw:
                     self.truncated_at = start  # cut within a record's time
                 break
-            t = self._time(start, raw, last if after_bad else None)
+            t = self._time(raw, last if after_bad else None)
             if t is None:
                 self.truncated_at = start
                 break
@@ -294,7 +293,7 @@ def convert_tlog(source: Path, output: Path, all_json: bool = False) -> Conversi
     try:
         out = _Writer(part)
     except RuntimeError as exc:
-        raise ConvertError(f"{output}: cannot write: {exc}") from None
+        raise ConvertError(f"{output}: cannot write: {sdk_reason(exc)}") from None
     counts: Counter[str] = Counter()
     try:
         mav = dialect.MAVLink(None)
@@ -305,7 +304,7 @@ def convert_tlog(source: Path, output: Path, all_json: bool = False) -> Conversi
             for _, t, msg in records:
                 kind = msg.get_type()
                 counts[kind] += 1
-                ns = max(0, round(t * 1e9))
+                ns = nanoseconds(t)
                 sysid = msg.get_srcSystem()
                 if all_json or kind not in IN_SCHEMAS:
                     comp = msg.get_srcComponent()
