@@ -8,6 +8,8 @@ import argparse
 import signal
 import sys
 
+from wpt_service.cmdline.compile_guard import held_while_compiling
+
 
 class _StoppedEarly(BaseException):
     """SIGINT/SIGTERM before the command installed its own handlers."""
@@ -23,7 +25,7 @@ def _stop_early(signum: int, _frame: object) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, _stop_early)
+        signal.signal(sig, held_while_compiling(_stop_early))
     try:
         from sim_vehicle.command import main as command
 

@@ -33,6 +33,7 @@ from wpt_service.cmdline.args import (
     start_speed_problem,
     wait_mode,
 )
+from wpt_service.cmdline.compile_guard import held_while_compiling
 from wpt_service.cmdline.perturbation_args import add_perturbation_args, perturbations_from_args
 from wpt_service.core.closed_loop import Series
 from wpt_service.core.model import Vehicle, load_vehicle, scaled_vehicle
@@ -254,8 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     def stop_now(signum: int, _frame: object) -> None:
         raise _Stop(signum)
 
-    signal.signal(signal.SIGTERM, stop_now)
-    signal.signal(signal.SIGINT, stop_now)
+    signal.signal(signal.SIGTERM, held_while_compiling(stop_now))
+    signal.signal(signal.SIGINT, held_while_compiling(stop_now))
     try:
         return _main(args)
     except _Stop as exc:

@@ -67,3 +67,61 @@ def test_ctrl_c_while_the_kernels_compile_ends_with_one_line(tmp_path) -> None:
     assert proc.returncode == 128 + signal.SIGINT, err
     assert "Traceback" not in err and "Exception ignored" not in err, err
     assert err.strip().splitlines()[-1] == "wpt: stopped by SIGINT", err
+
+
+def test_a_signal_while_a_kernel_compiles_is_raised_once_the_kernel_is_compiled() -> None:
+    """compile_guard: SIGINT sent from inside a compiler pass (as a Ctrl-C lands while a
+    first call compiles) runs the handler only after the lock is released, in Python code,
+    with the kernel whole: no exception inside the compiler."""
+    import os
+
+    import numba
+    from numba.core import event
+
+    from wpt_service.cli.signals import StoppedBySignal, raise_interrupted
+    from wpt_service.cmdline.compile_guard import compiling, held_while_compiling
+
+    seen: list[bool] = []  # compiling() when the handler ran
+
+    def handler(signum: int, frame: object) -> None:
+        seen.append(compiling())
+        raise_interrupted(signum, frame)
+
+    class SignalInsideTheCompiler(event.Listener):
+        def on_start(self, _event: event.Event) -> None:
+            if not seen and not sent:
+                sent.append(True)
+                os.kill(os.getpid(), signal.SIGINT)
+
+        def on_end(self, _event: event.Event) -> None:
+            pass
+
+    sent: list[bool] = []
+
+    @numba.njit(cache=False)
+    def kernel(x: float) -> float:
+        return x * 2.0 + 1.0
+
+    listener = SignalInsideTheCompiler()
+    before = signal.signal(signal.SIGINT, held_while_compiling(handler))
+    event.register("numba:run_pass", listener)
+    try:
+        with pytest.raises(StoppedBySignal):
+            kernel(1.0)
+    finally:
+        event.unregister("numba:run_pass", listener)
+        signal.signal(signal.SIGINT, before)
+    assert sent and seen == [False]  # held while compiling, delivered once, after
+    assert kernel(2.0) == 5.0  # compiled whole: no "no compiled object yet"
+
+
+def test_a_signal_outside_the_compiler_runs_its_handler_at_once() -> None:
+    from wpt_service.cmdline.compile_guard import held_while_compiling
+
+    got: list[int] = []
+    before = signal.signal(signal.SIGINT, held_while_compiling(lambda s, _f: got.append(s)))
+    try:
+        signal.raise_signal(signal.SIGINT)
+    finally:
+        signal.signal(signal.SIGINT, before)
+    assert got == [signal.SIGINT]

@@ -11,6 +11,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from wpt_service.cli.signals import StoppedBySignal, raise_interrupted
+from wpt_service.cmdline.compile_guard import held_while_compiling
 
 if TYPE_CHECKING:
     from wpt_service.cmdline.args import Parser
@@ -79,7 +80,7 @@ def build_parser() -> Parser:
 
 def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, raise_interrupted)
+        signal.signal(sig, held_while_compiling(raise_interrupted))
     try:
         args = build_parser().parse_args(argv)
         from wpt_service.cli.output import json_on_stdout

@@ -37,6 +37,7 @@ from wpt_service.cmdline.args import (
     split_logs,
     wait_mode,
 )
+from wpt_service.cmdline.compile_guard import held_while_compiling
 from wpt_service.core.model_names import DEFAULT_VEHICLE
 from wpt_service.wire.autopilots import PROFILES
 from wpt_service.wire.keyfiles import load_signing_key
@@ -318,8 +319,8 @@ def _stop_on_signals(service: Service) -> list[int]:
             raise_interrupted(signum, frame)  # setup or a wait: stop where we are
         service.stop()  # flying: leave the loop, then thrust zero, HOLD, disarm
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, held_while_compiling(on_signal))
+    signal.signal(signal.SIGTERM, held_while_compiling(on_signal))
     if hasattr(signal, "SIGUSR1"):
         signal.signal(signal.SIGUSR1, lambda _s, _f: service.restart_statistics())
     return stopped_by

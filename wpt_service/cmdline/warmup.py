@@ -27,7 +27,6 @@ import contextlib
 import gc
 import hashlib
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -335,40 +334,20 @@ def ticking(notify: Callable[[str], None] | None, every_s: float = TICK_S) -> It
         thread.join()
 
 
-@contextlib.contextmanager
-def _signals_between_kernels(compiling: bool) -> Iterator[Callable[[], None]]:
-    """While kernels compile, SIGINT and SIGTERM are held until the kernel being compiled is
-    done (`checkpoint()`, and at the end): numba's compiler calls back into Python, and a
-    handler that raises there ends in an "Exception ignored" traceback and a broken kernel.
-    The held signal is then delivered to the handler that was in place."""
-    held: list[int] = []
-    main = threading.current_thread() is threading.main_thread()
-    if not compiling or not main:
-        yield lambda: None
-        return
-    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
-
-    def hold(signum: int, _frame: object) -> None:
-        held.append(signum)
-
-    def restore_and_deliver() -> None:
-        for s, handler in before.items():
-            signal.signal(s, handler)
-        if held:
-            signum = held[0]
-            held.clear()  # delivered once
-            signal.raise_signal(signum)
-
-    def checkpoint() -> None:
-        if held:
-            restore_and_deliver()
-
-    for s in before:
-        signal.signal(s, hold)
-    try:
-        yield checkpoint
-    finally:
-        restore_and_deliver()
+def _exercise(role: str, helper: subprocess.Popen[str] | None) -> int:
+    """Every kernel of `role`, with the helper (a cold cache) compiling the control law
+    meanwhile: its kernels go to the cache, where `_fly` then finds them; this process
+    compiles the rest, `_fly` last. Returns the kernels the helper compiled."""
+    if helper is not None:
+        _exercise_fly_callees()
+    if role in ("vehicle", "all"):
+        _exercise_vehicle()
+    if role == "all":  # wpt simulate and wpt sweep
+        _exercise_offline()
+    compiled_elsewhere = 0 if helper is None else _helper_compiled(helper)
+    if role in ("service", "all"):
+        _exercise_service()
+    return compiled_elsewhere
 
 
 def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> WarmUp:
@@ -382,23 +361,20 @@ def warm_up(role: str = "all", notify: Callable[[str], None] | None = None) -> W
     if cold and notify is not None:
         notify("compiling kernels, first run only (10-30 s) ... ")
     before = compiled_count()
-    with ticking(notify if cold else None), _signals_between_kernels(cold) as checkpoint:
-        # a cold cache: the control law compiles in a second process meanwhile (its kernels
-        # go to the cache, where `_fly` then finds them); this process compiles the rest,
-        # `_fly` last
-        helper = _law_helper() if cold and role in ("service", "all") else None
-        if helper is not None:
-            _exercise_fly_callees()
-            checkpoint()
-        if role in ("vehicle", "all"):
-            _exercise_vehicle()
-            checkpoint()
-        if role == "all":  # wpt simulate and wpt sweep
-            _exercise_offline()
-            checkpoint()
-        compiled_elsewhere = 0 if helper is None else _helper_compiled(helper)
-        if role in ("service", "all"):
-            _exercise_service()
+    # a signal is held while a kernel compiles (compile_guard), so it can stop us between two:
+    # the helper is then stopped too
+    helper = _law_helper() if cold and role in ("service", "all") else None
+    try:
+        with ticking(notify if cold else None):
+            compiled_elsewhere = _exercise(role, helper)
+    except BaseException:
+        if cold and notify is not None:  # the line ends before the error's (or the signal's)
+            notify("stopped\n")
+        raise
+    finally:
+        if helper is not None and helper.poll() is None:
+            helper.kill()
+            helper.communicate()
     compiled = compiled_count() - before + compiled_elsewhere
     seconds = time.perf_counter() - t0
     if cold and notify is not None:
