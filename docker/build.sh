@@ -4,15 +4,21 @@
 #     project's own (pure Python, reproducible: SOURCE_DATE_EPOCH is the last commit's time)
 #     and its dependencies, fetched as binary wheels for that Python whatever the host's is;
 #  2. without BASE in the local image store, a Debian bookworm base (python3, venv) is
-#     bootstrapped with debootstrap, its apt caches and lists removed, and imported;
+#     bootstrapped with debootstrap, its apt caches and lists removed, and imported; the
+#     runtime's base (RUNTIME_BASE) is the same tree without venv and the pip and setuptools
+#     wheels it carries;
 #  3. docker build --network host installs the wheels offline (--no-index); images a build
 #     leaves untagged are removed afterwards.
+# The image is tagged wpt:REV, REV the checkout's revision (and a hash of its uncommitted
+# changes, if any), so two builds on one daemon never take each other's tag; wpt:latest then
+# names the newest build. The tag is the last line printed (TAG=FILE writes it there too).
 # A wheel whose bytes did not change is not rewritten, so a rebuild with nothing changed
 # reuses every layer. Online users can simply: docker build -f docker/Dockerfile -t wpt .
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-.venv/bin/python}
-BASE=${BASE:-wpt-base:bookworm-2}
+BASE=${BASE:-wpt-base:bookworm-3}
+RUNTIME_BASE=${RUNTIME_BASE:-$BASE-runtime}
 IMAGE_PY=3.11  # the base's python3 (Debian bookworm); the wheels must be built for it
 WHEELS=docker/wheels
 
@@ -59,18 +65,43 @@ for f in "$new"/*.whl; do
     cmp -s "$f" "$WHEELS/$(basename "$f")" || cp "$f" "$WHEELS/"
 done
 
-if ! docker image inspect "$BASE" >/dev/null 2>&1; then
+if ! docker image inspect "$BASE" >/dev/null 2>&1 || ! docker image inspect "$RUNTIME_BASE" >/dev/null 2>&1; then
     need debootstrap debootstrap  # the base image is bootstrapped: no registry is needed
     root=$(mktemp -d)
     debootstrap --variant=minbase --include=python3,python3-venv bookworm "$root"
     rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*
     tar -C "$root" -c . | docker import - "$BASE"
+    # the runtime's base: no venv module, no pip or setuptools wheels (nothing installs there)
+    chroot "$root" dpkg --purge python3-venv python3.11-venv python3-pip-whl \
+        python3-setuptools-whl >/dev/null
+    rm -rf "$root"/var/cache/apt/archives/*.deb "$root"/var/lib/apt/lists/*
+    tar -C "$root" -c . | docker import - "$RUNTIME_BASE"
     rm -rf "$root"
 fi
-# The install stage is tagged (wpt:install): the classic builder's layer cache is that image,
-# so keeping it is what lets a rebuild with nothing changed reuse every layer. What a build
-# leaves untagged (a previous wpt:install or wpt:latest) is removed.
-docker build --network host --build-arg BASE="$BASE" -f docker/Dockerfile --target install \
-    -t wpt:install .
-docker build --network host --build-arg BASE="$BASE" -f docker/Dockerfile -t wpt:latest .
+
+# the revision: the commit, and a hash of what is not committed (diff and untracked files)
+if rev=$(git rev-parse --short=12 HEAD 2>/dev/null); then
+    if [ -n "$(git status --porcelain --untracked-files=normal 2>/dev/null)" ]; then
+        dirt=$({ git diff HEAD; git ls-files --others --exclude-standard -z | xargs -0 -r cat; } \
+               | sha256sum | cut -c1-8)
+        rev="$rev-dirty-$dirt"
+    fi
+else  # no git: the wheels' contents name the build
+    rev=nogit-$(cat "$WHEELS"/*.whl | sha256sum | cut -c1-12)
+fi
+version=$("$PY" -c 'import tomllib; print(tomllib.load(open("pyproject.toml", "rb"))["project"]["version"])')
+source=$(git config --get remote.origin.url 2>/dev/null || true)
+created=$(date -u -d "@$SOURCE_DATE_EPOCH" +%Y-%m-%dT%H:%M:%SZ)
+args=(--network host --build-arg BASE="$BASE" --build-arg RUNTIME_BASE="$RUNTIME_BASE"
+      --build-arg VERSION="$version" --build-arg REVISION="$rev" --build-arg SOURCE="$source"
+      --build-arg CREATED="$created" -f docker/Dockerfile)
+# The install stage is tagged (wpt-install:REV): the classic builder's layer cache is that
+# image, so keeping it is what lets a rebuild with nothing changed reuse every layer
+# (`docker image rm $(docker images -q wpt-install)` frees it). What a build leaves untagged
+# is removed.
+docker build "${args[@]}" --target install -t "wpt-install:$rev" .
+docker build "${args[@]}" -t "wpt:$rev" .
+docker tag "wpt:$rev" wpt:latest
 docker image prune --force --filter label=org.wpt.stage >/dev/null
+[ -z "${TAG:-}" ] || echo "wpt:$rev" > "$TAG"
+echo "wpt:$rev"

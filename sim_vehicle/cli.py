@@ -9,6 +9,7 @@ import signal
 import sys
 
 from wpt_service.cmdline.compile_guard import held_while_compiling
+from wpt_service.cmdline.kernel_cache import CacheUnusableError, usable_cache
 
 
 class _StoppedEarly(BaseException):
@@ -26,6 +27,11 @@ def _stop_early(signum: int, _frame: object) -> None:
 def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, held_while_compiling(_stop_early))
+    try:
+        usable_cache()  # before numba is imported: a read-only image, any uid
+    except CacheUnusableError as exc:
+        print(f"wpt-sim: {exc}", file=sys.stderr)
+        return 2
     try:
         from sim_vehicle.command import main as command
 

@@ -44,7 +44,7 @@ from wpt_service.links.link import Link, Transport
 from wpt_service.links.udp import UdpTransport, parse_hostport
 from wpt_service.view.errors import ViewError
 from wpt_service.wire.autopilots import PROFILES
-from wpt_service.wire.codec import LinkError, MavCodec
+from wpt_service.wire.codec import LinkError, MavCodec, Peer
 from wpt_service.wire.contract import BOOT_MS_WRAP, vehicle_id_ok
 from wpt_service.wire.geodesy import DEFAULT_ORIGIN, range_problem, to_ned
 from wpt_service.wire.keyfiles import load_signing_key, unsigned_exposure
@@ -162,6 +162,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--zenoh",
         action="store_true",
         help="serve over Eclipse Zenoh instead of UDP (keys wpt/v1/vehicle/<ID>/...)",
+    )
+    p.add_argument(
+        "--gcs",
+        metavar="HOST:PORT",
+        help="with --zenoh: also serve MAVLink over UDP at this address, for a ground station "
+        "(QGroundControl, MAVProxy) beside the Zenoh service, as a telemetry radio would: "
+        "it is served once it sends a HEARTBEAT",
     )
     p.add_argument(
         "--vehicle-id",
@@ -381,6 +388,11 @@ def _vehicle_and_link_args(args: argparse.Namespace) -> tuple:
     key = load_signing_key(args.signing_key) if args.signing_key else None
     if args.zenoh and not vehicle_id_ok(args.vehicle_id):
         raise LinkError("--vehicle-id must be letters, digits, - or _")
+    if args.gcs is not None and not args.zenoh:
+        raise LinkError(
+            "--gcs belongs with --zenoh: over UDP a ground station talks to --mavlink's "
+            "port itself (or is pushed to with --out)"
+        )
     return veh, bind, outs, key
 
 
@@ -407,6 +419,52 @@ def _on_signals(sims: list[SimVehicle]) -> tuple[threading.Event, list[int], lis
     if hasattr(signal, "SIGUSR1"):
         signal.signal(signal.SIGUSR1, restart_statistics)
     return stop, stopped_by, since
+
+
+def _open_transport(
+    args: argparse.Namespace, bind: Peer, outs: list[Peer]
+) -> tuple[Transport, str | None, str]:
+    """The vehicle's transport (Zenoh, with --gcs's UDP beside it; or UDP), where peers
+    beyond this host reach it, and where it serves (for the banner)."""
+    if args.zenoh:
+        from wpt_service.links.zenoh_link import (
+            DEFAULT_ENDPOINT,
+            ZenohTransport,
+            config_exposure,
+            make_config,
+            open_session,
+        )
+
+        conf = make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT])
+        exposure = config_exposure(conf)
+        transport: Transport = ZenohTransport(open_session(conf), args.vehicle_id, "vehicle")
+        where = f"zenoh wpt/v1/vehicle/{args.vehicle_id}"
+        if args.gcs is not None:
+            transport, exposure, gcs = _with_ground_station(transport, exposure, args.gcs)
+            where += f" and udp {gcs} for a ground station"
+    else:
+        udp = UdpTransport(bind=bind, outputs=outs)
+        transport, exposure = udp, udp.exposure
+        host, port = udp.local_address
+        where = f"udp {host}:{port}"
+    return transport, exposure, where
+
+
+def _with_ground_station(
+    transport: Transport, exposure: str | None, address: str
+) -> tuple[Transport, str | None, str]:
+    """--gcs: the Zenoh transport with a UDP server beside it (links/ground_mirror.py), the
+    exposure of both, and the UDP address bound. LinkError if it cannot bind."""
+    from wpt_service.links.ground_mirror import GroundMirror
+
+    try:
+        udp = UdpTransport(bind=parse_hostport(address, "--gcs"))
+    except LinkError:
+        transport.close()
+        raise
+    host, port = udp.local_address
+    ends = "; ".join(e for e in (exposure, udp.exposure) if e)
+    return GroundMirror(transport, udp), ends or None, f"{host}:{port}"
 
 
 def _open_view(args: argparse.Namespace, sim: SimVehicle) -> SimView | None:
@@ -447,24 +505,7 @@ def _main(args: argparse.Namespace) -> int:
     warm_up("vehicle", stderr_notifier("wpt-sim"))
     settle_heap()
     try:
-        if args.zenoh:
-            from wpt_service.links.zenoh_link import (
-                DEFAULT_ENDPOINT,
-                ZenohTransport,
-                config_exposure,
-                make_config,
-                open_session,
-            )
-
-            conf = make_config(args.zenoh_config, listen=[DEFAULT_ENDPOINT])
-            exposure = config_exposure(conf)
-            transport: Transport = ZenohTransport(open_session(conf), args.vehicle_id, "vehicle")
-            where = f"zenoh wpt/v1/vehicle/{args.vehicle_id}"
-        else:
-            udp = UdpTransport(bind=bind, outputs=outs)
-            transport, exposure = udp, udp.exposure
-            host, port = udp.local_address
-            where = f"udp {host}:{port}"
+        transport, exposure, where = _open_transport(args, bind, outs)
     except (LinkError, OSError) as exc:
         print(f"wpt-sim: {exc}", file=sys.stderr)
         return 2
@@ -516,6 +557,7 @@ SINGLE_VEHICLE_FLAGS = {
     "origin": "--origin",
     "start": "--start",
     "out": "--out",
+    "gcs": "--gcs",
     "foxglove": "--foxglove",
 }
 

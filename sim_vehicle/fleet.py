@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 from sim_vehicle.server import _ServeLoop
 from sim_vehicle.vehicle import SimVehicle
+from wpt_service.cmdline.alive import AliveFile
 from wpt_service.core.model import Vehicle
 from wpt_service.core.perturbed_loop import Perturbations
 from wpt_service.core.plant import Environment, PlantState
@@ -257,8 +258,10 @@ class _FleetLoop:
 
     def run(self, stop: threading.Event) -> None:
         live, heap = self.live, self._heap
+        alive = AliveFile.from_env()  # WPT_ALIVE_FILE: the container's health check
         while not stop.is_set() and live:
             now = time.monotonic()
+            alive.beat(now)
             if now >= self._next_heartbeat:
                 self._heartbeats(now)
                 if not live:

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING
 
 from sim_vehicle.streams import Delivery
 from sim_vehicle.vehicle import SimVehicle
+from wpt_service.cmdline.alive import AliveFile
 from wpt_service.links.link import SPIN_S, Link
 from wpt_service.wire.codec import Message, Peer
 
@@ -77,10 +78,12 @@ def serve(
     loop.view = view
     loop.wall0 += phase
     t0 = vehicle.t
+    alive = AliveFile.from_env()  # WPT_ALIVE_FILE: the container's health check
     while stop is None or not stop.is_set():
         if duration is not None and vehicle.t - t0 >= duration - 1e-9:
             break
         loop.cycle()
+        alive.beat()
 
 
 class _ServeLoop:

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 from wpt_service.cli.signals import StoppedBySignal, raise_interrupted
 from wpt_service.cmdline.compile_guard import held_while_compiling
+from wpt_service.cmdline.kernel_cache import CacheUnusableError, usable_cache
 
 if TYPE_CHECKING:
     from wpt_service.cmdline.args import Parser
@@ -81,6 +82,11 @@ def build_parser() -> Parser:
 def main(argv: list[str] | None = None) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, held_while_compiling(raise_interrupted))
+    try:
+        usable_cache()  # before numba is imported: a read-only image, any uid
+    except CacheUnusableError as exc:
+        print(f"wpt: {exc}", file=sys.stderr)
+        return 2  # EXIT_BAD_INPUT (cli/output.py, not imported this early)
     try:
         args = build_parser().parse_args(argv)
         from wpt_service.cli.output import json_on_stdout

@@ -9,6 +9,7 @@ from typing import Any
 from wpt_service.cli.output import (
     EXIT_OK,
 )
+from wpt_service.cmdline.alive import EVERY_S, AliveFile
 
 
 def cmd_router(args: argparse.Namespace) -> int:
@@ -29,7 +30,10 @@ def cmd_router(args: argparse.Namespace) -> int:
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, on_signal)
     print(f"wpt router: zenoh router {session.zid()} up", flush=True)
-    stop.wait()
+    alive = AliveFile.from_env()  # WPT_ALIVE_FILE: the container's health check
+    alive.beat()
+    while not stop.wait(EVERY_S):
+        alive.beat()
     session.close()
     return 128 + stopped_by[0] if stopped_by else EXIT_OK
 

@@ -11,6 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
+from wpt_service.cmdline.alive import AliveFile
 from wpt_service.core.autopilot import AutopilotState, StepResult
 from wpt_service.core.closed_loop import Series, TraceRows
 from wpt_service.core.controller import ControllerConfig
@@ -117,6 +118,7 @@ class ServiceBase:
         self.period = 1.0 / settings.rate
         self.out = out
         self.top_speed = top_speed(veh)
+        self.alive = AliveFile.from_env()  # WPT_ALIVE_FILE, touched by the control cycles
         #: the plan's fence, uploaded after the mission; None or empty: the vehicle's own is
         #: downloaded and enforced. `envelope` is what the flight is held to (fence + max depth)
         self.plan_fence = fence if fence is not None and not fence.empty else None

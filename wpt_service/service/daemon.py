@@ -188,6 +188,7 @@ class Service(SetupPhase):
             self._status_latency.append(sent - received_wall)
             self._status(sample.t)
         self._record(sample, res)
+        self.alive.beat(sent)  # the container's health: this loop cycles
         if self.view is not None and self.view.due(sample.t):
             self._show(sample, res)
         if res.event is not None:
