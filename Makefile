@@ -96,18 +96,18 @@ $(NODE_REFEREE): tests/node/package-lock.json
 test: $(KERNELS) $(MAVPROXY) $(NODE_REFEREE)
 	$(MAKE) --no-print-directory lint
 	$(MAKE) --no-print-directory docs
-	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "not day and not long"
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q --durations=25 -m "not day and not long"
 	$(MAKE) --no-print-directory test-nojit
 
 # the whole suite against the newest releases of every dependency, in its own environment
 # (.venv-latest), so that drift shows here before a lock refresh brings it to everyone
 # the day-long lockstep flights (tests/test_day_at_sea.py: UDP and Zenoh), after make test in CI
 test-day: $(KERNELS)
-	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m day
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q --durations=10 -m day
 
 # the tests of minutes each (restarts in flight, ...): CI runs them after make test
 test-long: $(KERNELS) $(MAVPROXY) $(NODE_REFEREE)
-	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q -m "long and not day"
+	WPT_LOCKED=$(LOCKED) $(BIN)/python -m pytest -q --durations=15 -m "long and not day"
 
 test-latest:
 	$(MAKE) --no-print-directory test VENV=.venv-latest LOCKED=0
