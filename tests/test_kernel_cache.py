@@ -113,3 +113,24 @@ def test_the_programs_run_from_a_cache_they_cannot_write(tmp_path: Path) -> None
     ):
         r = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
         assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr
+
+
+@pytest.mark.usefixtures("unprivileged")
+def test_a_copy_that_fails_is_one_clear_error(tmp_path, monkeypatch) -> None:
+    import errno
+    import shutil
+
+    cache, temp = tmp_path / "cache", tmp_path / "tmp"
+    cache.mkdir()
+    (cache / "k.nbi").write_bytes(b"index")
+    _read_only(cache)
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+
+    def full(*_args: object) -> None:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(shutil, "copyfile", full)
+    with pytest.raises(CacheUnusableError, match="could not be copied.*No space left"):
+        usable_cache({"NUMBA_CACHE_DIR": str(cache)})
+    assert not list(temp.iterdir())  # no half copy left under the name a next run would use

@@ -53,11 +53,17 @@ def usable_cache(environ: dict[str, str] | os._Environ[str] = os.environ) -> str
             "NUMBA_CACHE_DIR=<a writable directory>"
         )
     target = temp / f"wpt-kernels-{os.getuid()}"
-    if not _ours(target):  # another user's (a shared /tmp) is never loaded: a private one
-        target = Path(tempfile.mkdtemp(prefix=f"{target.name}-", dir=temp))
-        _copy(source, target)
-    elif not target.is_dir():
-        _copy(source, target)
+    try:
+        if not _ours(target):  # another user's (a shared /tmp) is never loaded: a private one
+            target = Path(tempfile.mkdtemp(prefix=f"{target.name}-", dir=temp))
+            _copy(source, target)
+        elif not target.is_dir():
+            _copy(source, target)
+    except OSError as exc:  # a full tmpfs, an unreadable kernel
+        raise CacheUnusableError(
+            f"NUMBA_CACHE_DIR={given} is not writable by uid {os.getuid()}, and its kernels "
+            f"could not be copied to {target}: {exc.strerror or exc}"
+        ) from None
     environ["NUMBA_CACHE_DIR"] = str(target)
     return str(target)
 
