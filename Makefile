@@ -138,6 +138,7 @@ DOCS_OUT := out/docs
 docs: $(STAMP)
 	rm -rf $(DOCS_OUT)
 	$(BIN)/sphinx-build -q -E -n -W --keep-going -b html docs $(DOCS_OUT)
+	$(BIN)/python docs/check_site.py $(DOCS_OUT)  # offline, no raw TeX, nothing escaped twice
 	@echo "make: the documentation site is $(DOCS_OUT)/index.html"
 
 # every benchmark, one after another (each prints its table and how long it took; the

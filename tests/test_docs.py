@@ -49,3 +49,53 @@ def test_the_readme_links_only_to_files_that_exist() -> None:
     assert links
     missing = [link for link in links if not (ROOT / link).exists()]
     assert missing == []
+
+
+def _site(tmp: Path, body: str, head: str = "") -> Path:
+    (tmp / "page.html").write_text(f"<html><head>{head}</head><body>{body}</body></html>")
+    return tmp
+
+
+def test_the_site_check_passes_a_clean_page(tmp_path: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    from check_site import check_site
+
+    body = (
+        '<p>a price of 5 $ and <a href="https://mavlink.io/">MAVLink</a></p>'
+        '<span class="math notranslate nohighlight">\\(e^{0.035 t}\\)</span>'
+        "<pre>docker run -v $PWD:/out wpt cp $(ls)</pre>"
+    )
+    head = '<script src="_static/mathjax/tex-chtml.js"></script>'
+    assert check_site(_site(tmp_path, body, head)) == []
+
+
+def test_the_site_check_names_outside_loads_raw_tex_and_double_escapes(tmp_path: Path) -> None:
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    from check_site import check_site
+
+    head = (
+        '<script src="https://cdn.jsdelivr.net/npm/mathjax@3/es5/tex-chtml.js"></script>'
+        '<link rel="stylesheet" href="//fonts.example.org/a.css">'
+    )
+    body = "<p>it turns away at e^{0.035 t}; $\\dot z_1$ raw; the vehicle&amp;#x27;s mission</p>"
+    problems = check_site(_site(tmp_path, body, head))
+    assert len(problems) == 4, problems
+    assert sum("loads from outside" in p for p in problems) == 2
+    assert any("raw TeX" in p for p in problems) and any("escaped twice" in p for p in problems)
+
+
+def test_the_api_pages_example_flies_the_case_study() -> None:
+    """docs/api.md's example, run as written from the repository's root."""
+    import subprocess
+    import sys
+
+    text = (ROOT / "docs" / "api.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)  # type: ignore[union-attr]
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
+                       timeout=300)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "reached 6 of 6: True", r.stdout

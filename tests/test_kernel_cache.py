@@ -131,6 +131,6 @@ def test_a_copy_that_fails_is_one_clear_error(tmp_path, monkeypatch) -> None:
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(shutil, "copyfile", full)
-    with pytest.raises(CacheUnusableError, match="could not be copied.*No space left"):
+    with pytest.raises(CacheUnusableError, match=r"could not be copied.*No space left"):
         usable_cache({"NUMBA_CACHE_DIR": str(cache)})
     assert not list(temp.iterdir())  # no half copy left under the name a next run would use

@@ -356,6 +356,6 @@ def register(sub: Any) -> None:
         type=number("--replay-speed", 0.0, lo_open=True),
         default=1.0,
         metavar="X",
-        help="replay to --foxglove at X times real time",
+        help="replay to --foxglove at X times real time (default 1)",
     )
     p.set_defaults(func=cmd_simulate)
