@@ -101,6 +101,13 @@ def test_every_entrypoint_is_a_console_script_and_subcommand() -> None:
     dockerfile = (DOCKER / "Dockerfile").read_text()
     assert "ARG BASE=python:3.11-slim" in dockerfile and "USER 10001:0" in dockerfile
     assert f"--interval={HEALTH_INTERVAL_S}s" in dockerfile and "WPT_ALIVE_FILE" in dockerfile
+    # the check's staleness is the one the loops are written for (cmdline/alive.py), in the
+    # image and in the Kubernetes example's liveness probe alike
+    from wpt_service.cmdline.alive import EVERY_S, STALE_S
+
+    assert STALE_S >= 2 * EVERY_S
+    probe = f")) -le {STALE_S}"
+    assert probe in dockerfile and probe in (DOCKER / "kubernetes" / "wpt.yaml").read_text()
 
 
 def test_zenoh_configs_are_json5_zenoh_accepts() -> None:

@@ -6,7 +6,7 @@ file there to find out, and a decorated kernel whose cache it cannot place raise
 image carries the kernels compiled at build time in `NUMBA_CACHE_DIR` (/opt/wpt-cache); run
 as another uid than the one that owns it (Kubernetes `runAsUser`, OpenShift's random uid),
 or with `--read-only`, that directory is not writable. So each program, before numba is
-imported, calls `usable_cache`: a `NUMBA_CACHE_DIR` it cannot write is copied (a few MB,
+imported, calls `usable_cache`: a `NUMBA_CACHE_DIR` it cannot write is copied (15 MB in the image,
 milliseconds) to the temporary directory, `$TMPDIR` or /tmp (a tmpfs in a hardened
 container), and `NUMBA_CACHE_DIR` points there. The kernels load from the copy and are not
 compiled again: numba's index keys on the kernels' source files, which did not move.
