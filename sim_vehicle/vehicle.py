@@ -405,8 +405,8 @@ class SimVehicle(CommandHandling):
     def due_telemetry(self) -> Iterator[Message]:
         """Telemetry whose interval has elapsed (vehicle time; each stream at its phase),
         then pending events; built one at a time, so that the caller sends ODOMETRY (first
-        in the schedule) before the rest is built (GLOBAL_POSITION_INT's geodesy alone costs
-        ~0.2 ms: built first, it made the state 0.9 ms late at the p99 in real time). These
+        in the schedule) before the rest is built (GLOBAL_POSITION_INT's geodesy cost ~0.2 ms
+        through pymap3d: built first, it made the state 0.9 ms late at the p99). These
         are what the peers of a shared link receive (`due_deliveries` says who gets each)."""
         for m, delivery in self.due_deliveries():
             if delivery.shared:

@@ -52,7 +52,7 @@ REFRESH_S = 1.0  # the fixed frame, the pose, the mission, the fix and the track
 #: cycle; the pose as often as the live client's; the LOS line, fix and track less often
 RECORD_POSE_PERIOD_S = 1.0 / LIVE_HZ
 RECORD_SCENE_PERIOD_S = 0.2  # the LOS line
-FIX_PERIOD_S = 0.5  # LocationFix (~0.1 ms each: pymap3d)
+FIX_PERIOD_S = 0.5  # LocationFix, s
 TRACK_PERIOD_S = 2.0  # a point of the track this often (vehicle time)
 TRACK_POINTS = 300  # the track's newest points (10 min at TRACK_PERIOD_S)
 RECORD_BATCH = 10  # control cycles recorded together (`_flush`)

@@ -1,4 +1,11 @@
-"""Geodetic <-> local NED about an origin (pymap3d, WGS-84), and the local frame's reach.
+"""Geodetic <-> local NED about an origin (PROJ through pyproj, WGS-84), and the local frame's
+reach.
+
+PROJ's `cart` (geodetic <-> earth-centred) and `topocentric` (earth-centred <-> the origin's
+east-north-up tangent plane) conversions, as one pipeline per origin
+(https://proj.org/en/stable/operations/conversions/topocentric.html). A call costs ~1 us;
+pymap3d, used before, ~80 us (it runs numpy on scalars), which made GLOBAL_POSITION_INT the
+costliest message of the simulator's step. tests/test_geodesy.py holds PROJ to pymap3d.
 
 Depth convention (shared with the MAVLink interface and the mission files): positions are
 global (lat, lon) and the altitude is relative to the surface at home, so down = -altitude.
@@ -8,6 +15,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from functools import lru_cache
+from typing import Any
 
 from wpt_service.core.model_names import MAX_LOCAL_RANGE_M
 
@@ -40,6 +49,19 @@ DEFAULT_ORIGIN = (63.4400, 10.4000)
 EARTH_MEAN_RADIUS_M = 6_371_008.8  # IUGG mean radius R1 of the WGS-84 ellipsoid (Moritz 2000)
 
 
+@lru_cache(maxsize=64)
+def _tangent_plane(lat0: float, lon0: float) -> Any:
+    """Geodetic (deg, deg, m above the ellipsoid) -> east, north, up (m) in the tangent plane
+    at (lat0, lon0, 0) on WGS-84. pyproj's Transformer is safe to share between threads."""
+    import pyproj  # imported here: mission transfers do not need it
+
+    return pyproj.Transformer.from_pipeline(
+        "+proj=pipeline +step +proj=unitconvert +xy_in=deg +xy_out=rad"
+        " +step +proj=cart +ellps=WGS84"
+        f" +step +proj=topocentric +ellps=WGS84 +lat_0={lat0!r} +lon_0={lon0!r} +h_0=0"
+    )
+
+
 def to_ned(
     lat: float, lon: float, alt: float, origin: Sequence[float]
 ) -> tuple[float, float, float]:
@@ -49,9 +71,7 @@ def to_ned(
     down is exactly -alt, the module's depth convention. (The tangent plane's own down
     coordinate would add the earth's curvature, d^2 / 2R: 2 m at 5 km, 8 m at 10 km.)
     """
-    import pymap3d  # imported here: it pulls in numpy, which mission transfers do not need
-
-    n, e, _ = pymap3d.geodetic2ned(lat, lon, 0.0, origin[0], origin[1], 0.0)
+    e, n, _ = _tangent_plane(float(origin[0]), float(origin[1])).transform(lon, lat, 0.0)
     return (float(n), float(e), -float(alt))
 
 
@@ -65,10 +85,9 @@ def from_ned(
     h = rho^2 / 2R its height over the surface; so aim farther by that factor. Inverse error
     (tests/test_missions.py): 20 um at 5 km, 1.1 mm at 20 km, 0.14 m at 100 km.
     """
-    import pymap3d
-
     scale = 1.0 + (north * north + east * east) / (2.0 * EARTH_MEAN_RADIUS_M**2)
-    lat, lon, _ = pymap3d.ned2geodetic(north * scale, east * scale, 0.0, origin[0], origin[1], 0.0)
+    plane = _tangent_plane(float(origin[0]), float(origin[1]))
+    lon, lat, _ = plane.transform(east * scale, north * scale, 0.0, direction="INVERSE")
     return (float(lat), float(lon), -float(down))
 
 

@@ -7,7 +7,7 @@ Depth convention (shared with the MAVLink interface): positions are global (lat,
 altitude is relative to the home position at the surface, so depth = -altitude. A way-point
 10 m deep has altitude -10 in frame MAV_FRAME_GLOBAL_RELATIVE_ALT(_INT).
 
-Geodetic <-> local NED goes through pymap3d (WGS-84).
+Geodetic <-> local NED goes through PROJ (pyproj, WGS-84).
 """
 
 from __future__ import annotations
