@@ -2,9 +2,10 @@
 
 `measure(module, function, *args)` runs a benchmark function of this directory (today's
 benchmark code) against the package as it was at BEFORE_COMMIT, in a process of its own: the
-commit's `wpt_service` is extracted once (`git archive`) into `.venv/bench-before/`, with its
-own numba cache, and put ahead of today's on the path. The tables print both figures; on a
-shared machine only figures measured side by side compare (the noise moves both).
+commit's `wpt_service` and `sim_vehicle` are extracted once (`git archive`) into
+`.venv/bench-before/`, with their own numba cache, and put ahead of today's on the path. The
+tables print both figures; on a shared machine only figures measured side by side compare
+(the noise moves both).
 
 Issue #16's own figures (commit 68c38e9, before its first item, measured on this machine on a
 busier day) and its targets are kept below for reference.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tarfile
@@ -48,11 +50,11 @@ def tree(commit: str = BEFORE_COMMIT) -> Path | None:
     """The package at `commit`, extracted once; None without git or the commit."""
     base = ROOT / ".venv" / "bench-before"
     target = base / commit
-    if (target / "wpt_service").is_dir():
+    if (target / "wpt_service").is_dir() and (target / "sim_vehicle").is_dir():
         return target
     try:
         archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", commit, "wpt_service"],
+            ["git", "-C", str(ROOT), "archive", commit, "wpt_service", "sim_vehicle"],
             capture_output=True,
             check=True,
             timeout=60,
@@ -65,6 +67,7 @@ def tree(commit: str = BEFORE_COMMIT) -> Path | None:
         path.write_bytes(archive)
         with tarfile.open(path) as tar:
             tar.extractall(Path(tmp) / "x", filter="data")
+        shutil.rmtree(target, ignore_errors=True)  # one extracted before sim_vehicle was
         (Path(tmp) / "x").rename(target)
     return target
 

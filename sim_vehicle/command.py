@@ -287,6 +287,7 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
         },
         "link": {
             "received": st.received,
+            "undecoded": st.undecoded,  # SimVehicle.UNREAD: a controller's reports
             "bad_frames": st.bad_frames,
             "bad_signatures": st.bad_signature,
             "bad_encoding_samples": getattr(tr, "bad_encoding", 0),
@@ -327,7 +328,8 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
 def print_report(r: dict) -> None:
     lk, rf, rt = r["link"], r["refused"], r["round_trip"]
     print(
-        f"wpt-sim: stopped at t = {r['t']:.2f} s; received {lk['received']}, "
+        f"wpt-sim: stopped at t = {r['t']:.2f} s; received {lk['received'] + lk['undecoded']} "
+        f"({lk['undecoded']} reports for ground stations left undecoded), "
         f"dropped {lk['bad_frames']} bad frames, {lk['bad_signatures']} bad signatures, "
         f"{lk['bad_encoding_samples']} samples of another encoding; {lk['lost']} frames lost "
         "on the way (sequence numbers)",
@@ -524,6 +526,7 @@ def _main(args: argparse.Namespace) -> int:
         profile=PROFILES[args.autopilot],
     )
     link = Link(transport, MavCodec(1, 1, signing_key=key), wait=wait_mode(args))
+    link.codec.leave_undecoded(SimVehicle.UNREAD)
     try:
         shown = _open_view(args, sim)
     except ViewError as exc:

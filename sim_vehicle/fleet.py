@@ -150,6 +150,7 @@ def build_members(
             perturb=replace(perturb, seed=perturb.seed + k),
         )
         codec = MavCodec(entry.system_id, 1, signing_key=signing_key)
+        codec.leave_undecoded(SimVehicle.UNREAD)
         members.append(Member(entry, sim, Link(transport_for(entry), codec, wait=wait)))
     return members
 

@@ -65,6 +65,11 @@ from wpt_service.wire.missions import MissionItem
 class SimVehicle(CommandHandling):
     """Plant + plans + modes + telemetry, driven by the caller's clock."""
 
+    #: what a controller sends that the vehicle never reads (`handle` ignores it): its reports
+    #: for ground stations and logs (DEBUG_VECT), left undecoded on arrival
+    #: (MavCodec.leave_undecoded)
+    UNREAD = frozenset({"DEBUG_VECT"})
+
     def __init__(
         self,
         veh: Vehicle,

@@ -88,3 +88,59 @@ def test_frames_missing_from_a_senders_sequence_are_counted_as_lost() -> None:
     assert rx.stats.lost == 30
     rx.decode(frames[-1], "p")  # a duplicate is not loss
     assert rx.stats.lost == 30
+
+
+# ---- frames the owner never reads: counted, left undecoded ----------------------------------
+
+
+def attitude() -> mavlink.MAVLink_attitude_message:
+    return mavlink.MAVLink_attitude_message(1, 0.1, 0.2, 0.3, 0.0, 0.0, 0.0)
+
+
+def test_frames_the_owner_never_reads_are_counted_and_not_decoded() -> None:
+    tx, rx = MavCodec(1, 1), MavCodec(240, 190)
+    rx.leave_undecoded({"ATTITUDE"})
+    data = tx.encode(hb()) + tx.encode(attitude()) + tx.encode(hb())
+    got = rx.decode(data, "peer")
+    assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]
+    assert (rx.stats.received, rx.stats.undecoded, rx.stats.lost) == (2, 1, 0)
+
+
+def test_undecoded_frames_still_count_loss_in_the_order_they_came() -> None:
+    tx, rx = MavCodec(1, 1), MavCodec(240, 190)
+    rx.leave_undecoded({"ATTITUDE"})
+    frames = [tx.encode(m) for m in (hb(), attitude(), hb(), attitude(), hb())]
+    rx.decode(frames[0] + frames[1] + frames[2], "peer")  # one datagram, mixed
+    rx.decode(frames[4], "peer")  # frames[3], an undecoded kind, lost on the way
+    assert rx.stats.lost == 1
+    assert rx.stats.undecoded == 1
+
+
+def test_a_datagram_that_is_not_whole_frames_is_parsed_as_before() -> None:
+    tx, rx = MavCodec(1, 1), MavCodec(240, 190)
+    rx.leave_undecoded({"ATTITUDE"})
+    good = tx.encode(hb())
+    bad = bytearray(tx.encode(hb()))
+    bad[-1] ^= 0xFF  # a checksum that fails
+    got = rx.decode(b"\x00garbage" + good + bytes(bad), "peer")
+    assert [m.get_type() for m in got] == ["HEARTBEAT"]
+    assert rx.stats.bad_frames >= 1 and rx.stats.undecoded == 0
+
+
+def test_a_bad_frame_of_a_kind_that_is_read_is_still_counted() -> None:
+    tx, rx = MavCodec(1, 1), MavCodec(240, 190)
+    rx.leave_undecoded({"ATTITUDE"})
+    bad = bytearray(tx.encode(hb()))
+    bad[-1] ^= 0xFF
+    assert rx.decode(bytes(bad) + tx.encode(attitude()), "peer") == []
+    assert (rx.stats.bad_frames, rx.stats.undecoded) == (1, 1)
+
+
+def test_with_signing_every_frame_is_decoded_and_checked() -> None:
+    key = bytes(range(32))
+    tx, rx = MavCodec(1, 1, signing_key=key), MavCodec(240, 190, signing_key=key)
+    rx.leave_undecoded({"ATTITUDE"})
+    got = rx.decode(tx.encode(attitude()), "peer")
+    assert [m.get_type() for m in got] == ["ATTITUDE"] and rx.stats.undecoded == 0
+    forged = MavCodec(1, 1).encode(attitude())  # unsigned
+    assert rx.decode(forged, "peer") == [] and rx.stats.bad_signature == 1

@@ -579,6 +579,7 @@ class Service(SetupPhase):
         st = self.link.codec.stats
         out["link"] = {
             "received": st.received,
+            "undecoded": st.undecoded,  # telemetry the loop never reads (leave_undecoded)
             "lost": st.lost if st.counts_loss else None,  # None: not counted (Link.skip)
             "bad_frames": st.bad_frames,
             "bad_signatures": st.bad_signature,

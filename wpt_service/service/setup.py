@@ -27,6 +27,7 @@ from wpt_service.service.settings import (
     MODEL_WAIT_S,
     PRESTREAM_MARGIN_S,
     STREAM_WAIT_S,
+    UNREAD_TELEMETRY,
 )
 from wpt_service.wire.autopilots import (
     PROFILES,
@@ -191,6 +192,9 @@ class SetupPhase(ServiceBase):
         self._last_frame_wall = self.clock.now()
         self.profile = self._pick_profile(hb)
         p = self.profile
+        # the telemetry this profile's loop never reads is counted, not decoded (its frames
+        # still reach the tlog and are counted for loss)
+        self.link.codec.leave_undecoded(UNREAD_TELEMETRY - set(p.state_streams))
         armed = hb.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         if armed and hb.custom_mode == p.control:
             # one controller at a time: someone else is flying it; touch nothing

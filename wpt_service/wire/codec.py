@@ -8,6 +8,11 @@ Signing (MAVLink 2): when a key is set, unsigned, wrong-key and replayed frames 
 and counted. pymavlink stores a stream's timestamp *before* it checks the signature, so one
 forged frame with a huge timestamp would lock the genuine sender out; `MavCodec` restores the
 stream's timestamp whenever a signature fails.
+
+Frames of the messages its owner never reads (`leave_undecoded`) are left undecoded: their
+header names them (MAVLink 2's message id), so pymavlink is not asked to build them; their
+sequence numbers are still counted for loss. (pymavlink's decoding is most of what a frame
+costs the service: docs/benchmarks.md, "Where a lockstep cycle goes".)
 """
 
 from __future__ import annotations
@@ -29,6 +34,32 @@ Message: TypeAlias = mavlink.MAVLink_message  # pymavlink ships no type informat
 
 #: Seconds between the Unix epoch and MAVLink's signing epoch (2015-01-01 00:00:00 UTC).
 SIGNING_EPOCH_OFFSET_S = 1420070400
+
+# MAVLink 2's frame (https://mavlink.io/en/guide/serialization.html#mavlink2_packet_format):
+# magic, payload length, incompatibility flags, compatibility flags, sequence, system,
+# component, a 3-byte message id (little-endian), the payload, a 2-byte checksum, and the
+# 13-byte signature when the first incompatibility flag says it is signed.
+_V2_MAGIC = 0xFD
+_V2_HEADER, _V2_CHECKSUM, _V2_SIGNATURE = 10, 2, 13
+_V2_SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED
+
+
+def v2_frames(data: bytes) -> list[tuple[int, int]] | None:
+    """(start, end) of each MAVLink 2 frame of a datagram that is exactly a sequence of them;
+    None for anything else (MAVLink 1, garbage, a frame cut short), which is left to
+    pymavlink's parser whole. Lengths only: nothing is checked."""
+    spans, i, n = [], 0, len(data)
+    while i < n:
+        if data[i] != _V2_MAGIC or i + _V2_HEADER > n:
+            return None
+        end = i + _V2_HEADER + data[i + 1] + _V2_CHECKSUM
+        if data[i + 2] & _V2_SIGNED:
+            end += _V2_SIGNATURE
+        if end > n:
+            return None
+        spans.append((i, end))
+        i = end
+    return spans
 
 
 class LinkError(RuntimeError):
@@ -69,6 +100,8 @@ class LinkStats:
     bad_frames: int = 0  # CRC errors, garbage, truncated frames
     bad_signature: int = 0  # unsigned, wrong key or replayed, while signing is on
     lost: int = 0  # frames missing from the senders' sequence numbers
+    #: frames of messages the owner never reads, counted and left undecoded (unchecked)
+    undecoded: int = 0
     #: False once the link skips some frames undecoded (Link.skip): their sequence numbers
     #: are never seen, so gaps are no longer losses and `lost` is not counted
     counts_loss: bool = True
@@ -98,6 +131,14 @@ class MavCodec:
         self._encoder = self._new(now_unix)
         self._decoders: OrderedDict[object, mavlink.MAVLink] = OrderedDict()
         self._last_seq: dict[tuple[int, int], int] = {}  # per sender (system, component)
+        self._undecoded: frozenset[int] = frozenset()
+
+    def leave_undecoded(self, names: frozenset[str] | set[str]) -> None:
+        """Messages (by name) the owner never reads: their MAVLink 2 frames are counted and
+        left undecoded, so neither checked (a corrupt one is not counted as bad) nor given
+        to the owner. Not while signing is on (every frame's signature is checked), nor in
+        a datagram that is not whole MAVLink 2 frames (pymavlink parses that as before)."""
+        self._undecoded = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
 
     def _new(self, now_unix: float | None = None) -> mavlink.MAVLink:
         mav = _SigningMAVLink(None, srcSystem=self.system, srcComponent=self.component)
@@ -141,19 +182,21 @@ class MavCodec:
             if self.signing_key is not None:
                 # share the replay state: a frame replayed to another decoder is still old
                 dec.signing.stream_timestamps = self._encoder.signing.stream_timestamps
-        try:
-            msgs = dec.parse_buffer(data) or []
-        except Exception as exc:  # pymavlink raises on some malformed input even when robust
-            msgs = []
-            self._count_bad(f"exception: {type(exc).__name__}")
-        out = []
-        for m in msgs:
-            if m.get_type() == "BAD_DATA":
-                self._count_bad(str(getattr(m, "reason", "bad data")))
-            else:
-                if self.stats.counts_loss:
-                    self._count_loss(m)
-                out.append(m)
+        spans = None
+        if self._undecoded and self.signing_key is None and dec.buf_len() == 0:
+            spans = v2_frames(data)
+        out: list[Message] = []
+        if spans is None:
+            self._accept(self._parse(dec, data), out)
+        else:  # frame by frame, in order: the sequence numbers are counted as they come
+            for start, end in spans:
+                msgid = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16
+                if msgid in self._undecoded:
+                    self.stats.undecoded += 1
+                    if self.stats.counts_loss:
+                        self._count_seq((data[start + 5], data[start + 6]), data[start + 4])
+                else:
+                    self._accept(self._parse(dec, data[start:end]), out)
         if self.signing_key is not None:
             # keep our outgoing timestamp ahead of what we have accepted
             self._encoder.signing.timestamp = max(
@@ -162,12 +205,30 @@ class MavCodec:
         self.stats.received += len(out)
         return out
 
+    def _accept(self, msgs: list[Message], out: list[Message]) -> None:
+        """The good messages into `out`, their sequence numbers counted; the bad counted."""
+        for m in msgs:
+            if m.get_type() == "BAD_DATA":
+                self._count_bad(str(getattr(m, "reason", "bad data")))
+            else:
+                if self.stats.counts_loss:
+                    self._count_loss(m)
+                out.append(m)
+
+    def _parse(self, dec: mavlink.MAVLink, data: bytes) -> list[Message]:
+        try:
+            return dec.parse_buffer(data) or []
+        except Exception as exc:  # pymavlink raises on some malformed input even when robust
+            self._count_bad(f"exception: {type(exc).__name__}")
+            return []
+
     def _count_loss(self, m: Message) -> None:
+        self._count_seq((m.get_srcSystem(), m.get_srcComponent()), m.get_seq())
+
+    def _count_seq(self, key: tuple[int, int], seq: int) -> None:
         """Frames lost on the way, from each sender's sequence numbers (as MAVProxy's `link`
         and mavloss count them): a gap of under half the counter's range is loss, anything
         else a duplicate, a reordering or a restarted sender."""
-        key = (m.get_srcSystem(), m.get_srcComponent())
-        seq = m.get_seq()
         last = self._last_seq.get(key)
         if last is not None:
             gap = (seq - last - 1) % 256
