@@ -18,6 +18,7 @@ from benchmarks import (
     bench_sweep,
     bench_upload,
     bench_zenoh,
+    profile_cycle,
     study_adaptation,
     study_autopilots,
     study_bad_links,
@@ -47,31 +48,46 @@ SUITES = {
     "badlinks": study_bad_links.main,
     "secure": bench_secure.main,
     "foxglove": bench_foxglove.main,
+    "profile": profile_cycle.main,
 }
+
+
+#: the suites whose main takes arguments: `python -m benchmarks fleet 64`, `profile day`
+TAKES_ARGS = {"fleet", "profile"}
 
 
 def main(argv: list[str]) -> int:
     if argv and argv[0] in ("-h", "--help"):
-        print(f"python -m benchmarks [NAME ...]: run these benchmarks (default: all of them), "
-              f"each printing its table and how long it took. "
-              f"NAME: {', '.join(SUITES)}")  # fmt: skip
+        takes = ", ".join(sorted(TAKES_ARGS))
+        print(f"python -m benchmarks [NAME [ARG ...] ...]: run these benchmarks (default: all of "
+              f"them), each printing its table and how long it took; {takes} "
+              f"take arguments (fleet: layouts and sizes, e.g. fleet 64; profile: fleet N or "
+              f"day). NAME: {', '.join(SUITES)}")  # fmt: skip
         return 0
-    names = argv or list(SUITES)
-    unknown = [n for n in names if n not in SUITES]
-    if unknown:
-        print(f"unknown benchmark '{unknown[0]}' (known: {', '.join(SUITES)})", file=sys.stderr)
-        return 2
+    runs: list[tuple[str, list[str]]] = []
+    for word in argv:
+        if word in SUITES:
+            runs.append((word, []))
+        elif runs and runs[-1][0] in TAKES_ARGS:
+            runs[-1][1].append(word)
+        else:
+            print(f"unknown benchmark '{word}' (known: {', '.join(SUITES)})", file=sys.stderr)
+            return 2
     if not argv:
-        listed = ", ".join(names)
-        print(f"benchmarks: all {len(names)} ({listed}); each says how long it took "
+        runs = [(name, []) for name in SUITES]
+        listed = ", ".join(SUITES)
+        print(f"benchmarks: all {len(runs)} ({listed}); each says how long it took "
               "(python -m benchmarks NAME runs one)\n")  # fmt: skip
     start = time.monotonic()
-    for name in names:
+    for name, args in runs:
         t0 = time.monotonic()
-        SUITES[name]()
+        if args:
+            SUITES[name](args)  # type: ignore[call-arg]
+        else:
+            SUITES[name]()
         print(f"({name}: {time.monotonic() - t0:.0f} s)\n", flush=True)
-    if len(names) > 1:
-        print(f"benchmarks: {len(names)} in {(time.monotonic() - start) / 60:.1f} min")
+    if len(runs) > 1:
+        print(f"benchmarks: {len(runs)} in {(time.monotonic() - start) / 60:.1f} min")
     return 0
 
 

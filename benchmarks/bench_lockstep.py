@@ -5,8 +5,8 @@ set-ups, ArduPilot's profile over UDP with a tlog, and wpt's own over Zenoh, pee
 A cycle is the vehicle's step and telemetry, the service's control period and its setpoint.
 Each flight is flown for FLIGHT_S of wall clock and ended by SIGTERM; its summary gives its
 control cycles and the wall time from the first to the last. Flights of today's code and of
-the code at `before.BEFORE_COMMIT` (both processes: `wpt_service` and `sim_vehicle`)
-alternate, ROUNDS of each, so that the machine's noise moves both; the table gives the
+the code at BEFORE (both processes: `wpt_service` and `sim_vehicle`; the code before issue
+#49's first cut unless WPT_BENCH_BEFORE names another commit) alternate, ROUNDS of each, so that the machine's noise moves both; the table gives the
 median microseconds per cycle of each and their ratio.
 """
 
@@ -30,6 +30,8 @@ DAY = ROOT / "missions" / "day_at_sea.plan"
 FLIGHT_S = 20.0  # wall seconds of each flight
 ROUNDS = 3
 SETUPS = ("udp", "zenoh")
+#: the commit compared against: main before issue #49 (the protocol path) began
+BEFORE = os.environ.get("WPT_BENCH_BEFORE", "8859cd7")
 
 
 def flight(setup: str, env: dict[str, str], work: Path) -> float:
@@ -85,7 +87,7 @@ def warm(env: dict[str, str]) -> None:
 
 
 def main() -> None:
-    old = before.env()
+    old = before.env(commit=BEFORE)
     today = dict(os.environ, PYTHONPATH=str(ROOT))
     for env in (today, old):
         if env is not None:
@@ -100,7 +102,8 @@ def main() -> None:
                 if old is not None:
                     before_us.append(flight(setup, old, work))
             rows.append((setup, now_us, before_us))
-    print(f"\nlockstep cycle, 10 Hz, day-at-sea set-ups ({before.LABEL}; median of {ROUNDS})")
+    label = f"before = commit {BEFORE}, measured in the same run"
+    print(f"\nlockstep cycle, 10 Hz, day-at-sea set-ups ({label}; median of {ROUNDS})")
     print(f"{'set-up':<8} {'today us':>9} {'before us':>10} {'ratio':>6}   runs today / before")
     for setup, now_us, before_us in rows:
         a = statistics.median(now_us)
