@@ -6,8 +6,9 @@ A cycle is the vehicle's step and telemetry, the service's control period and it
 Each flight is flown for FLIGHT_S of wall clock and ended by SIGTERM; its summary gives its
 control cycles and the wall time from the first to the last. Flights of today's code and of
 the code at BEFORE (both processes: `wpt_service` and `sim_vehicle`; the code before issue
-#49's first cut unless WPT_BENCH_BEFORE names another commit) alternate, ROUNDS of each, so that the machine's noise moves both; the table gives the
-median microseconds per cycle of each and their ratio.
+#49's first cut unless WPT_BENCH_BEFORE names another commit) alternate, ROUNDS of each, so
+that the machine's noise moves both; the table gives the median microseconds per cycle of
+each and their ratio.
 """
 
 from __future__ import annotations

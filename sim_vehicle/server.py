@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING
 from sim_vehicle.streams import Delivery
 from sim_vehicle.vehicle import SimVehicle
 from wpt_service.cmdline.alive import AliveFile
-from wpt_service.links.link import SPIN_S, Link
+from wpt_service.links.link import SPIN_S, FrameBatch, Link
 from wpt_service.wire.codec import Message, Peer
 
 if TYPE_CHECKING:
@@ -229,21 +229,28 @@ class _ServeLoop:
         if self.view is not None:
             self.view.step(events)
         self.k += 1
-        state = vehicle.profile.control_streams  # ODOMETRY, or ArduPilot's pair
+        # the state (ODOMETRY, or ArduPilot's pair) in one datagram as soon as it is whole,
+        # the rest of the step's telemetry in another (Link.batch: over UDP)
+        waiting = set(vehicle.profile.control_streams)
+        batch = self.link.batch()
         for m, delivery in vehicle.due_deliveries():
-            self._deliver(m, delivery)
-            if m.get_type() in state:
-                self.published = time.monotonic()  # the state is out: its round trip starts
+            self._deliver(m, delivery, batch)
+            if waiting and m.get_type() in waiting:
+                waiting.discard(m.get_type())
+                if not waiting:
+                    batch.flush()
+                    self.published = time.monotonic()  # the state is out: its round trip starts
+        batch.flush()
 
-    def _deliver(self, m: Message, delivery: Delivery) -> None:
+    def _deliver(self, m: Message, delivery: Delivery, batch: FrameBatch) -> None:
         """A due stream to its audience: one peer alone (its own rate), or every peer but
         those with a schedule of their own (streams.Delivery)."""
         if delivery.only is None:
             if None not in delivery.exclude:
-                self.link.send_except(m, delivery.exclude)  # type: ignore[arg-type]
+                batch.send_except(m, delivery.exclude)  # type: ignore[arg-type]
             return
         for peer in delivery.only:
             if peer is None:
-                self.link.send(m)  # the shared link: every peer
+                batch.send(m)  # the shared link: every peer
             else:
-                self.link.send(m, peer)  # type: ignore[arg-type]
+                batch.send(m, peer)  # type: ignore[arg-type]

@@ -144,3 +144,39 @@ def test_with_signing_every_frame_is_decoded_and_checked() -> None:
     assert [m.get_type() for m in got] == ["ATTITUDE"] and rx.stats.undecoded == 0
     forged = MavCodec(1, 1).encode(attitude())  # unsigned
     assert rx.decode(forged, "peer") == [] and rx.stats.bad_signature == 1
+
+
+def test_a_datagram_of_several_frames_reads_back_whole_from_the_tlog(tmp_path) -> None:
+    """ArduPilot packs several frames into one UDP datagram: the tlog gives each its own
+    timestamp, so that pymavlink's log reader (one frame per timestamp) reads them all."""
+    from pymavlink import mavutil
+
+    from wpt_service.links.link import Link
+    from wpt_service.links.memory import MemoryTransport
+
+    tx = MavCodec(1, 1)
+    vehicle, service = MemoryTransport(("vehicle", 1)), MemoryTransport(("service", 2))
+    vehicle.peer, service.peer = service, vehicle
+    path = tmp_path / "packed.tlog"
+    with path.open("wb") as tlog:
+        link = Link(service, MavCodec(240, 190), tlog=tlog)
+        vehicle.send(tx.encode(hb()) + tx.encode(attitude()) + tx.encode(hb()))
+        vehicle.send(b"\x00 not a frame")
+        assert [m.get_type() for m, _ in link.receive(0)] == ["HEARTBEAT", "ATTITUDE", "HEARTBEAT"]
+    log = mavutil.mavlink_connection(str(path))
+    kinds = []
+    while (m := log.recv_match()) is not None:
+        kinds.append(m.get_type())
+    assert kinds[:3] == ["HEARTBEAT", "ATTITUDE", "HEARTBEAT"]
+
+
+def test_mavlink_1_frames_beside_mavlink_2_are_decoded() -> None:
+    from pymavlink.dialects.v10 import common as v1
+
+    old = v1.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame_v1 = bytes(v1.MAVLink_heartbeat_message(12, 3, 0, 0, 0, 3).pack(old))
+    tx, rx = MavCodec(1, 1), MavCodec(240, 190)
+    rx.leave_undecoded({"ATTITUDE"})
+    got = rx.decode(frame_v1 + tx.encode(attitude()) + tx.encode(hb()), "peer")
+    assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]
+    assert rx.stats.undecoded == 1

@@ -13,7 +13,7 @@ import time
 from collections.abc import Collection
 from typing import BinaryIO, Protocol
 
-from wpt_service.wire.codec import MavCodec, Message, Peer, mavlink
+from wpt_service.wire.codec import MavCodec, Message, Peer, frame_spans, mavlink
 
 #: A loop that waits for datagrams polls without sleeping for this long after the last one in
 #: or out (an answer is likely imminent; waking from a blocking wait costs ~0.1 ms more).
@@ -119,8 +119,18 @@ class Link:
             self.transport.spin = self.spin
 
     def _log(self, data: bytes) -> None:
-        if self.tlog is not None:
-            self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        """A datagram into the tlog: each of its frames after its own timestamp (a reader
+        takes one frame per timestamp: a datagram of several frames, as ArduPilot packs
+        them, written whole reads back as one frame and garbage); a datagram that is not
+        whole frames is written whole."""
+        if self.tlog is None:
+            return
+        stamp = struct.pack(">Q", int(time.time() * 1e6))
+        spans = frame_spans(data)
+        if spans is None or len(spans) == 1:
+            self.tlog.write(stamp + data)
+        else:
+            self.tlog.write(b"".join(stamp + data[a:b] for a, b in spans))
 
     @property
     def mav(self) -> mavlink.MAVLink:
@@ -153,6 +163,12 @@ class Link:
         self._log(data)
         for peer in peers:
             self.transport.send_to(data, peer, msg.get_type())
+
+    def batch(self) -> FrameBatch:
+        """Frames sent through the batch reach each peer in one datagram per `flush` (as
+        ArduPilot packs its telemetry); where the transport routes each message on its own
+        (Zenoh's keys) or cannot list its peers, they are sent at once, as `send` does."""
+        return FrameBatch(self)
 
     def skip(self, names: frozenset[str]) -> bool:
         """Messages (by name) the owner never reads: a keyed transport (Zenoh: the name is
@@ -188,3 +204,56 @@ class Link:
         self.transport.close()
         if self.tlog is not None:
             self.tlog.flush()
+
+
+#: a batch's datagram to one peer holds at most this many bytes (a frame that would take it
+#: beyond starts the next one), under a common path MTU of 1500 with the IP and UDP headers
+BATCH_BYTES = 1400
+
+
+class FrameBatch:
+    """Encoded frames per peer until `flush`, then each peer's frames in one datagram, in the
+    order they were encoded (so a peer's sequence numbers never run backwards). Frames are
+    what `Link.send` makes of each message: the same bytes, logged the same way."""
+
+    def __init__(self, link: Link) -> None:
+        self.link = link
+        self.destinations = getattr(link.transport, "destinations", None)
+        if not getattr(link.transport, "packs_frames", False):
+            self.destinations = None  # each message on its own: sent at once
+        self._frames: dict[Peer, list[bytes]] = {}
+        self._sizes: dict[Peer, int] = {}
+
+    def send(self, msg: Message, peer: Peer | None = None) -> None:
+        if self.destinations is None:
+            self.link.send(msg, peer)
+            return
+        self._add(msg, [peer] if peer is not None else self.destinations())
+
+    def send_except(self, msg: Message, exclude: Collection[Peer]) -> None:
+        if self.destinations is None:
+            self.link.send_except(msg, exclude)
+            return
+        self._add(msg, [p for p in self.destinations() if p not in exclude])
+
+    def _add(self, msg: Message, peers: list[Peer]) -> None:
+        if not peers:
+            return  # nobody: not encoded (a sequence number spent on no one reads as a loss)
+        data = self.link.codec.encode(msg)
+        self.link._log(data)
+        for peer in peers:
+            if self._sizes.get(peer, 0) + len(data) > BATCH_BYTES:
+                self._flush_one(peer)  # full: this frame starts the peer's next datagram
+            self._frames.setdefault(peer, []).append(data)
+            self._sizes[peer] = self._sizes.get(peer, 0) + len(data)
+
+    def _flush_one(self, peer: Peer) -> None:
+        frames = self._frames.pop(peer, None)
+        self._sizes.pop(peer, None)
+        if frames:
+            self.link.transport.send_to(b"".join(frames), peer)
+
+    def flush(self) -> None:
+        """Each peer's frames so far, in one datagram each."""
+        for peer in list(self._frames):
+            self._flush_one(peer)

@@ -85,6 +85,8 @@ class UdpTransport:
     MAX_PEERS = 64  # a flood of source addresses cannot grow the table without bound
 
     supports_polling = True
+    #: several frames may share a datagram (Link.batch), as ArduPilot sends them
+    packs_frames = True
 
     def __init__(
         self,

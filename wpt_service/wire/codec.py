@@ -35,26 +35,31 @@ Message: TypeAlias = mavlink.MAVLink_message  # pymavlink ships no type informat
 #: Seconds between the Unix epoch and MAVLink's signing epoch (2015-01-01 00:00:00 UTC).
 SIGNING_EPOCH_OFFSET_S = 1420070400
 
-# MAVLink 2's frame (https://mavlink.io/en/guide/serialization.html#mavlink2_packet_format):
-# magic, payload length, incompatibility flags, compatibility flags, sequence, system,
-# component, a 3-byte message id (little-endian), the payload, a 2-byte checksum, and the
-# 13-byte signature when the first incompatibility flag says it is signed.
-_V2_MAGIC = 0xFD
-_V2_HEADER, _V2_CHECKSUM, _V2_SIGNATURE = 10, 2, 13
+# MAVLink's frames (https://mavlink.io/en/guide/serialization.html). MAVLink 2: magic,
+# payload length, incompatibility flags, compatibility flags, sequence, system, component, a
+# 3-byte message id (little-endian), the payload, a 2-byte checksum, and the 13-byte signature
+# when the first incompatibility flag says it is signed. MAVLink 1: magic, payload length,
+# sequence, system, component, a 1-byte message id, the payload, the checksum.
+_V2_MAGIC, _V1_MAGIC = 0xFD, 0xFE
+_V2_HEADER, _V1_HEADER, _CHECKSUM, _V2_SIGNATURE = 10, 6, 2, 13
 _V2_SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED
 
 
-def v2_frames(data: bytes) -> list[tuple[int, int]] | None:
-    """(start, end) of each MAVLink 2 frame of a datagram that is exactly a sequence of them;
-    None for anything else (MAVLink 1, garbage, a frame cut short), which is left to
+def frame_spans(data: bytes) -> list[tuple[int, int]] | None:
+    """(start, end) of each frame of a datagram that is exactly a sequence of MAVLink frames
+    (either version); None for anything else (garbage, a frame cut short), which is left to
     pymavlink's parser whole. Lengths only: nothing is checked."""
     spans, i, n = [], 0, len(data)
     while i < n:
-        if data[i] != _V2_MAGIC or i + _V2_HEADER > n:
+        magic = data[i]
+        if magic == _V2_MAGIC and i + _V2_HEADER <= n:
+            end = i + _V2_HEADER + data[i + 1] + _CHECKSUM
+            if data[i + 2] & _V2_SIGNED:
+                end += _V2_SIGNATURE
+        elif magic == _V1_MAGIC and i + _V1_HEADER <= n:
+            end = i + _V1_HEADER + data[i + 1] + _CHECKSUM
+        else:
             return None
-        end = i + _V2_HEADER + data[i + 1] + _V2_CHECKSUM
-        if data[i + 2] & _V2_SIGNED:
-            end += _V2_SIGNATURE
         if end > n:
             return None
         spans.append((i, end))
@@ -137,7 +142,8 @@ class MavCodec:
         """Messages (by name) the owner never reads: their MAVLink 2 frames are counted and
         left undecoded, so neither checked (a corrupt one is not counted as bad) nor given
         to the owner. Not while signing is on (every frame's signature is checked), nor in
-        a datagram that is not whole MAVLink 2 frames (pymavlink parses that as before)."""
+        a datagram that is not whole frames (pymavlink parses that as before); MAVLink 1
+        frames are always decoded."""
         self._undecoded = frozenset(getattr(mavlink, f"MAVLINK_MSG_ID_{n}") for n in names)
 
     def _new(self, now_unix: float | None = None) -> mavlink.MAVLink:
@@ -184,13 +190,14 @@ class MavCodec:
                 dec.signing.stream_timestamps = self._encoder.signing.stream_timestamps
         spans = None
         if self._undecoded and self.signing_key is None and dec.buf_len() == 0:
-            spans = v2_frames(data)
+            spans = frame_spans(data)
         out: list[Message] = []
         if spans is None:
             self._accept(self._parse(dec, data), out)
         else:  # frame by frame, in order: the sequence numbers are counted as they come
             for start, end in spans:
-                msgid = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16
+                v2 = data[start] == _V2_MAGIC
+                msgid = data[start + 7] | data[start + 8] << 8 | data[start + 9] << 16 if v2 else -1
                 if msgid in self._undecoded:
                     self.stats.undecoded += 1
                     if self.stats.counts_loss:
