@@ -5,21 +5,25 @@ belong to one vehicle refused, and whole fleets flown by `wpt run --fleet` again
 from __future__ import annotations
 
 import json
+import os
+import re
 import signal
 import socket
 import subprocess
+import sys
 import threading
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.conftest import ROOT, WPT, WPT_SIM, free_udp_port
+from tests.conftest import ROOT, WPT, WPT_SIM, free_udp_port, time_limit
 from wpt_service.analysis.tlog import read_tlog
 from wpt_service.cli.main import main as wpt_main
 from wpt_service.links.udp import UdpTransport, UdpWaiter
+from wpt_service.service.base import LoopTiming
 from wpt_service.service.errors import FlightEndedError, SafetyBreachError
-from wpt_service.service.fleet import Fleet
+from wpt_service.service.fleet import Fleet, FlightLoop, _Turn
 from wpt_service.service.settings import Flight
 from wpt_service.wire.fleet_file import FIRST_UDP_PORT, FleetFileError, read_fleet
 from wpt_service.wire.missions import Mission, waypoint_items, write_plan
@@ -132,6 +136,8 @@ class FakeService:
 
     def __init__(self, run) -> None:  # type: ignore[no-untyped-def]
         self._run, self.finished, self.stopped = run, False, threading.Event()
+        self.timing = LoopTiming()  # the loop's load check reads the overruns
+        self.period = 0.02
 
     def run(self) -> bool:
         return self._run(self)
@@ -301,6 +307,26 @@ def test_a_failed_loop_ends_every_flight_rather_than_leaving_one_waiting() -> No
     assert time.monotonic() - t0 < 5.0
     assert {o.status for o in outcomes.values()} == {"failed"}
     assert all("the wait itself failed" in o.detail for o in outcomes.values())
+
+
+def test_a_loop_that_falls_behind_says_so_in_one_line_with_the_figures() -> None:
+    said: list[str] = []
+    loop = FlightLoop(FakeWaiter(), out=said.append)
+    services = [FlyingService([]) for _ in range(4)]
+    for s in services:
+        loop._joining.put(_Turn(s))  # type: ignore[arg-type]
+    loop._join()
+    assert loop.check_load() == 0 and said == []  # keeping up: nothing said
+    services[0].timing.overruns += 30
+    services[3].timing.overruns += 7
+    assert loop.check_load(1.0) == 37
+    assert len(said) == 1 and said[0].startswith("the fleet is not keeping up: 37 of 200 "
+                                                 "control instants missed in the last 1.0 s "
+                                                 "(4 vehicles at 50 Hz")  # fmt: skip
+    assert loop.check_load() == 0 and len(said) == 1  # caught up: said once
+    services[1].timing.overruns = 0  # statistics restarted (SIGUSR1): not a negative count
+    services[2].timing.overruns += 2
+    assert loop.check_load() == 2
 
 
 def _fly_one(waiter: FakeWaiter) -> tuple[FlyingService, threading.Thread]:
@@ -693,3 +719,63 @@ def test_ctrl_c_on_a_fleet_says_what_each_vehicle_was_left_in(tmp_path: Path) ->
         assert "stopped by SIGINT at t = " in line, line
         assert line.endswith(": thrust zero, fins neutral, HOLD, disarmed"), line
     assert "wpt: the fleet was stopped by SIGINT: 0 of 2 missions complete" in out, out
+
+
+def _pin(pid: int, cpu: int, nice: int | None = None) -> None:
+    """Every thread of `pid` onto `cpu` (Linux: affinity and priority are per thread)."""
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        tid = int(task.name)
+        os.sched_setaffinity(tid, {cpu})
+        if nice is not None:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+
+
+@pytest.mark.integration
+@pytest.mark.long  # ~30 s: make test-long
+@pytest.mark.skipif(
+    not hasattr(os, "sched_setaffinity") or len(os.sched_getaffinity(0)) < 2,
+    reason="needs two CPUs it may pin processes to (Linux)",
+)
+def test_a_fleet_starved_of_cpu_says_so_within_a_second(tmp_path: Path) -> None:
+    """Twelve vehicles at 50 Hz over UDP in real time (the service needs ~half a core for
+    them); once all fly, the service is moved onto one CPU beside seven busy loops (an eighth
+    of it is left). It must say that it cannot keep up within a second or so (its load check
+    runs each second), with the figures."""
+    n = 12
+    spec = _fleet_for(tmp_path, n, False)
+    sim = subprocess.Popen([*WPT_SIM, "--fleet", str(spec), "--speed=1", "--u0", "1.0",
+                            "--duration", "300"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                           stderr=subprocess.STDOUT)  # fmt: skip
+    run = hogs = None
+    try:
+        _pin(sim.pid, 1)
+        cmd = [*WPT, "run", "--fleet", str(spec), "--connect", "udp"]
+        run = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               text=True)  # fmt: skip
+        lines: list[str] = []
+        with time_limit(120, "the fleet flying, then starved"):
+            while sum("OFFBOARD: flying" in line for line in lines) < n:
+                line = run.stdout.readline()
+                assert line, "".join(lines)
+                lines.append(line)
+            hogs = [subprocess.Popen([sys.executable, "-c", "while True: pass"])
+                    for _ in range(7)]  # fmt: skip
+            for h in hogs:
+                _pin(h.pid, 0)
+            _pin(run.pid, 0)
+            starved = time.monotonic()
+            while True:
+                line = run.stdout.readline()
+                assert line, "".join(lines)
+                lines.append(line)
+                if "not keeping up" in line:
+                    said = time.monotonic() - starved
+                    break
+        assert said < 3.0, (said, lines[-15:])  # a load window (1 s) and its line, starved
+        m = re.search(r"(\d+) of (\d+) control instants missed in the last ([\d.]+) s "
+                      r"\((\d+) vehicles at 50 Hz", line)  # fmt: skip
+        assert m and int(m[1]) > 0 and int(m[4]) == n, line
+    finally:
+        for p in [*(hogs or []), *([run] if run else []), sim]:
+            p.kill()
+            p.wait(10)

@@ -37,6 +37,10 @@ from wpt_service.wire.mission_protocol import MissionTransferError
 
 log = logging.getLogger("wpt")
 
+#: wall seconds between the flight loop's checks that it keeps up; a window in which any
+#: flying vehicle missed a control instant is said in one line
+LOAD_WINDOW_S = 1.0
+
 #: How a vehicle's flight ended, in the order of the single `wpt run`'s exit statuses.
 COMPLETE = "complete"
 INCOMPLETE = "incomplete"  # lost, diverged, or stopped in flight before the mission ended
@@ -117,8 +121,13 @@ class FlightLoop:
     one: no vehicle's thread is left waiting for a loop that is gone.
     """
 
-    def __init__(self, waiter: Waiter) -> None:
+    def __init__(self, waiter: Waiter, out: Callable[[str], None] | None = None) -> None:
         self._waiter = waiter
+        #: where the loop says it cannot keep up (default: the "wpt" logger's warning)
+        self.out = out or log.warning
+        self._overruns: dict[int, int] = {}  # each flying service's count at the last check
+        self._longest_pass = 0.0  # the longest pass over the ready vehicles since then, s
+        self.behind_windows = 0  # load windows in which instants were missed
         self._joining: queue.SimpleQueue[_Turn] = queue.SimpleQueue()
         self._flying: dict[int, _Turn] = {}
         self._next_key = 0
@@ -201,6 +210,7 @@ class FlightLoop:
 
     def _serve(self) -> None:
         next_watch = time.monotonic()
+        next_load = next_watch + LOAD_WINDOW_S
         while not self._closed:
             ready = self._waiter.wait(max(0.0, next_watch - time.monotonic()))
             woke = time.monotonic()
@@ -208,9 +218,40 @@ class FlightLoop:
             for key in ready:
                 if key in self._flying:
                     self._pass(key, woke)
+            self._longest_pass = max(self._longest_pass, time.monotonic() - woke)
             if woke >= next_watch:
                 self._watch(woke)
                 next_watch = woke + BLOCK_WAKE_S
+            if woke >= next_load:
+                self.check_load(woke - next_load + LOAD_WINDOW_S)
+                next_load = woke + LOAD_WINDOW_S
+
+    def check_load(self, window_s: float = LOAD_WINDOW_S) -> int:
+        """The control instants the flying vehicles missed since the last check (each
+        service's overruns: instants with no state to answer, or whose state was overtaken
+        by a newer one before the loop got to it); said in one line with the figures when
+        any were. A count that went back (statistics restarted) counts from zero."""
+        missed, flying = 0, 0
+        seen: dict[int, int] = {}
+        for turn in self._flying.values():
+            tm = turn.service.timing
+            key = id(turn.service)
+            last = self._overruns.get(key, tm.overruns)
+            missed += tm.overruns - last if tm.overruns >= last else tm.overruns
+            seen[key] = tm.overruns
+            flying += 1
+        self._overruns = seen
+        longest, self._longest_pass = self._longest_pass, 0.0
+        if missed:
+            self.behind_windows += 1
+            rate = max(1.0 / t.service.period for t in self._flying.values())
+            self.out(
+                f"the fleet is not keeping up: {missed} of {round(flying * rate * window_s)} "
+                f"control instants missed in the last {window_s:.1f} s ({flying} vehicles at "
+                f"{rate:g} Hz; the loop's longest pass {1e3 * longest:.1f} ms): this machine "
+                "cannot fly this many at this rate"
+            )
+        return missed
 
     def _watch(self, now: float) -> None:
         """Pass each vehicle not passed for BLOCK_WAKE_S (its link watch, its HEARTBEAT),
