@@ -52,8 +52,12 @@ SUITES = {
 }
 
 
-#: the suites whose main takes arguments: `python -m benchmarks fleet 64`, `profile day`
-TAKES_ARGS = {"fleet", "profile"}
+#: the suites whose main takes arguments, and the words they take besides numbers:
+#: `python -m benchmarks fleet 64`, `python -m benchmarks profile fleet 48`
+TAKES_ARGS = {
+    "fleet": set(bench_fleet.LAYOUTS),
+    "profile": {"fleet", "day"},
+}
 
 
 def main(argv: list[str]) -> int:
@@ -66,10 +70,11 @@ def main(argv: list[str]) -> int:
         return 0
     runs: list[tuple[str, list[str]]] = []
     for word in argv:
-        if word in SUITES:
-            runs.append((word, []))
-        elif runs and runs[-1][0] in TAKES_ARGS:
+        taker = runs[-1][0] if runs and runs[-1][0] in TAKES_ARGS else None
+        if taker is not None and (word.isdigit() or word in TAKES_ARGS[taker]):
             runs[-1][1].append(word)
+        elif word in SUITES:
+            runs.append((word, []))
         else:
             print(f"unknown benchmark '{word}' (known: {', '.join(SUITES)})", file=sys.stderr)
             return 2
