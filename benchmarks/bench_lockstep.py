@@ -21,6 +21,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 from benchmarks import before
@@ -35,8 +37,12 @@ SETUPS = ("udp", "zenoh")
 BEFORE = os.environ.get("WPT_BENCH_BEFORE", "8859cd7")
 
 
-def flight(setup: str, env: dict[str, str], work: Path) -> float:
-    """Microseconds of wall clock per lockstep cycle of one flight of FLIGHT_S."""
+@contextmanager
+def day_flight(
+    setup: str, env: dict[str, str], work: Path
+) -> Iterator[tuple[subprocess.Popen, subprocess.Popen]]:
+    """The day at sea's `setup` flying in lockstep (the vehicle, then the service), with the
+    package `env` puts on the path; ended on leaving (SIGTERM: the summary is written)."""
     common = ["--lockstep", "--rate", "10", "--vehicle", "nps-auv2"]
     sim_args = [*common, "--plan", str(DAY), "--u0", "1.5", "--disturbance", "100,100,100,0,0,0"]
     run_args = ["--mission", str(DAY), "--vehicle", "nps-auv2", "--rate", "10"]
@@ -50,34 +56,47 @@ def flight(setup: str, env: dict[str, str], work: Path) -> float:
         service = profile_on_port(work, "lowlatency-service", port)
         sim_args += ["--zenoh", "--vehicle-id", "bench", "--zenoh-config", str(vehicle)]
         run_args += ["--connect", "zenoh:bench", "--zenoh-config", str(service)]
-    summary = work / "run.json"
-    summary.unlink(missing_ok=True)
+    (work / "run.json").unlink(missing_ok=True)
     py = [sys.executable, "-m"]
     cwd = ROOT / "benchmarks"  # not ROOT: the package on PYTHONPATH comes first
     log = (work / "flight.log").open("w")
     sim = subprocess.Popen(
         [*py, "sim_vehicle.cli", *sim_args], cwd=cwd, env=env, stdout=log, stderr=log
     )
+    run = None
     try:
         time.sleep(3.0)
         run = subprocess.Popen(
-            [*py, "wpt_service.cli", "run", *run_args, "--json", str(summary)],
+            [*py, "wpt_service.cli", "run", *run_args, "--json", str(work / "run.json")],
             cwd=cwd,
             env=env,
             stdout=log,
             stderr=log,
         )
-        time.sleep(FLIGHT_S)
-        run.send_signal(signal.SIGTERM)
-        run.wait(60)
+        yield sim, run
     finally:
+        if run is not None:
+            run.send_signal(signal.SIGTERM)
+            run.wait(60)
         sim.terminate()
         sim.wait(30)
         log.close()
+
+
+def summary_of(setup: str, work: Path) -> dict:
+    """The service's summary of the day flight that just ended in `work`."""
+    summary = work / "run.json"
     if not summary.exists():
         tail = (work / "flight.log").read_text()[-1500:]
         raise RuntimeError(f"the {setup} flight left no summary:\n{tail}")
-    s = json.loads(summary.read_text())
+    return json.loads(summary.read_text())
+
+
+def flight(setup: str, env: dict[str, str], work: Path) -> float:
+    """Microseconds of wall clock per lockstep cycle of one flight of FLIGHT_S."""
+    with day_flight(setup, env, work):
+        time.sleep(FLIGHT_S)
+    s = summary_of(setup, work)
     return 1e6 * s["wall_time_s"] / s["cycles"]
 
 

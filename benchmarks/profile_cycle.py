@@ -17,8 +17,7 @@ threads (Rust), the kernel's work for the sockets, py-spy's pauses.
 from __future__ import annotations
 
 import collections
-import json
-import signal
+import os
 import subprocess
 import sys
 import tempfile
@@ -26,8 +25,8 @@ import time
 from pathlib import Path
 
 from benchmarks.bench_fleet import Fleet, _vehicle_args, cpu_seconds, fleet_file
-from benchmarks.bench_lockstep import DAY
-from tests.conftest import ROOT, free_udp_port
+from benchmarks.bench_lockstep import day_flight, summary_of
+from tests.conftest import ROOT
 
 WINDOW_S = 15.0
 SAMPLE_HZ = 250
@@ -122,29 +121,10 @@ def profile_fleet(n: int, tmp: Path) -> tuple[dict, int]:
 
 def profile_lockstep(tmp: Path) -> tuple[dict, int]:
     """The day at sea's UDP set-up in lockstep: (each side's shares and CPU, cycles)."""
-    port = free_udp_port()
-    common = ["--lockstep", "--rate", "10", "--vehicle", "nps-auv2"]
-    log = (tmp / "flight.log").open("w")
-    py = [sys.executable, "-m"]
-    sim = subprocess.Popen([*py, "sim_vehicle.cli", *common, "--plan", str(DAY), "--u0", "1.5",
-                            "--mavlink", f"127.0.0.1:{port}", "--autopilot", "ardupilot"],
-                           cwd=ROOT, stdout=log, stderr=log)  # fmt: skip
-    summary = tmp / "run.json"
-    try:
-        time.sleep(3.0)
-        run = subprocess.Popen([*py, "wpt_service.cli", "run", "--connect",
-                                f"udpout:127.0.0.1:{port}", "--mission", str(DAY), "--rate",
-                                "10", "--log", str(tmp / "f.tlog"), "--json", str(summary)],
-                               cwd=ROOT, stdout=log, stderr=log)  # fmt: skip
+    with day_flight("udp", dict(os.environ, PYTHONPATH=str(ROOT)), tmp) as (sim, run):
         time.sleep(6.0)
         got = sample({"vehicle (wpt-sim)": sim.pid, "service (wpt run)": run.pid}, tmp)
-        run.send_signal(signal.SIGTERM)
-        run.wait(60)
-    finally:
-        sim.terminate()
-        sim.wait(30)
-        log.close()
-    s = json.loads(summary.read_text())
+    s = summary_of("udp", tmp)
     return got, round(s["cycles"] / s["wall_time_s"] * WINDOW_S)
 
 

@@ -327,9 +327,10 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
 
 def print_report(r: dict) -> None:
     lk, rf, rt = r["link"], r["refused"], r["round_trip"]
+    undecoded = lk.get("undecoded", 0)
     print(
-        f"wpt-sim: stopped at t = {r['t']:.2f} s; received {lk['received'] + lk['undecoded']} "
-        f"({lk['undecoded']} reports for ground stations left undecoded), "
+        f"wpt-sim: stopped at t = {r['t']:.2f} s; received {lk['received'] + undecoded} "
+        f"({undecoded} reports for ground stations left undecoded), "
         f"dropped {lk['bad_frames']} bad frames, {lk['bad_signatures']} bad signatures, "
         f"{lk['bad_encoding_samples']} samples of another encoding; {lk['lost']} frames lost "
         "on the way (sequence numbers)",

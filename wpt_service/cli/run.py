@@ -340,6 +340,7 @@ def _report_run(args: argparse.Namespace, s: dict) -> None:
             flush=True,
         )
     rej = s["link"]
+    undecoded = rej.get("undecoded", 0)  # a summary from before it was counted: none
     lost = f"{rej['lost']} lost on the way"
     if rej["lost"]:
         over_zenoh = str(args.connect).startswith("zenoh")
@@ -350,8 +351,8 @@ def _report_run(args: argparse.Namespace, s: dict) -> None:
             else ": gaps in the vehicle's sequence numbers (a lossy link?)"
         )
     print(
-        f"link: received {rej['received'] + rej['undecoded']} frames ({lost}; "
-        f"{rej['undecoded']} of telemetry the loop does not read left undecoded); rejected "
+        f"link: received {rej['received'] + undecoded} frames ({lost}; "
+        f"{undecoded} of telemetry the loop does not read left undecoded); rejected "
         f"{rej['bad_frames']} bad frames, "
         f"{rej['bad_signatures']} bad signatures, {rej['foreign_datagrams']} foreign datagrams, "
         f"{rej['oversized_samples'] + rej['bad_encoding_samples']} bad samples, "
