@@ -160,6 +160,9 @@ class ServiceBase:
         self.timing = LoopTiming()
         self.complete = False
         self._stop = False
+        #: fly on the newest state of each kind a pass finds, never on one it overtook: set by
+        #: a fleet's loop (service.fleet.FlightLoop), which reports the instants so missed
+        self.newest_state_only = False
         self._next_t: float | None = None  # the next control instant, vehicle time
         self._instants = (0.0, 0)  # (anchor, instants since): _next_t = anchor + n * period
         self._psi: float | None = None

@@ -443,10 +443,10 @@ class Service(SetupPhase):
 
     def fly_once(self, timeout: float, woke: float | None = None) -> Flight:
         """One pass of the flight loop: the ground station's HEARTBEAT when due, what the
-        link holds (waiting up to `timeout`), a control cycle for the newest ODOMETRY if it
-        falls on a control instant, then the link watch. `woke`: when the caller woke for
-        this input (a loop serving many vehicles), the latency's start; by default when the
-        input is read."""
+        link holds (waiting up to `timeout`), a control cycle for each ODOMETRY at a control
+        instant (the newest alone with `newest_state_only`), then the link watch. `woke`:
+        when the caller woke for this input (a loop serving many vehicles), the latency's
+        start; by default when the input is read."""
         if self._stop or self.complete:
             return Flight.OVER
         now = self.clock.now()
@@ -457,16 +457,27 @@ class Service(SetupPhase):
         received = self.clock.now() if woke is None else woke
         if batch:
             self._last_rx = now
-        # only the newest state of each kind in the batch is flown on: an older one, which a
-        # loop that fell behind finds overtaken, is not answered (its instant is an overrun)
-        newest = {
-            msg.get_type(): k
-            for k, (msg, _) in enumerate(batch)
-            if msg.get_type() in self._state_messages and self._from_vehicle(msg)
-        }
+        # in a fleet's loop, only the newest state of each kind in the batch is flown on: an
+        # older one, which a loop that fell behind finds overtaken, is not answered (its
+        # instant is an overrun, which the loop reports). Alone, every state is answered (a
+        # vehicle faster than real time sends several between two passes, each an instant).
+        newest = (
+            {
+                msg.get_type(): k
+                for k, (msg, _) in enumerate(batch)
+                if msg.get_type() in self._state_messages and self._from_vehicle(msg)
+            }
+            if self.newest_state_only
+            else None
+        )
         for k, (msg, _) in enumerate(batch):
             self._observe(msg)
-            if newest.get(msg.get_type()) == k and not self.breach:
+            kind = msg.get_type()
+            if newest is None:
+                fly = kind in self._state_messages and self._from_vehicle(msg)
+            else:
+                fly = newest.get(kind) == k
+            if fly and not self.breach:
                 self.handle_odometry(msg, received)
             if self.complete:
                 return Flight.OVER

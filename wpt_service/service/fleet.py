@@ -181,6 +181,7 @@ class FlightLoop:
                 turn.error = exc
                 turn.ended.set()
                 continue
+            turn.service.newest_state_only = True  # behind, the newest state alone
             self._flying[key] = turn
             keys.append(key)  # input may already wait: pass it at once
 
