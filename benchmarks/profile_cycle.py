@@ -41,7 +41,7 @@ KINDS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("plant step (numba) and vehicle state", ("SimVehicle.advance",)),
     ("building telemetry and setpoints", (
         "SimVehicle.due_deliveries", "SimVehicle.heartbeat", "ServiceBase.setpoint_message",
-        "Service._debug_messages", "odometry_message", "sample_from_odometry",
+        "odometry_message", "sample_from_odometry",
     )),
     ("socket and Zenoh sends", (
         "UdpTransport.send_to", "UdpTransport.send", "ZenohTransport.send",

@@ -222,7 +222,6 @@ class FrameBatch:
         if not getattr(link.transport, "packs_frames", False):
             self.destinations = None  # each message on its own: sent at once
         self._frames: dict[Peer, list[bytes]] = {}
-        self._sizes: dict[Peer, int] = {}
 
     def send(self, msg: Message, peer: Peer | None = None) -> None:
         if self.destinations is None:
@@ -242,14 +241,13 @@ class FrameBatch:
         data = self.link.codec.encode(msg)
         self.link._log(data)
         for peer in peers:
-            if self._sizes.get(peer, 0) + len(data) > BATCH_BYTES:
+            waiting = self._frames.get(peer, ())
+            if sum(map(len, waiting)) + len(data) > BATCH_BYTES:
                 self._flush_one(peer)  # full: this frame starts the peer's next datagram
             self._frames.setdefault(peer, []).append(data)
-            self._sizes[peer] = self._sizes.get(peer, 0) + len(data)
 
     def _flush_one(self, peer: Peer) -> None:
         frames = self._frames.pop(peer, None)
-        self._sizes.pop(peer, None)
         if frames:
             self.link.transport.send_to(b"".join(frames), peer)
 

@@ -457,27 +457,22 @@ class Service(SetupPhase):
         received = self.clock.now() if woke is None else woke
         if batch:
             self._last_rx = now
-        # in a fleet's loop, only the newest state of each kind in the batch is flown on: an
-        # older one, which a loop that fell behind finds overtaken, is not answered (its
-        # instant is an overrun, which the loop reports). Alone, every state is answered (a
-        # vehicle faster than real time sends several between two passes, each an instant).
-        newest = (
-            {
-                msg.get_type(): k
-                for k, (msg, _) in enumerate(batch)
-                if msg.get_type() in self._state_messages and self._from_vehicle(msg)
-            }
-            if self.newest_state_only
-            else None
-        )
+        # the states to fly on: every one from the vehicle; in a fleet's loop the newest of
+        # each kind alone, since an older one a loop that fell behind finds overtaken is not
+        # worth answering (its instant is an overrun, which the loop reports). Alone, every
+        # state is answered: a vehicle faster than real time sends several between two
+        # passes, each a control instant.
+        states = [
+            k
+            for k, (msg, _) in enumerate(batch)
+            if msg.get_type() in self._state_messages and self._from_vehicle(msg)
+        ]
+        if self.newest_state_only:  # the last index of each kind
+            states = list({batch[k][0].get_type(): k for k in states}.values())
+        fly_on = set(states)
         for k, (msg, _) in enumerate(batch):
             self._observe(msg)
-            kind = msg.get_type()
-            if newest is None:
-                fly = kind in self._state_messages and self._from_vehicle(msg)
-            else:
-                fly = newest.get(kind) == k
-            if fly and not self.breach:
+            if k in fly_on and not self.breach:
                 self.handle_odometry(msg, received)
             if self.complete:
                 return Flight.OVER

@@ -127,7 +127,6 @@ class FlightLoop:
         self.out = out or log.warning
         self._overruns: dict[int, int] = {}  # each flying service's count at the last check
         self._longest_pass = 0.0  # the longest pass over the ready vehicles since then, s
-        self.behind_windows = 0  # load windows in which instants were missed
         self._joining: queue.SimpleQueue[_Turn] = queue.SimpleQueue()
         self._flying: dict[int, _Turn] = {}
         self._next_key = 0
@@ -244,7 +243,6 @@ class FlightLoop:
         self._overruns = seen
         longest, self._longest_pass = self._longest_pass, 0.0
         if missed:
-            self.behind_windows += 1
             rate = max(1.0 / t.service.period for t in self._flying.values())
             self.out(
                 f"the fleet is not keeping up: {missed} of {round(flying * rate * window_s)} "
