@@ -75,6 +75,10 @@ def main(argv: list[str]) -> int:
             runs[-1][1].append(word)
         elif word in SUITES:
             runs.append((word, []))
+        elif taker is not None:
+            takes = ", ".join(sorted(TAKES_ARGS[taker]))
+            print(f"benchmark {taker} takes numbers and {takes}, not '{word}'", file=sys.stderr)
+            return 2
         else:
             print(f"unknown benchmark '{word}' (known: {', '.join(SUITES)})", file=sys.stderr)
             return 2
