@@ -1,7 +1,7 @@
 """Sphinx configuration of wpt's documentation site (`make docs`, strict: every warning fails).
 
 Sphinx rather than MkDocs: its CLI reference is generated from the argument parsers themselves
-(sphinx-argparse), the Python API from the docstrings (autodoc), and it is maintained, where
+(docs/cli_reference.py), the Python API from the docstrings (autodoc), and it is maintained, where
 MkDocs 1.x has had no release since 2024 and Material for MkDocs is in maintenance mode. The
 pages stay Markdown (MyST), so they read the same on GitHub.
 """
@@ -19,6 +19,7 @@ from sphinx.util.docutils import SphinxDirective
 os.environ.setdefault("NUMBA_DISABLE_JIT", "1")
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "docs"))  # cli_reference, the CLI reference's directive
 
 import tomllib  # noqa: E402  (the version, from the one place it is written)
 
@@ -33,7 +34,7 @@ extensions = [
     # MathJax served from the site itself (the package bundles MathJax 3): the pages load
     # nothing from outside, and the equations render offline
     "sphinx-mathjax-offline",
-    "sphinxarg.ext",
+    "cli_reference",
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
@@ -113,14 +114,6 @@ def _user_members_only(app, what, name, obj, skip, options) -> bool | None:
     return None
 
 
-def _commands_by_name(app, env) -> None:
-    """sphinx-argparse gives each command's description as its display name in the search
-    index, where Sphinx escapes it once more ("vehicle&#x27;s" in the results): name each
-    command by its command line instead."""
-    domain = env.get_domain("commands")
-    domain.data["commands"] = [(cmd, cmd, *rest) for cmd, _desc, *rest in domain.data["commands"]]
-
-
 class _SettingsTable(SphinxDirective):
     """``wpt-settings``: every configuration key (wpt_service/cli/config.py SETTINGS) as a
     table, from the code itself, so the reference cannot drift from what the files accept."""
@@ -158,4 +151,3 @@ def setup(app) -> None:
     app.add_directive("wpt-settings", _SettingsTable)
     app.connect("autodoc-process-docstring", _docstring_as_prose)
     app.connect("autodoc-skip-member", _user_members_only)
-    app.connect("env-updated", _commands_by_name)

@@ -70,6 +70,12 @@ class _Stop(BaseException):
 def build_parser() -> argparse.ArgumentParser:
     p = Parser(
         prog="wpt-sim",
+        examples=(
+            "wpt-sim --lockstep --mavlink 127.0.0.1:14560 --disturbance 100,100,100,0,0,0"
+            "  # a vehicle for the commands that talk to one",
+            "wpt-sim --fleet fleets/four.toml --lockstep"
+            "  # four vehicles, one process (docs/fleet.md)",
+        ),
         description=(
             "Software-in-the-loop 6-DOF AUV that speaks MAVLink 2 over UDP: HEARTBEAT, "
             "telemetry (ODOMETRY at the control rate), commands, the mission protocol and "

@@ -99,3 +99,38 @@ def test_the_api_pages_example_flies_the_case_study() -> None:
                        timeout=300)  # fmt: skip
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "reached 6 of 6: True", r.stdout
+
+
+def _cli_reference():
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import cli_reference
+    finally:
+        sys.path.remove(str(ROOT / "docs"))
+    return cli_reference
+
+
+def test_the_cli_reference_writes_every_option_once_with_its_value() -> None:
+    """docs/cli_reference.py: an option two commands take alike is one shared option; every
+    other option is its command's own; an option with a value shows its name (--connect URL)."""
+    ref = _cli_reference()
+    commands = ref.all_commands()
+    shared = ref.shared_options(commands)
+    assert len(set(shared.values())) == len(shared)  # one anchor each
+    invocations = {key[0] for key in shared}
+    assert "--connect URL" in invocations  # upload, download, clear and run take it alike
+    assert "--timeout S" in invocations
+    written = []
+    for path, parser in commands:
+        for _, _, actions in ref._groups(parser):
+            for action in actions:
+                shown = ref._invocation(parser, action)
+                if action.option_strings and action.nargs != 0:
+                    assert " " in shown, f"{path}: {shown} shows no value"
+                if ref._key(parser, action) not in shared:
+                    written.append((path, shown))
+    assert len(written) == len(set(written))
+    sets = ref._sets(commands, shared, {k: ["x"] for k in shared})
+    assert sum(len(keys) for keys in sets.values()) == len(shared)  # each shared option once

@@ -31,6 +31,10 @@ def register(sub: Any) -> None:
     """`wpt clear` on the command's subparsers."""
     p = sub.add_parser(
         "clear",
+        examples=(
+            "wpt clear --connect udpout:127.0.0.1:14560 --type all"
+            "  # mission, fence and rally points",
+        ),
         help="clear the vehicle's mission (or its fence, rally points, all)",
         description="Clear the vehicle's mission (MISSION_CLEAR_ALL), or with --type its "
         "geofence, rally points or all three (MAV_MISSION_TYPE_ALL). Exit 3: "

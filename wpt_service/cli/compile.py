@@ -33,6 +33,7 @@ def register(sub: Any) -> None:
     """`wpt compile` on the command's subparsers."""
     p = sub.add_parser(
         "compile",
+        examples=("wpt compile  # once after installing, so that the first flight does not wait",),
         help="compile the numeric kernels into numba's cache",
         description="Compile every numba kernel now (10-30 s), so that no "
         "command compiles on its first run. make runs it after installing; the "

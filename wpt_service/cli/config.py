@@ -723,6 +723,10 @@ def add_config_commands(sub: Any) -> None:
     csub = p.add_subparsers(dest="config_command", required=True, metavar="COMMAND")
     c = csub.add_parser(
         "show",
+        examples=(
+            "wpt config show --rate 20 --vehicle remus100"
+            "  # the settings wpt run would use, and the gains",
+        ),
         help="print the effective configuration and where each value came from",
         description="Print the configuration `wpt simulate` and `wpt run` would use with these "
         "arguments, as TOML: each value with its unit and its origin (default, the --config "

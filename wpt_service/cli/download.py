@@ -119,6 +119,10 @@ def register(sub: Any) -> None:
     """`wpt download` on the command's subparsers."""
     p = sub.add_parser(
         "download",
+        examples=(
+            "wpt download --connect udpout:127.0.0.1:14560 -o out/onboard.plan"
+            "  # what the vehicle holds",
+        ),
         help="download the vehicle's mission to a file",
         description="Download the vehicle's mission with the MAVLink mission "
         "protocol and write it (.plan, or QGC WPL 110 for .waypoints/.txt), "

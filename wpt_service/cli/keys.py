@@ -61,6 +61,7 @@ def register(sub: Any) -> None:
     ks = p.add_subparsers(dest="keys_command", required=True, metavar="KIND")
     new = ks.add_parser(
         "new",
+        examples=("wpt keys new out/signing.key  # a MAVLink 2 signing key, mode 0600",),
         help="write a random 32-byte MAVLink signing key",
         description="A random 32-byte MAVLink 2 signing key (the OS's CSPRNG) in a new file of "
         "mode 0600, for --signing-key on wpt and wpt-sim (MAVProxy: `signing setup` with "
@@ -71,6 +72,7 @@ def register(sub: Any) -> None:
     new.set_defaults(func=cmd_keys_new)
     certs = ks.add_parser(
         "certs",
+        examples=("wpt keys certs out/certs --client vehicle-1 --client service-1",),
         help="write a CA, a router certificate and client certificates for Zenoh TLS/mTLS",
         description="A small deployment for trying Zenoh over TLS and mTLS: ca.pem/ca.key, "
         "router.pem/router.key, and NAME.pem/NAME.key per client (its common name is its "

@@ -46,6 +46,7 @@ def register(sub: Any) -> None:
     ls = p.add_subparsers(dest="log_command", required=True, metavar="ACTION")
     conv = ls.add_parser(
         "convert",
+        examples=("wpt log convert out/run.tlog  # to out/run.mcap, for Foxglove",),
         help="convert a .tlog to MCAP",
         description="Convert a .tlog (of wpt run --log, MAVProxy or QGroundControl, from any "
         "vehicle) to MCAP, which Foxglove, PlotJuggler and the ROS 2 tools open. The standard "

@@ -31,6 +31,7 @@ def register(sub: Any) -> None:
     """`wpt plot` on the command's subparsers."""
     p = sub.add_parser(
         "plot",
+        examples=("wpt plot out/run.tlog -o out/run.png  # a flight wpt run logged",),
         help="draw the Fig.-2-style plot from a .tlog",
         description="Draw the Fig.-2-style plot (trajectories, surge vs u_d, "
         "actuators) from a .tlog written by `wpt run --log`.",

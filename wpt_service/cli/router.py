@@ -42,6 +42,7 @@ def register(sub: Any) -> None:
     """`wpt router` on the command's subparsers."""
     p = sub.add_parser(
         "router",
+        examples=("wpt router --listen tcp/127.0.0.1:7447  # until Ctrl-C",),
         help="run a Zenoh router for vehicles and services on other hosts",
         description="A zenoh-python session in router mode. Default: listen on "
         "tcp/127.0.0.1:7447, no multicast scouting.",

@@ -365,6 +365,10 @@ def register(sub: Any) -> None:
     """`wpt run` on the command's subparsers."""
     p = sub.add_parser(
         "run",
+        examples=(
+            "wpt run --connect udpout:127.0.0.1:14560 --mission missions/case_study.plan"
+            " --log out/run.tlog",
+        ),
         help="fly a mission on a vehicle with the paper's controller",
         description=(
             "Wait for the vehicle, pick its interface profile (--autopilot), learn its "

@@ -278,6 +278,10 @@ def register(sub: Any) -> None:
     """`wpt simulate` on the command's subparsers."""
     p = sub.add_parser(
         "simulate",
+        examples=(
+            "wpt simulate missions/case_study.plan --disturbance 100,100,100,0,0,0"
+            " --plot out/offline.png",
+        ),
         help="fly a mission offline against the simulated plant (no sockets)",
         description=(
             "Close the loop between the paper's LOS guidance + adaptive controller and the "

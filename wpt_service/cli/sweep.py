@@ -45,6 +45,9 @@ def register(sub: Any) -> None:
     """`wpt sweep` on the command's subparsers."""
     p = sub.add_parser(
         "sweep",
+        examples=(
+            "wpt sweep sweeps/case_study.toml --limit 4  # 4 scenarios; the same command resumes",
+        ),
         help="fly many seeded scenarios (a TOML specification) in parallel; summary and plot",
         description=DESCRIPTION,
         formatter_class=argparse.RawDescriptionHelpFormatter,

@@ -86,6 +86,9 @@ def register(sub: Any) -> None:
     """`wpt upload` on the command's subparsers."""
     p = sub.add_parser(
         "upload",
+        examples=(
+            "wpt upload --connect udpout:127.0.0.1:14560 missions/case_study.plan  # onto wpt-sim",
+        ),
         help="upload a mission file to a vehicle over MAVLink",
         description="Upload a mission (.plan or QGC WPL 110) with the MAVLink "
         "mission protocol, then a .plan's geofence and rally points (each only when the plan "

@@ -282,6 +282,7 @@ def add_vehicle_commands(sub: Any) -> None:
 
     p = sub.add_parser(
         "vehicles",
+        examples=("wpt vehicles",),
         help="list the bundled vehicle models",
         description="List the bundled vehicle models: mass, length, maximum "
         "rpm, top speed (steady surge at maximum rpm), fin limit and the "
@@ -296,6 +297,10 @@ def add_vehicle_commands(sub: Any) -> None:
     vsub = p.add_subparsers(dest="vehicle_command", required=True, metavar="COMMAND")
     c = vsub.add_parser(
         "check",
+        examples=(
+            "wpt vehicle check remus100 --mission missions/case_study.plan"
+            "  # can it fly the case study?",
+        ),
         help="load a vehicle, print its manoeuvres, limits and controller gains",
         description="Load and check a vehicle (a bundled name or a vehicle file, "
         "docs/vehicle-files.md) and print what the model predicts, open loop: the top "

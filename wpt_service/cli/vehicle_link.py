@@ -51,8 +51,10 @@ def connect_vehicle(args: argparse.Namespace):
 
 
 def add_connection_args(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
-    """--connect and what goes with it: Zenoh config, signing key, our ids, the heartbeat wait."""
-    p.add_argument(
+    """--connect and what goes with it: Zenoh config, signing key, our ids, the heartbeat wait
+    (one argument group: --help and the CLI reference show them together)."""
+    g = p.add_argument_group("vehicle link", "where the vehicle is, and who we are on its link")
+    g.add_argument(
         "--connect",
         required=True,
         metavar="URL",
@@ -60,32 +62,32 @@ def add_connection_args(p: argparse.ArgumentParser, timeout: float = 10.0) -> No
         + "; ".join(t.syntax for t in TRANSPORTS)
         + "; MAVSDK's udpout:// and udpin:// spellings mean the same",
     )
-    p.add_argument(
+    g.add_argument(
         "--zenoh-config",
         metavar="FILE",
         help="Zenoh's own JSON5 config (endpoints, mode, TLS, user/password); "
         "default: peer, no multicast scouting, connect to tcp/127.0.0.1:7447",
     )
-    p.add_argument(
+    g.add_argument(
         "--signing-key",
         metavar="FILE",
         help="MAVLink 2 signing key (32 bytes, or a passphrase hashed with SHA-256)",
     )
-    p.add_argument(
+    g.add_argument(
         "--system-id",
         type=whole("--system-id", 1, 255),
         default=240,
         metavar="1-255",
         help="our MAVLink system id (default 240: not a ground station's 255 or MAVSDK's 245)",
     )
-    p.add_argument(
+    g.add_argument(
         "--component-id",
         type=whole("--component-id", 1, 255),
         default=191,
         metavar="1-255",
         help="our MAVLink component id (default 191, MAV_COMP_ID_ONBOARD_COMPUTER)",
     )
-    p.add_argument(
+    g.add_argument(
         "--timeout",
         type=number("--timeout", 0.0, 86400.0, lo_open=True),
         default=timeout,

@@ -12,8 +12,9 @@ from __future__ import annotations
 import argparse
 import math
 import re
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from wpt_service.core.input_file import path_problem
 from wpt_service.core.model_names import DEFAULT_VEHICLE, VEHICLE_NAMES
@@ -25,7 +26,21 @@ if TYPE_CHECKING:  # the model loads numba: not for --help
 
 class Parser(argparse.ArgumentParser):
     """argparse, with a bad argument told in two lines rather than under the whole usage
-    (18 lines for `wpt run`): what is wrong, flag named once, and where the help is."""
+    (18 lines for `wpt run`): what is wrong, flag named once, and where the help is.
+
+    `examples` are command lines, each with an optional `# comment`, that --help prints last
+    and the CLI reference shows (docs/cli.md); tests/test_cli_examples.py runs every one."""
+
+    def __init__(self, *args: Any, examples: Sequence[str] = (), **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.examples = tuple(examples)
+
+    def format_help(self) -> str:
+        text = super().format_help()
+        if not self.examples:
+            return text
+        lines = "".join(f"  {ex}\n" for ex in self.examples)
+        return f"{text.rstrip()}\n\nexamples:\n{lines}"
 
     def error(self, message: str) -> NoReturn:
         # the types below name their flag for other callers too: argparse names it again
