@@ -139,6 +139,7 @@ docs: $(STAMP)
 	rm -rf $(DOCS_OUT)
 	$(BIN)/sphinx-build -q -E -n -W --keep-going -b html docs $(DOCS_OUT)
 	$(BIN)/python docs/check_site.py $(DOCS_OUT)  # offline, no raw TeX, nothing escaped twice
+	$(BIN)/python docs/check_browser.py $(DOCS_OUT)  # each page in Chromium at 1280 px
 	@echo "make: the documentation site is $(DOCS_OUT)/index.html"
 
 # every benchmark, one after another (each prints its table and how long it took; the

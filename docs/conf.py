@@ -50,6 +50,8 @@ autodoc_typehints = "description"
 # no values: the build runs the kernels as Python (NUMBA_DISABLE_JIT=1), which JIT_DISABLED shows
 autodoc_default_options = {"members": True, "show-inheritance": False, "no-value": True}
 html_theme = "furo"
+html_static_path = ["_static"]
+html_css_files = ["wpt.css"]  # a wide table's first column stays in view (docs/_static/wpt.css)
 html_title = f"wpt {release}"  # the version on every page
 # The build runs offline, so there is no intersphinx inventory for the standard library, numpy
 # or numba: type hints that name them are left unlinked. Every other unresolved reference fails.

@@ -88,6 +88,55 @@ def test_the_site_check_names_outside_loads_raw_tex_and_double_escapes(tmp_path:
     assert any("raw TeX" in p for p in problems) and any("escaped twice" in p for p in problems)
 
 
+def _browser_check():
+    import shutil
+    import sys
+
+    import pytest
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    import check_browser
+
+    binary = check_browser.find_chromium()
+    if binary is None or (shutil.which(binary) is None and not Path(binary).exists()):
+        pytest.skip("no Chromium here (apt-get install chromium; CI installs it: .ci/browser)")
+    return check_browser, binary
+
+
+def test_the_browser_check_passes_a_clean_page_and_a_table_that_scrolls_pinned(
+    tmp_path: Path,
+) -> None:
+    check, binary = _browser_check()
+    (tmp_path / "ok.html").write_text(
+        "<html><body><p>a price of 5 $, and code:</p><pre>echo $HOME ${x}</pre>"
+        '<div style="overflow-x:auto"><table style="width:3000px"><tr>'
+        '<td style="position:sticky;left:0">name</td><td>value</td></tr></table></div>'
+        "</body></html>"
+    )
+    assert check.check_in_browser(tmp_path, binary) == []
+
+
+def test_the_browser_check_names_requests_outside_wide_pages_raw_tex_and_loose_tables(
+    tmp_path: Path,
+) -> None:
+    check, binary = _browser_check()
+    pages = {
+        "outside": '<img src="https://cdn.example.invalid/a.png"><p>x</p>',
+        "wide": '<div style="width:2000px">a page that scrolls sideways</div>',
+        "tex": "<p>the gain $k_1$ of the vehicle&amp;#x27;s loop</p>",
+        "table": '<div style="overflow-x:auto"><table style="width:3000px">'
+        "<tr><td>name</td><td>value</td></tr></table></div>",
+    }
+    for name, body in pages.items():
+        (tmp_path / f"{name}.html").write_text(f"<html><body>{body}</body></html>")
+    found = check.check_in_browser(tmp_path, binary)
+    joined = "\n".join(found)
+    assert "outside.html: asks for something outside the site: https://cdn" in joined
+    assert "wide.html: wider than the window: 2008 px in 1280 px" in joined
+    assert "tex.html: raw TeX" in joined and "tex.html: an entity escaped twice" in joined
+    assert "table.html: a table scrolls sideways without its first column" in joined
+
+
 def test_the_api_pages_example_flies_the_case_study() -> None:
     """docs/api.md's example, run as written from the repository's root."""
     import subprocess

@@ -1,0 +1,296 @@
+"""Open every page of the built site in headless Chromium, as a reader's browser at 1,280 px
+would, after its scripts ran (MathJax typeset the equations), and fail naming the page when it
+
+- asks for anything outside the site (any request whose address is not file:, data:, blob:
+  or about:): the site must read offline;
+- is wider than the window (the page scrolls sideways), or holds an element that sticks out
+  past the window's right edge, other than inside an element that scrolls by itself (a wide
+  table's scroll box, code), or holds a table that scrolls sideways with its first column,
+  which names the rows, scrolling away (docs/_static/wpt.css pins it);
+- shows raw TeX (`$...$`, `$$`, `\\(`) or an entity escaped twice (`&#x27;`) in the text a
+  reader sees, outside code.
+
+The browser is Debian's `chromium` (or $CHROMIUM), driven over the DevTools protocol on a
+pipe (`--remote-debugging-pipe`: no port is opened), with the flags that keep it from trying
+hosts this machine cannot reach. Without a Chromium it says so and exits 0: `make docs` on a
+machine without one still builds and checks the site (docs/check_site.py); CI installs one
+(.ci/browser). Run: python docs/check_browser.py out/docs
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+WIDTH, HEIGHT = 1280, 900  # px: a laptop's window
+PAGE_TIMEOUT_S = 30.0
+FLAGS = (
+    "--headless",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--disable-default-apps",
+    "--disable-extensions",
+    "--mute-audio",
+    f"--window-size={WIDTH},{HEIGHT}",
+    "--remote-debugging-pipe",
+)
+LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:", "chrome-error:")
+
+#: run in each page once it loaded: the overflow and the text a reader sees, as JSON
+PROBE = r"""
+(async () => {
+  if (window.MathJax && MathJax.startup && MathJax.startup.promise) {
+    await MathJax.startup.promise;
+  }
+  const width = document.documentElement.clientWidth;
+  const scrolls = (el) => {
+    for (let e = el; e && e !== document.body; e = e.parentElement) {
+      const s = getComputedStyle(e);
+      if (["auto", "scroll", "hidden"].includes(s.overflowX) && e.scrollWidth > e.clientWidth - 1)
+        return true;
+      if (["PRE", "CODE"].includes(e.tagName)) return true;
+    }
+    return false;
+  };
+  const wide = [];
+  for (const el of document.body.querySelectorAll("*")) {
+    const r = el.getBoundingClientRect();
+    if (r.width === 0 || r.right <= width + 1) continue;
+    if (getComputedStyle(el).position === "fixed") continue;
+    if (scrolls(el.parentElement) || scrolls(el)) continue;
+    const name = el.tagName.toLowerCase() + (el.id ? "#" + el.id : "") +
+      (el.className && typeof el.className === "string" ? "." + el.className.split(" ")[0] : "");
+    wide.push(`${name} reaches ${Math.round(r.right)} px`);
+    if (wide.length >= 3) break;
+  }
+  const unpinned = [];  // a table that scrolls sideways keeps the column that names its rows
+  for (const table of document.body.querySelectorAll("table")) {
+    const box = table.parentElement;  // the page's tables: each in a box that scrolls
+    if (!box || !["auto", "scroll"].includes(getComputedStyle(box).overflowX)) continue;
+    if (table.offsetWidth <= box.clientWidth + 1) continue;
+    const first = table.querySelector("tr > :first-child");
+    if (first && getComputedStyle(first).position !== "sticky")
+      unpinned.push((table.id || table.className || "table") + "");
+  }
+  const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
+  const texts = [];
+  for (let n = walker.nextNode(); n; n = walker.nextNode()) {
+    const p = n.parentElement;
+    if (!p || p.closest("pre, code, kbd, samp, script, style, mjx-container, .math, noscript"))
+      continue;
+    if (p.closest("[hidden], .visually-hidden") || !p.getClientRects().length) continue;
+    texts.push(n.textContent);
+  }
+  return JSON.stringify({
+    scroll_width: document.documentElement.scrollWidth, width, wide, unpinned,
+    text: texts.join(" "),
+    math: document.querySelectorAll("mjx-container").length,
+    unrendered: document.querySelectorAll(".math:not(:has(mjx-container))").length,
+  });
+})()
+"""
+
+
+class BrowserError(RuntimeError):
+    """Chromium did not start, or stopped answering."""
+
+
+class Chromium:
+    """One headless Chromium, driven over the DevTools protocol on a pipe (fds 3 and 4)."""
+
+    def __init__(self, binary: str) -> None:
+        self._profile = tempfile.mkdtemp(prefix="wpt-docs-chromium-")
+        to_browser_r, self._to_browser = os.pipe()
+        self._from_browser, from_browser_w = os.pipe()
+        args = [binary, *FLAGS, f"--user-data-dir={self._profile}", "about:blank"]
+        if os.geteuid() == 0:
+            args.insert(1, "--no-sandbox")  # Chromium's sandbox refuses root
+
+        def pipes() -> None:  # in the child: the protocol's fds are 3 (in) and 4 (out)
+            high = [fcntl.fcntl(fd, fcntl.F_DUPFD, 100) for fd in (to_browser_r, from_browser_w)]
+            os.dup2(high[0], 3)  # through fds above 100: either end may itself be 3 or 4
+            os.dup2(high[1], 4)
+
+        self.proc = subprocess.Popen(
+            args,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+            preexec_fn=pipes,
+            pass_fds=(3, 4),  # kept open once preexec_fn set them
+        )
+        os.close(to_browser_r)
+        os.close(from_browser_w)
+        self._buffer = b""
+        self._next_id = 0
+        self.events: list[dict[str, Any]] = []
+
+    def send(self, method: str, params: dict | None = None, session: str | None = None,
+             timeout: float = PAGE_TIMEOUT_S) -> dict[str, Any]:  # fmt: skip
+        """One command; its result (BrowserError on an error or no answer in time)."""
+        self._next_id += 1
+        msg: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        os.write(self._to_browser, json.dumps(msg).encode() + b"\0")
+        end = time.monotonic() + timeout
+        while True:
+            reply = self._read(end)
+            if reply.get("id") == self._next_id:
+                if "error" in reply:
+                    raise BrowserError(f"{method}: {reply['error'].get('message')}")
+                return reply.get("result", {})
+            self.events.append(reply)
+
+    def wait_event(self, method: str, session: str, timeout: float = PAGE_TIMEOUT_S) -> None:
+        end = time.monotonic() + timeout
+        while not any(e.get("method") == method and e.get("sessionId") == session
+                      for e in self.events):  # fmt: skip
+            self.events.append(self._read(end))
+
+    def _read(self, end: float) -> dict[str, Any]:
+        import select
+
+        while b"\0" not in self._buffer:
+            left = end - time.monotonic()
+            ready, _, _ = select.select([self._from_browser], [], [], max(0.0, left))
+            if not ready:
+                raise BrowserError("Chromium did not answer in time")
+            chunk = os.read(self._from_browser, 1 << 16)
+            if not chunk:
+                raise BrowserError(f"Chromium exited (status {self.proc.poll()})")
+            self._buffer += chunk
+        raw, self._buffer = self._buffer.split(b"\0", 1)
+        return json.loads(raw)
+
+    def close(self) -> None:
+        with contextlib.suppress(BrowserError, OSError):
+            self.send("Browser.close", timeout=5)
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        for fd in (self._to_browser, self._from_browser):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        shutil.rmtree(self._profile, ignore_errors=True)
+
+
+def find_chromium() -> str | None:
+    """$CHROMIUM, else Debian's `chromium` or a `chromium-browser` on PATH."""
+    if os.environ.get("CHROMIUM"):
+        return os.environ["CHROMIUM"]
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+def check_page(browser: Chromium, page: Path) -> list[str]:
+    """The problems of one page, as its reader's browser shows it."""
+    from check_site import DOUBLE_ESCAPED, RAW_MATH
+
+    target = browser.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+    session = browser.send("Target.attachToTarget", {"targetId": target, "flatten": True})[
+        "sessionId"
+    ]
+    problems: list[str] = []
+    try:
+        browser.send("Network.enable", session=session)
+        browser.send("Page.enable", session=session)
+        browser.send(
+            "Emulation.setDeviceMetricsOverride",
+            {"width": WIDTH, "height": HEIGHT, "deviceScaleFactor": 1, "mobile": False},
+            session=session,
+        )
+        browser.events.clear()
+        browser.send("Page.navigate", {"url": page.resolve().as_uri()}, session=session)
+        browser.wait_event("Page.loadEventFired", session)
+        probe = browser.send(
+            "Runtime.evaluate",
+            {"expression": PROBE, "awaitPromise": True, "returnByValue": True},
+            session=session,
+        )
+        seen = json.loads(probe["result"]["value"])
+        for event in browser.events:
+            if event.get("method") == "Network.requestWillBeSent":
+                url = event["params"]["request"]["url"]
+                if not url.startswith(LOCAL_SCHEMES):
+                    problems.append(f"asks for something outside the site: {url}")
+        if seen["scroll_width"] > seen["width"] + 1:
+            problems.append(
+                f"wider than the window: {seen['scroll_width']} px in {seen['width']} px"
+            )
+        problems += [f"sticks out of the window: {w}" for w in seen["wide"]]
+        problems += [
+            f"a table scrolls sideways without its first column in view: {t}"
+            for t in seen["unpinned"]
+        ]
+        if seen["unrendered"]:
+            problems.append(f"{seen['unrendered']} equations MathJax did not typeset")
+        text = seen["text"]
+        for what, pattern in (("raw TeX", RAW_MATH), ("an entity escaped twice", DOUBLE_ESCAPED)):
+            if m := pattern.search(text):
+                problems.append(
+                    f"{what} on the page: {text[max(0, m.start() - 30) : m.end() + 30]!r}"
+                )
+    finally:
+        browser.send("Target.closeTarget", {"targetId": target})
+    return problems
+
+
+def check_in_browser(site: Path, binary: str) -> list[str]:
+    """Every problem of every page under `site`, as 'PAGE: problem'."""
+    pages = [p for p in sorted(site.rglob("*.html")) if not {"_static", "_sources"} & set(p.parts)]
+    found: list[str] = []
+    browser = Chromium(binary)
+    try:
+        for page in pages:
+            found += [f"{page.relative_to(site)}: {p}" for p in check_page(browser, page)]
+    finally:
+        browser.close()
+    return found
+
+
+def main(argv: list[str]) -> int:
+    if len(argv) != 1 or not Path(argv[0]).is_dir():
+        print("usage: python docs/check_browser.py SITE_DIR (e.g. out/docs)", file=sys.stderr)
+        return 2
+    binary = find_chromium()
+    if binary is None:
+        print(
+            "check_browser: no Chromium here (apt-get install chromium, or set CHROMIUM): "
+            "the pages were not opened in a browser"
+        )
+        return 0
+    site = Path(argv[0])
+    t0 = time.monotonic()
+    try:
+        found = check_in_browser(site, binary)
+    except (BrowserError, OSError) as exc:
+        print(f"check_browser: {exc}", file=sys.stderr)
+        return 1
+    for line in found:
+        print(f"check_browser: {line}", file=sys.stderr)
+    n = sum(1 for p in site.rglob("*.html") if not {"_static", "_sources"} & set(p.parts))
+    verdict = f"{len(found)} problems" if found else "no problem"
+    print(
+        f"check_browser: {n} pages opened at {WIDTH} px in {time.monotonic() - t0:.0f} s: {verdict}"
+    )
+    return 1 if found else 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    raise SystemExit(main(sys.argv[1:]))
