@@ -21,7 +21,7 @@ MAVPROXY_LOCK := requirements/mavproxy.txt
 LOCKED ?= 1
 UV_COMPILE = $(BIN)/uv pip compile --quiet --universal --python-version 3.11
 
-.PHONY: demo demo-offline test test-day test-long test-fast test-nojit test-latest lock lint bench docker clean compile docs
+.PHONY: demo demo-offline test test-day test-long test-fast test-nojit test-latest lock lint bench docker clean compile docs figures
 
 $(STAMP): pyproject.toml $(LOCK)
 	@$(PYTHON) -c 'import sys; sys.exit(sys.version_info < (3, 11))' 2>/dev/null || \
@@ -141,6 +141,17 @@ docs: $(STAMP)
 	$(BIN)/python docs/check_site.py $(DOCS_OUT)  # offline, no raw TeX, nothing escaped twice
 	$(BIN)/python docs/check_browser.py $(DOCS_OUT)  # each page in Chromium at 1280 px
 	@echo "make: the documentation site is $(DOCS_OUT)/index.html"
+
+# the documentation's figures into docs/images/ (docs/figures.py): the Mermaid diagrams
+# (docs/figures/*.mmd, Mermaid from npm) drawn in headless Chromium, the LOS geometry from the
+# guidance itself, the robustness sweep's picture (a few minutes); committed, so that `make
+# docs` needs neither npm nor a browser. tests/test_docs.py tells a figure older than its source.
+FIGURES_NPM := docs/figures/node_modules/.package-lock.json
+$(FIGURES_NPM): docs/figures/package-lock.json
+	npm ci --prefix docs/figures --no-audit --no-fund > docs/figures/npm.log 2>&1 || \
+		{ echo "make: npm ci failed (log: docs/figures/npm.log)"; tail -20 docs/figures/npm.log; exit 1; }
+figures: $(KERNELS) $(FIGURES_NPM)
+	$(BIN)/python docs/figures.py
 
 # every benchmark, one after another (each prints its table and how long it took; the
 # machine should be otherwise idle): python -m benchmarks NAME runs one, --help lists them

@@ -38,7 +38,7 @@ extensions = [
 ]
 source_suffix = {".md": "markdown"}
 root_doc = "index"
-exclude_patterns = ["_build"]
+exclude_patterns = ["_build", "figures/node_modules"]  # Mermaid, for make figures
 # $...$ and $$...$$ math, and amsmath environments (align, gather) for the groups of numbered
 # equations: each carries the paper's number with \tag{...}
 myst_enable_extensions = ["colon_fence", "dollarmath", "amsmath"]

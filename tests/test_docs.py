@@ -183,3 +183,22 @@ def test_the_cli_reference_writes_every_option_once_with_its_value() -> None:
     assert len(written) == len(set(written))
     sets = ref._sets(commands, shared, {k: ["x"] for k in shared})
     assert sum(len(keys) for keys in sets.values()) == len(shared)  # each shared option once
+
+
+def test_every_figure_is_drawn_from_its_sources_as_they_are() -> None:
+    """docs/images/figures.json holds the digest of each figure's sources when `make figures`
+    drew it: a changed diagram source, guidance or sweep spec shows here, not in a stale page."""
+    import json
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    import figures
+
+    record = json.loads(figures.RECORD.read_text())
+    assert sorted(record) == sorted(figures.figures()), "a figure was added: run make figures"
+    stale = [name for name in record if record[name] != figures.digest(name)]
+    assert not stale, f"older than their sources: {stale} (make figures redraws them)"
+    for name in record:
+        assert (figures.IMAGES / name).stat().st_size > 1000, name
+        used = any(f"images/{name}" in page.read_text() for page in PAGES)
+        assert used, f"docs/images/{name} is on no page"
