@@ -331,11 +331,12 @@ def report(sim: SimVehicle, link: Link, cpu_s: float = 0.0, steps: int = 0) -> d
     }
 
 
-def print_report(r: dict) -> None:
+def print_report(r: dict, prefix: str = "wpt-sim:") -> None:
+    """The counters of `report`, a line each, after `prefix` (a fleet's names the vehicle)."""
     lk, rf, rt = r["link"], r["refused"], r["round_trip"]
     undecoded = lk.get("undecoded", 0)
     print(
-        f"wpt-sim: stopped at t = {r['t']:.2f} s; received {lk['received'] + undecoded} "
+        f"{prefix} stopped at t = {r['t']:.2f} s; received {lk['received'] + undecoded} "
         f"({undecoded} reports for ground stations left undecoded), "
         f"dropped {lk['bad_frames']} bad frames, {lk['bad_signatures']} bad signatures, "
         f"{lk['bad_encoding_samples']} samples of another encoding; {lk['lost']} frames lost "
@@ -343,7 +344,7 @@ def print_report(r: dict) -> None:
         flush=True,
     )
     print(
-        f"wpt-sim: refused {rf['setpoints']} setpoints (not flying under control: e.g. the "
+        f"{prefix} refused {rf['setpoints']} setpoints (not flying under control: e.g. the "
         f"last of a flight, sent as the vehicle was handed back; or for another system), "
         f"{rf['commands']} commands (bad parameters or unknown); "
         f"{lk['oversized_samples']} oversized samples, "
@@ -357,13 +358,13 @@ def print_report(r: dict) -> None:
     for b in r["safety"]["breaches"]:
         n, e, d = b["ned_m"]
         print(
-            f"wpt-sim: BREACH at t = {b['t']:.2f} s: {b['what']} (north {n:.1f}, east {e:.1f}, "
+            f"{prefix} BREACH at t = {b['t']:.2f} s: {b['what']} (north {n:.1f}, east {e:.1f}, "
             f"depth {d:.1f} m): FAILSAFE",
             flush=True,
         )
     if rt["steps"]:
         print(
-            f"wpt-sim: state-to-setpoint round trip over {rt['steps']} steps: "
+            f"{prefix} state-to-setpoint round trip over {rt['steps']} steps: "
             f"median {rt['median_ms']:.3f} ms, p99 {rt['p99_ms']:.3f} ms; "
             f"{rt['unanswered']} states unanswered before the next step",
             flush=True,
@@ -684,8 +685,7 @@ def _fleet_report(members: list, since: list[float], json_path: Path | None) -> 
         r = report(m.sim, m.link, cpu, steps)
         r["failure"] = m.failure
         reports[m.entry.id] = r
-        print(f"wpt-sim: [{m.entry.id}]", end=" ")
-        print_report(r)
+        print_report(r, prefix=f"wpt-sim: [{m.entry.id}]")
     if json_path is not None:
         try:
             json_path.write_text(json.dumps({"vehicles": reports}, indent=2) + "\n")

@@ -613,6 +613,9 @@ def test_a_fleet_flies_every_mission_each_vehicle_on_its_own_link(
     assert len(flown["t"]) > 100 and len(flown["items"]) == 3 and flown["origin"] is not None
     sims = json.loads((tmp_path / "sim.json").read_text())["vehicles"]
     assert all(r["refused"]["setpoints_foreign"] == 0 for r in sims.values())
+    for vid in report:  # each of the simulator's report lines names its vehicle, once
+        assert f"wpt-sim: [{vid}] stopped at t = " in sim_out, sim_out
+    assert "] wpt-sim:" not in sim_out, sim_out
 
 
 @pytest.mark.integration
