@@ -190,8 +190,11 @@ def test_wpl_accepts_spaces_and_names_the_bad_line(tmp_path: Path) -> None:
     )
     assert len(read_wpl(p).items) == 1
     p.write_text("QGC WPL 110\n0 1 0 16 0 0 0 0 63.44 10.4 0 1\n1 0 3 16 0 4 0 0 x 10.401 -5 1\n")
-    with pytest.raises(MissionFileError, match=r"m.txt: line 3: could not convert"):
+    with pytest.raises(MissionFileError, match=r"m.txt: line 3 \(item 1\): could not convert"):
         read_wpl(p)
+    p.write_text("QGC WPL 110\n0 1 0 16 0 0 0 0 63.44 10.4 0 1\n1 0 3 16 0 4 0 0 95 10.401 -5 1\n")
+    with pytest.raises(MissionFileError, match=r"m.txt: line 3 \(item 1\): latitude/longitude"):
+        read_wpl(p)  # the item as QGroundControl's plan view numbers it: the index column
 
 
 def test_a_wpl_saved_from_a_vehicle_without_a_home_item_keeps_every_item(tmp_path) -> None:

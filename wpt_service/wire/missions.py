@@ -485,13 +485,20 @@ def _wpl_rows(path: Path) -> list[_WplRow]:
     if not lines or lines[0].strip() != WPL_HEADER:
         raise MissionFileError(f"{path}: line 1: expected the header {WPL_HEADER!r}")
     rows = [
-        _wpl_row(line.split(), f"{path}: line {n}")
+        _wpl_row(line.split(), _wpl_where(path, n, line))
         for n, line in enumerate(lines[1:], start=2)
         if line.strip()
     ]
     if not rows:
         raise MissionFileError(f"{path}: no home line")
     return rows
+
+
+def _wpl_where(path: Path, n: int, line: str) -> str:
+    """Where a WPL line is: its line number, and its item as QGroundControl's plan view
+    numbers it, which is the line's own index column (0 is home in a file that has one)."""
+    index = line.split(maxsplit=1)[0]
+    return f"{path}: line {n} (item {int(index)})" if index.isdigit() else f"{path}: line {n}"
 
 
 def _wpl_row(cols: list[str], where: str) -> _WplRow:
