@@ -213,3 +213,35 @@ def test_the_image_build_context_leaves_keys_out() -> None:
     assert "**/*.key" in lines and "**/pki/" in lines
     last_allow = max(i for i, line in enumerate(lines) if line.startswith("!"))
     assert lines.index("**/*.key") > last_allow  # after the allow-list, so it wins
+
+
+@pytest.mark.integration
+def test_a_heartbeat_wait_that_fails_on_signing_says_so(tmp_path: Path) -> None:
+    """A vehicle that signs ignores a client with another key or none, so nothing comes back:
+    the error says what usually causes that; frames that come but fail the check are named."""
+    from tests.conftest import start_sim
+
+    keys = {}
+    for name in ("vehicle", "other"):
+        keys[name] = tmp_path / f"{name}.key"
+        assert wpt("keys", "new", str(keys[name])).returncode == 0
+    mission = str(ROOT / "missions" / "case_study.plan")
+    signing = start_sim("--signing-key", str(keys["vehicle"]))
+    try:
+        for key, expected in (
+            (["--signing-key", str(keys["other"])], "check that --signing-key is the vehicle's"),
+            ([], "ignores a client without its key: --signing-key FILE"),
+        ):
+            r = wpt("upload", mission, "--connect", signing.url, "--timeout", "2", *key)
+            assert r.returncode == 3 and "no HEARTBEAT" in r.stderr, r.stderr
+            assert expected in r.stderr, r.stderr
+    finally:
+        signing.stop()
+    plain = start_sim()
+    try:
+        r = wpt("upload", mission, "--connect", plain.url, "--timeout", "2",
+                "--signing-key", str(keys["other"]))  # fmt: skip
+        assert r.returncode == 3, r.stderr
+        assert "frames came whose signature does not check with --signing-key" in r.stderr
+    finally:
+        plain.stop()

@@ -77,6 +77,30 @@ def wait_heartbeat(
     return msg.get_srcSystem(), msg.get_srcComponent()
 
 
+def _silence(link: Link) -> str:
+    """What a heartbeat wait that nobody refused can tell of why nothing answered: frames
+    that came but failed MAVLink 2 signing, or, with nothing at all, what usually causes it."""
+    stats = link.codec.stats
+    signed = link.codec.mav.signing.sign_outgoing
+    if stats.bad_signature:
+        return (
+            f": {stats.bad_signature} frames came whose signature does not check with "
+            "--signing-key (the vehicle signs with another key, or not at all)"
+        )
+    if stats.received or stats.bad_frames:
+        return ""
+    if signed:
+        return (
+            ": nothing came back (a vehicle that signs with another key ignores every frame "
+            "we send: check that --signing-key is the vehicle's; or no vehicle serves that "
+            "address)"
+        )
+    return (
+        ": nothing came back (a vehicle that signs its MAVLink ignores a client without its "
+        "key: --signing-key FILE; or no vehicle serves that address)"
+    )
+
+
 def find_vehicle(
     link: Link,
     timeout: float = 10.0,
@@ -97,7 +121,7 @@ def find_vehicle(
     while True:
         now = clock.now()
         if now - start > timeout:
-            told = "" if why is None else f": {why}"
+            told = f": {why}" if why is not None else _silence(link)
             raise VehicleNotFoundError(f"no HEARTBEAT from a vehicle within {timeout:.0f} s{told}")
         if now >= next_hb:
             link.send(gcs_heartbeat())
