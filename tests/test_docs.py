@@ -202,3 +202,24 @@ def test_every_figure_is_drawn_from_its_sources_as_they_are() -> None:
         assert (figures.IMAGES / name).stat().st_size > 1000, name
         used = any(f"images/{name}" in page.read_text() for page in PAGES)
         assert used, f"docs/images/{name} is on no page"
+
+
+def test_every_option_with_a_default_says_it_once_in_its_own_help() -> None:
+    """The CLI reference and --help print only the option's own text, so its default is
+    there (argparse's "(default: X)" is never added, and nothing says it twice)."""
+    import argparse
+
+    ref = _cli_reference()
+    silent, twice = [], []
+    for path, parser in ref.all_commands():
+        for _, _, actions in ref._groups(parser):
+            for a in actions:
+                if not a.option_strings or a.nargs == 0 or a.required:
+                    continue
+                text = ref._help(parser, a).lower()
+                if a.default not in (None, False, [], argparse.SUPPRESS) and "default" not in text:
+                    silent.append(f"{path} {a.option_strings[-1]}")
+                if text.count("(default") > 1:
+                    twice.append(f"{path} {a.option_strings[-1]}")
+    assert not silent, f"options that do not say their default: {silent}"
+    assert not twice, f"options that say their default twice: {twice}"
