@@ -235,7 +235,9 @@ def build_parser() -> argparse.ArgumentParser:
         "the vehicle as the simulator knows it (its pose, actuators, the "
         "disturbance w it applies, the mission, fence and mode it holds)",
     )
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument(
+        "-v", "--verbose", action="store_true", help="log at INFO too (default: warnings only)"
+    )
     p.epilog = (
         f"Setpoint failsafe: {SETPOINT_TIMEOUT_S:.1f} s without a valid setpoint in "
         "OFFBOARD -> FAILSAFE mode, thrust zero, fins neutral. Geofence action: in OFFBOARD, "

@@ -223,3 +223,15 @@ def test_every_option_with_a_default_says_it_once_in_its_own_help() -> None:
                     twice.append(f"{path} {a.option_strings[-1]}")
     assert not silent, f"options that do not say their default: {silent}"
     assert not twice, f"options that say their default twice: {twice}"
+
+
+def test_every_argument_of_every_command_has_its_help() -> None:
+    ref = _cli_reference()
+    bare = [
+        f"{path} {a.option_strings[-1] if a.option_strings else a.dest}"
+        for path, parser in ref.all_commands()
+        for _, _, actions in ref._groups(parser)
+        for a in actions
+        if not a.help
+    ]
+    assert not bare, f"arguments --help and the CLI reference show without a word: {bare}"

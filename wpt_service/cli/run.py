@@ -444,5 +444,7 @@ def register(sub: Any) -> None:
     add_foxglove_arg(p, "the flight (pose, mission, controller, actuators, log)")
     add_wait_arg(p)
     add_json_arg(p)
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument(
+        "-v", "--verbose", action="store_true", help="log at INFO too (default: warnings only)"
+    )
     p.set_defaults(func=cmd_run)

@@ -314,7 +314,12 @@ def add_vehicle_commands(sub: Any) -> None:
         "enter without circling back (horizontal geometry, tightest turn). Exit 2 when the "
         "file is invalid (the key and the failed check are named).",
     )
-    c.add_argument("vehicle", type=vehicle_choice("vehicle"), metavar="NAME|FILE.toml")
+    c.add_argument(
+        "vehicle",
+        type=vehicle_choice("vehicle"),
+        metavar="NAME|FILE.toml",
+        help="a bundled vehicle (`wpt vehicles` lists them) or a vehicle file",
+    )
     c.add_argument("--mission", type=Path, help="a mission to check the spheres of (.plan, WPL)")
     c.add_argument(
         "--speed",
