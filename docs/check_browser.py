@@ -8,7 +8,9 @@ would, after its scripts ran (MathJax typeset the equations), and fail naming th
   table's scroll box, code), or holds a table that scrolls sideways with its first column,
   which names the rows, scrolling away (docs/_static/wpt.css pins it);
 - shows raw TeX (`$...$`, `$$`, `\\(`) or an entity escaped twice (`&#x27;`) in the text a
-  reader sees, outside code.
+  reader sees, outside code, or an equation MathJax could not typeset (its error box, e.g.
+  "\\tag not allowed in split environment"), or a displayed equation wider than the text,
+  which scrolls and hides its number.
 
 The browser is Debian's `chromium` (or $CHROMIUM), driven over the DevTools protocol on a
 pipe (`--remote-debugging-pipe`: no port is opened), with the flags that keep it from trying
@@ -85,6 +87,18 @@ PROBE = r"""
     if (first && getComputedStyle(first).position !== "sticky")
       unpinned.push((table.id || table.className || "table") + "");
   }
+  const texOf = (eq) => {  // the equation's TeX, by its \\tag if it has one, for the message
+    const item = window.MathJax && MathJax.startup.document.getMathItemsWithin(eq)[0];
+    const tex = item ? item.math : eq.textContent;
+    const tag = tex.match(/\\tag\{([^}]*)\}/);
+    return tag ? `(${tag[1]})` : tex.replace(/\s+/g, " ").slice(0, 60);
+  };
+  const clipped = [];  // a displayed equation wider than the text: its number scrolls away
+  for (const eq of document.body.querySelectorAll("mjx-container[display='true']")) {
+    const box = eq.closest(".math") || eq.parentElement;
+    if (box && box.scrollWidth > box.clientWidth + 1)
+      clipped.push(texOf(eq));
+  }
   const walker = document.createTreeWalker(document.body, NodeFilter.SHOW_TEXT);
   const texts = [];
   for (let n = walker.nextNode(); n; n = walker.nextNode()) {
@@ -95,10 +109,12 @@ PROBE = r"""
     texts.push(n.textContent);
   }
   return JSON.stringify({
-    scroll_width: document.documentElement.scrollWidth, width, wide, unpinned,
+    scroll_width: document.documentElement.scrollWidth, width, wide, unpinned, clipped,
     text: texts.join(" "),
     math: document.querySelectorAll("mjx-container").length,
     unrendered: document.querySelectorAll(".math:not(:has(mjx-container))").length,
+    errors: Array.from(document.querySelectorAll("mjx-merror"),
+                       (e) => e.getAttribute("data-mjx-error") || e.textContent).slice(0, 5),
   });
 })()
 """
@@ -236,6 +252,11 @@ def check_page(browser: Chromium, page: Path) -> list[str]:
         problems += [
             f"a table scrolls sideways without its first column in view: {t}"
             for t in seen["unpinned"]
+        ]
+        problems += [f"MathJax could not typeset an equation: {e}" for e in seen["errors"]]
+        problems += [
+            f"a displayed equation is wider than the text, its number out of view: {c}"
+            for c in seen["clipped"]
         ]
         if seen["unrendered"]:
             problems.append(f"{seen['unrendered']} equations MathJax did not typeset")

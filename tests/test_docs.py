@@ -137,6 +137,30 @@ def test_the_browser_check_names_requests_outside_wide_pages_raw_tex_and_loose_t
     assert "table.html: a table scrolls sideways without its first column" in joined
 
 
+def test_the_browser_check_names_an_equation_mathjax_refused_or_one_too_wide(
+    tmp_path: Path,
+) -> None:
+    """With the MathJax the site serves (sphinx-mathjax-offline's copy): a \\tag inside the
+    split environment Sphinx wraps multi-line $$ blocks in is an error box, and an equation
+    wider than the text hides its number."""
+    import sysconfig
+
+    check, binary = _browser_check()
+    mathjax = Path(sysconfig.get_paths()["purelib"]) / "sphinx-mathjax-offline" / "static"
+    script = (mathjax / "mathjax" / "tex-chtml.js").as_uri()
+    wide = " + ".join(f"x_{{{k}}}" for k in range(60))
+    (tmp_path / "eq.html").write_text(
+        f'<html><head><script src="{script}"></script></head><body style="width:600px">'
+        '<div class="math">\\[\\begin{split}a \\\\ b \\tag{5}\\end{split}\\]</div>'
+        f'<div class="math" style="overflow-x:auto">\\[{wide} \\tag{{40}}\\]</div>'
+        '<div class="math">\\[e = mc^2 \\tag{1}\\]</div></body></html>'
+    )
+    joined = "\n".join(check.check_in_browser(tmp_path, binary))
+    assert "MathJax could not typeset an equation: \\tag not allowed in split" in joined
+    assert "wider than the text, its number out of view: (40)" in joined
+    assert "(1)" not in joined
+
+
 def test_the_api_pages_example_flies_the_case_study() -> None:
     """docs/api.md's example, run as written from the repository's root."""
     import subprocess
