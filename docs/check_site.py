@@ -7,7 +7,8 @@ is wrong, when a page
 - shows math as raw TeX: a `$...$` or `$$` left in the text, or `\\(`, `\\[` outside the
   elements MathJax typesets (the source's math was not parsed);
 - shows an entity escaped twice (`&#x27;` read as text: "vehicle&#x27;s"), in a page or in the
-  search index's titles (search results show them as written).
+  search index's titles (search results show them as written), or raw TeX in a page title
+  there (a heading's math is indexed as its TeX source: write headings in words).
 
 Links to other sites (<a href>) are navigation, not loads, and are allowed. Text inside code,
 pre, kbd and samp is code, and inside an element of class `math` it is what MathJax
@@ -75,6 +76,18 @@ class _Page(HTMLParser):
             )
 
 
+def _index_titles(text: str) -> list[str]:
+    """The page and section titles of Sphinx's searchindex.js (`Search.setIndex({...})`)."""
+    import json
+
+    start = text.find("(")
+    try:
+        index = json.loads(text[start + 1 : text.rfind(")")])
+    except ValueError:
+        return []
+    return [*index.get("titles", []), *index.get("alltitles", {})]
+
+
 def check_site(site: Path) -> list[str]:
     """Every problem of every page under `site`, as 'PAGE: problem'."""
     found = []
@@ -93,6 +106,9 @@ def check_site(site: Path) -> list[str]:
                 f"{text[max(0, m.start() - 30) : m.end() + 10]!r}"
             )
             break
+        for title in _index_titles(text):  # as the search results show them
+            if re.search(r"\\[a-zA-Z]+|\$", title):
+                found.append(f"searchindex.js: raw TeX in a title the search shows: {title!r}")
     return found
 
 

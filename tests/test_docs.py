@@ -88,6 +88,22 @@ def test_the_site_check_names_outside_loads_raw_tex_and_double_escapes(tmp_path:
     assert any("raw TeX" in p for p in problems) and any("escaped twice" in p for p in problems)
 
 
+def test_the_site_check_names_raw_tex_in_the_titles_search_shows(tmp_path: Path) -> None:
+    import json
+    import sys
+
+    sys.path.insert(0, str(ROOT / "docs"))
+    from check_site import check_site
+
+    site = _site(tmp_path, "<p>clean</p>", "")
+    index = {"titles": ["Equations"], "alltitles": {"4.4 Bounding \\theta_d": [], "3.9 V₃": []}}
+    (site / "searchindex.js").write_text(f"Search.setIndex({json.dumps(index)})")
+    problems = check_site(site)
+    assert problems == [
+        "searchindex.js: raw TeX in a title the search shows: '4.4 Bounding \\\\theta_d'"
+    ]
+
+
 def _browser_check():
     import shutil
     import sys
