@@ -46,6 +46,7 @@ FLAGS = (
     "--disable-default-apps",
     "--disable-extensions",
     "--mute-audio",
+    "--disable-dev-shm-usage",  # a container's /dev/shm may be 64 MB
     f"--window-size={WIDTH},{HEIGHT}",
     "--remote-debugging-pipe",
 )
@@ -161,7 +162,10 @@ class Chromium:
         msg: dict[str, Any] = {"id": self._next_id, "method": method, "params": params or {}}
         if session:
             msg["sessionId"] = session
-        os.write(self._to_browser, json.dumps(msg).encode() + b"\0")
+        try:
+            os.write(self._to_browser, json.dumps(msg).encode() + b"\0")
+        except BrokenPipeError:
+            raise BrowserError(f"Chromium exited (status {self.proc.wait(5)})") from None
         end = time.monotonic() + timeout
         while True:
             reply = self._read(end)
@@ -207,9 +211,10 @@ class Chromium:
 
 
 def find_chromium() -> str | None:
-    """$CHROMIUM, else Debian's `chromium` or a `chromium-browser` on PATH."""
+    """$CHROMIUM, else Debian's `chromium` or a `chromium-browser` on PATH; None when there is
+    none, or when CHROMIUM=none (a browser that is there but cannot run headless)."""
     if os.environ.get("CHROMIUM"):
-        return os.environ["CHROMIUM"]
+        return None if os.environ["CHROMIUM"] == "none" else os.environ["CHROMIUM"]
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 
@@ -291,8 +296,8 @@ def main(argv: list[str]) -> int:
     binary = find_chromium()
     if binary is None:
         print(
-            "check_browser: no Chromium here (apt-get install chromium, or set CHROMIUM): "
-            "the pages were not opened in a browser"
+            "check_browser: no Chromium here, or CHROMIUM=none (apt-get install chromium, or "
+            "set CHROMIUM to one): the pages were not opened in a browser"
         )
         return 0
     site = Path(argv[0])
@@ -300,7 +305,11 @@ def main(argv: list[str]) -> int:
     try:
         found = check_in_browser(site, binary)
     except (BrowserError, OSError) as exc:
-        print(f"check_browser: {exc}", file=sys.stderr)
+        print(
+            f"check_browser: {binary}: {exc} (CHROMIUM=none skips this check, "
+            "CHROMIUM=PATH picks another browser)",
+            file=sys.stderr,
+        )
         return 1
     for line in found:
         print(f"check_browser: {line}", file=sys.stderr)
