@@ -50,7 +50,7 @@ FLAGS = (
     f"--window-size={WIDTH},{HEIGHT}",
     "--remote-debugging-pipe",
 )
-LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:", "chrome-error:")
+LOCAL_SCHEMES = ("file:", "data:", "blob:", "about:")
 
 #: run in each page once it loaded: the overflow and the text a reader sees, as JSON
 PROBE = r"""
@@ -62,9 +62,9 @@ PROBE = r"""
   const scrolls = (el) => {
     for (let e = el; e && e !== document.body; e = e.parentElement) {
       const s = getComputedStyle(e);
-      if (["auto", "scroll", "hidden"].includes(s.overflowX) && e.scrollWidth > e.clientWidth - 1)
-        return true;
-      if (["PRE", "CODE"].includes(e.tagName)) return true;
+      if (["auto", "scroll"].includes(s.overflowX) && e.scrollWidth > e.clientWidth - 1)
+        return true;  // (overflow hidden is no scroll box: what it cuts off is reported)
+      if (e.tagName === "PRE") return true;
     }
     return false;
   };
@@ -125,11 +125,16 @@ class BrowserError(RuntimeError):
     """Chromium did not start, or stopped answering."""
 
 
+class NoAnswerError(BrowserError):
+    """Chromium is running but did not answer in time (a page that never finishes loading)."""
+
+
 class Chromium:
     """One headless Chromium, driven over the DevTools protocol on a pipe (fds 3 and 4)."""
 
     def __init__(self, binary: str) -> None:
         self._profile = tempfile.mkdtemp(prefix="wpt-docs-chromium-")
+        self._log = open(Path(self._profile) / "stderr.log", "w+b")  # noqa: SIM115 (closed in close)
         to_browser_r, self._to_browser = os.pipe()
         self._from_browser, from_browser_w = os.pipe()
         args = [binary, *FLAGS, f"--user-data-dir={self._profile}", "about:blank"]
@@ -145,7 +150,7 @@ class Chromium:
             args,
             stdin=subprocess.DEVNULL,
             stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            stderr=self._log,
             preexec_fn=pipes,
             pass_fds=(3, 4),  # kept open once preexec_fn set them
         )
@@ -165,7 +170,7 @@ class Chromium:
         try:
             os.write(self._to_browser, json.dumps(msg).encode() + b"\0")
         except BrokenPipeError:
-            raise BrowserError(f"Chromium exited (status {self.proc.wait(5)})") from None
+            raise BrowserError(self._exited()) from None
         end = time.monotonic() + timeout
         while True:
             reply = self._read(end)
@@ -188,13 +193,23 @@ class Chromium:
             left = end - time.monotonic()
             ready, _, _ = select.select([self._from_browser], [], [], max(0.0, left))
             if not ready:
-                raise BrowserError("Chromium did not answer in time")
+                raise NoAnswerError(f"no answer from Chromium within {PAGE_TIMEOUT_S:.0f} s")
             chunk = os.read(self._from_browser, 1 << 16)
             if not chunk:
-                raise BrowserError(f"Chromium exited (status {self.proc.poll()})")
+                raise BrowserError(self._exited())
             self._buffer += chunk
         raw, self._buffer = self._buffer.split(b"\0", 1)
         return json.loads(raw)
+
+    def _exited(self) -> str:
+        """Why the browser is gone: its status and the last of what it said."""
+        try:
+            status: object = self.proc.wait(5)
+        except subprocess.TimeoutExpired:
+            status = "still running, its pipe closed"
+        self._log.seek(0)
+        said = self._log.read().decode(errors="replace").strip().splitlines()[-3:]
+        return f"Chromium exited (status {status})" + (f": {' / '.join(said)}" if said else "")
 
     def close(self) -> None:
         with contextlib.suppress(BrowserError, OSError):
@@ -207,6 +222,7 @@ class Chromium:
         for fd in (self._to_browser, self._from_browser):
             with contextlib.suppress(OSError):
                 os.close(fd)
+        self._log.close()
         shutil.rmtree(self._profile, ignore_errors=True)
 
 
@@ -236,13 +252,19 @@ def check_page(browser: Chromium, page: Path) -> list[str]:
             session=session,
         )
         browser.events.clear()
-        browser.send("Page.navigate", {"url": page.resolve().as_uri()}, session=session)
+        nav = browser.send("Page.navigate", {"url": page.resolve().as_uri()}, session=session)
+        if nav.get("errorText"):
+            return [f"does not load: {nav['errorText']}"]
         browser.wait_event("Page.loadEventFired", session)
         probe = browser.send(
             "Runtime.evaluate",
             {"expression": PROBE, "awaitPromise": True, "returnByValue": True},
             session=session,
         )
+        if "exceptionDetails" in probe:
+            detail = probe["exceptionDetails"].get("exception", {}).get("description", "")
+            first = detail.splitlines()[0] if detail else probe["exceptionDetails"].get("text")
+            return [f"the page probe failed in this Chromium: {first}"]
         seen = json.loads(probe["result"]["value"])
         for event in browser.events:
             if event.get("method") == "Network.requestWillBeSent":
@@ -272,7 +294,8 @@ def check_page(browser: Chromium, page: Path) -> list[str]:
                     f"{what} on the page: {text[max(0, m.start() - 30) : m.end() + 30]!r}"
                 )
     finally:
-        browser.send("Target.closeTarget", {"targetId": target})
+        with contextlib.suppress(BrowserError):  # the first error is the one to tell
+            browser.send("Target.closeTarget", {"targetId": target})
     return problems
 
 
@@ -283,7 +306,11 @@ def check_in_browser(site: Path, binary: str) -> list[str]:
     browser = Chromium(binary)
     try:
         for page in pages:
-            found += [f"{page.relative_to(site)}: {p}" for p in check_page(browser, page)]
+            try:
+                problems = check_page(browser, page)
+            except NoAnswerError as exc:  # this page; the others are still checked
+                problems = [f"{exc} (the page did not finish loading)"]
+            found += [f"{page.relative_to(site)}: {p}" for p in problems]
     finally:
         browser.close()
     return found

@@ -143,14 +143,20 @@ def test_the_browser_check_names_requests_outside_wide_pages_raw_tex_and_loose_t
         "table": '<div style="overflow-x:auto"><table style="width:3000px">'
         "<tr><td>name</td><td>value</td></tr></table></div>",
     }
+    pages["note"] = (  # a note's box cuts off what is too wide (overflow hidden): no scroll box
+        '<div style="overflow:hidden;width:600px"><div style="width:3000px">cut</div></div>'
+    )
     for name, body in pages.items():
         (tmp_path / f"{name}.html").write_text(f"<html><body>{body}</body></html>")
+    (tmp_path / "gone.html").symlink_to(tmp_path / "nowhere" / "gone.html")
     found = check.check_in_browser(tmp_path, binary)
     joined = "\n".join(found)
     assert "outside.html: asks for something outside the site: https://cdn" in joined
     assert "wide.html: wider than the window: 2008 px in 1280 px" in joined
     assert "tex.html: raw TeX" in joined and "tex.html: an entity escaped twice" in joined
     assert "table.html: a table scrolls sideways without its first column" in joined
+    assert "note.html: sticks out of the window: div reaches 3008 px" in joined
+    assert "gone.html: does not load: net::ERR_FILE_NOT_FOUND" in joined
 
 
 def test_the_browser_check_names_an_equation_mathjax_refused_or_one_too_wide(
