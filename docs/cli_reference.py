@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import textwrap
 from collections import Counter
 from collections.abc import Iterator
 
@@ -57,11 +58,16 @@ def _helps(parser: argparse.ArgumentParser) -> dict[str, str]:
     return out
 
 
+def _formatter(parser: argparse.ArgumentParser) -> argparse.HelpFormatter:
+    """argparse's formatter at 80 columns, whatever the terminal of whoever builds the site."""
+    return parser.formatter_class(prog=parser.prog, width=80)
+
+
 def _invocation(parser: argparse.ArgumentParser, action: argparse.Action) -> str:
-    """`-o, --output FILE` or `FILE`: the option's spellings and its value's name."""
-    fmt = parser._get_formatter()
+    """`-o, --output FILE`, `FILE` or `[SPEC]`: the option's spellings and its value's name."""
+    fmt = _formatter(parser)
     if not action.option_strings:
-        return fmt._metavar_formatter(action, action.dest)(1)[0]
+        return fmt._format_args(action, fmt._get_default_metavar_for_positional(action))
     flags = ", ".join(action.option_strings)
     if action.nargs == 0:
         return flags
@@ -72,12 +78,23 @@ def _help(parser: argparse.ArgumentParser, action: argparse.Action) -> str:
     """The option's help as --help prints it (%(default)s and the like filled in)."""
     if not action.help:
         return ""
-    return parser._get_formatter()._expand_help(action)
+    return _formatter(parser)._expand_help(action)
 
 
-def _key(parser: argparse.ArgumentParser, action: argparse.Action) -> tuple[str, str, bool]:
+Key = tuple[str, str, bool]
+
+
+def _key(parser: argparse.ArgumentParser, action: argparse.Action) -> Key:
     """What makes two commands' options the same option: spelling, value, help, required."""
     return _invocation(parser, action), _help(parser, action), bool(action.required)
+
+
+def _short(key: Key) -> str:
+    """A shared option as a link names it: its long spelling and value (`--output FILE`),
+    marked when the command requires it."""
+    flags, _, value = key[0].rpartition(", ")[2].partition(" ")
+    text = f"{flags} {value}".strip()
+    return f"{text} (required)" if key[2] else text
 
 
 def _anchor(text: str) -> str:
@@ -112,12 +129,32 @@ def _section(title: str, anchor: str, *, code: bool = True) -> nodes.section:
 
 
 def _usage(parser: argparse.ArgumentParser) -> nodes.literal_block:
-    prefix = "usage: "  # argparse's, and the indentation of its continuation lines
-    lines = parser.format_usage().removeprefix(prefix).rstrip().splitlines()
-    text = "\n".join([lines[0], *(line.removeprefix(" " * len(prefix)) for line in lines[1:])])
+    fmt = _formatter(parser)
+    fmt.add_usage(parser.usage, parser._actions, parser._mutually_exclusive_groups, prefix="")
+    text = textwrap.dedent(fmt.format_help()).strip()
     block = nodes.literal_block(text, text, language="text")
     block["classes"].append("cli-synopsis")
     return block
+
+
+def _body(parser: argparse.ArgumentParser, action: argparse.Action) -> str:
+    body = _help(parser, action)
+    if action.required and action.option_strings:
+        body = f"Required. {body}"
+    if action.choices is not None and action.metavar is not None:
+        body = f"{body} (one of: {', '.join(map(str, action.choices))})"
+    return body
+
+
+def _item(
+    parser: argparse.ArgumentParser, action: argparse.Action, anchor: str | None = None
+) -> nodes.definition_list_item:
+    shown = _invocation(parser, action)
+    term = nodes.term("", "", nodes.literal(shown, shown))
+    if anchor:
+        term["ids"] = [anchor]
+    body = nodes.paragraph("", "", *_text(_body(parser, action)))
+    return nodes.definition_list_item("", term, nodes.definition("", body))
 
 
 def _options(
@@ -125,18 +162,7 @@ def _options(
 ) -> nodes.definition_list:
     dl = nodes.definition_list(classes=["cli-options"])
     for action in actions:
-        term = nodes.term(
-            "", "", nodes.literal(_invocation(parser, action), _invocation(parser, action))
-        )
-        body = _help(parser, action)
-        if action.required and action.option_strings:
-            body = f"Required. {body}"
-        if action.choices is not None and action.metavar is not None:
-            body = f"{body} (one of: {', '.join(map(str, action.choices))})"
-        item = nodes.definition_list_item(
-            "", term, nodes.definition("", nodes.paragraph("", "", *_text(body)))
-        )
-        dl += item
+        dl += _item(parser, action)
     return dl
 
 
@@ -165,19 +191,13 @@ def all_commands() -> list[tuple[str, argparse.ArgumentParser]]:
     return [(path, p) for prog, parser in _programs() for path, p in _commands(prog, parser)]
 
 
-def shared_options(commands: list[tuple[str, argparse.ArgumentParser]]) -> dict[tuple, str]:
+def shared_options(commands: list[tuple[str, argparse.ArgumentParser]]) -> dict[Key, str]:
     """The options two or more commands take alike (`_key`), each with its own anchor."""
-    uses = Counter(
-        _key(p, a)
-        for _, p in commands
-        for _, _, actions in _groups(p)
-        for a in actions
-        if a.option_strings
-    )
-    shared: dict[tuple, str] = {}
+    uses = Counter(_key(p, a) for _, p in commands for a in _settable(p) if a.option_strings)
+    shared: dict[Key, str] = {}
     for key, n in uses.items():
         if n >= 2:
-            base = _anchor("shared " + key[0].split()[0].split(",")[-1])
+            base = _anchor("shared " + _short(key).split()[0])
             anchor, k = base, 2
             while anchor in shared.values():
                 anchor, k = f"{base}-{k}", k + 1
@@ -185,18 +205,30 @@ def shared_options(commands: list[tuple[str, argparse.ArgumentParser]]) -> dict[
     return shared
 
 
+def users_of(commands: list[tuple[str, argparse.ArgumentParser]], shared: dict) -> dict:
+    """Each shared option's commands, in the page's order."""
+    users: dict[Key, list[str]] = {key: [] for key in shared}
+    for path, parser in commands:
+        for action in _settable(parser):
+            key = _key(parser, action) if action.option_strings else None
+            if key in users:
+                users[key].append(path)
+    return users
+
+
+def _settable(parser: argparse.ArgumentParser) -> list[argparse.Action]:
+    return [a for _, _, actions in _groups(parser) for a in actions]
+
+
 class CliReference(SphinxDirective):
     """``wpt-cli-reference``: both programs, every command, the shared options once."""
 
     def run(self) -> list[nodes.Node]:
-        programs = _programs()
         commands = all_commands()
-        shared = shared_options(commands)
-        users: dict[tuple, list[str]] = {}  # filled as the commands are written
-        out: list[nodes.Node] = []
-        for prog, parser in programs:
-            out.append(self._program(prog, parser, shared, users))
-        out.append(self._shared(commands, shared, users))
+        self.shared = shared_options(commands)
+        self.users = users_of(commands, self.shared)
+        out: list[nodes.Node] = [self._program(prog, parser) for prog, parser in _programs()]
+        out.append(self._shared(commands))
         self._label(out)
         return out
 
@@ -210,82 +242,89 @@ class CliReference(SphinxDirective):
                 std.anonlabels[anchor] = (self.env.docname, anchor)
                 std.labels[anchor] = (self.env.docname, anchor, title)
 
-    def _program(
-        self, prog: str, parser: argparse.ArgumentParser, shared: dict, users: dict
-    ) -> nodes.section:
+    def _table(self, path: str, parser: argparse.ArgumentParser) -> list[nodes.Node]:
+        """The commands under `path`, each linked to its section, with its one line."""
+        helps = _helps(parser)
+        table = nodes.definition_list(classes=["cli-commands"])
+        for name in _subcommands(parser)[0].choices:
+            ref = nodes.reference("", "", nodes.literal(f"{path} {name}", f"{path} {name}"))
+            ref["refid"] = _anchor(f"{path} {name}")
+            text = nodes.paragraph("", "", *_text(helps.get(name, "")))
+            table += nodes.definition_list_item(
+                "", nodes.term("", "", ref), nodes.definition("", text)
+            )
+        return [nodes.rubric("", "Commands"), table]
+
+    def _program(self, prog: str, parser: argparse.ArgumentParser) -> nodes.section:
         sec = _section(prog, _anchor(prog))
         sec += _usage(parser)
         sec += _paragraphs(parser.description)
-        helps = _helps(parser)
-        if helps:
-            table = nodes.definition_list(classes=["cli-commands"])
-            for name, sub in _subcommands(parser)[0].choices.items():
-                ref = nodes.reference("", "", nodes.literal(f"{prog} {name}", f"{prog} {name}"))
-                ref["refid"] = _anchor(f"{prog} {name}")
-                leaves = [path for path, _ in _commands(f"{prog} {name}", sub)]
-                if leaves != [f"{prog} {name}"]:  # `wpt vehicle`: its commands are the sections
-                    ref["refid"] = _anchor(leaves[0])
-                term = nodes.term("", "", ref)
-                table += nodes.definition_list_item(
-                    "", term, nodes.definition("", nodes.paragraph("", "", *_text(helps[name])))
-                )
-            sec += nodes.rubric("", "Commands")
-            sec += table
+        if _subcommands(parser):
+            sec += self._table(prog, parser)
+        sec += self._arguments(prog, parser)  # the program's own (--version), or all of wpt-sim's
         sec += _paragraphs(parser.epilog)
-        for path, p in _commands(prog, parser):
-            sec += self._command(path, p, shared, users, own_section=path != prog)
+        sec += self._examples(parser)
+        for action in _subcommands(parser):
+            for name, sub in action.choices.items():
+                sec += self._command(f"{prog} {name}", sub)
         return sec
 
-    def _command(
-        self,
-        path: str,
-        parser: argparse.ArgumentParser,
-        shared: dict,
-        users: dict,
-        *,
-        own_section: bool,
-    ) -> nodes.Element:
-        sec: nodes.Element = _section(path, _anchor(path)) if own_section else nodes.container()
-        if own_section:
-            sec += _usage(parser)
-            sec += _paragraphs(parser.description)
-        linked: list[argparse.Action] = []
+    def _command(self, path: str, parser: argparse.ArgumentParser) -> nodes.section:
+        """A command's section; one with commands of its own (`wpt keys`) holds theirs."""
+        sec = _section(path, _anchor(path))
+        sec += _usage(parser)
+        sec += _paragraphs(parser.description)
+        if _subcommands(parser):
+            sec += self._table(path, parser)
+        sec += self._arguments(path, parser)
+        sec += _paragraphs(parser.epilog)
+        sec += self._examples(parser)
+        for action in _subcommands(parser):
+            for name, sub in action.choices.items():
+                sec += self._command(f"{path} {name}", sub)
+        return sec
+
+    def _arguments(self, path: str, parser: argparse.ArgumentParser) -> list[nodes.Node]:
+        """Its arguments and options by group: its own written out, the shared ones linked."""
+        out: list[nodes.Node] = []
         for title, description, actions in _groups(parser):
-            own = [a for a in actions if not a.option_strings or _key(parser, a) not in shared]
-            linked += [a for a in actions if a.option_strings and _key(parser, a) in shared]
-            if not own:
-                continue
+            own = [a for a in actions if not a.option_strings or _key(parser, a) not in self.shared]
+            linked = [_key(parser, a) for a in actions if a not in own]
             if title is None:
                 positional = [a for a in own if not a.option_strings]
-                optional = [a for a in own if a.option_strings]
                 if positional:
-                    sec += nodes.rubric("", "Arguments")
-                    sec += _options(parser, positional)
-                if optional:
-                    sec += nodes.rubric("", "Options")
-                    sec += _options(parser, optional)
+                    out += [nodes.rubric("", "Arguments"), _options(parser, positional)]
+                own = [a for a in own if a.option_strings]
+                if own or linked:
+                    out.append(nodes.rubric("", "Options"))
             else:
-                sec += nodes.rubric("", "", *_text(title[0].upper() + title[1:]))
-                sec += _paragraphs(description)
-                sec += _options(parser, own)
-        if linked:
-            para = nodes.paragraph("", "Also the shared options ")
-            for i, action in enumerate(linked):
-                key = _key(parser, action)
-                users.setdefault(key, []).append(path)
-                ref = nodes.reference("", "", nodes.literal(key[0], key[0]))
-                ref["refid"] = shared[key]
-                para += [nodes.Text(", " if i else ""), ref]
-            para += nodes.Text(".")
-            sec += para
-        examples = getattr(parser, _EXAMPLES, ())
-        if examples:
-            sec += nodes.rubric("", "Examples" if len(examples) > 1 else "Example")
-            text = "\n".join(examples)
-            sec += nodes.literal_block(text, text, language="shell")
-        return sec
+                out.append(nodes.rubric("", "", *_text(title[0].upper() + title[1:])))
+                out += _paragraphs(description)
+            if own:
+                out.append(_options(parser, own))
+            if linked:
+                out.append(self._links(linked))
+        return out
 
-    def _shared(self, commands: list, shared: dict, users: dict) -> nodes.section:
+    def _links(self, keys: list[Key]) -> nodes.paragraph:
+        para = nodes.paragraph("", "Shared with other commands: ")
+        for i, key in enumerate(keys):
+            ref = nodes.reference("", "", nodes.literal(_short(key), _short(key)))
+            ref["refid"] = self.shared[key]
+            para += [nodes.Text("; " if i else ""), ref]
+        para += nodes.Text(".")
+        return para
+
+    @staticmethod
+    def _examples(parser: argparse.ArgumentParser) -> list[nodes.Node]:
+        examples = getattr(parser, _EXAMPLES, ())
+        if not examples:
+            return []
+        text = "\n".join(examples)
+        rubric = nodes.rubric("", "Examples" if len(examples) > 1 else "Example")
+        return [rubric, nodes.literal_block(text, text, language="shell")]
+
+    def _shared(self, commands: list) -> nodes.section:
         """The shared options once, in sets: those the same commands take, under their
         argparse group's title where they have one, else under the commands' names."""
         sec = _section("Shared options", _anchor("shared options"), code=False)
@@ -294,7 +333,7 @@ class CliReference(SphinxDirective):
             "Options that several commands take, written once; each command's section links "
             "here. They come in sets, each taken by the same commands.",
         )
-        for (title, who), keys in _sets(commands, shared, users).items():
+        for (title, who), options in _sets(commands, self.shared, self.users).items():
             rubric = nodes.rubric("")
             if title:
                 rubric += _text(title[0].upper() + title[1:] + ": ")
@@ -305,20 +344,15 @@ class CliReference(SphinxDirective):
                 rubric += [nodes.Text(", " if i else ""), ref]
             sec += rubric
             dl = nodes.definition_list(classes=["cli-options"])
-            for key in keys:
-                term = nodes.term("", "", nodes.literal(key[0], key[0]))
-                term["ids"] = [shared[key]]
-                body = f"Required. {key[1]}" if key[2] else key[1]
-                dl += nodes.definition_list_item(
-                    "", term, nodes.definition("", nodes.paragraph("", "", *_text(body)))
-                )
+            for parser, action in options:
+                dl += _item(parser, action, self.shared[_key(parser, action)])
             sec += dl
         return sec
 
 
 def _sets(commands: list, shared: dict, users: dict) -> dict[tuple, list[tuple]]:
-    """The shared options by (their argparse group's title, the commands that take them), each
-    option once, in the order the commands first show them."""
+    """The shared options, as (parser, action) of their first use, by (their argparse group's
+    title, the commands that take them); each option once, in the order the page shows them."""
     sets: dict[tuple, list[tuple]] = {}
     seen: set = set()
     for _path, parser in commands:
@@ -327,7 +361,7 @@ def _sets(commands: list, shared: dict, users: dict) -> dict[tuple, list[tuple]]
                 key = _key(parser, action) if action.option_strings else None
                 if key in shared and key not in seen:
                     seen.add(key)
-                    sets.setdefault((title, tuple(users[key])), []).append(key)
+                    sets.setdefault((title, tuple(users[key])), []).append((parser, action))
     return sets
 
 

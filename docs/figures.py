@@ -28,7 +28,7 @@ IMAGES = DOCS / "images"
 RECORD = IMAGES / "figures.json"
 MERMAID = DOCS / "figures" / "node_modules" / "mermaid" / "dist" / "mermaid.min.js"
 #: what each generated figure is drawn from, besides this file
-LOS_SOURCES = ("wpt_service/core/guidance.py",)
+LOS_SOURCES = ("wpt_service/core/guidance.py", "wpt_service/core/kinematics.py")
 SWEEP_SOURCES = ("sweeps/case_study.toml", "missions/case_study.plan")
 MERMAID_CONFIG = {
     "startOnLoad": False,
@@ -123,6 +123,7 @@ def draw_los_geometry() -> str:
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["svg.hashsalt"] = "wpt"  # the same ids in the SVG each time
     import matplotlib.pyplot as plt
 
     from wpt_service.core.guidance import DEFAULT_THETA_MAX_RAD, los_angles
@@ -190,14 +191,20 @@ def draw_los_geometry() -> str:
     side.plot(0, eta[2], "s", color="k")
     side.plot([0, dist * 0.45], [eta[2], eta[2]], color="0.3", lw=0.8)
     side.text(dist * 0.46, eta[2], "level", fontsize=8, va="center")
-    theta_los = math.atan2(eta[2] - wp[2], dist)
-    arc = [i / 40 * theta_los for i in range(41)]
+    theta_los = math.atan2(eta[2] - wp[2], dist)  # (15) before the bound: z - z_d over distance
+    # the figure draws the guidance's own numbers: the line of sight is what (15)-(16) bound
+    assert abs(math.atan2(wp[1] - eta[1], wp[0] - eta[0]) - psi_d) < 1e-9, "psi_d: (16) changed"
+    assert (
+        abs(theta_d - DEFAULT_THETA_MAX_RAD * math.tanh(theta_los / DEFAULT_THETA_MAX_RAD)) < 1e-9
+    )
+    arc = [i / 40 * theta_d for i in range(41)]  # the commanded pitch, inside the line of sight
     side.plot(
         [30 * math.cos(a) for a in arc], [eta[2] - 30 * math.sin(a) for a in arc], color="C0", lw=1
     )
     side.text(32, eta[2] + 6,
               rf"$\theta_d$ = {math.degrees(theta_d):.1f}°  (15)" "\n"
-              rf"(bounded: $\theta_{{max}}\,\tanh(\theta_{{los}}/\theta_{{max}})$)",
+              rf"the line of sight's {math.degrees(theta_los):.1f}°, bounded:" "\n"
+              rf"$\theta_{{max}}\,\tanh(\theta_{{los}}/\theta_{{max}})$",
               color="C0", fontsize=9)  # fmt: skip
     side.annotate("way-point $p_d$", (dist, wp[2]), (dist - 30, wp[2] + 5), fontsize=9)
     side.annotate("vehicle $p$", (0, eta[2]), (2, eta[2] - 3), fontsize=9)

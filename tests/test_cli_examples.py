@@ -6,7 +6,6 @@ free ones. The vehicle the examples talk to is wpt-sim's own example."""
 from __future__ import annotations
 
 import argparse
-import select
 import shlex
 import signal
 import subprocess
@@ -92,32 +91,27 @@ def _argv(example: str, ports: dict[str, str]) -> list[str]:
     return [*(WPT if prog == "wpt" else WPT_SIM), *argv]
 
 
-def _serving(proc: subprocess.Popen, command: str, timeout: float = 60.0) -> str:
-    """What a daemon printed up to the line that says it serves (wpt-sim's banner, a fleet's
-    too; the router's "up"); AssertionError if it says nothing of the kind in time."""
+def _serving(proc: subprocess.Popen, out: Path, command: str, timeout: float = 60.0) -> None:
+    """Wait until a daemon's output (a file: nothing can fill and block it) has the line that
+    says it serves: wpt-sim's banner, a fleet's too; the router's "up"."""
     serving = (" on udp", " on zenoh") if command == "wpt-sim" else (" up",)
-    lines, end = [], time.monotonic() + timeout
-    while time.monotonic() < end and proc.stdout is not None:
-        ready, _, _ = select.select([proc.stdout], [], [], max(0.0, end - time.monotonic()))
-        line = proc.stdout.readline() if ready else ""
-        if not line:
-            break
-        lines.append(line)
-        if line.startswith(command.split()[0]) and any(s in line for s in serving):
-            return "".join(lines)
-    proc.kill()
-    raise AssertionError(f"{command} did not start serving: {''.join(lines)}")
+    end = time.monotonic() + timeout
+    while time.monotonic() < end and proc.poll() is None:
+        for line in out.read_text().splitlines():
+            if line.startswith(command.split()[0]) and any(s in line for s in serving):
+                return
+        time.sleep(0.05)
+    raise AssertionError(f"{command} did not start serving: {out.read_text()}")
 
 
-def _stop(proc: subprocess.Popen, command: str) -> None:
+def _stop(proc: subprocess.Popen, out: Path, command: str) -> None:
     proc.send_signal(signal.SIGTERM)
     try:
-        out, _ = proc.communicate(timeout=15)
+        proc.wait(timeout=15)
     except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.communicate()
         raise AssertionError(f"{command} did not stop on SIGTERM") from None
-    assert proc.returncode == 128 + signal.SIGTERM, f"{command} exit {proc.returncode}: {out}"
+    said = out.read_text()
+    assert proc.returncode == 128 + signal.SIGTERM, f"{command} exit {proc.returncode}: {said}"
 
 
 @pytest.mark.integration
@@ -126,31 +120,34 @@ def test_every_example_runs_as_written(tmp_path: Path) -> None:
         (tmp_path / name).symlink_to(ROOT / name)
     (tmp_path / "out").mkdir()  # as in a checkout after `make demo`: wpt creates no directory
     ports = {"14560": str(free_udp_port()), "127.0.0.1:7447": f"127.0.0.1:{free_tcp_port()}"}
-    vehicle: subprocess.Popen | None = None
-    with time_limit(300, "every example"):
-        try:
-            for command, example in examples():
-                proc = subprocess.Popen(
-                    _argv(example, ports),
-                    cwd=tmp_path,
-                    stdout=subprocess.PIPE,
-                    stderr=subprocess.STDOUT,
-                    text=True,
-                )
+    started: list[subprocess.Popen] = []  # every process, ended however the test ends
+    vehicle: tuple[subprocess.Popen, Path] | None = None
+    try:
+        with time_limit(300, "every example"):
+            for n, (command, example) in enumerate(examples()):
+                out = tmp_path / f"example-{n}.out"
+                with out.open("w") as sink:
+                    proc = subprocess.Popen(
+                        _argv(example, ports), cwd=tmp_path, stdout=sink, stderr=subprocess.STDOUT
+                    )
+                started.append(proc)
                 if command not in DAEMONS:
-                    out, _ = proc.communicate(timeout=120)
-                    assert proc.returncode == 0, f"{example}: exit {proc.returncode}\n{out}"
-                    assert "Traceback" not in out, f"{example}:\n{out}"
+                    proc.wait(timeout=120)
+                    said = out.read_text()
+                    assert proc.returncode == 0, f"{example}: exit {proc.returncode}\n{said}"
+                    assert "Traceback" not in said, f"{example}:\n{said}"
                     continue
-                started = time.monotonic()
-                _serving(proc, command)
+                _serving(proc, out, command)
                 if vehicle is None and "--lockstep --mavlink" in example:
-                    vehicle = proc  # the commands after it talk to this one
+                    vehicle = (proc, out)  # the commands after it talk to this one
                     continue
-                assert time.monotonic() - started < 60
-                _stop(proc, command)
-        finally:
-            if vehicle is not None and vehicle.poll() is None:
-                _stop(vehicle, "wpt-sim")
+                _stop(proc, out, command)
+            if vehicle is not None:
+                _stop(*vehicle, "wpt-sim")
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
     assert (tmp_path / "out" / "run.png").stat().st_size > 0  # wpt plot drew wpt run's log
     assert (tmp_path / "out" / "run.mcap").stat().st_size > 0  # wpt log convert wrote it

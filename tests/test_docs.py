@@ -227,8 +227,16 @@ def test_the_cli_reference_writes_every_option_once_with_its_value() -> None:
                 if ref._key(parser, action) not in shared:
                     written.append((path, shown))
     assert len(written) == len(set(written))
-    sets = ref._sets(commands, shared, {k: ["x"] for k in shared})
-    assert sum(len(keys) for keys in sets.values()) == len(shared)  # each shared option once
+    users = ref.users_of(commands, shared)
+    assert all(len(who) >= 2 for who in users.values()), users  # shared: taken twice or more
+    for path, parser in commands:  # ... and every command that takes it is named
+        for action in ref._settable(parser):
+            key = ref._key(parser, action) if action.option_strings else None
+            if key in shared:
+                assert path in users[key], (path, key)
+    sets = ref._sets(commands, shared, users)
+    listed = [ref._key(p, a) for options in sets.values() for p, a in options]
+    assert sorted(listed) == sorted(shared)  # each shared option in exactly one set, once
 
 
 def test_every_figure_is_drawn_from_its_sources_as_they_are() -> None:
@@ -263,7 +271,8 @@ def test_every_option_with_a_default_says_it_once_in_its_own_help() -> None:
                 if not a.option_strings or a.nargs == 0 or a.required:
                     continue
                 text = ref._help(parser, a).lower()
-                if a.default not in (None, False, [], argparse.SUPPRESS) and "default" not in text:
+                unset = a.default is None or a.default is False or a.default == []
+                if not unset and a.default != argparse.SUPPRESS and "default" not in text:
                     silent.append(f"{path} {a.option_strings[-1]}")
                 if text.count("(default") > 1:
                     twice.append(f"{path} {a.option_strings[-1]}")

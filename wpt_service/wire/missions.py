@@ -498,7 +498,8 @@ def _wpl_where(path: Path, n: int, line: str) -> str:
     """Where a WPL line is: its line number, and its item as QGroundControl's plan view
     numbers it, which is the line's own index column (0 is home in a file that has one)."""
     index = line.split(maxsplit=1)[0]
-    return f"{path}: line {n} (item {int(index)})" if index.isdigit() else f"{path}: line {n}"
+    ok = index.isascii() and index.isdigit() and len(index) <= 6  # ("²" is a digit too)
+    return f"{path}: line {n} (item {int(index)})" if ok else f"{path}: line {n}"
 
 
 def _wpl_row(cols: list[str], where: str) -> _WplRow:
