@@ -134,7 +134,7 @@ CASES = [
     ("wpt", ["simulate", str(CASE), "--duration", "inf"], 2, "--duration: expected a finite"),
     ("wpt", ["simulate", str(CASE), "--rate", "0"], 2, "--rate: must be >= 1, got 0"),
     ("wpt", ["simulate", str(CASE), "--rate", "1"], 1, "diverged at t = "),
-    ("wpt", ["upload", "{nan.waypoints}", "--connect", NOWHERE], 2, "line 3: param1"),
+    ("wpt", ["upload", "{nan.waypoints}", "--connect", NOWHERE], 2, "line 3 (item 1): param1"),
     ("wpt", ["upload", "{speed1e300.plan}", "--connect", NOWHERE], 2, "float32"),
     (
         "wpt",

@@ -204,7 +204,7 @@ def test_a_malformed_file_exits_2_and_sends_nothing(tmp_path: Path) -> None:
     bad.write_text("QGC WPL 110\n0\t1\t0\t16\t0\t0\t0\t0\t63.44\t10.4\t0\t1\n1\t0\t3\t16\t0\t4\n")
     r = wpt("upload", str(bad), "--connect", f"udpout:127.0.0.1:{port}", "--timeout", "2")
     assert r.returncode == 2
-    assert f"{bad}: line 3: expected 12 columns" in r.stderr
+    assert f"{bad}: line 3 (item 1): expected 12 columns" in r.stderr
     with pytest.raises(socket.timeout):
         listener.recvfrom(2048)
     listener.close()
