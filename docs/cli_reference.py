@@ -227,7 +227,7 @@ class CliReference(SphinxDirective):
         commands = all_commands()
         self.shared = shared_options(commands)
         self.users = users_of(commands, self.shared)
-        out: list[nodes.Node] = [self._program(prog, parser) for prog, parser in _programs()]
+        out: list[nodes.Node] = [self._command(prog, parser) for prog, parser in _programs()]
         out.append(self._shared(commands))
         self._label(out)
         return out
@@ -255,22 +255,9 @@ class CliReference(SphinxDirective):
             )
         return [nodes.rubric("", "Commands"), table]
 
-    def _program(self, prog: str, parser: argparse.ArgumentParser) -> nodes.section:
-        sec = _section(prog, _anchor(prog))
-        sec += _usage(parser)
-        sec += _paragraphs(parser.description)
-        if _subcommands(parser):
-            sec += self._table(prog, parser)
-        sec += self._arguments(prog, parser)  # the program's own (--version), or all of wpt-sim's
-        sec += _paragraphs(parser.epilog)
-        sec += self._examples(parser)
-        for action in _subcommands(parser):
-            for name, sub in action.choices.items():
-                sec += self._command(f"{prog} {name}", sub)
-        return sec
-
     def _command(self, path: str, parser: argparse.ArgumentParser) -> nodes.section:
-        """A command's section; one with commands of its own (`wpt keys`) holds theirs."""
+        """A command's section (a program's too: `wpt`, whose own option is --version, and
+        `wpt-sim`); one with commands of its own (`wpt`, `wpt keys`) holds theirs."""
         sec = _section(path, _anchor(path))
         sec += _usage(parser)
         sec += _paragraphs(parser.description)
