@@ -342,7 +342,7 @@ def test_offboard_belongs_to_one_controller_and_anyone_may_stop_the_vehicle() ->
 def test_a_second_wpt_run_is_told_who_holds_the_vehicle_and_touches_nothing(tmp_path) -> None:
     import subprocess
 
-    sim = start_sim("--speed", "2", "--u0", "1.5")
+    sim = start_sim("--speed", "4", "--u0", "1.5")
     plan = _short_plan(tmp_path)
     cmd = [
         *WPT,
