@@ -211,6 +211,27 @@ class Chromium:
         said = self._log.read().decode(errors="replace").strip().splitlines()[-3:]
         return f"Chromium exited (status {status})" + (f": {' / '.join(said)}" if said else "")
 
+    def new_tab(self) -> tuple[str, str]:
+        """A blank tab: (its target id, the session that drives it)."""
+        target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+        session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})
+        return target, session["sessionId"]
+
+    def load(self, session: str, url: str) -> str | None:
+        """Open `url` in the tab and wait for its load event; the browser's error text if it
+        does not load (net::ERR_FILE_NOT_FOUND), else None."""
+        self.send("Page.enable", session=session)
+        nav = self.send("Page.navigate", {"url": url}, session=session)
+        if nav.get("errorText"):
+            return str(nav["errorText"])
+        self.wait_event("Page.loadEventFired", session)
+        return None
+
+    def evaluate(self, session: str, expression: str) -> dict[str, Any]:
+        """Run `expression` in the tab, awaiting a promise; Runtime.evaluate's reply."""
+        params = {"expression": expression, "awaitPromise": True, "returnByValue": True}
+        return self.send("Runtime.evaluate", params, session=session)
+
     def close(self) -> None:
         with contextlib.suppress(BrowserError, OSError):
             self.send("Browser.close", timeout=5)
@@ -238,29 +259,20 @@ def check_page(browser: Chromium, page: Path) -> list[str]:
     """The problems of one page, as its reader's browser shows it."""
     from check_site import DOUBLE_ESCAPED, RAW_MATH
 
-    target = browser.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-    session = browser.send("Target.attachToTarget", {"targetId": target, "flatten": True})[
-        "sessionId"
-    ]
+    target, session = browser.new_tab()
     problems: list[str] = []
     try:
         browser.send("Network.enable", session=session)
-        browser.send("Page.enable", session=session)
         browser.send(
             "Emulation.setDeviceMetricsOverride",
             {"width": WIDTH, "height": HEIGHT, "deviceScaleFactor": 1, "mobile": False},
             session=session,
         )
         browser.events.clear()
-        nav = browser.send("Page.navigate", {"url": page.resolve().as_uri()}, session=session)
-        if nav.get("errorText"):
-            return [f"does not load: {nav['errorText']}"]
-        browser.wait_event("Page.loadEventFired", session)
-        probe = browser.send(
-            "Runtime.evaluate",
-            {"expression": PROBE, "awaitPromise": True, "returnByValue": True},
-            session=session,
-        )
+        error = browser.load(session, page.resolve().as_uri())
+        if error:
+            return [f"does not load: {error}"]
+        probe = browser.evaluate(session, PROBE)
         if "exceptionDetails" in probe:
             detail = probe["exceptionDetails"].get("exception", {}).get("description", "")
             first = detail.splitlines()[0] if detail else probe["exceptionDetails"].get("text")

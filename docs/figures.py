@@ -84,23 +84,16 @@ def draw_diagrams(binary: str) -> list[str]:
         page.write_text(f'<html><body><script src="{MERMAID.as_uri()}"></script></body></html>')
         browser = Chromium(binary)
         try:
-            target = browser.send("Target.createTarget", {"url": "about:blank"})["targetId"]
-            session = browser.send("Target.attachToTarget", {"targetId": target, "flatten": True})[
-                "sessionId"
-            ]
-            browser.send("Page.enable", session=session)
-            browser.send("Page.navigate", {"url": page.as_uri()}, session=session)
-            browser.wait_event("Page.loadEventFired", session)
+            _, session = browser.new_tab()
+            error = browser.load(session, page.as_uri())
+            if error:
+                raise SystemExit(f"figures: Mermaid's page does not load: {error}")
             for source in sorted((DOCS / "figures").glob("*.mmd")):
                 script = (
                     f"mermaid.initialize({json.dumps(MERMAID_CONFIG)});"
                     f"mermaid.render('figure', {json.dumps(source.read_text())}).then(r => r.svg)"
                 )
-                reply = browser.send(
-                    "Runtime.evaluate",
-                    {"expression": script, "awaitPromise": True, "returnByValue": True},
-                    session=session,
-                )
+                reply = browser.evaluate(session, script)
                 if "exceptionDetails" in reply:
                     detail = reply["exceptionDetails"].get("exception", {}).get("description")
                     raise SystemExit(f"figures: {source.name}: Mermaid refused it: {detail}")

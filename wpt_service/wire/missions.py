@@ -485,19 +485,18 @@ def _wpl_rows(path: Path) -> list[_WplRow]:
     if not lines or lines[0].strip() != WPL_HEADER:
         raise MissionFileError(f"{path}: line 1: expected the header {WPL_HEADER!r}")
     rows = [
-        _wpl_row(line.split(), _wpl_where(path, n, line))
+        _wpl_row(cols, _wpl_where(path, n, cols[0]))
         for n, line in enumerate(lines[1:], start=2)
-        if line.strip()
+        if (cols := line.split())
     ]
     if not rows:
         raise MissionFileError(f"{path}: no home line")
     return rows
 
 
-def _wpl_where(path: Path, n: int, line: str) -> str:
+def _wpl_where(path: Path, n: int, index: str) -> str:
     """Where a WPL line is: its line number, and its item as QGroundControl's plan view
     numbers it, which is the line's own index column (0 is home in a file that has one)."""
-    index = line.split(maxsplit=1)[0]
     ok = index.isascii() and index.isdigit() and len(index) <= 6  # ("²" is a digit too)
     return f"{path}: line {n} (item {int(index)})" if ok else f"{path}: line {n}"
 
